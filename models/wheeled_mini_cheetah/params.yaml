@@ -1,0 +1,16 @@
+# What the controller needs that the URDF cannot say. Masses, inertias, link lengths
+# and hip positions are read from wheeled_mini_cheetah.urdf, never copied here.
+urdf: wheeled_mini_cheetah.urdf
+scene: scene.dmd.yaml
+base_link: body
+leg_order: [FR, FL, HR, HL]            # thesis figures; also the order of every per-leg array
+joint_suffixes: [abad, hip, knee, wheel]  # joint "<leg>_<suffix>", q1..q4 of Figure 4.3
+# Sign that maps a URDF joint angle to the motor's angle (hardware side); all +1 in simulation.
+joint_directions: [1, 1, 1, 1]
+a_end: 0.05        # m, wheel radius (thesis 4.2, Figure 4.3)
+b_end: 0.02        # m, tire rim radius (Figure 4.3); the thesis gives no value: 40 mm tire width
+default_height: 0.32   # m, driving-stepping pose height (thesis 5, "for our robot, 32cm")
+# Folded resting pose (abad, hip, knee) the robot starts in, lying on its wheels.
+rest_pose: [0.0, -1.35, 2.7]
+hall_pulses_per_rev: 84   # wheel Hall encoder (thesis 6)
+imu_frame: body           # the IMU sits at the body origin, axes aligned with B
