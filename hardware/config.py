@@ -1,0 +1,222 @@
+"""hardware/<robot>.yaml: the robot side's configuration, loaded strictly.
+
+Joint angles, rates and torques in the controller are URDF joint quantities. A drive sees
+
+    motor_position = direction * gear_ratio * (q - zero_offset)
+    motor_velocity = direction * gear_ratio * qdot
+    motor_torque   = direction * tau / gear_ratio
+    motor_kp, kd   = kp / gear_ratio^2, kd / gear_ratio^2
+
+where `gear_ratio` is the reduction outside the drive's own reporting (the knee belt of
+the Mini Cheetah; the drive itself already reports at its gearbox output). ODrive
+quantities are in turns, so wheels also convert rad <-> turns.
+
+Limits come from the URDF (via RobotModel); a joint may tighten them here, never widen.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Literal
+
+from hybrid_drake.hardware import odrive
+from hybrid_drake.hardware.mini_cheetah_motor import MotorRanges
+
+from hybrid_drake.typed_yaml import ConfigError, load_file
+
+
+@dataclass
+class BusConfig:
+    channel: str  # e.g. can0 (socketcan), or a virtual channel name
+    interface: str = "socketcan"  # python-can interface name
+    bitrate: int = 1_000_000  # bit/s
+
+    def check(self) -> list[tuple[str, str]]:
+        return [("bitrate", "must be one of 125000, 250000, 500000, 1000000")] if self.bitrate not in (
+            125_000, 250_000, 500_000, 1_000_000) else []
+
+
+@dataclass
+class RangesConfig:
+    """Field ranges programmed into a Mini Cheetah motor controller (its firmware defaults)."""
+
+    p: list[float] = field(default_factory=lambda: [-12.5, 12.5])  # rad
+    v: list[float] = field(default_factory=lambda: [-65.0, 65.0])  # rad/s
+    kp: list[float] = field(default_factory=lambda: [0.0, 500.0])  # N m/rad
+    kd: list[float] = field(default_factory=lambda: [0.0, 5.0])  # N m s/rad
+    t: list[float] = field(default_factory=lambda: [-18.0, 18.0])  # N m
+
+    def check(self) -> list[tuple[str, str]]:
+        return [(k, "needs [min, max] with min < max") for k, v in vars(self).items()
+                if len(v) != 2 or not v[0] < v[1]]
+
+    def ranges(self) -> MotorRanges:
+        return MotorRanges(self.p[0], self.p[1], self.v[0], self.v[1], self.kp[0], self.kp[1],
+                           self.kd[0], self.kd[1], self.t[0], self.t[1])
+
+
+@dataclass
+class JointConfig:
+    joint: str  # URDF joint name, e.g. FR_knee
+    driver: Literal["mini_cheetah", "odrive"]
+    bus: str  # a key of `buses`
+    id: int  # motor controller CAN id, or ODrive node id
+    kp: float  # N m/rad, joint side (0 for wheels: ODrive velocity mode)
+    kd: float  # N m s/rad, joint side (the ODrive velocity gain for wheels)
+    direction: int = 1  # +1 or -1
+    zero_offset: float = 0.0  # rad, joint angle at which the drive reads zero
+    gear_ratio: float = 1.0  # reduction between the drive's reported angle and the joint
+    position_limits: list[float] | None = None  # rad, [lower, upper], inside the URDF's
+    velocity_limit: float | None = None  # rad/s, below the URDF's
+    torque_limit: float | None = None  # N m, below the URDF's
+    ranges: RangesConfig | None = None  # mini_cheetah only; default `motor_ranges`
+
+    def check(self) -> list[tuple[str, str]]:
+        out = []
+        if self.direction not in (1, -1):
+            out.append(("direction", "must be 1 or -1"))
+        if self.gear_ratio <= 0.0:
+            out.append(("gear_ratio", "must be > 0"))
+        if self.kp < 0.0 or self.kd < 0.0:
+            out.append(("kp" if self.kp < 0.0 else "kd", "must be >= 0"))
+        if self.position_limits is not None and (len(self.position_limits) != 2
+                                                 or not self.position_limits[0] < self.position_limits[1]):
+            out.append(("position_limits", "needs [lower, upper] with lower < upper"))
+        for key in ("velocity_limit", "torque_limit"):
+            v = getattr(self, key)
+            if v is not None and v <= 0.0:
+                out.append((key, "must be > 0"))
+        if self.driver == "mini_cheetah" and not 1 <= self.id <= 0x7FF:
+            out.append(("id", "a motor controller id is 1..2047"))
+        if self.driver == "odrive" and not 0 <= self.id <= odrive.MAX_NODE_ID:
+            out.append(("id", f"an ODrive node id is 0..{odrive.MAX_NODE_ID}"))
+        return out
+
+    def arbitration_ids(self) -> set[int]:
+        """Every frame id this drive uses on its bus (for the collision check)."""
+        if self.driver == "mini_cheetah":
+            return {self.id}
+        return {odrive.arbitration_id(self.id, c) for c in odrive.Cmd}
+
+
+@dataclass
+class ImuConfig:
+    driver: Literal["simulated", "microstrain_mip"] = "simulated"
+    port: str = "/dev/ttyACM0"  # serial port of a MicroStrain 3DM-GX5 (microstrain_mip)
+    baudrate: int = 921600
+
+
+@dataclass
+class SafetyConfig:
+    motor_timeout: float = 0.02  # s without a reply from any drive -> every joint to damping
+    imu_timeout: float = 0.02  # s without an IMU sample -> damping
+    startup_timeout: float = 0.5  # s for every drive to answer "enter motor mode"
+    max_missed_deadlines: int = 5  # consecutive late loop ticks -> damping
+    deadline_slack: float = 0.5  # a tick is late when it starts this many periods after its slot
+    damping_kd: float = 1.0  # N m s/rad, joint side, legs in damping
+    wheel_damping_kd: float = 0.2  # N m s/rad, wheels in damping (ODrive velocity gain)
+    shutdown_damping: float = 0.5  # s of damping before exiting motor mode
+    position_margin: float = 0.15  # rad a measured joint may pass its limit before it is a fault
+    velocity_margin: float = 1.5  # measured speed above margin * limit is a fault
+
+    def check(self) -> list[tuple[str, str]]:
+        out = [(k, "must be > 0") for k, v in vars(self).items() if not isinstance(v, bool) and v <= 0]
+        return out
+
+
+@dataclass
+class VirtualConfig:
+    """The simulated robot behind the virtual bus (`--bus virtual`)."""
+
+    latency: float = 0.0003  # s from a command frame to its reply
+    drop_rate: float = 0.0  # probability a reply (or encoder estimate) is lost
+    position_noise: float = 0.0005  # rad, std of reported positions
+    velocity_noise: float = 0.01  # rad/s
+    torque_noise: float = 0.05  # N m
+    imu_gyro_noise: float = 0.002  # rad/s
+    imu_accel_noise: float = 0.02  # m/s^2
+    imu_rate_hz: float = 1000.0
+    encoder_rate_ms: int = 2  # ODrive cyclic Get_Encoder_Estimates period
+    heartbeat_rate_ms: int = 100
+    plant_time_step: float = 0.0005  # s
+    seed: int = 0
+
+    def check(self) -> list[tuple[str, str]]:
+        out = []
+        if not 0.0 <= self.drop_rate < 1.0:
+            out.append(("drop_rate", "must be in [0, 1)"))
+        for k in ("latency", "position_noise", "velocity_noise", "torque_noise", "imu_gyro_noise", "imu_accel_noise"):
+            if getattr(self, k) < 0.0:
+                out.append((k, "must be >= 0"))
+        for k in ("imu_rate_hz", "encoder_rate_ms", "heartbeat_rate_ms", "plant_time_step"):
+            if getattr(self, k) <= 0:
+                out.append((k, "must be > 0"))
+        return out
+
+
+@dataclass
+class HardwareConfig:
+    robot: str  # folder under models/
+    buses: dict[str, BusConfig]
+    joints: list[JointConfig]  # 16, in the order of RobotModel.joint_names
+    loop_rate_hz: float = 500.0
+    realtime_rate: float = 1.0  # Simulator target realtime rate (0: as fast as possible, tests only)
+    host_id: int = 0  # CAN id the Mini Cheetah controllers reply to
+    motor_ranges: RangesConfig = field(default_factory=RangesConfig)
+    imu: ImuConfig = field(default_factory=ImuConfig)
+    safety: SafetyConfig = field(default_factory=SafetyConfig)
+    virtual: VirtualConfig = field(default_factory=VirtualConfig)
+
+    def check(self) -> list[tuple[str, str]]:
+        out = []
+        if self.loop_rate_hz <= 0.0:
+            out.append(("loop_rate_hz", "must be > 0"))
+        if self.realtime_rate < 0.0:
+            out.append(("realtime_rate", "must be >= 0"))
+        used: dict[str, dict[int, str]] = {name: {} for name in self.buses}
+        for i, j in enumerate(self.joints):
+            key = f"joints[{i}]"
+            if j.bus not in self.buses:
+                out.append((f"{key}.bus", f"{j.bus!r} is not a bus; buses: {', '.join(self.buses)}"))
+                continue
+            owners = {arb: j.joint for arb in j.arbitration_ids()}
+            if j.driver == "mini_cheetah":
+                owners.setdefault(self.host_id, "host (motor replies)")
+            for arb, owner in sorted(owners.items()):
+                other = used[j.bus].setdefault(arb, owner)
+                if other != owner:
+                    out.append((f"{key}.id", f"frame id 0x{arb:03X} on bus {j.bus} is also used by {other}"))
+                    break
+        return out
+
+    def ranges_of(self, joint: JointConfig) -> MotorRanges:
+        return (joint.ranges or self.motor_ranges).ranges()
+
+
+def check_against_model(cfg: HardwareConfig, path: str | Path, joint_names: list[str],
+                        wheel_joints: list[str]) -> None:
+    """The joints list must be the model's 16 joints in order, wheels on ODrives."""
+    names = [j.joint for j in cfg.joints]
+    if names != joint_names:
+        raise ConfigError(path, "joints", f"must list the joints in this order: {', '.join(joint_names)}")
+    for i, j in enumerate(cfg.joints):
+        want = "odrive" if j.joint in wheel_joints else "mini_cheetah"
+        if j.driver != want:
+            raise ConfigError(path, f"joints[{i}].driver", f"{j.joint} is driven by {want}")
+
+
+def load_hardware_config(path: str | Path) -> HardwareConfig:
+    """Loads and validates hardware/<robot>.yaml (ConfigError on any problem)."""
+    from hybrid_drake.robot_model import RobotModel
+
+    cfg = load_file(HardwareConfig, path)
+    robot = RobotModel.load(cfg.robot)
+    check_against_model(cfg, path, robot.joint_names, robot.wheel_joint_names)
+    return cfg
+
+
+def bundled_config_path(robot: str = "wheeled_mini_cheetah") -> Path:
+    from importlib import resources
+
+    return Path(str(resources.files("hybrid_drake.hardware"))) / f"{robot}.yaml"

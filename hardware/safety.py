@@ -1,0 +1,145 @@
+"""Safety logic of the robot side, as plain data and functions (no Drake, no bus).
+
+- `JointLimits`: per-joint position/velocity/torque limits (URDF, tightened by the yaml)
+  and the allowed gains; `limit_command` applies them to a command before it is packed.
+- `watchdog`: which drives or the IMU have been silent longer than allowed.
+- `DeadlineMonitor`-style counting as a pure function (`deadline_step`).
+- `Fault` and `Mode`: what went wrong when, and the mode the drives are in.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from enum import IntEnum
+
+import numpy as np
+from hybrid_drake.hardware.config import HardwareConfig, check_against_model
+
+from hybrid_drake.typed_yaml import ConfigError
+
+
+class Mode(IntEnum):
+    """Operating mode of the drives, one for the whole robot."""
+
+    OFF = 0  # not in motor mode (before start-up, after shutdown)
+    RUN = 1  # controller commands pass, limited
+    DAMPING = 2  # a fault latched: every joint kp = 0, kd = damping, no feed-forward
+    SHUTDOWN = 3  # damping until the shutdown time, then exit motor mode -> OFF
+
+
+@dataclass(frozen=True)
+class Fault:
+    t: float  # s, simulator (loop) time
+    block: str  # "RobotHardware", or the drive/IMU concerned
+    cause: str
+
+    def as_dict(self) -> dict:
+        return {"t": round(self.t, 6), "block": self.block, "cause": self.cause}
+
+
+@dataclass(frozen=True)
+class JointLimits:
+    """Joint-side limits, arrays of 16 in `RobotModel.joint_names` order."""
+
+    names: tuple[str, ...]
+    q_lower: np.ndarray  # rad (-inf for wheels)
+    q_upper: np.ndarray
+    v_max: np.ndarray  # rad/s
+    tau_max: np.ndarray  # N m
+    kp: np.ndarray  # configured gains: a command carries these or less
+    kd: np.ndarray
+    damping_kd: np.ndarray
+
+    @classmethod
+    def from_config(cls, cfg: HardwareConfig, robot, source: str = "<config>") -> JointLimits:
+        """Limits of `robot` (a RobotModel) tightened by `cfg`; ConfigError if `cfg` widens one."""
+        check_against_model(cfg, source, robot.joint_names, robot.wheel_joint_names)
+        lo_leg, hi_leg = robot.leg_position_limits
+        lo, hi = np.full(16, -np.inf), np.full(16, np.inf)
+        leg_idx = [i for i, n in enumerate(robot.joint_names) if n not in robot.wheel_joint_names]
+        lo[leg_idx], hi[leg_idx] = lo_leg.ravel(), hi_leg.ravel()
+        v_max, tau_max = robot.velocity_limits.copy(), robot.effort_limits.copy()
+        for i, j in enumerate(cfg.joints):
+            key = f"joints[{i}]"
+            if j.position_limits is not None:
+                if j.position_limits[0] < lo[i] or j.position_limits[1] > hi[i]:
+                    raise ConfigError(source, f"{key}.position_limits",
+                                      f"must lie within the URDF's [{lo[i]}, {hi[i]}]")
+                lo[i], hi[i] = j.position_limits
+            for attr, arr, name in (("velocity_limit", v_max, "velocity"), ("torque_limit", tau_max, "effort")):
+                v = getattr(j, attr)
+                if v is not None:
+                    if v > arr[i]:
+                        raise ConfigError(source, f"{key}.{attr}", f"must not exceed the URDF's {name} {arr[i]}")
+                    arr[i] = v
+        s = cfg.safety
+        wheel = np.array([j.driver == "odrive" for j in cfg.joints])
+        damping = np.where(wheel, s.wheel_damping_kd, s.damping_kd)
+        return cls(tuple(robot.joint_names), lo, hi, v_max, tau_max,
+                   np.array([j.kp for j in cfg.joints]), np.array([j.kd for j in cfg.joints]), damping)
+
+
+def limit_command(lim: JointLimits, q: np.ndarray, v: np.ndarray, tau: np.ndarray,
+                  kp: np.ndarray, kd: np.ndarray) -> tuple[tuple[np.ndarray, ...], int]:
+    """Clamps a joint-side command (arrays of 16) into the limits; returns it and how many
+    values had to be changed. NaN becomes the safest value (hold position is unknown: the
+    lower bound of a finite range, 0 otherwise)."""
+    out = []
+    changed = 0
+    for x, lo, hi in ((q, lim.q_lower, lim.q_upper), (v, -lim.v_max, lim.v_max), (tau, -lim.tau_max, lim.tau_max),
+                      (kp, np.zeros(16), lim.kp), (kd, np.zeros(16), np.maximum(lim.kd, lim.damping_kd))):
+        x = np.asarray(x, dtype=float)
+        bad = np.isnan(x)
+        fallback = np.where(np.isfinite(lo), lo, 0.0)
+        y = np.clip(np.where(bad, fallback, x), lo, hi)
+        changed += int(np.count_nonzero(bad | (y != x)))
+        out.append(y)
+    return tuple(out), changed
+
+
+def damping_command(lim: JointLimits, q_meas: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Every joint in damping: zero stiffness and feed-forward, zero desired velocity."""
+    q = np.clip(np.nan_to_num(q_meas), np.where(np.isfinite(lim.q_lower), lim.q_lower, -1e9),
+                np.where(np.isfinite(lim.q_upper), lim.q_upper, 1e9))
+    z = np.zeros(16)
+    return q, z, z.copy(), z.copy(), lim.damping_kd.copy()
+
+
+def watchdog(now: float, last_heard: np.ndarray, names: list[str], timeout: float) -> list[str]:
+    """Names whose last message is older than `timeout` (never heard = -inf)."""
+    return [n for n, t in zip(names, last_heard, strict=True) if now - t > timeout]
+
+
+def deadline_step(lateness: float, period: float, slack: float, consecutive: int) -> tuple[bool, int]:
+    """(late?, new consecutive-late count) for one tick starting `lateness` s after its slot."""
+    late = lateness > slack * period
+    return late, consecutive + 1 if late else 0
+
+
+def measured_limit_faults(lim: JointLimits, q: np.ndarray, v: np.ndarray, pos_margin: float,
+                          vel_margin: float) -> list[str]:
+    """Causes for joints measured outside their limits (with margins)."""
+    out = []
+    for i, name in enumerate(lim.names):
+        if q[i] < lim.q_lower[i] - pos_margin or q[i] > lim.q_upper[i] + pos_margin:
+            out.append(f"{name} at {q[i]:.3f} rad, outside [{lim.q_lower[i]:.2f}, {lim.q_upper[i]:.2f}]")
+        elif abs(v[i]) > vel_margin * lim.v_max[i]:
+            out.append(f"{name} at {v[i]:.1f} rad/s, above {vel_margin} x {lim.v_max[i]:.1f}")
+    return out
+
+
+def within_limits(lim: JointLimits, i: int, q: float, v: float, tau: float, kp: float, kd: float,
+                  tol: tuple[float, float, float, float, float] = (0.0, 0.0, 0.0, 0.0, 0.0)) -> list[str]:
+    """What a (decoded) command to joint i violates, within per-field tolerances (one LSB)."""
+    bad = []
+    if not lim.q_lower[i] - tol[0] <= q <= lim.q_upper[i] + tol[0]:
+        bad.append(f"position {q}")
+    if abs(v) > lim.v_max[i] + tol[1]:
+        bad.append(f"velocity {v}")
+    if abs(tau) > lim.tau_max[i] + tol[2]:
+        bad.append(f"torque {tau}")
+    if not -tol[3] <= kp <= lim.kp[i] + tol[3]:
+        bad.append(f"kp {kp}")
+    if not -tol[4] <= kd <= max(lim.kd[i], lim.damping_kd[i]) + tol[4]:
+        bad.append(f"kd {kd}")
+    return bad

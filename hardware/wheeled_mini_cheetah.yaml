@@ -1,0 +1,59 @@
+# The wheeled Mini Cheetah's drives (hardware/config.py documents every field and the unit
+# conversions). Limits are the URDF's unless a joint tightens them here. The gains are the
+# joint PD of the drives: the same numbers as models/wheeled_mini_cheetah/controller.yaml,
+# which the simulated plant uses (a test keeps them equal).
+robot: wheeled_mini_cheetah
+loop_rate_hz: 500.0     # estimator and WBIC rate (thesis 4.1, 5.5)
+realtime_rate: 1.0
+host_id: 0              # the motor controllers reply to id 0 (CAN_MASTER in their firmware)
+# One CAN bus per leg, as on the Mini Cheetah's SPIne boards: three leg motor controllers
+# (ids 1-3, replies on 0) and the wheel's ODrive axis (node 4: frame ids 0x080-0x09F).
+buses:
+  can0: {channel: can0, interface: socketcan, bitrate: 1000000}
+  can1: {channel: can1, interface: socketcan, bitrate: 1000000}
+  can2: {channel: can2, interface: socketcan, bitrate: 1000000}
+  can3: {channel: can3, interface: socketcan, bitrate: 1000000}
+# Firmware default field ranges of the motor controllers (bgkatz/motorcontrol); the drives
+# report at their 6:1 gearbox output, so the knee adds its 1.555 belt (9.33 / 6, the URDF).
+motor_ranges: {p: [-12.5, 12.5], v: [-65.0, 65.0], kp: [0.0, 500.0], kd: [0.0, 5.0], t: [-18.0, 18.0]}
+# Directions mirror left and right legs; TO VERIFY on the robot before the first power-up,
+# together with the zero offsets (all 0: the drives are zeroed in the URDF's zero pose).
+joints:
+  # FR leg on can0
+  - {joint: FR_abad, driver: mini_cheetah, bus: can0, id: 1, direction: -1, kp: 60.0, kd: 1.5}
+  - {joint: FR_hip, driver: mini_cheetah, bus: can0, id: 2, direction: -1, kp: 60.0, kd: 1.5}
+  - {joint: FR_knee, driver: mini_cheetah, bus: can0, id: 3, direction: -1, gear_ratio: 1.555, kp: 60.0, kd: 1.5}
+  - {joint: FR_wheel, driver: odrive, bus: can0, id: 4, direction: -1, kp: 0.0, kd: 0.4}
+  # FL leg on can1
+  - {joint: FL_abad, driver: mini_cheetah, bus: can1, id: 1, direction: -1, kp: 60.0, kd: 1.5}
+  - {joint: FL_hip, driver: mini_cheetah, bus: can1, id: 2, direction: 1, kp: 60.0, kd: 1.5}
+  - {joint: FL_knee, driver: mini_cheetah, bus: can1, id: 3, direction: 1, gear_ratio: 1.555, kp: 60.0, kd: 1.5}
+  - {joint: FL_wheel, driver: odrive, bus: can1, id: 4, direction: 1, kp: 0.0, kd: 0.4}
+  # HR leg on can2
+  - {joint: HR_abad, driver: mini_cheetah, bus: can2, id: 1, direction: 1, kp: 60.0, kd: 1.5}
+  - {joint: HR_hip, driver: mini_cheetah, bus: can2, id: 2, direction: -1, kp: 60.0, kd: 1.5}
+  - {joint: HR_knee, driver: mini_cheetah, bus: can2, id: 3, direction: -1, gear_ratio: 1.555, kp: 60.0, kd: 1.5}
+  - {joint: HR_wheel, driver: odrive, bus: can2, id: 4, direction: -1, kp: 0.0, kd: 0.4}
+  # HL leg on can3
+  - {joint: HL_abad, driver: mini_cheetah, bus: can3, id: 1, direction: 1, kp: 60.0, kd: 1.5}
+  - {joint: HL_hip, driver: mini_cheetah, bus: can3, id: 2, direction: 1, kp: 60.0, kd: 1.5}
+  - {joint: HL_knee, driver: mini_cheetah, bus: can3, id: 3, direction: 1, gear_ratio: 1.555, kp: 60.0, kd: 1.5}
+  - {joint: HL_wheel, driver: odrive, bus: can3, id: 4, direction: 1, kp: 0.0, kd: 0.4}
+imu: {driver: simulated}   # microstrain_mip on the robot (3DM-GX5 over USB serial)
+safety:
+  motor_timeout: 0.02        # s; the issue's 20 ms
+  imu_timeout: 0.02
+  startup_timeout: 0.5
+  max_missed_deadlines: 5
+  deadline_slack: 0.5
+  damping_kd: 1.0
+  wheel_damping_kd: 0.2
+  shutdown_damping: 0.5
+virtual:
+  latency: 0.0003            # s, command -> reply (a 1 Mbit/s frame is ~0.13 ms on the wire)
+  drop_rate: 0.0
+  position_noise: 0.0005
+  velocity_noise: 0.01
+  torque_noise: 0.05
+  plant_time_step: 0.0005
+  seed: 0
