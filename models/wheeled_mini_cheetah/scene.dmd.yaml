@@ -1,5 +1,5 @@
 # The robot on flat ground: what `diagrams/simulation.py` loads before adding the
-# scenario's obstacles. Paths are package://wheeled_mini_cheetah/...
+# scenario's obstacles. The ground model is static (welded to the world). Paths are package://wheeled_mini_cheetah/...
 directives:
 - add_model:
     name: wheeled_mini_cheetah
@@ -7,6 +7,3 @@ directives:
 - add_model:
     name: ground
     file: package://wheeled_mini_cheetah/ground.sdf
-- add_weld:
-    parent: world
-    child: ground::ground
