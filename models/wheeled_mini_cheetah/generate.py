@@ -150,7 +150,7 @@ def urdf() -> str:
     return head + "".join(_leg(leg, f, s) for leg, (f, s) in LEGS.items()) + "</robot>\n"
 
 
-def wheel_obj(n_around: int = 96, n_tube: int = 16) -> str:
+def wheel_obj(n_around: int = 96, n_tube: int = 32) -> str:
     """Torus of Figure 4.3: centre circle radius a_end - b_end in the xz-plane, tube radius b_end.
 
     As a Drake Convex its hull is the disc swept by a sphere of radius b_end, whose lowest
