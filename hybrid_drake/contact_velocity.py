@@ -31,42 +31,89 @@ knows nothing of the wheel's rotation: `wheel_centre_measurements`.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from hybrid_drake.kinematics import LegGeometry
 
 
-def _trig(q: np.ndarray):
-    q1, q2, q3 = q[:, 0], q[:, 1], q[:, 2]
-    s1, c1 = np.sin(q1), np.cos(q1)
-    s2, c2 = np.sin(q2), np.cos(q2)
-    s23, c23 = np.sin(q2 + q3), np.cos(q2 + q3)
-    return s1, c1, s2, c2, s23, c23
+class LegConstants:
+    """The leg geometry as plain floats, for the per-tick path (built once per estimator)."""
+
+    def __init__(self, geom: LegGeometry):
+        self.hip = [tuple(float(v) for v in row) for row in geom.hip_offsets]
+        self.l1, self.l2, self.l3 = (tuple(float(v) for v in a) for a in (geom.l1, geom.l2, geom.l3))
+        self.r, self.b = float(geom.r), float(geom.b_end)
 
 
-def _centre_and_jacobian(geom: LegGeometry, q: np.ndarray):
-    """Wheel centre in the body frame (4, 3) and the wheel-centre Jacobian (4, 3, 3), Eq. 4.6 with r = 0."""
-    s1, c1, s2, c2, s23, c23 = _trig(q)
-    l1, l2, l3 = geom.l1, geom.l2, geom.l3
-    h = l3 * c23 + l2 * c2
-    dh2 = -l3 * s23 - l2 * s2
-    dh3 = -l3 * s23
-    x = l3 * s23 + l2 * s2
-    c = np.empty((4, 3))
-    c[:, 0] = x
-    c[:, 1] = l1 * c1 + h * s1
-    c[:, 2] = l1 * s1 - h * c1
-    c += geom.hip_offsets
-    J = np.zeros((4, 3, 3))
-    J[:, 0, 1] = h
-    J[:, 0, 2] = l3 * c23
-    J[:, 1, 0] = -l1 * s1 + h * c1
-    J[:, 1, 1] = dh2 * s1
-    J[:, 1, 2] = dh3 * s1
-    J[:, 2, 0] = l1 * c1 + h * s1
-    J[:, 2, 1] = -dh2 * c1
-    J[:, 2, 2] = -dh3 * c1
-    return c, J, s1, c1
+def wheel_aware_matrix(k: LegConstants, R_WB: np.ndarray, w_B, q, qd, wheel_rate) -> np.ndarray:
+    """(3, 12) in G, columns [p_rel (4 legs) | v_kin (4) | v_drive (4)]: `wheel_aware_measurements`
+    laid out component-major for the estimator (one row per axis). q, qd: 12 values, leg-major.
+
+    Plain float arithmetic per leg: four legs are too few for numpy to pay off (4x faster).
+    """
+    wx, wy, wz = (float(v) for v in w_B)
+    dx, dy, dz = (-float(v) for v in R_WB[2])  # gravity direction in B
+    r, b = k.r, k.b
+    out = [[0.0] * 12 for _ in range(3)]
+    ox_, oy_, oz_ = out
+    for i in range(4):
+        (cx, cy, cz), (vx, vy, vz), s1, c1 = _centre(k, i, q, qd)
+        qd1 = float(qd[3 * i])
+        # Eq. 4.4 (body level): p_cp = c + r (0, s1, -c1) - b z; d p_cp / dt = cdot + r qdot1 (0, c1, s1)
+        px, py, pz = cx, cy + r * s1, cz - r * c1 - b
+        ay, az = r * qd1 * c1, r * qd1 * s1
+        # v_kin = w x p_cp + J qdot (Eq. 4.5)
+        kx = wy * pz - wz * py + vx
+        ky = wz * px - wx * pz + vy + ay
+        kz = wx * py - wy * px + vz + az
+        # True lowest point of the torus: c + off, off = r u + b down, u = in-plane downward unit vector
+        da = dy * c1 + dz * s1
+        ux, uy, uz = dx, dy - da * c1, dz - da * s1
+        n = r / math.sqrt(ux * ux + uy * uy + uz * uz)
+        fx, fy, fz = n * ux + b * dx, n * uy + b * dy, n * uz + b * dz
+        ex, ey, ez = px - cx - fx, py - cy - fy, pz - cz - fz  # p_cp - true contact
+        # Wheel angular velocity relative to B: qdot1 x - sigma axis, sigma = spin about the leg's -y
+        sg = float(qd[3 * i + 1]) + float(qd[3 * i + 2]) + float(wheel_rate[i])
+        Ox, Oy, Oz = qd1, -sg * c1, -sg * s1
+        # v_drive = w x (p_cp - true contact) + r qdot1 axis - Omega_rel x off (no slip at the true contact)
+        ox_[i], oy_[i], oz_[i] = px, py, pz
+        ox_[4 + i], oy_[4 + i], oz_[4 + i] = kx, ky, kz
+        ox_[8 + i] = wy * ez - wz * ey - (Oy * fz - Oz * fy)
+        oy_[8 + i] = wz * ex - wx * ez + ay - (Oz * fx - Ox * fz)
+        oz_[8 + i] = wx * ey - wy * ex + az - (Ox * fy - Oy * fx)
+    return R_WB @ np.array(out)
+
+
+def _centre(k: LegConstants, i: int, q, qd):
+    """Wheel centre c in B and its velocity relative to B, J_c qdot (Eq. 4.4 / 4.6 with r = 0), leg i."""
+    q1, q2, q3 = float(q[3 * i]), float(q[3 * i + 1]), float(q[3 * i + 2])
+    qd1, qd2, qd3 = float(qd[3 * i]), float(qd[3 * i + 1]), float(qd[3 * i + 2])
+    q23, qd23 = q2 + q3, qd2 + qd3
+    s1, c1, s2, c2 = math.sin(q1), math.cos(q1), math.sin(q2), math.cos(q2)
+    s23, c23 = math.sin(q23), math.cos(q23)
+    l1, l2, l3 = k.l1[i], k.l2[i], k.l3[i]
+    hx, hy, hz = k.hip[i]
+    h = l3 * c23 + l2 * c2  # leg length in the wheel plane
+    hd = -(l3 * s23 * qd23 + l2 * s2 * qd2)
+    c = (l3 * s23 + l2 * s2 + hx, l1 * c1 + h * s1 + hy, l1 * s1 - h * c1 + hz)
+    v = (l3 * c23 * qd23 + l2 * c2 * qd2, (h * c1 - l1 * s1) * qd1 + hd * s1, (l1 * c1 + h * s1) * qd1 - hd * c1)
+    return c, v, s1, c1
+
+
+def wheel_centre_matrix(k: LegConstants, R_WB: np.ndarray, w_B, q, qd) -> np.ndarray:
+    """(3, 8) in G, columns [p_rel (4 legs) | v_rel (4)]: `wheel_centre_measurements` component-major."""
+    wx, wy, wz = (float(v) for v in w_B)
+    out = [[0.0] * 8 for _ in range(3)]
+    ox_, oy_, oz_ = out
+    for i in range(4):
+        (cx, cy, cz), (vx, vy, vz), _, _ = _centre(k, i, q, qd)
+        ox_[i], oy_[i], oz_[i] = cx, cy, cz
+        ox_[4 + i] = wy * cz - wz * cy + vx
+        oy_[4 + i] = wz * cx - wx * cz + vy
+        oz_[4 + i] = wx * cy - wy * cx + vz
+    return R_WB @ np.array(out)
 
 
 def wheel_aware_measurements(geom: LegGeometry, R_WB: np.ndarray, w_B: np.ndarray, q: np.ndarray,
@@ -82,31 +129,8 @@ def wheel_aware_measurements(geom: LegGeometry, R_WB: np.ndarray, w_B: np.ndarra
     which leaves p_cp when the body tilts) has zero velocity; solving that for the body
     velocity v and setting ``v_drive = v + v_kin`` gives the velocity in G of p_cp while rolling.
     """
-    r, b = geom.r, geom.b_end
-    c_B, Jc, s1, c1 = _centre_and_jacobian(geom, q)
-    axis = np.zeros((4, 3))  # wheel spin axis (+y of the leg after the abad rotation)
-    axis[:, 1] = c1
-    axis[:, 2] = s1
-    down = -R_WB[2]  # gravity direction in B
-    # Eq. 4.4 (body level): p_cp = c + r * (0, s1, -c1) - b z
-    p_cp = c_B.copy()
-    p_cp[:, 1] += r * s1
-    p_cp[:, 2] -= r * c1 + b
-    # True lowest point of the torus for this tilt: c + r u + b down, u = in-plane downward unit vector.
-    u = down - (axis @ down)[:, None] * axis
-    u /= np.sqrt(np.einsum("ij,ij->i", u, u))[:, None]
-    off_true = r * u + b * down  # true contact - centre
-    qd1 = qd[:, 0]
-    sigma = qd[:, 1] + qd[:, 2] + wheel_rate  # wheel spin about the leg's -y axis, relative to B
-    Jq = np.einsum("lij,lj->li", Jc, qd)  # wheel-centre velocity relative to B
-    Jq_cp = Jq + (r * qd1)[:, None] * axis  # d p_cp / dt = J qdot (the r terms of Eq. 4.6)
-    omega_rel = -sigma[:, None] * axis  # wheel angular velocity relative to B
-    omega_rel[:, 0] += qd1
-    v_kin_B = np.cross(w_B, p_cp) + Jq_cp
-    p_true = c_B + off_true
-    v_drive_B = np.cross(w_B, p_cp - p_true) + Jq_cp - Jq - np.cross(omega_rel, off_true)
-    RT = R_WB.T
-    return p_cp @ RT, v_kin_B @ RT, v_drive_B @ RT
+    m = wheel_aware_matrix(LegConstants(geom), R_WB, w_B, np.ravel(q), np.ravel(qd), wheel_rate)
+    return m[:, 0:4].T, m[:, 4:8].T, m[:, 8:12].T
 
 
 def wheel_centre_measurements(geom: LegGeometry, R_WB: np.ndarray, w_B: np.ndarray, q: np.ndarray,
@@ -117,10 +141,8 @@ def wheel_centre_measurements(geom: LegGeometry, R_WB: np.ndarray, w_B: np.ndarr
     relative to the body, ``R (w x p + J qdot)``, with the end effector taken as a point
     (Eq. 4.4 and 4.6 with a_end = b_end = 0) and no wheel rotation.
     """
-    c_B, Jc, _, _ = _centre_and_jacobian(geom, q)
-    v_B = np.cross(w_B, c_B) + np.einsum("lij,lj->li", Jc, qd)
-    RT = R_WB.T
-    return c_B @ RT, v_B @ RT
+    m = wheel_centre_matrix(LegConstants(geom), R_WB, w_B, np.ravel(q), np.ravel(qd))
+    return m[:, 0:4].T, m[:, 4:8].T
 
 
 def rolling_radius(geom: LegGeometry, q1: np.ndarray, roll: float) -> np.ndarray:

@@ -20,13 +20,13 @@ wheel-encoder jump) are rejected and counted; the filter then predicts without t
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import Literal
 
 import numpy as np
 
 from hybrid_drake.contact_probability import ContactProbabilityParams, contact_probability_scalar
-from hybrid_drake.contact_velocity import wheel_aware_measurements, wheel_centre_measurements
+from hybrid_drake.contact_velocity import LegConstants, wheel_aware_matrix, wheel_centre_matrix
 from hybrid_drake.kinematics import LegGeometry
 
 # estimated_state output layout (G frame): position, velocity, quaternion (w, x, y, z) of B in G,
@@ -112,14 +112,18 @@ class SensorSample:
 class FilterState:
     """Everything the filter remembers between ticks."""
 
-    x: np.ndarray  # filter state (layout of the measurement model)
-    P: np.ndarray  # its covariance (Eq. 4.13)
+    x: np.ndarray  # (n, 3) filter state, rows of the measurement model, one column per axis of G
+    P: np.ndarray  # (3, n, n) its covariance per axis (Eq. 4.13)
     quaternion: np.ndarray = field(default_factory=lambda: np.array([1.0, 0.0, 0.0, 0.0]))  # last good IMU
-    w_B: np.ndarray = field(default_factory=lambda: np.zeros(3))  # last good gyro, rad/s
+    gyro: np.ndarray = field(default_factory=lambda: np.zeros(3))  # last good gyro (w_B), rad/s
     last_imu: np.ndarray | None = None  # raw last accepted IMU sample (10), for stale detection
     last_wheel: np.ndarray | None = None  # last finite wheel positions (4), for jump detection
     rejected: tuple[int, int, int] = (0, 0, 0)  # counts by REJECTION_CAUSES
     initialized: bool = False
+    # Steady-state gain: K^T of the last correction, and the noise gains xi it is valid for once
+    # it has stopped changing (then P and K are held while xi stays the same).
+    gain: np.ndarray | None = None
+    gain_xi: np.ndarray | None = None
 
 
 def quaternion_to_rotation(q: np.ndarray) -> np.ndarray:
@@ -132,105 +136,105 @@ def quaternion_to_rotation(q: np.ndarray) -> np.ndarray:
     ])
 
 
+def _stack(H1: np.ndarray) -> np.ndarray:
+    return np.repeat(H1[None], 3, axis=0)
+
+
 class WheelAwareModel:
-    """The thesis's filter: state Eq. 4.12, measurements Eq. 4.22."""
+    """The thesis's filter: state Eq. 4.12, measurements Eq. 4.22 (per-axis rows, see KalmanEstimator)."""
 
     variant = "wheel_aware"
-    n_x, n_z = 24, 36
-    pairs = ((0, 3), (6, 9))  # (position, velocity) blocks integrated by F (Eq. 4.19)
-    contact_rows = slice(12, 24)
+    rows = ("p", "pdot", "p_w", "pdot_w", "p_cp1", "p_cp2", "p_cp3", "p_cp4")  # x rows, one column per axis
+    n, m = 8, 12  # per axis: states, measurements (p_rel x4, v_kin x4, v_drive x4)
+    pairs = ((0, 1), (2, 3))  # (position, velocity) rows integrated by F (Eq. 4.19)
+    contact_rows = slice(4, 8)
 
     def __init__(self, geom: LegGeometry, cfg: EstimatorConfig):
-        self.geom = geom
-        H = np.zeros((self.n_z, self.n_x))
-        eye = np.eye(3)
+        self.legs = LegConstants(geom)
+        H = np.zeros((self.m, self.n))
         for i in range(4):
-            r = 3 * i
-            H[r:r + 3, 0:3] = -eye  # p_cp^i + p_w - p
-            H[r:r + 3, 6:9] = eye
-            H[r:r + 3, 12 + r:15 + r] = eye
-            H[12 + r:15 + r, 3:6] = -eye  # pdot_w - pdot
-            H[12 + r:15 + r, 9:12] = eye
-            H[24 + r:27 + r, 9:12] = eye  # pdot_w
-        self.H = H
-        self.q_base = np.repeat([cfg.process_noise_position, cfg.process_noise_velocity,
-                                 cfg.process_noise_drive_position, cfg.process_noise_drive_velocity]
-                                + [cfg.process_noise_contact] * 4, 3)
+            H[i, [0, 2, 4 + i]] = (-1.0, 1.0, 1.0)  # p_cp^i + p_w - p
+            H[4 + i, [1, 3]] = (-1.0, 1.0)  # pdot_w - pdot
+            H[8 + i, 3] = 1.0  # pdot_w
+        self.H = _stack(H)
+        self.q_base = np.array([cfg.process_noise_position, cfg.process_noise_velocity,
+                                cfg.process_noise_drive_position, cfg.process_noise_drive_velocity]
+                               + [cfg.process_noise_contact] * 4)
         self.r_base = np.repeat([cfg.sensor_noise_contact_position, cfg.sensor_noise_kinematic_velocity,
-                                 cfg.sensor_noise_drive_velocity], 12)
-        self.r_leg = np.tile(np.repeat(np.arange(4), 3), 3)  # leg of each measurement row
-        self.z = np.zeros(self.n_z)
+                                 cfg.sensor_noise_drive_velocity], 4)
+        self.r_leg = np.tile(np.arange(4), 3)  # leg of each measurement row
+        self.p0 = np.array([cfg.initial_position_variance, cfg.initial_velocity_variance,
+                            cfg.initial_position_variance, cfg.initial_velocity_variance]
+                           + [cfg.initial_contact_variance] * 4)
 
     def measure(self, R, w_B, q, qd, wheel_rate) -> np.ndarray:
-        p_rel, v_kin, v_drive = wheel_aware_measurements(self.geom, R, w_B, q, qd, wheel_rate)
-        z = self.z
-        z[0:12] = p_rel.ravel()
-        z[12:24] = v_kin.ravel()
-        z[24:36] = v_drive.ravel()
-        return z
+        """Z (m, 3): one measurement column per axis of G."""
+        return wheel_aware_matrix(self.legs, R, w_B, q, qd, wheel_rate).T
 
-    def initial_state(self, z: np.ndarray) -> np.ndarray:
-        x = np.zeros(self.n_x)
-        p_rel = z[0:12].reshape(4, 3)
-        x[2] = -p_rel[:, 2].mean()  # contact points on the ground, G's origin under the body
-        x[12:24] = (x[0:3] + p_rel).ravel()
+    def initial_state(self, Z: np.ndarray) -> np.ndarray:
+        x = np.zeros((self.n, 3))
+        x[0, 2] = -Z[0:4, 2].mean()  # contact points on the ground, G's origin under the body
+        x[4:8] = x[0] + Z[0:4]
         return x
 
     def contact_points(self, x: np.ndarray) -> np.ndarray:
-        return (x[12:24].reshape(4, 3) + x[6:9]).ravel()
+        return (x[4:8] + x[2]).ravel()
 
 
 class WheelCentreModel:
     """The open Mini Cheetah estimator on the wheeled robot: the wheel centre is the foot."""
 
     variant = "baseline"
-    n_x, n_z = 18, 28
-    pairs = ((0, 3),)
-    contact_rows = slice(6, 18)
+    rows = ("p", "pdot", "p_foot1", "p_foot2", "p_foot3", "p_foot4")
+    n, m = 6, 12  # per axis; measurements p_rel x4, v_rel x4, foot height x4 (z axis only)
+    pairs = ((0, 1),)
+    contact_rows = slice(2, 6)
 
     def __init__(self, geom: LegGeometry, cfg: EstimatorConfig):
-        self.geom = geom
-        H = np.zeros((self.n_z, self.n_x))
-        eye = np.eye(3)
+        self.legs = LegConstants(geom)
+        H = np.zeros((self.m, self.n))
         for i in range(4):
-            r = 3 * i
-            H[r:r + 3, 0:3] = -eye  # p_foot^i - p
-            H[r:r + 3, 6 + r:9 + r] = eye
-            H[12 + r:15 + r, 3:6] = -eye  # a still foot: its velocity relative to the body is -pdot
-            H[24 + i, 8 + r] = 1.0  # foot height
-        self.H = H
-        self.q_base = np.repeat([cfg.process_noise_position, cfg.process_noise_velocity]
-                                + [cfg.process_noise_contact] * 4, 3)
-        self.r_base = np.concatenate([np.full(12, cfg.sensor_noise_contact_position),
-                                      np.full(12, cfg.sensor_noise_kinematic_velocity),
-                                      np.full(4, cfg.sensor_noise_contact_height)])
-        self.r_leg = np.concatenate([np.repeat(np.arange(4), 3), np.repeat(np.arange(4), 3), np.arange(4)])
-        self.z = np.zeros(self.n_z)
+            H[i, [0, 2 + i]] = (-1.0, 1.0)  # p_foot^i - p
+            H[4 + i, 1] = -1.0  # a still foot: its velocity relative to the body is -pdot
+        self.H = _stack(H)
+        for i in range(4):
+            self.H[2, 8 + i, 2 + i] = 1.0  # foot height, z only (rows of x and y carry nothing)
+        self.q_base = np.array([cfg.process_noise_position, cfg.process_noise_velocity]
+                               + [cfg.process_noise_contact] * 4)
+        self.r_base = np.repeat([cfg.sensor_noise_contact_position, cfg.sensor_noise_kinematic_velocity,
+                                 cfg.sensor_noise_contact_height], 4)
+        self.r_leg = np.tile(np.arange(4), 3)
+        self.p0 = np.array([cfg.initial_position_variance, cfg.initial_velocity_variance]
+                           + [cfg.initial_contact_variance] * 4)
+        self.z = np.zeros((self.m, 3))
 
     def measure(self, R, w_B, q, qd, wheel_rate) -> np.ndarray:
-        p_rel, v_rel = wheel_centre_measurements(self.geom, R, w_B, q, qd)
-        z = self.z
-        z[0:12] = p_rel.ravel()
-        z[12:24] = v_rel.ravel()
-        z[24:28] = 0.0
-        return z
+        Z = self.z.copy()
+        Z[0:8] = wheel_centre_matrix(self.legs, R, w_B, q, qd).T  # rows 8:12 stay 0: feet on the ground
+        return Z
 
-    def initial_state(self, z: np.ndarray) -> np.ndarray:
-        x = np.zeros(self.n_x)
-        p_rel = z[0:12].reshape(4, 3)
-        x[2] = -p_rel[:, 2].mean()
-        x[6:18] = (x[0:3] + p_rel).ravel()
+    def initial_state(self, Z: np.ndarray) -> np.ndarray:
+        x = np.zeros((self.n, 3))
+        x[0, 2] = -Z[0:4, 2].mean()
+        x[2:6] = x[0] + Z[0:4]
         return x
 
     def contact_points(self, x: np.ndarray) -> np.ndarray:
-        return x[6:18].copy()
+        return x[2:6].ravel()
 
 
 MODELS = {"wheel_aware": WheelAwareModel, "baseline": WheelCentreModel}
 
 
 class KalmanEstimator:
-    """The KF of 4.3.3 around one measurement model; `step(state, sample) -> state`."""
+    """The KF of 4.3.3 around one measurement model; `step(state, sample) -> state`.
+
+    Every block of F, B, H, Q and R in Eq. 4.19-4.24 is a multiple of I3 (the baseline's foot
+    height aside, which only the z axis measures), so the filter splits exactly into three
+    per-axis filters that share their structure: x is kept as (n, 3) -- x.ravel() is the
+    state vector of Eq. 4.12 -- and P as (3, n, n), the per-axis blocks of Eq. 4.13 (the full
+    covariance has no cross-axis terms). Same equations, 27 times fewer flops.
+    """
 
     def __init__(self, geom: LegGeometry, config: EstimatorConfig, wheel_speed_limit: float,
                  pulses_per_rev: int):
@@ -238,22 +242,24 @@ class KalmanEstimator:
         self.model = MODELS[config.variant](geom, config)
         self.dt = 1.0 / config.rate_hz
         m, dt = self.model, self.dt
-        self.F = np.eye(m.n_x)  # Eq. 4.19
+        self.F = np.eye(m.n)  # Eq. 4.19, per axis
         for i, j in m.pairs:
-            self.F[i:i + 3, j:j + 3] = dt * np.eye(3)
-        self.B = np.zeros((m.n_x, 3))  # Eq. 4.20
-        self.B[3:6] = dt * np.eye(3)
-        self.H, self.HT = m.H, m.H.T.copy()
+            self.F[i, j] = dt
+        self.FT = self.F.T.copy()
+        self.B = np.zeros((m.n, 1))  # Eq. 4.20, per axis
+        self.B[1] = dt
+        self.H = m.H  # (3, m, n)
+        self.HT = np.ascontiguousarray(m.H.transpose(0, 2, 1))
         self.q_dt = m.q_base * dt
-        self.diag_x = np.diag_indices(m.n_x)
-        self.diag_z = np.diag_indices(m.n_z)
+        self.ix = np.arange(m.n)
+        self.iz = np.arange(m.m)
         self.max_wheel_step = wheel_speed_limit * dt + config.wheel_jump_margin_pulses * 2 * math.pi / pulses_per_rev
         self.max_wheel_speed = 1.5 * wheel_speed_limit
         self.g = np.array([0.0, 0.0, -config.gravity])
 
     def initial_state(self) -> FilterState:
         m = self.model
-        return FilterState(np.zeros(m.n_x), np.eye(m.n_x))
+        return FilterState(np.zeros((m.n, 3)), np.repeat(np.eye(m.n)[None], 3, axis=0))
 
     # -- Eq. 4.9, 4.14, 4.15 ------------------------------------------------------------
     def noise_gain(self, schedule: np.ndarray) -> np.ndarray:
@@ -272,76 +278,83 @@ class KalmanEstimator:
 
     # -- Eq. 4.16-4.18 ------------------------------------------------------------------
     def predict(self, x: np.ndarray, P: np.ndarray, u: np.ndarray, xi: np.ndarray):
-        x = self.F @ x + self.B @ u
-        P = self.F @ P @ self.F.T
+        x = self.F @ x + self.B * u
+        P = self.F @ P @ self.FT
         q = self.q_dt.copy()
-        q[self.model.contact_rows] *= np.repeat(xi, 3)
-        P[self.diag_x] += q
+        q[self.model.contact_rows] *= xi  # Eq. 4.21: omega_p_cp xi
+        P[:, self.ix, self.ix] += q
         return x, P
 
     # -- Eq. 4.23-4.27 ------------------------------------------------------------------
-    def correct(self, x: np.ndarray, P: np.ndarray, z: np.ndarray, xi: np.ndarray):
-        HP = self.H @ P
-        S = HP @ self.HT
-        S[self.diag_z] += self.model.r_base * xi[self.model.r_leg]
-        KT = np.linalg.solve(S, HP)  # K^T = S^-1 H P (S and P symmetric)
-        x = x + KT.T @ (z - self.H @ x)
-        P = P - HP.T @ KT
-        return x, 0.5 * (P + P.T)
+    def correct(self, x: np.ndarray, P: np.ndarray, Z: np.ndarray, xi: np.ndarray):
+        HP = self.H @ P  # (3, m, n)
+        S = HP @ self.HT  # Eq. 4.24
+        S[:, self.iz, self.iz] += self.model.r_base * xi[self.model.r_leg]
+        KT = np.linalg.solve(S, HP)  # K^T = S^-1 H P (Eq. 4.25; S and P symmetric)
+        innovation = Z.T[:, :, None] - self.H @ x.T[:, :, None]  # Eq. 4.23, (3, m, 1)
+        x = x + (KT.transpose(0, 2, 1) @ innovation)[:, :, 0].T  # Eq. 4.26
+        P = P - HP.transpose(0, 2, 1) @ KT  # Eq. 4.27
+        return x, 0.5 * (P + P.transpose(0, 2, 1)), KT
 
     def step(self, state: FilterState, s: SensorSample) -> FilterState:
-        """One filter tick: validate the sample, predict with the IMU, correct with the legs and wheels."""
-        bad = [0, 0, 0]
-        imu = np.concatenate([s.imu_orientation, s.imu_angular_velocity, s.imu_linear_acceleration])
-        imu_ok = bool(np.isfinite(imu).all()) and abs(float(imu[:4] @ imu[:4]) - 1.0) < 0.02
+        """One filter tick: validate the sample, predict with the IMU, correct with the legs and wheels.
+
+        Rejected (and counted): a non-finite or non-unit IMU sample, or non-finite encoders
+        (`non_finite`); an IMU sample bit-identical to the last accepted one (`stale_imu`); a
+        wheel angle step beyond the speed limit, or a wheel speed beyond 1.5 times it
+        (`wheel_jump`). Without the IMU the filter predicts at constant velocity with the last
+        good orientation; without the encoders it skips the correction.
+        """
+        n_bad, n_stale, n_jump = state.rejected
+        imu = np.concatenate((s.imu_orientation, s.imu_angular_velocity, s.imu_linear_acceleration))
+        norm2 = float(imu[0:4] @ imu[0:4])
+        imu_ok = abs(norm2 - 1.0) < 0.02 and bool(np.isfinite(imu).all())
         if not imu_ok:
-            bad[0] += 1
+            n_bad += 1
         elif state.last_imu is not None and np.array_equal(imu, state.last_imu):
-            bad[1] += 1
+            n_stale += 1
             imu_ok = False
-        q, qd = s.leg_joint_position, s.leg_joint_velocity
-        legs_ok = bool(np.isfinite(q).all() and np.isfinite(qd).all())
-        wheels_ok = bool(np.isfinite(s.wheel_position).all() and np.isfinite(s.wheel_velocity).all())
-        if not (legs_ok and wheels_ok):
-            bad[0] += 1
+        q, qd, wheel_rate = s.leg_joint_position, s.leg_joint_velocity, s.wheel_velocity
+        enc = np.concatenate((q, qd, s.wheel_position, wheel_rate))
+        measured = bool(np.isfinite(enc).all())
         last_wheel = state.last_wheel
-        if wheels_ok:
-            jump = bool(np.abs(s.wheel_velocity).max() > self.max_wheel_speed) or (
-                last_wheel is not None and bool(np.abs(s.wheel_position - last_wheel).max() > self.max_wheel_step))
-            if jump:
-                bad[2] += 1
-                wheels_ok = False
-            last_wheel = s.wheel_position.copy()
-        quat = imu[:4] / math.sqrt(float(imu[:4] @ imu[:4])) if imu_ok else state.quaternion
-        w_B = imu[4:7] if imu_ok else state.w_B
-        rejected = tuple(a + b for a, b in zip(state.rejected, bad, strict=True))
-        common = dict(quaternion=quat, w_B=w_B, last_imu=imu if imu_ok else state.last_imu,
-                      last_wheel=last_wheel, rejected=rejected)
+        if not measured:
+            n_bad += 1
+        else:
+            step = float(np.abs(s.wheel_position - last_wheel).max()) if last_wheel is not None else 0.0
+            if step > self.max_wheel_step or float(np.abs(wheel_rate).max()) > self.max_wheel_speed:
+                n_jump += 1
+                measured = False
+            last_wheel = enc[24:28]
+        if imu_ok:
+            quat, w_B, last_imu = imu[0:4] / math.sqrt(norm2), imu[4:7], imu
+        else:
+            quat, w_B, last_imu = state.quaternion, state.gyro, state.last_imu
         R = quaternion_to_rotation(quat)
-        measured = legs_ok and wheels_ok
+        keep = (quat, w_B, last_imu, last_wheel, (n_bad, n_stale, n_jump))
         if not state.initialized:
             if not (imu_ok and measured):
-                return replace(state, **common)
-            z = self.model.measure(R, w_B, q.reshape(4, 3), qd.reshape(4, 3), s.wheel_velocity)
-            P0 = np.diag(np.repeat(self._initial_variances(), 3))
-            return FilterState(self.model.initial_state(z), P0, initialized=True, **common)
+                return FilterState(state.x, state.P, *keep)
+            x0 = self.model.initial_state(self.model.measure(R, w_B, q, qd, wheel_rate))
+            return FilterState(x0, np.repeat(np.diag(self.model.p0)[None], 3, axis=0), *keep, initialized=True)
         xi = self.noise_gain(s.contact_schedule)
         u = R @ imu[7:10] + self.g if imu_ok else np.zeros(3)  # Eq. 4.16
-        x, P = self.predict(state.x, state.P, u, xi)
-        if measured:
-            z = self.model.measure(R, w_B, q.reshape(4, 3), qd.reshape(4, 3), s.wheel_velocity)
-            x, P = self.correct(x, P, z, xi)
+        gain = state.gain if measured and state.gain_xi is not None and np.array_equal(xi, state.gain_xi) else None
+        if gain is not None:  # steady state: P and K settled for these noise gains
+            x = self.F @ state.x + self.B * u
+            Z = self.model.measure(R, w_B, q, qd, wheel_rate)
+            x = x + (gain.transpose(0, 2, 1) @ (Z.T[:, :, None] - self.H @ x.T[:, :, None]))[:, :, 0].T
+            P, gain_xi = state.P, state.gain_xi
+        else:
+            x, P = self.predict(state.x, state.P, u, xi)
+            gain_xi = None
+            if measured:
+                x, P, gain = self.correct(x, P, self.model.measure(R, w_B, q, qd, wheel_rate), xi)
+                settled = state.gain is not None and np.abs(gain - state.gain).max() < 1e-9 * np.abs(gain).max()
+                gain_xi = xi if settled else None
         if not (np.isfinite(x).all() and np.isfinite(P).all()):  # never publish a poisoned state
-            common["rejected"] = (rejected[0] + 1, rejected[1], rejected[2])
-            return replace(state, **common)
-        return FilterState(x, P, initialized=True, **common)
-
-    def _initial_variances(self) -> np.ndarray:
-        c = self.config
-        per_block = {"wheel_aware": [c.initial_position_variance, c.initial_velocity_variance,
-                                     c.initial_position_variance, c.initial_velocity_variance],
-                     "baseline": [c.initial_position_variance, c.initial_velocity_variance]}[self.model.variant]
-        return np.array(per_block + [c.initial_contact_variance] * 4)
+            return FilterState(state.x, state.P, *keep[:4], (n_bad + 1, n_stale, n_jump), initialized=True)
+        return FilterState(x, P, *keep, initialized=True, gain=gain, gain_xi=gain_xi)
 
     def estimate(self, state: FilterState) -> np.ndarray:
         """The estimated_state vector (ESTIMATE_SIZE) in the layout of the module constants."""
@@ -350,9 +363,9 @@ class KalmanEstimator:
         if not state.initialized:
             return out
         x = state.x
-        out[POSITION] = x[0:3] + x[3:6] * self.config.output_lead_s
-        out[VELOCITY] = x[3:6]
-        out[ANGULAR_VELOCITY] = quaternion_to_rotation(state.quaternion) @ state.w_B
+        out[POSITION] = x[0] + x[1] * self.config.output_lead_s
+        out[VELOCITY] = x[1]
+        out[ANGULAR_VELOCITY] = quaternion_to_rotation(state.quaternion) @ state.gyro
         out[CONTACT_POINTS] = self.model.contact_points(x)
         return out
 
