@@ -10,6 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from hybrid_drake.diagrams.controller import ControllerParts, build_controller
 from pydrake.geometry import (
     Box,
     Meshcat,
@@ -43,7 +44,6 @@ from hybrid_drake.robot_model import RobotModel
 from hybrid_drake.scenario import PlantConfig, Scenario, Terrain
 from hybrid_drake.sensors import BodyPoseSelector, Imu, JointEncoders, WheelEncoders
 from hybrid_drake.typed_yaml import ConfigError
-from hybrid_drake.diagrams.controller import ControllerParts, build_controller
 
 GRAVITY = np.array([0.0, 0.0, -9.81])
 CONTACT_PERIOD = 0.005  # s; 200 Hz resolves lift-offs for the swing count
@@ -183,7 +183,8 @@ def build_simulation(scenario: Scenario, robot: RobotModel, cfg: ControllerConfi
         builder.Connect(sensors[name], controller.diagram.GetInputPort(name))
     user_command = add_command_timeline(builder, scenario.commands, scenario.duration)
     builder.Connect(user_command, controller.diagram.GetInputPort("user_command"))
-    builder.Connect(controller.diagram.GetOutputPort("joint_desired_state"), plant.get_desired_state_input_port(instance))
+    builder.Connect(controller.diagram.GetOutputPort("joint_desired_state"),
+                    plant.get_desired_state_input_port(instance))
     builder.Connect(controller.diagram.GetOutputPort("joint_feedforward_torque"),
                     plant.get_actuation_input_port(instance))
 

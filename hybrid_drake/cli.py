@@ -44,8 +44,8 @@ def _cmd_view(args: argparse.Namespace) -> int:
 
 
 def _cmd_diagram(args: argparse.Namespace) -> int:
-    from hybrid_drake.run import prepare
     from hybrid_drake.diagrams.simulation import build_simulation
+    from hybrid_drake.run import prepare
 
     p = prepare(args.scenario, args.set)
     sim = build_simulation(p.scenario, p.robot, p.config)

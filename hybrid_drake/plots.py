@@ -75,7 +75,7 @@ def _wheels(ax, logs, metrics, p) -> None:
 def _torques(ax, logs, metrics, p) -> None:
     tau = logs["net_actuation"]
     names = p.robot.joint_names
-    for j, joint in enumerate(("abad", "hip", "knee", "wheel")):
+    for _j, joint in enumerate(("abad", "hip", "knee", "wheel")):
         cols = [k for k, n in enumerate(names) if n.endswith(joint)]
         ax.plot(logs["t"], np.max(np.abs(tau[:, cols]), axis=1), lw=0.8, label=f"max |tau| {joint}")
     ax.set_ylabel("N m")
@@ -84,8 +84,8 @@ def _torques(ax, logs, metrics, p) -> None:
 
 
 def _contacts(ax, logs, metrics, p) -> None:
-    c = logs["wheel_contact"]
-    for i, leg in enumerate(LEGS):
+    c = logs["wheel_contact"][:, :4]
+    for i, _leg in enumerate(LEGS):
         ax.fill_between(logs["t"], i, i + 0.8 * c[:, i], step="post", alpha=0.7)
     ax.set_yticks(np.arange(4) + 0.4, LEGS)
     ax.set_title(f"Wheel contact (swings: {metrics['swings']['total']})")
@@ -100,7 +100,7 @@ def save_plots(logs: dict, metrics: dict, prepared, path: Path, extra: list[Pane
     cols = 2
     rows = (len(panels) + cols - 1) // cols
     fig, axes = plt.subplots(rows, cols, figsize=(12, 3.0 * rows), squeeze=False)
-    for ax, panel in zip(axes.ravel(), panels):
+    for ax, panel in zip(axes.ravel(), panels, strict=False):
         panel(ax, logs, metrics, prepared)
         if ax.get_xlabel() == "":
             ax.set_xlabel("t (s)")

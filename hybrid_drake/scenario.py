@@ -135,6 +135,7 @@ class Expect:
     max_final_base_height_m: float | None = None
     min_final_base_height_m: float | None = None
     max_faults: int | None = None
+    min_obstacle_contact_s: float | None = None  # the robot touched an obstacle this long
 
 
 @dataclass

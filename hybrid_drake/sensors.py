@@ -15,7 +15,6 @@ from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
 
 from hybrid_drake.wheel_pll import pll_step
 
-
 NOISE_TABLE = 4096  # samples of unit white noise per sensor channel, drawn once from the seed
 
 

@@ -8,6 +8,12 @@ if [ ! -x .venv/bin/python ]; then
   echo "setup: creating .venv with $($PYTHON --version)"
   "$PYTHON" -m venv .venv
 fi
+# Graphviz renders `hybrid-drake diagram` to SVG; install it where we may (root, Debian).
+if ! command -v dot >/dev/null 2>&1 && [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then
+  echo "setup: installing graphviz (apt-get)"
+  (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq graphviz >/dev/null) \
+    || echo "setup: graphviz not installed; 'hybrid-drake diagram' will write DOT instead of SVG"
+fi
 stamp=.venv/.hybrid-drake-installed
 want="$(sha256sum pyproject.toml | cut -d' ' -f1)"
 if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ] || ! .venv/bin/python -c "import hybrid_drake, pydrake, pinocchio" 2>/dev/null; then

@@ -116,7 +116,8 @@ def _leg(leg, front, side):
     si = SHANK_I_DIAG
     out.append(f'  <link name="{leg}_knee_link">\n'
                + _inertial(SHANK_MASS, SHANK_COM, si[0], 0, 0, si[1], 0, si[2])
-               + f'    <visual><origin xyz="0 0 {-SHANK_LINK / 2:.6g}"/><geometry><box size="0.02 0.016 {SHANK_LINK:.6g}"/>'
+               + f'    <visual><origin xyz="0 0 {-SHANK_LINK / 2:.6g}"/>'
+               f'<geometry><box size="0.02 0.016 {SHANK_LINK:.6g}"/>'
                "</geometry></visual>\n  </link>\n")
     out.append(_joint(f"{leg}_wheel", "continuous", f"{leg}_knee_link", f"{leg}_wheel_link",
                       (0.0, side * KNEE_Y_OFFSET, -SHANK_LINK), (0, -1, 0), None, EFFORT["wheel"], VELOCITY["wheel"]))
@@ -126,8 +127,8 @@ def _leg(leg, front, side):
     out.append(f'  <link name="{leg}_wheel_link">\n'
                + _inertial(WHEEL_MASS, (0, 0, 0), i_tr, 0, 0, i_spin, 0, i_tr)
                + '    <visual><geometry><mesh filename="wheel.obj"/></geometry></visual>\n'
-               '    <collision name="%s_tire"><geometry><mesh filename="wheel.obj"><drake:declare_convex/></mesh>'
-               "</geometry></collision>\n  </link>\n" % leg)
+               f'    <collision name="{leg}_tire"><geometry><mesh filename="wheel.obj"><drake:declare_convex/></mesh>'
+               "</geometry></collision>\n  </link>\n")
     for j in ("abad", "hip", "knee"):
         out.append(_transmission(f"{leg}_{j}", GEAR[j], ROTOR_INERTIA))
     out.append(_transmission(f"{leg}_wheel", 1.0, 0.0))

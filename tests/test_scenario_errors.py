@@ -1,0 +1,117 @@
+"""Bad scenario files: each gets one clear line naming file, key and what is allowed; exit 2."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import tempfile
+import textwrap
+import unittest
+from pathlib import Path
+
+from hybrid_drake.scenario import load_scenario
+from hybrid_drake.typed_yaml import ConfigError
+
+GOOD = """
+name: ok
+duration: 1.0
+commands:
+  - {t: 0.0, behavior: drive_step, gait: trot, drive_velocity: [0.5, 0.0]}
+"""
+
+# (label, file text, key the message must name, words it must contain)
+BAD = [
+    ("unknown key", "name: x\nduration: 1.0\nduraton: 2.0\n", "duraton", "unknown key; allowed"),
+    ("nested unknown key", "name: x\nduration: 1\nplant: {time_stp: 0.001}\n", "plant.time_stp", "allowed: time_step"),
+    ("wrong type", "name: x\nduration: fast\n", "duration", "must be a number"),
+    ("negative duration", "name: x\nduration: -1.0\n", "duration", "must be > 0"),
+    ("unknown gait", "name: x\nduration: 1\ncommands:\n  - {t: 0.0, gait: moonwalk}\n",
+     "commands[0].gait", "allowed: stand, trot"),
+    ("zero-size obstacle",
+     "name: x\nduration: 1\nterrain:\n  obstacles:\n    - {center: [1, 0, 0], size: [0.1, 0, 0.1]}\n",
+     "terrain.obstacles[0].size", "must be > 0"),
+    ("bad behavior", "name: x\nduration: 1\ncommands:\n  - {t: 0.0, behavior: fly}\n",
+     "commands[0].behavior", "allowed: drive_step, jump"),
+    ("short vector", "name: x\nduration: 1\ncommands:\n  - {t: 0.0, drive_velocity: [1.0]}\n",
+     "commands[0].drive_velocity", "needs 2 numbers"),
+    ("missing name", "duration: 1.0\n", "name", "is required"),
+    ("bad estimator", "name: x\nduration: 1\nestimator: {variant: magic}\n", "estimator.variant",
+     "allowed: wheel_aware, baseline"),
+    ("controller override", "name: x\nduration: 1\ncontroller: {gains: {kp_legs: [1, 2, 3]}}\n",
+     "controller.gains.kp_legs", "unknown key"),
+    ("unknown robot", "name: x\nduration: 1\nrobot: spot\n", "robot", "available: wheeled_mini_cheetah"),
+    ("yaml syntax", "name: x\nduration: [1\n", "", "invalid YAML"),
+]
+
+
+class ScenarioErrorTest(unittest.TestCase):
+    def setUp(self):
+        self.dir = tempfile.TemporaryDirectory()
+        self.addCleanup(self.dir.cleanup)
+
+    def write(self, text: str) -> Path:
+        path = Path(self.dir.name) / "scenario.yaml"
+        path.write_text(textwrap.dedent(text))
+        return path
+
+    def test_good_file_loads(self):
+        sc = load_scenario(self.write(GOOD))
+        self.assertEqual(sc.commands[0].gait, "trot")
+
+    def test_each_bad_file_names_its_key(self):
+        for label, text, key, words in BAD:
+            with self.subTest(label):
+                path = self.write(text)
+                with self.assertRaises(ConfigError) as ctx:
+                    load_scenario(path)
+                message = str(ctx.exception)
+                if key == "robot":
+                    self.assertIn("robot", message)
+                else:
+                    self.assertIn(str(path), message)
+                    self.assertEqual(ctx.exception.key, key)
+                self.assertIn(words, message)
+
+    def test_missing_file(self):
+        with self.assertRaises(ConfigError) as ctx:
+            load_scenario(Path(self.dir.name) / "nope.yaml")
+        self.assertIn("file not found", str(ctx.exception))
+
+    def test_set_override_is_validated(self):
+        path = self.write(GOOD)
+        self.assertEqual(load_scenario(path, ["duration=2.5"]).duration, 2.5)
+        self.assertEqual(load_scenario(path, ["plant.friction=0.5"]).plant.friction, 0.5)
+        with self.assertRaises(ConfigError) as ctx:
+            load_scenario(path, ["plant.friction=slippery"])
+        self.assertEqual(ctx.exception.key, "plant.friction")
+
+
+class CliBadInputTest(unittest.TestCase):
+    """Through the real console entry: one line on stderr, exit code 2, no traceback."""
+
+    def run_cli(self, *args: str) -> subprocess.CompletedProcess:
+        return subprocess.run([sys.executable, "-m", "hybrid_drake.cli", *args], capture_output=True, text=True,
+                              timeout=120)
+
+    def test_bad_files_exit_2_with_one_line(self):
+        with tempfile.TemporaryDirectory() as d:
+            for label, text, _key, words in BAD[:4] + BAD[4:6]:
+                with self.subTest(label):
+                    path = Path(d) / "bad.yaml"
+                    path.write_text(text)
+                    proc = self.run_cli("run", str(path), "--quiet")
+                    self.assertEqual(proc.returncode, 2, proc.stderr)
+                    lines = [ln for ln in proc.stderr.splitlines() if ln.strip() and not ln.startswith("INFO:")]
+                    self.assertEqual(len(lines), 1, proc.stderr)
+                    self.assertIn(words, lines[0])
+                    self.assertNotIn("Traceback", proc.stderr)
+
+    def test_missing_file_exit_2(self):
+        proc = self.run_cli("run", "/nonexistent/scenario.yaml")
+        self.assertEqual(proc.returncode, 2)
+        self.assertIn("file not found", proc.stderr)
+        self.assertNotIn("Traceback", proc.stderr)
+
+
+if __name__ == "__main__":
+    unittest.main()

@@ -1,0 +1,49 @@
+"""Scenario regression: every file in scenarios/ runs and meets its `expect` block.
+
+One test method per scenario file, generated at import, so a regression names its scenario.
+"""
+
+from __future__ import annotations
+
+import json
+import tempfile
+import unittest
+from pathlib import Path
+
+from hybrid_drake.resources import scenarios_dir
+from hybrid_drake.run import run_scenario
+
+OUTPUTS = ("metrics.json", "log.npz", "plots.png", "replay.html")
+DESIGN_KEYS = ("scenario", "sim_time_s", "wall_time_s", "realtime_factor", "fell", "distance_m", "final_base_xyz",
+               "final_yaw_rad", "velocity_tracking_rmse_mps", "max_tilt_deg", "estimator", "estimator_shadow",
+               "swings", "work_j", "jump", "timing", "rates_hz", "faults")
+
+
+class ScenarioRegressionTest(unittest.TestCase):
+    def check_scenario(self, path: Path) -> None:
+        with tempfile.TemporaryDirectory() as out:
+            result = run_scenario(path, out, progress=False)
+            self.assertEqual(result.failures, [], f"{path.name}: {result.failures}")
+            for name in OUTPUTS:
+                self.assertTrue((Path(out) / name).stat().st_size > 0, name)
+            metrics = json.loads((Path(out) / "metrics.json").read_text())
+            for key in DESIGN_KEYS:
+                self.assertIn(key, metrics)
+
+
+def _make(path: Path):
+    return lambda self: self.check_scenario(path)
+
+
+for _path in sorted(scenarios_dir().glob("*.yaml")):
+    setattr(ScenarioRegressionTest, f"test_{_path.stem}", _make(_path))
+
+
+class ScenarioSetTest(unittest.TestCase):
+    def test_foundation_scenarios_exist(self):
+        names = {p.stem for p in scenarios_dir().glob("*.yaml")}
+        self.assertLessEqual({"stand", "drive_straight", "obstacle_bump"}, names)
+
+
+if __name__ == "__main__":
+    unittest.main()
