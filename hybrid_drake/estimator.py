@@ -125,6 +125,11 @@ class FilterState:
     gain: np.ndarray | None = None
     gain_xi: np.ndarray | None = None
 
+    def __deepcopy__(self, memo) -> FilterState:
+        """A value: the filter never writes into a FilterState's arrays, it makes new ones. So a
+        Context clone (which deep-copies abstract state every update) may share them."""
+        return self
+
 
 def quaternion_to_rotation(q: np.ndarray) -> np.ndarray:
     """R_WB from a unit quaternion (w, x, y, z)."""
