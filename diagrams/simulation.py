@@ -7,6 +7,7 @@ is logged beside them for evaluation.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -30,7 +31,7 @@ from pydrake.multibody.plant import (
     MultibodyPlantConfig,
 )
 from pydrake.multibody.tree import ModelInstanceIndex, PdControllerGains
-from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.framework import Diagram, DiagramBuilder, OutputPort
 from pydrake.systems.primitives import LogVectorOutput, VectorLogSink
 from pydrake.systems.sensors import Accelerometer, Gyroscope
 
@@ -162,7 +163,10 @@ def initial_state(plant: MultibodyPlant, context, robot: RobotModel) -> None:
 
 
 def build_simulation(scenario: Scenario, robot: RobotModel, cfg: ControllerConfig, *,
-                     meshcat: Meshcat | None = None, log_period: float = 0.002) -> Simulation:
+                     meshcat: Meshcat | None = None, log_period: float = 0.002,
+                     command_source: Callable[[DiagramBuilder], OutputPort] | None = None) -> Simulation:
+    """The whole simulation. `command_source(builder)` adds the user input and returns its
+    `user_command` port; by default the scenario's timeline."""
     builder = DiagramBuilder()
     plant, scene_graph, instance = add_plant(builder, scenario.plant, robot)
     add_obstacles(plant, scenario.terrain, scenario.plant.friction)
@@ -181,7 +185,10 @@ def build_simulation(scenario: Scenario, robot: RobotModel, cfg: ControllerConfi
     builder.AddSystem(controller.diagram)
     for name in ROBOT_OUTPUTS:
         builder.Connect(sensors[name], controller.diagram.GetInputPort(name))
-    user_command = add_command_timeline(builder, scenario.commands, scenario.duration)
+    if command_source is None:
+        user_command = add_command_timeline(builder, scenario.commands, scenario.duration)
+    else:
+        user_command = command_source(builder)
     builder.Connect(user_command, controller.diagram.GetInputPort("user_command"))
     builder.Connect(controller.diagram.GetOutputPort("joint_desired_state"),
                     plant.get_desired_state_input_port(instance))

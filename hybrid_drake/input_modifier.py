@@ -40,9 +40,10 @@ def filter_velocity(
     a = (1.0 - beta) * a_prev + beta * a_max * (v_user - v_prev) / err_scale
     a = np.clip(a, -a_max, a_max)
     v = v_prev + a * dt
-    # Land on the target instead of stepping past it (the filter is coarse at 80 Hz).
+    # Land on the target instead of stepping past it (the filtered acceleration lags): stop there.
     crossed = np.sign(v_user - v) * np.sign(v_user - v_prev) < 0
     v = np.where(crossed, v_user, v)
+    a = np.where(crossed, 0.0, a)
     return a, np.clip(v, -v_max, v_max)
 
 

@@ -1,0 +1,34 @@
+"""`hybrid-drake view`: the scenario's world live in Meshcat, driven from the browser."""
+
+from __future__ import annotations
+
+import math
+
+from pydrake.geometry import Meshcat
+
+from hybrid_drake.command_source import command_at
+from hybrid_drake.diagrams.simulation import build_simulation
+from hybrid_drake.run import make_simulator, prepare
+from hybrid_drake.teleop import MeshcatTeleop
+
+
+def view_scenario(scenario: str, overrides=(), duration: float | None = None, meshcat: Meshcat | None = None) -> int:
+    """Runs in real time until `duration` simulated seconds (forever when None) or Ctrl-C."""
+    p = prepare(scenario, overrides)
+    meshcat = meshcat or Meshcat()
+    initial = command_at(p.scenario.commands, 0.0)
+
+    def teleop(builder):
+        return builder.AddNamedSystem("meshcat_teleop", MeshcatTeleop(meshcat, initial)).get_output_port()
+
+    sim = build_simulation(p.scenario, p.robot, p.config, meshcat=meshcat, command_source=teleop)
+    simulator = make_simulator(sim, p.robot)
+    simulator.set_target_realtime_rate(1.0)
+    print(f"Meshcat: {meshcat.web_url()}  (open it in a browser; Ctrl-C stops)", flush=True)
+    end = math.inf if duration is None else duration
+    try:
+        while simulator.get_context().get_time() < end:
+            simulator.AdvanceTo(min(end, simulator.get_context().get_time() + 0.1))
+    except KeyboardInterrupt:
+        print("stopped")
+    return 0

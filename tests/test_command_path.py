@@ -1,0 +1,163 @@
+"""Command timeline, input modifier (Eq. 5.1-5.5), stand-up/hold targets, wheel PLL, pushes."""
+
+from __future__ import annotations
+
+import unittest
+
+import numpy as np
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource
+
+from hybrid_drake import kinematics
+from hybrid_drake.command_source import GAIT_NAMES, UserCommand, command_at, timeline_trajectory
+from hybrid_drake.controller_config import InputModifierConfig, StandHoldConfig
+from hybrid_drake.disturbances import wrench_at
+from hybrid_drake.input_modifier import MODIFIED_COMMAND_SIZE, InputModifier, ModifiedCommand, modify, step_offset
+from hybrid_drake.robot_model import RobotModel
+from hybrid_drake.scenario import CommandEntry, Disturbance, PoseOffset
+from hybrid_drake.stand_hold import StandHold, gravity_feedforward, smoothstep, wheel_speeds
+from hybrid_drake.wheel_pll import pll_step
+
+TIMELINE = [
+    CommandEntry(t=0.0, behavior="drive_step", gait="trot", drive_velocity=[0.5, 0.0]),
+    CommandEntry(t=1.0, drive_velocity=[1.5, 0.0], yaw_rate=0.2),
+    CommandEntry(t=2.0, behavior="jump", jump_height=0.2, pose_offset=PoseOffset(height=-0.03)),
+]
+
+
+class TimelineTest(unittest.TestCase):
+    def test_entries_change_only_their_keys(self):
+        c = UserCommand(command_at(TIMELINE, 1.5))
+        self.assertEqual(c.drive_vx, 1.5)
+        self.assertEqual(c.yaw_rate, 0.2)
+        self.assertEqual(GAIT_NAMES[int(c.gait)], "trot")  # set at t = 0, kept
+        self.assertEqual(c.jump_time, -1.0)
+        c = UserCommand(command_at(TIMELINE, 2.5))
+        self.assertEqual((c.behavior, c.jump_time, c.jump_height, c.height_off), (1, 2.0, 0.2, -0.03))
+
+    def test_trajectory_matches_the_pure_function(self):
+        traj = timeline_trajectory(TIMELINE, 3.0)
+        for t in (0.0, 0.5, 0.999, 1.0, 1.7, 2.0, 2.9, 3.5):
+            np.testing.assert_array_equal(traj.value(t).ravel(), command_at(TIMELINE, t), err_msg=f"t={t}")
+
+
+class InputModifierTest(unittest.TestCase):
+    cfg = InputModifierConfig()
+
+    def run_steps(self, user: np.ndarray, seconds: float, dt: float = 1 / 80) -> list[np.ndarray]:
+        state, out = np.zeros(MODIFIED_COMMAND_SIZE), []
+        for _ in range(int(seconds / dt)):
+            state = modify(self.cfg, state, user, dt)
+            out.append(state)
+        return out
+
+    def test_velocity_reaches_command_within_limits(self):
+        user = UserCommand(command_at(TIMELINE, 1.5))
+        traj = [ModifiedCommand(s) for s in self.run_steps(user[:], 3.0)]
+        self.assertAlmostEqual(traj[-1].v_drive_x, 1.5, places=3)
+        self.assertAlmostEqual(traj[-1].v_yaw, 0.2, places=3)
+        accel = np.array([s.a_drive_x for s in traj])
+        vel = np.array([s.v_drive_x for s in traj])
+        self.assertLessEqual(np.max(np.abs(accel)), self.cfg.a_max_drive + 1e-12)
+        self.assertLessEqual(np.max(np.diff(vel)) * 80, self.cfg.a_max_drive + 1e-9)
+        self.assertTrue(np.all(vel <= 1.5 + 1e-12))  # no overshoot past the target
+
+    def test_velocity_clamped_to_v_max(self):
+        user = UserCommand(command_at(TIMELINE, 0.0))
+        user.drive_vx = 10.0
+        last = ModifiedCommand(self.run_steps(user[:], 6.0)[-1])
+        self.assertAlmostEqual(last.v_drive_x, self.cfg.v_max_drive)
+
+    def test_pose_offsets_move_at_the_pose_rate_and_land_exactly(self):
+        off, rate = step_offset(np.array([0.0]), np.array([-0.03]), 0.15, 0.0125)
+        self.assertAlmostEqual(rate[0], -0.15)
+        prev = np.array([0.0])
+        for _ in range(40):
+            prev, _ = step_offset(prev, np.array([-0.03]), 0.15, 0.0125)
+        self.assertEqual(prev[0], -0.03)
+        user = UserCommand(command_at(TIMELINE, 0.0))
+        user.height_off, user.pitch_off = -0.5, 1.0  # beyond the posture limits
+        last = ModifiedCommand(self.run_steps(user[:], 10.0)[-1])
+        self.assertEqual(last.height_off, self.cfg.height_range[0])
+        self.assertEqual(last.pitch_off, self.cfg.max_rpy[1])
+
+    def test_leaf_system_matches_pure_function(self):
+        builder = DiagramBuilder()
+        src = builder.AddSystem(ConstantVectorSource(command_at(TIMELINE, 1.5)))
+        im = builder.AddSystem(InputModifier(self.cfg, 80.0))
+        builder.Connect(src.get_output_port(), im.get_input_port())
+        diagram = builder.Build()
+        sim = Simulator(diagram)
+        sim.AdvanceTo(1.0)
+        out = im.GetOutputPort("modified_command").Eval(im.GetMyContextFromRoot(sim.get_context()))
+        expected = self.run_steps(command_at(TIMELINE, 1.5), 1.0 + 1 / 80 / 2)[-1]  # ticks at 0, 1/80, ..., 1.0
+        np.testing.assert_allclose(out, expected, atol=1e-12)
+
+
+class StandHoldTest(unittest.TestCase):
+    @classmethod
+    def setUpClass(cls):
+        cls.robot = RobotModel.load("wheeled_mini_cheetah")
+        cls.hold = StandHold(cls.robot, StandHoldConfig(), 500.0)
+
+    def test_smoothstep_ends(self):
+        self.assertEqual(smoothstep(0.0), (0.0, 0.0))
+        self.assertEqual(smoothstep(1.0), (1.0, 0.0))
+        self.assertEqual(smoothstep(2.0)[0], 1.0)
+
+    def test_ramp_starts_at_rest_and_ends_at_default_stance(self):
+        rest = np.tile(self.robot.params.rest_pose, 4)
+        ramp = np.concatenate([[1.0, 0.0], rest])
+        cmd = np.zeros(MODIFIED_COMMAND_SIZE)
+        desired, _ = self.hold.targets(0.0, ramp, cmd)
+        np.testing.assert_allclose(desired[:16].reshape(4, 4)[:, :3].ravel(), rest)
+        desired, tau = self.hold.targets(5.0, ramp, cmd)
+        q = desired[:16].reshape(4, 4)[:, :3]
+        p = kinematics.touchdown_point(self.robot.leg_geometry, q)
+        np.testing.assert_allclose(p[:, 2], -self.robot.params.default_height, atol=1e-9)
+        np.testing.assert_allclose(p[:, 0], 0.0, atol=1e-9)
+        self.assertTrue(np.all(np.abs(tau) <= self.robot.effort_limits))
+
+    def test_gravity_feedforward_balances_a_quarter_of_the_weight(self):
+        g = self.robot.leg_geometry
+        q, _ = kinematics.inverse_kinematics(g, self.robot.default_stance())
+        tau = gravity_feedforward(g, q, self.robot.total_mass)
+        # Virtual work: tau . dq + f . dp = 0 for any small joint motion.
+        dq = np.array([0.01, -0.02, 0.015])
+        dp = kinematics.touchdown_point(g, q + dq) - kinematics.touchdown_point(g, q)
+        f = np.array([0.0, 0.0, self.robot.total_mass * 9.81 / 4])
+        np.testing.assert_allclose(tau @ dq + dp @ f, 0.0, atol=2e-3)
+
+    def test_wheel_speeds_roll_forward_and_turn(self):
+        w = wheel_speeds(1.0, 0.0, np.array([-0.1, 0.1, -0.1, 0.1]), np.full(4, 0.05))
+        np.testing.assert_allclose(w, -20.0)  # negative joint rate rolls forward (axis -y)
+        w = wheel_speeds(0.0, 1.0, np.array([-0.1, 0.1, -0.1, 0.1]), np.full(4, 0.05))
+        self.assertTrue(w[0] < 0 < w[1])  # spinning CCW: right wheels roll forward, left ones back
+
+
+class WheelPllTest(unittest.TestCase):
+    def test_tracks_quantised_ramp(self):
+        count = 2 * np.pi / 84
+        dt, rate = 0.002, 20.0
+        pos, vel = np.zeros(1), np.zeros(1)
+        errs = []
+        for k in range(2000):
+            true = rate * k * dt
+            pos, vel = pll_step(pos, vel, np.floor(np.array([true]) / count) * count, 100.0, dt)
+            if k > 500:
+                errs.append(vel[0] - rate)
+        self.assertLess(abs(np.mean(errs)), 0.05)
+        self.assertLess(np.std(errs), 2.0)
+
+
+class PushesTest(unittest.TestCase):
+    def test_wrench_is_on_only_during_its_window(self):
+        pushes = [Disturbance(start=1.0, duration=0.1, force=[0.0, 60.0, 0.0])]
+        self.assertEqual(wrench_at(pushes, 0.99)[4], 0.0)
+        self.assertEqual(wrench_at(pushes, 1.05)[4], 60.0)
+        self.assertEqual(wrench_at(pushes, 1.1)[4], 0.0)
+
+
+if __name__ == "__main__":
+    unittest.main()
