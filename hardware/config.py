@@ -23,6 +23,7 @@ from typing import Literal
 from hybrid_drake.hardware import odrive
 from hybrid_drake.hardware.mini_cheetah_motor import MotorRanges
 
+from hybrid_drake.scenario import CommandEntry
 from hybrid_drake.typed_yaml import ConfigError, load_file
 
 
@@ -117,6 +118,7 @@ class SafetyConfig:
     damping_kd: float = 1.0  # N m s/rad, joint side, legs in damping
     wheel_damping_kd: float = 0.2  # N m s/rad, wheels in damping (ODrive velocity gain)
     shutdown_damping: float = 0.5  # s of damping before exiting motor mode
+    max_position_error: float = 0.5  # rad a leg's desired position may lead its measured one
     position_margin: float = 0.15  # rad a measured joint may pass its limit before it is a fault
     velocity_margin: float = 1.5  # measured speed above margin * limit is a fault
 
@@ -136,10 +138,10 @@ class VirtualConfig:
     torque_noise: float = 0.05  # N m
     imu_gyro_noise: float = 0.002  # rad/s
     imu_accel_noise: float = 0.02  # m/s^2
-    imu_rate_hz: float = 1000.0
+    imu_rate_hz: float = 500.0  # the 3DM-GX5 streams up to 1 kHz
     encoder_rate_ms: int = 2  # ODrive cyclic Get_Encoder_Estimates period
     heartbeat_rate_ms: int = 100
-    plant_time_step: float = 0.0005  # s
+    plant_time_step: float = 0.001  # s (1 kHz, DESIGN.md)
     seed: int = 0
 
     def check(self) -> list[tuple[str, str]]:
@@ -167,6 +169,8 @@ class HardwareConfig:
     imu: ImuConfig = field(default_factory=ImuConfig)
     safety: SafetyConfig = field(default_factory=SafetyConfig)
     virtual: VirtualConfig = field(default_factory=VirtualConfig)
+    # User commands of a bounded run (scenario timeline format); none: stand up and hold.
+    commands: list[CommandEntry] = field(default_factory=list)
 
     def check(self) -> list[tuple[str, str]]:
         out = []

@@ -55,5 +55,5 @@ virtual:
   position_noise: 0.0005
   velocity_noise: 0.01
   torque_noise: 0.05
-  plant_time_step: 0.0005
+  plant_time_step: 0.001      # s, 1 kHz
   seed: 0

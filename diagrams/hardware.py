@@ -1,0 +1,243 @@
+"""The hardware diagram: the controller diagram, unchanged, on RobotHardware instead of the plant.
+
+`build_hardware_diagram` wires RobotHardware's ports to the controller's (the same names
+as the simulated robot's, robot_interface.py). `run_session` is the whole run: open the
+buses (real, or virtual with a simulated robot behind them), start-up, the real-time
+loop, shutdown, and a summary. `run_hardware` is the CLI's entry point.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import gc
+import math
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import can
+import numpy as np
+from hybrid_drake.diagrams.controller import ControllerParts, build_controller
+from hybrid_drake.hardware.config import HardwareConfig, load_hardware_config
+from hybrid_drake.hardware.imu import ImuDriver, make_imu
+from hybrid_drake.hardware.robot_hardware import RobotHardware, loop_timing
+from hybrid_drake.hardware.safety import JointLimits, Mode
+from hybrid_drake.hardware.session import (
+    LoopClock,
+    close_buses,
+    new_virtual_prefix,
+    open_buses,
+    shut_down,
+    sleep_pump,
+    start_up,
+)
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import Context, Diagram, DiagramBuilder, EventStatus
+from pydrake.systems.primitives import ConstantVectorSource
+
+from hybrid_drake.command_source import add_command_timeline
+from hybrid_drake.controller_config import ControllerConfig
+from hybrid_drake.robot_interface import ROBOT_INPUTS, ROBOT_OUTPUTS
+from hybrid_drake.robot_model import RobotModel
+from hybrid_drake.typed_yaml import ConfigError, load_typed, read_yaml
+
+
+@dataclass
+class HardwareStation:
+    diagram: Diagram
+    hardware: RobotHardware
+    controller: ControllerParts
+    estop_button: ConstantVectorSource  # 1.0 = pressed (a joystick button on the robot)
+
+
+@dataclass
+class RunHandle:
+    """What a run's `on_tick(t, run)` hook may look at or touch (tests, teleop)."""
+
+    station: HardwareStation
+    context: Context
+    vrobot: object | None  # VirtualRobot on the virtual bus
+
+    def press_estop(self) -> None:
+        button = self.station.estop_button
+        button.get_mutable_source_value(button.GetMyMutableContextFromRoot(self.context)).SetAtIndex(0, 1.0)
+
+
+def load_robot_controller_config(robot: RobotModel) -> ControllerConfig:
+    path = robot.folder / "controller.yaml"
+    return load_typed(ControllerConfig, read_yaml(path), path)
+
+
+def build_hardware_diagram(cfg: HardwareConfig, robot: RobotModel, limits: JointLimits,
+                           buses: dict[str, can.BusABC], imu: ImuDriver, duration: float,
+                           clock: Callable[[], float] | None = None) -> HardwareStation:
+    builder = DiagramBuilder()
+    hw = builder.AddNamedSystem("robot_hardware", RobotHardware(cfg, limits, buses, imu, clock or time.perf_counter))
+    controller = build_controller(robot, load_robot_controller_config(robot))
+    builder.AddSystem(controller.diagram)
+    for name in ROBOT_OUTPUTS:
+        builder.Connect(hw.GetOutputPort(name), controller.diagram.GetInputPort(name))
+    for name in ROBOT_INPUTS:
+        builder.Connect(controller.diagram.GetOutputPort(name), hw.GetInputPort(name))
+    user = add_command_timeline(builder, cfg.commands, duration)
+    builder.Connect(user, controller.diagram.GetInputPort("user_command"))
+    estop = builder.AddNamedSystem("estop_button", ConstantVectorSource([0.0]))
+    builder.Connect(estop.get_output_port(), hw.GetInputPort("estop"))
+    diagram = builder.Build()
+    diagram.set_name("hardware")
+    return HardwareStation(diagram, hw, controller, estop)
+
+
+OnTick = Callable[[float, RunHandle], None]
+
+
+def run_session(cfg: HardwareConfig, virtual: bool, duration: float | None, *, prefix: str | None = None,
+                on_tick: OnTick | None = None, realtime_rate: float | None = None,
+                before_start: Callable[[object], None] | None = None) -> dict:
+    """One run; returns the summary (frames, faults, loop timing, ...). `realtime_rate`
+    overrides the config's (0: as fast as possible, no deadline watchdog; for tests)."""
+    if realtime_rate is not None:
+        cfg = dataclasses.replace(cfg, realtime_rate=realtime_rate)
+    robot = RobotModel.load(cfg.robot)
+    limits = JointLimits.from_config(cfg, robot)
+    vrobot = None
+    if virtual:
+        from hybrid_drake.hardware.virtual_robot import VirtualRobot
+
+        prefix = prefix or new_virtual_prefix()
+        vrobot = VirtualRobot(cfg, robot, prefix)
+        if before_start is not None:
+            before_start(vrobot)
+        clock = LoopClock()
+
+        def pump(dt: float) -> None:
+            clock.run_excluded(vrobot.advance_by, dt)
+    else:
+        pump, clock = sleep_pump, None
+    buses = open_buses(cfg, prefix if virtual else None)
+    imu = make_imu(cfg.imu, vrobot.imu if vrobot is not None else None)
+    try:
+        return _run(cfg, robot, limits, buses, imu, vrobot, pump, clock, duration, on_tick)
+    finally:
+        close_buses(buses)
+        imu.close()
+        if vrobot is not None:
+            vrobot.close()
+
+
+def _run(cfg, robot, limits, buses, imu, vrobot, pump, clock, duration, on_tick) -> dict:
+    wall0 = time.perf_counter()
+    station = build_hardware_diagram(cfg, robot, limits, buses, imu, duration if duration else 3600.0, clock)
+    hw = station.hardware
+    start = start_up(hw.drives, buses, imu, limits, cfg, pump)
+    summary = {"startup": {"ok": start.ok, "frames_sent": start.frames_sent,
+                           "frames_received": start.frames_received}}
+    faults = [f.as_dict() for f in start.faults]
+    frames_sent, frames_received, malformed = start.frames_sent, start.frames_received, start.malformed
+    q_last = np.zeros(16)
+    loop_mode = Mode.OFF
+    if start.ok:
+        simulator = Simulator(station.diagram)
+        context = simulator.get_mutable_context()
+        hw_context = hw.GetMyMutableContextFromRoot(context)
+        hw.set_initial_state(hw_context, start.readings, start.imu, 0.0)
+        offset = vrobot.time if vrobot is not None else 0.0
+        handle = RunHandle(station, context, vrobot)
+
+        def monitor(ctx):
+            t = ctx.get_time()
+            if vrobot is not None:
+                clock.run_excluded(vrobot.advance_to, t + offset)
+                clock.pace(t, cfg.realtime_rate)
+            if on_tick is not None:
+                on_tick(t, handle)
+            return EventStatus.Succeeded()
+
+        simulator.set_monitor(monitor)
+        # On the robot Drake paces the loop; on the virtual bus the monitor does, on the loop
+        # clock that leaves out the simulated robot's own computation (LoopClock).
+        simulator.set_target_realtime_rate(cfg.realtime_rate if vrobot is None else 0.0)
+        simulator.Initialize()
+        interrupted = False
+        # Everything built so far is long-lived: keep the cyclic GC from walking it every few
+        # ticks (those walks were the loop's worst stalls, up to 5 ms).
+        gc.collect()
+        gc.freeze()
+        try:
+            end = math.inf if duration is None else duration
+            while context.get_time() < end:
+                simulator.AdvanceTo(min(end, context.get_time() + 1.0))
+        except KeyboardInterrupt:
+            interrupted = True
+            faults.append({"t": round(context.get_time(), 6), "block": "RobotHardware", "cause": "Ctrl-C"})
+        finally:
+            gc.unfreeze()
+        st = hw.status(hw_context)
+        faults += [f.as_dict() for f in st.faults]
+        c = hw.counters(hw_context)
+        frames_sent += int(c["frames_sent"])
+        frames_received += int(c["frames_received"])
+        malformed += int(c["malformed"])
+        loop_mode = st.mode
+        q_last = np.zeros(16)
+        q_last[~hw.drives.is_wheel] = hw.measured_leg_positions(hw_context)
+        summary["loop"] = {"duration_s": context.get_time(), "ticks": int(c["ticks"]),
+                           "limit_clamps": int(c["limit_clamps"]), "protocol_clamps": int(c["protocol_clamps"]),
+                           "send_errors": int(c["send_errors"]), "imu_samples": int(c["imu_samples"]),
+                           "final_mode": st.mode.name, "interrupted": interrupted}
+        summary["timing"] = loop_timing(hw, hw_context)
+        stop = shut_down(hw.drives, buses, limits, cfg, pump, q_last, damp=loop_mode is not Mode.OFF)
+        frames_sent += stop.frames_sent
+        frames_received += stop.frames_received
+        malformed += stop.malformed
+    summary.update({"frames": {"sent": frames_sent, "received": frames_received, "malformed": malformed},
+                    "faults": faults, "wall_time_s": time.perf_counter() - wall0})
+    if vrobot is not None:
+        s = vrobot.drive_states()
+        summary["virtual"] = {"replies": s.replies, "dropped": s.dropped, "received": s.received,
+                              "malformed": s.malformed, "base_xyz": vrobot.base_position().round(4).tolist(),
+                              "active_drives": [n for n, a in vrobot.active().items() if a]}
+    return summary
+
+
+def format_summary(s: dict) -> str:
+    lines = []
+    f = s["frames"]
+    lines.append(f"frames: {f['sent']} sent, {f['received']} received, {f['malformed']} malformed")
+    if "loop" in s:
+        lp = s["loop"]
+        lines.append(f"loop: {lp['duration_s']:.3f} s, {lp['ticks']} ticks, final mode {lp['final_mode']}, "
+                     f"{lp['limit_clamps']} values limited, {lp['protocol_clamps']} clamped by the protocol")
+    if s.get("timing", {}).get("n"):
+        t = s["timing"]
+        lines.append(f"loop period (nominal {t['nominal_ms']:.3f} ms): p50 {t['p50_ms']:.3f} ms, "
+                     f"p99 {t['p99_ms']:.3f} ms, max {t['max_ms']:.3f} ms, jitter (std) {t['jitter_std_ms']:.3f} ms, "
+                     f"{t['deadline_misses']} deadline misses")
+    if "virtual" in s:
+        v = s["virtual"]
+        lines.append(f"virtual robot: {v['replies']} replies, {v['dropped']} dropped, base at {v['base_xyz']}, "
+                     f"drives still active: {', '.join(v['active_drives']) or 'none'}")
+    lines.append(f"faults: {len(s['faults'])}")
+    lines += [f"  t={x['t']:.3f} s  {x['block']}: {x['cause']}" for x in s["faults"]]
+    return "\n".join(lines)
+
+
+def run_hardware(config_path: str, bus: str | None, duration: float | None) -> int:
+    """`hybrid-drake hardware CONFIG.yaml [--bus virtual] [--duration S]`: 0 clean, 1 faults, 2 bad input."""
+    try:
+        if bus not in (None, "virtual"):
+            raise ConfigError(None, "--bus", f"{bus!r} is not allowed; allowed: virtual (or omit for the robot)")
+        if duration is not None and duration <= 0.0:
+            raise ConfigError(None, "--duration", "must be > 0 s")
+        cfg = load_hardware_config(config_path)
+    except ConfigError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    try:
+        summary = run_session(cfg, bus == "virtual", duration)
+    except (can.CanError, OSError) as err:
+        print(f"error: cannot use the CAN buses of {config_path}: {err}", file=sys.stderr)
+        return 1
+    print(format_summary(summary))
+    return 0 if not summary["faults"] and summary["startup"]["ok"] else 1

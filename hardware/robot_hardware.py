@@ -1,0 +1,343 @@
+"""RobotHardware: the robot's drives and IMU as one Drake system with the simulated robot's ports.
+
+The buses (python-can) and the IMU driver are resources handed in; everything that changes
+during a run (sensor values, last-heard times, mode, faults, counters, loop timing) lives in
+the Context. Start-up and shutdown are sequences outside the loop (`session.py`); the loop
+itself is one periodic unrestricted update at the configured rate.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections.abc import Callable
+
+import can
+import numpy as np
+from hybrid_drake.hardware import odrive
+from hybrid_drake.hardware.config import HardwareConfig
+from hybrid_drake.hardware.drives import AxisStatus, Drives, Frame, JointReading
+from hybrid_drake.hardware.errors import MalformedFrame
+from hybrid_drake.hardware.imu import ImuDriver, ImuSample
+from hybrid_drake.hardware.safety import (
+    Fault,
+    JointLimits,
+    Mode,
+    damping_command,
+    deadline_step,
+    limit_command,
+    measured_limit_faults,
+    watchdog,
+)
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import Context, LeafSystem, State
+
+from hybrid_drake.robot_interface import ROBOT_INPUTS, ROBOT_OUTPUTS
+
+# Layout of the sensor vector: ROBOT_OUTPUTS in order.
+SLICES: dict[str, slice] = {}
+_o = 0
+for _name, _n in ROBOT_OUTPUTS.items():
+    SLICES[_name] = slice(_o, _o + _n)
+    _o += _n
+N_SENSORS = _o
+COUNTERS = ("ticks", "frames_sent", "frames_received", "malformed", "limit_clamps", "protocol_clamps",
+            "send_errors", "deadline_misses", "consecutive_late", "imu_samples",
+            "period_n", "period_sum", "period_sumsq", "period_max")
+C = {name: i for i, name in enumerate(COUNTERS)}
+HIST_BIN = 1e-5  # s, loop-period histogram bin
+HIST_BINS = 2000  # up to 20 ms; the last bin holds everything longer
+
+
+@dataclasses.dataclass
+class Status:
+    """The abstract state: mode and what happened (small, copied each tick)."""
+
+    mode: Mode = Mode.OFF
+    faults: list[Fault] = dataclasses.field(default_factory=list)
+    shutdown_at: float = float("inf")
+    wall_start: float | None = None  # perf_counter at the first tick
+    t_start: float = 0.0
+    last_wall: float | None = None
+    wheel_gains_damped: bool = False
+
+    def __deepcopy__(self, memo) -> Status:
+        return dataclasses.replace(self, faults=list(self.faults))  # Faults are immutable
+
+    def fault(self, t: float, block: str, cause: str) -> None:
+        self.faults.append(Fault(t, block, cause))
+
+
+def send_frames(buses: dict[str, can.BusABC], frames: list[Frame]) -> tuple[int, int]:
+    """Sends frames; returns (sent, failed)."""
+    sent = failed = 0
+    for bus, arb, data in frames:
+        try:
+            buses[bus].send(can.Message(arbitration_id=arb, data=data, is_extended_id=False), timeout=0.0)
+            sent += 1
+        except can.CanError:
+            failed += 1
+    return sent, failed
+
+
+class RobotHardware(LeafSystem):
+    """The drives over CAN and the IMU, with the ports of the simulated robot.
+
+    Input ports:
+      joint_desired_state (32): desired joint positions (16) then velocities (16), leg-major.
+      joint_feedforward_torque (16): N m, added to the drives' PD.
+      estop (1, optional): > 0.5 latches the e-stop (damping, then out of motor mode).
+    Output ports (from state, updated at `loop_rate_hz`):
+      imu_orientation (4), imu_angular_velocity (3), imu_linear_acceleration (3),
+      leg_joint_position (12), leg_joint_velocity (12), wheel_position (4), wheel_velocity (4).
+
+    Every tick: read every bus and the IMU, run the watchdog (drives, IMU, loop deadline,
+    measured limits), then send one limited command frame per drive (or damping frames once
+    a fault has latched). Mode RUN -> DAMPING on a fault; SHUTDOWN -> OFF after the damping time.
+    """
+
+    def __init__(self, cfg: HardwareConfig, limits: JointLimits, buses: dict[str, can.BusABC], imu: ImuDriver,
+                 clock: Callable[[], float] = time.perf_counter):
+        super().__init__()
+        self.cfg, self.limits = cfg, limits
+        self.drives = Drives(cfg, limits.v_max, limits.tau_max)
+        self._buses, self._imu, self._clock = buses, imu, clock
+        self._period = 1.0 / cfg.loop_rate_hz
+        self._names = [j.joint for j in cfg.joints] + ["imu"]
+        self._leg = np.flatnonzero(~self.drives.is_wheel)
+        self._wheel = np.flatnonzero(self.drives.is_wheel)
+        self._leg_slot = {int(i): k for k, i in enumerate(self._leg)}
+        self._wheel_slot = {int(i): k for k, i in enumerate(self._wheel)}
+        self._desired = self.DeclareVectorInputPort("joint_desired_state", ROBOT_INPUTS["joint_desired_state"])
+        self._ff = self.DeclareVectorInputPort("joint_feedforward_torque", ROBOT_INPUTS["joint_feedforward_torque"])
+        self._estop = self.DeclareVectorInputPort("estop", 1)
+        sensors0 = np.zeros(N_SENSORS)
+        sensors0[SLICES["imu_orientation"]] = [1.0, 0.0, 0.0, 0.0]
+        self._sensors = self.DeclareDiscreteState(sensors0)
+        self._heard = self.DeclareDiscreteState(np.full(len(self._names), -np.inf))
+        self._counters = self.DeclareDiscreteState(len(COUNTERS))
+        self._hist = self.DeclareDiscreteState(HIST_BINS)
+        self._status = self.DeclareAbstractState(AbstractValue.Make(Status()))
+        for name, s in SLICES.items():
+            self.DeclareVectorOutputPort(name, s.stop - s.start, self._make_calc(s),
+                                         prerequisites_of_calc={self.discrete_state_ticket(self._sensors)})
+        self.DeclarePeriodicUnrestrictedUpdateEvent(self._period, 0.0, self._tick)
+
+    def _make_calc(self, s: slice):
+        def calc(context: Context, out) -> None:
+            out.SetFromVector(context.get_discrete_state(self._sensors).get_value()[s])
+        return calc
+
+    # --- set-up from the start-up sequence ---------------------------------------------------
+    def set_initial_state(self, context: Context, readings: dict[int, JointReading], imu: ImuSample | None,
+                          t0: float) -> None:
+        """Measurements collected by the start-up sequence; the loop starts in RUN at t0."""
+        sensors = context.get_mutable_discrete_state(self._sensors).get_mutable_value()
+        heard = context.get_mutable_discrete_state(self._heard).get_mutable_value()
+        for r in readings.values():
+            self._store(sensors, r)
+            heard[r.joint] = t0
+        if imu is not None:
+            self._store_imu(sensors, imu)
+            heard[-1] = t0
+        status = Status(mode=Mode.RUN, t_start=t0)
+        context.get_mutable_abstract_state(self._status).set_value(status)
+
+    def status(self, context: Context) -> Status:
+        return context.get_abstract_state(self._status).get_value()
+
+    def counters(self, context: Context) -> dict[str, float]:
+        v = context.get_discrete_state(self._counters).get_value()
+        return {name: float(v[i]) for i, name in enumerate(COUNTERS)}
+
+    def period_histogram(self, context: Context) -> np.ndarray:
+        return context.get_discrete_state(self._hist).get_value().copy()
+
+    def measured_leg_positions(self, context: Context) -> np.ndarray:
+        return context.get_discrete_state(self._sensors).get_value()[SLICES["leg_joint_position"]].copy()
+
+    def request_shutdown(self, context: Context, cause: str) -> None:
+        """From outside the loop (Ctrl-C): damping now, out of motor mode after the damping time."""
+        st = self.status(context)
+        new = dataclasses.replace(st, faults=list(st.faults))
+        self._begin_shutdown(new, context.get_time(), cause)
+        context.get_mutable_abstract_state(self._status).set_value(new)
+
+    # --- the loop ----------------------------------------------------------------------------
+    def _store(self, sensors: np.ndarray, r: JointReading) -> None:
+        i = r.joint
+        if i in self._leg_slot:
+            k = self._leg_slot[i]
+            sensors[SLICES["leg_joint_position"].start + k] = r.position
+            sensors[SLICES["leg_joint_velocity"].start + k] = r.velocity
+        else:
+            k = self._wheel_slot[i]
+            sensors[SLICES["wheel_position"].start + k] = r.position
+            sensors[SLICES["wheel_velocity"].start + k] = r.velocity
+
+    @staticmethod
+    def _store_imu(sensors: np.ndarray, s: ImuSample) -> None:
+        sensors[SLICES["imu_orientation"]] = s.orientation
+        sensors[SLICES["imu_angular_velocity"]] = s.angular_velocity
+        sensors[SLICES["imu_linear_acceleration"]] = s.linear_acceleration
+
+    def _begin_shutdown(self, st: Status, t: float, cause: str) -> None:
+        if st.mode in (Mode.OFF, Mode.SHUTDOWN):
+            return
+        st.fault(t, "RobotHardware", cause)
+        st.mode = Mode.SHUTDOWN
+        st.shutdown_at = t + self.cfg.safety.shutdown_damping
+
+    def _tick(self, context: Context, state: State) -> None:
+        t = context.get_time()
+        wall = self._clock()
+        st: Status = state.get_mutable_abstract_state(self._status).get_mutable_value()
+        sensors = state.get_mutable_discrete_state(self._sensors).get_mutable_value()
+        heard = state.get_mutable_discrete_state(self._heard).get_mutable_value()
+        cnt = state.get_mutable_discrete_state(self._counters).get_mutable_value()
+        hist = state.get_mutable_discrete_state(self._hist).get_mutable_value()
+        cnt[C["ticks"]] += 1
+        self._timing(st, t, wall, cnt, hist)
+        self._receive(st, t, sensors, heard, cnt)
+        sample = self._imu.poll()
+        if sample is not None:
+            self._store_imu(sensors, sample)
+            heard[-1] = t
+            cnt[C["imu_samples"]] += 1
+
+        s = self.cfg.safety
+        if self._estop.HasValue(context) and self._estop.Eval(context)[0] > 0.5:
+            self._begin_shutdown(st, t, "e-stop")
+        if st.mode is Mode.RUN:
+            silent = watchdog(t, heard[:-1], self._names[:-1], s.motor_timeout)
+            silent += ["imu"] if t - heard[-1] > s.imu_timeout else []
+            if silent:
+                self._damp(st, t, f"silent > {1e3 * s.motor_timeout:.0f} ms: {', '.join(silent)}")
+            elif cnt[C["consecutive_late"]] >= s.max_missed_deadlines:
+                self._damp(st, t, f"loop missed {int(cnt[C['consecutive_late']])} deadlines in a row")
+            else:
+                q, v = self._measured(sensors)
+                causes = measured_limit_faults(self.limits, q, v, s.position_margin, s.velocity_margin)
+                if causes:
+                    self._damp(st, t, "; ".join(causes))
+
+        frames = self._frames(context, st, t, sensors, cnt)
+        sent, failed = send_frames(self._buses, frames)
+        cnt[C["frames_sent"]] += sent
+        cnt[C["send_errors"]] += failed
+
+    def _damp(self, st: Status, t: float, cause: str) -> None:
+        st.fault(t, "RobotHardware", cause)
+        st.mode = Mode.DAMPING
+
+    def _timing(self, st: Status, t: float, wall: float, cnt: np.ndarray, hist: np.ndarray) -> None:
+        if st.last_wall is not None:
+            period = wall - st.last_wall
+            cnt[C["period_n"]] += 1
+            cnt[C["period_sum"]] += period
+            cnt[C["period_sumsq"]] += period * period
+            cnt[C["period_max"]] = max(cnt[C["period_max"]], period)
+            hist[min(int(period / HIST_BIN), HIST_BINS - 1)] += 1
+        st.last_wall = wall
+        if st.wall_start is None:
+            st.wall_start, st.t_start = wall, t
+        rate = self.cfg.realtime_rate
+        if rate > 0.0:
+            lateness = wall - (st.wall_start + (t - st.t_start) / rate)
+            late, n = deadline_step(lateness, self._period, self.cfg.safety.deadline_slack,
+                                    int(cnt[C["consecutive_late"]]))
+            cnt[C["consecutive_late"]] = n
+            cnt[C["deadline_misses"]] += late
+            if n > 0 and lateness > 10 * self._period:
+                # Far behind (a stall): re-anchor so one stall is not counted forever.
+                st.wall_start, st.t_start = wall, t
+
+    def _receive(self, st: Status, t: float, sensors: np.ndarray, heard: np.ndarray, cnt: np.ndarray) -> None:
+        for name, bus in self._buses.items():
+            while True:
+                msg = bus.recv(0.0)
+                if msg is None:
+                    break
+                cnt[C["frames_received"]] += 1
+                if msg.is_error_frame or msg.is_extended_id:
+                    cnt[C["malformed"]] += 1
+                    continue
+                try:
+                    r = self.drives.decode(name, msg.arbitration_id, bytes(msg.data), msg.is_remote_frame)
+                except MalformedFrame:
+                    cnt[C["malformed"]] += 1
+                    continue
+                if isinstance(r, JointReading):
+                    self._store(sensors, r)
+                    heard[r.joint] = t
+                elif isinstance(r, AxisStatus):
+                    self._axis_status(st, t, r)
+
+    def _axis_status(self, st: Status, t: float, a: AxisStatus) -> None:
+        joint = self._names[a.joint]
+        if a.axis_error and st.mode in (Mode.RUN, Mode.DAMPING):
+            if st.mode is Mode.RUN:
+                self._damp(st, t, f"{joint}: ODrive axis error 0x{a.axis_error:X}")
+        elif a.axis_state != odrive.AxisState.CLOSED_LOOP_CONTROL and st.mode is Mode.RUN:
+            self._damp(st, t, f"{joint}: ODrive axis left closed loop (state {a.axis_state})")
+
+    def _measured(self, sensors: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        q, v = np.zeros(16), np.zeros(16)
+        q[self._leg] = sensors[SLICES["leg_joint_position"]]
+        v[self._leg] = sensors[SLICES["leg_joint_velocity"]]
+        q[self._wheel] = sensors[SLICES["wheel_position"]]
+        v[self._wheel] = sensors[SLICES["wheel_velocity"]]
+        return q, v
+
+    def _frames(self, context: Context, st: Status, t: float, sensors: np.ndarray, cnt: np.ndarray) -> list[Frame]:
+        if st.mode is Mode.OFF:
+            return []
+        if st.mode is Mode.SHUTDOWN and t >= st.shutdown_at:
+            st.mode = Mode.OFF
+            return self.drives.exit_frames()
+        frames: list[Frame] = []
+        first = t < st.t_start + 0.5 * self._period
+        if st.mode is Mode.RUN and not first:
+            desired = self._desired.Eval(context)
+            q_meas = self._measured(sensors)[0]
+            e = self.cfg.safety.max_position_error
+            q_d = np.where(self.drives.is_wheel, desired[:16], np.clip(desired[:16], q_meas - e, q_meas + e))
+            n = int(np.count_nonzero(q_d != desired[:16]))
+            cmd, m = limit_command(self.limits, q_d, desired[16:], self._ff.Eval(context),
+                                   self.limits.kp, self.limits.kd)
+            cnt[C["limit_clamps"]] += n + m
+        elif st.mode is Mode.RUN:
+            # The controller publishes from its state: at the first tick it has not run yet.
+            cmd = damping_command(self.limits, self._measured(sensors)[0])
+        else:
+            cmd = damping_command(self.limits, self._measured(sensors)[0])
+            if not st.wheel_gains_damped:
+                st.wheel_gains_damped = True
+                for i in self._wheel:
+                    frames += self.drives.wheel_gain_frames(int(i), float(self.limits.damping_kd[i]))
+        out, clamped = self.drives.command_frames(*cmd)
+        cnt[C["protocol_clamps"]] += clamped
+        return frames + out
+
+
+def loop_timing(hw: RobotHardware, context: Context) -> dict[str, float]:
+    """Loop period statistics from the Context: p50/p99/mean/max (ms) and jitter (std, ms)."""
+    c = hw.counters(context)
+    hist = hw.period_histogram(context)
+    n = c["period_n"]
+    if n < 1:
+        return {"n": 0}
+    cdf = np.cumsum(hist) / hist.sum()
+    mids = (np.arange(HIST_BINS) + 0.5) * HIST_BIN
+    mean = c["period_sum"] / n
+    std = max(c["period_sumsq"] / n - mean * mean, 0.0) ** 0.5
+    return {
+        "n": int(n),
+        "nominal_ms": 1e3 / hw.cfg.loop_rate_hz,
+        "p50_ms": 1e3 * float(mids[np.searchsorted(cdf, 0.5)]),
+        "p99_ms": 1e3 * float(mids[np.searchsorted(cdf, 0.99)]),
+        "mean_ms": 1e3 * mean,
+        "max_ms": 1e3 * c["period_max"],
+        "jitter_std_ms": 1e3 * std,
+        "deadline_misses": int(c["deadline_misses"]),
+    }

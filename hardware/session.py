@@ -1,0 +1,166 @@
+"""Start-up and shutdown sequences around the control loop, and the buses they run on.
+
+`pump(dt)` lets time pass: a sleep on the robot, a step of the simulated robot on the
+virtual bus. Both sequences only send frames made by `Drives` and limited by `JointLimits`.
+"""
+
+from __future__ import annotations
+
+import time
+import uuid
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import can
+import numpy as np
+from hybrid_drake.hardware import odrive
+from hybrid_drake.hardware.config import HardwareConfig
+from hybrid_drake.hardware.drives import AxisStatus, Drives, JointReading
+from hybrid_drake.hardware.errors import MalformedFrame
+from hybrid_drake.hardware.imu import ImuDriver, ImuSample
+from hybrid_drake.hardware.robot_hardware import send_frames
+from hybrid_drake.hardware.safety import Fault, JointLimits, damping_command
+
+Pump = Callable[[float], None]
+
+
+def open_buses(cfg: HardwareConfig, virtual_prefix: str | None = None) -> dict[str, can.BusABC]:
+    """One python-can bus per configured bus; on the virtual bus, channels `<prefix>-<name>`."""
+    buses = {}
+    for name, b in cfg.buses.items():
+        if virtual_prefix is not None:
+            buses[name] = can.Bus(interface="virtual", channel=f"{virtual_prefix}-{name}")
+        else:
+            buses[name] = can.Bus(interface=b.interface, channel=b.channel, bitrate=b.bitrate)
+    return buses
+
+
+def new_virtual_prefix() -> str:
+    return f"hybrid-drake-{uuid.uuid4().hex[:8]}"
+
+
+def close_buses(buses: dict[str, can.BusABC]) -> None:
+    for bus in buses.values():
+        bus.shutdown()
+
+
+@dataclass
+class SequenceResult:
+    ok: bool = True
+    readings: dict[int, JointReading] = field(default_factory=dict)
+    imu: ImuSample | None = None
+    faults: list[Fault] = field(default_factory=list)
+    frames_sent: int = 0
+    frames_received: int = 0
+    malformed: int = 0
+
+
+def _drain(drives: Drives, buses: dict[str, can.BusABC], res: SequenceResult,
+           axis: dict[int, AxisStatus] | None = None) -> None:
+    for name, bus in buses.items():
+        while (msg := bus.recv(0.0)) is not None:
+            res.frames_received += 1
+            try:
+                r = drives.decode(name, msg.arbitration_id, bytes(msg.data), msg.is_remote_frame)
+            except MalformedFrame:
+                res.malformed += 1
+                continue
+            if isinstance(r, JointReading):
+                res.readings[r.joint] = r
+            elif isinstance(r, AxisStatus) and axis is not None:
+                axis[r.joint] = r
+
+
+def start_up(drives: Drives, buses: dict[str, can.BusABC], imu: ImuDriver, lim: JointLimits, cfg: HardwareConfig,
+             pump: Pump, t0: float = 0.0) -> SequenceResult:
+    """Every drive into motor mode (wheels: velocity control, closed loop) and every drive and
+    the IMU heard from within `startup_timeout`; otherwise every drive is sent out of motor
+    mode again and the result lists who stayed silent."""
+    res = SequenceResult()
+    _drain(drives, buses, SequenceResult())  # stale frames from before we started
+    sent, _ = send_frames(buses, drives.enter_frames(lim.kd))
+    res.frames_sent += sent
+    dt = 1.0 / cfg.loop_rate_hz
+    axis: dict[int, AxisStatus] = {}
+    wheels = set(np.flatnonzero(drives.is_wheel).tolist())
+    elapsed = 0.0
+    while elapsed < cfg.safety.startup_timeout:
+        pump(dt)
+        elapsed += dt
+        _drain(drives, buses, res, axis)
+        res.imu = imu.poll() or res.imu
+        ready = {i for i, a in axis.items() if a.axis_state == odrive.AxisState.CLOSED_LOOP_CONTROL
+                 and a.axis_error == 0}
+        if len(res.readings) == len(drives.joints) and wheels <= ready and res.imu is not None:
+            return res
+    names = [j.joint for j in drives.joints]
+    missing = [names[i] for i in range(len(names)) if i not in res.readings]
+    missing += [f"{names[i]} (not in closed loop)" for i in sorted(wheels - set(axis))
+                if names[i] not in missing]
+    missing += [f"{names[i]} (axis error 0x{a.axis_error:X})" for i, a in axis.items() if a.axis_error]
+    missing += ["imu"] if res.imu is None else []
+    res.ok = False
+    res.faults.append(Fault(t0 + elapsed, "start-up", f"no answer within {cfg.safety.startup_timeout} s: "
+                                                      f"{', '.join(missing)}"))
+    sent, _ = send_frames(buses, drives.exit_frames())
+    res.frames_sent += sent
+    return res
+
+
+def shut_down(drives: Drives, buses: dict[str, can.BusABC], lim: JointLimits, cfg: HardwareConfig, pump: Pump,
+              q_last: np.ndarray, damp: bool = True) -> SequenceResult:
+    """Damping for `shutdown_damping` seconds (unless the loop already did it), then every
+    drive out of motor mode."""
+    res = SequenceResult()
+    dt = 1.0 / cfg.loop_rate_hz
+    if damp:
+        frames = []
+        for i in np.flatnonzero(drives.is_wheel):
+            frames += drives.wheel_gain_frames(int(i), float(lim.damping_kd[i]))
+        res.frames_sent += send_frames(buses, frames)[0]
+        for _ in range(max(1, round(cfg.safety.shutdown_damping / dt))):
+            frames, _ = drives.command_frames(*damping_command(lim, q_last))
+            res.frames_sent += send_frames(buses, frames)[0]
+            pump(dt)
+            _drain(drives, buses, res)
+    res.frames_sent += send_frames(buses, drives.exit_frames())[0]
+    pump(dt)
+    _drain(drives, buses, res)
+    return res
+
+
+def sleep_pump(dt: float) -> None:
+    time.sleep(dt)
+
+
+class LoopClock:
+    """The loop's wall clock: perf_counter minus the time spent computing the simulated robot.
+
+    On the virtual bus the robot's physics runs inside our process; on the real robot it runs
+    in parallel on its own hardware. Excluding it makes loop timing and deadlines those of the
+    controller side, as they would be on the robot. On the robot nothing is excluded.
+    """
+
+    def __init__(self) -> None:
+        self.excluded = 0.0
+        self._anchor: float | None = None
+
+    def __call__(self) -> float:
+        return time.perf_counter() - self.excluded
+
+    def run_excluded(self, fn: Callable[..., None], *args) -> None:
+        t = time.perf_counter()
+        try:
+            fn(*args)
+        finally:
+            self.excluded += time.perf_counter() - t
+
+    def pace(self, t: float, rate: float) -> None:
+        """Sleeps until loop time t is due at `rate` (sim seconds per loop-clock second)."""
+        if rate <= 0.0:
+            return
+        if self._anchor is None:
+            self._anchor = self() - t / rate
+        remaining = self._anchor + t / rate - self()
+        if remaining > 0.0:
+            time.sleep(remaining)
