@@ -15,6 +15,8 @@ from tqdm import tqdm
 from hybrid_drake import metrics as m
 from hybrid_drake.controller_config import ControllerConfig, load_controller_config
 from hybrid_drake.diagrams.simulation import Simulation, build_simulation, initial_state
+from hybrid_drake.estimator_metrics import estimator_entries, estimator_timing
+from hybrid_drake.estimator_system import estimator_panels
 from hybrid_drake.input_modifier import ModifiedCommand
 from hybrid_drake.plots import save_plots
 from hybrid_drake.resources import find_scenario
@@ -96,8 +98,7 @@ def compute_metrics(p: Prepared, logs: dict[str, np.ndarray], wall_s: float) -> 
         "realtime_factor": sc.duration / wall_s if wall_s > 0 else None,
         **m.base_metrics(t, q, v, settled),
         "velocity_tracking_rmse_mps": m.velocity_tracking_rmse(t, q, v, v_cmd, settled),
-        "estimator": None,
-        "estimator_shadow": None,
+        **estimator_entries(logs, nq, sc.estimator.variant),
         "swings": m.swing_counts(logs["wheel_contact"][:, :4], dt),
         "obstacle_contact_s": float(np.sum(logs["wheel_contact"][:, 4]) * dt),
         "max_base_height_m": float(np.max(q[:, 6])),
@@ -109,6 +110,14 @@ def compute_metrics(p: Prepared, logs: dict[str, np.ndarray], wall_s: float) -> 
         "faults": [],
     }
     return out
+
+
+def aim_camera(meshcat: Meshcat, path_xyz: np.ndarray) -> None:
+    """Looks at the middle of the base's path from the side, far enough to see all of it."""
+    lo, hi = path_xyz.min(axis=0), path_xyz.max(axis=0)
+    target = 0.5 * (lo + hi) * np.array([1.0, 1.0, 0.0]) + [0.0, 0.0, 0.2]
+    span = max(1.0, float(np.max(hi[:2] - lo[:2])))
+    meshcat.SetCameraPose(target + np.array([-0.3 * span, -1.1 * span - 0.8, 0.5 * span + 0.4]), target)
 
 
 def run_scenario(scenario: str | Path, out_dir: str | Path | None = None, overrides=(), *,
@@ -127,13 +136,15 @@ def run_scenario(scenario: str | Path, out_dir: str | Path | None = None, overri
     context = simulator.get_context()
     logs = collect_logs(sim, context)
     metrics = compute_metrics(p, logs, wall)
+    metrics["timing"].update(estimator_timing(sim.controller.estimators, context))
     failures = m.check_expect(p.scenario.expect, metrics)
     metrics["expect_failures"] = failures
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
     np.savez_compressed(out / "log.npz", **logs)
-    save_plots(logs, metrics, p, out / "plots.png")
+    save_plots(logs, metrics, p, out / "plots.png", extra=estimator_panels())
     if sim.visualizer is not None:
         sim.visualizer.StopRecording()
         sim.visualizer.PublishRecording()
+        aim_camera(meshcat, logs["state"][:, 4:7])
         (out / "replay.html").write_text(meshcat.StaticHtml())
     return RunResult(out, metrics, failures)
