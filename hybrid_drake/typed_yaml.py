@@ -9,6 +9,7 @@ Literal[...]. A dataclass may define `check(self) -> list[tuple[str, str]]` retu
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import types
 import typing
@@ -161,16 +162,51 @@ def merge(base: Any, override: Any) -> Any:
 
 
 def set_override(data: dict, assignment: str, file: str | None = None) -> dict:
-    """Applies one `--set a.b.c=value` (value parsed as YAML) to plain data, returning a copy."""
+    """Applies one `--set a.b[2].c=value` (value parsed as YAML) to plain data, returning a copy.
+
+    Mapping keys that do not exist yet are created (the typed load then rejects unknown ones);
+    list indices must exist.
+    """
     if "=" not in assignment:
         raise ConfigError(file, assignment, "--set expects key=value")
     key, raw = assignment.split("=", 1)
+    key = key.strip()
     try:
         value = yaml.safe_load(raw)
     except yaml.YAMLError:
         raise ConfigError(file, key, f"--set value {raw!r} is not valid YAML") from None
-    parts = key.strip().split(".")
-    patch: Any = value
-    for part in reversed(parts):
-        patch = {part: patch}
-    return merge(data, patch)
+    steps: list[str | int] = []
+    for part in key.split("."):
+        name, _, rest = part.partition("[")
+        if name:
+            steps.append(name)
+        for index in filter(None, rest.replace("]", "").split("[")) if rest else []:
+            if not index.isdigit():
+                raise ConfigError(file, key, f"list index {index!r} is not a number")
+            steps.append(int(index))
+    out = copy.deepcopy(data)
+    node: Any = out
+    for step, nxt in zip(steps[:-1], steps[1:], strict=True):
+        node = _child(node, step, nxt, key, file)
+    last = steps[-1]
+    if isinstance(last, int):
+        if not isinstance(node, list) or last >= len(node):
+            raise ConfigError(file, key, f"no list entry {last}")
+        node[last] = value
+    elif isinstance(node, dict):
+        node[last] = value
+    else:
+        raise ConfigError(file, key, "is not a mapping")
+    return out
+
+
+def _child(node: Any, step: str | int, nxt: str | int, key: str, file: str | None) -> Any:
+    if isinstance(step, int):
+        if not isinstance(node, list) or step >= len(node):
+            raise ConfigError(file, key, f"no list entry {step}")
+        return node[step]
+    if not isinstance(node, dict):
+        raise ConfigError(file, key, f"{step!r} is not inside a mapping")
+    if node.get(step) is None:
+        node[step] = [] if isinstance(nxt, int) else {}
+    return node[step]

@@ -84,6 +84,12 @@ class ScenarioErrorTest(unittest.TestCase):
         with self.assertRaises(ConfigError) as ctx:
             load_scenario(path, ["plant.friction=slippery"])
         self.assertEqual(ctx.exception.key, "plant.friction")
+        sc = load_scenario(path, ["commands[0].drive_velocity=[1.0, 0.2]", "expect.fell=false"])
+        self.assertEqual(sc.commands[0].drive_velocity, [1.0, 0.2])
+        self.assertIs(sc.expect.fell, False)
+        with self.assertRaises(ConfigError) as ctx:
+            load_scenario(path, ["commands[3].t=1.0"])
+        self.assertIn("no list entry 3", str(ctx.exception))
 
 
 class CliBadInputTest(unittest.TestCase):
