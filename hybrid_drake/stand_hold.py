@@ -33,6 +33,20 @@ def wheel_speeds(v_forward: float, yaw_rate: float, wheel_y: np.ndarray, r_eff: 
     return -(v_forward - yaw_rate * wheel_y) / r_eff
 
 
+def limit_command(desired: np.ndarray, tau: np.ndarray, q_lo: np.ndarray, q_hi: np.ndarray, v_max: np.ndarray,
+                  tau_max: np.ndarray, q_safe: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool]:
+    """Clamps a joint command (32 desired, 16 torques) to the model's limits; a non-finite
+    entry becomes the safe value (q_safe, zero velocity, zero torque). Returns (desired, tau,
+    clean) where clean is False when anything had to be replaced."""
+    n = len(tau)
+    q, v = desired[:n], desired[n:]
+    clean = bool(np.all(np.isfinite(desired)) and np.all(np.isfinite(tau)))
+    q = np.clip(np.where(np.isfinite(q), q, q_safe), q_lo, q_hi)
+    v = np.clip(np.where(np.isfinite(v), v, 0.0), -v_max, v_max)
+    tau = np.clip(np.where(np.isfinite(tau), tau, 0.0), -tau_max, tau_max)
+    return np.concatenate([q, v]), tau, clean
+
+
 def gravity_feedforward(geom: kinematics.LegGeometry, q: np.ndarray, mass: float) -> np.ndarray:
     """Leg joint torques (4, 3) that hold m g / 4 on each wheel: tau = -J^T f_ground."""
     f_ground = np.array([0.0, 0.0, mass * GRAVITY / 4.0])
@@ -48,6 +62,7 @@ class StandHold(LeafSystem):
     Output ports (from discrete state, updated at `rate_hz`):
       joint_desired_state (32): desired positions (16) then velocities (16), leg-major.
       joint_feedforward_torque (16)
+    Every output is finite and within the URDF's position, velocity and effort limits.
     """
 
     def __init__(self, robot: RobotModel, cfg: StandHoldConfig, rate_hz: float):
@@ -57,6 +72,13 @@ class StandHold(LeafSystem):
         self._mass = robot.total_mass
         self._h_def = robot.params.default_height
         self._lower, self._upper = robot.leg_position_limits
+        rest = np.tile(robot.params.rest_pose, (4, 1))
+        self._rest = rest
+        # Limits of all 16 joints (wheels: unbounded angle) for the final clamp.
+        self._q_lo = np.concatenate([self._lower, np.full((4, 1), -np.inf)], axis=1).ravel()
+        self._q_hi = np.concatenate([self._upper, np.full((4, 1), np.inf)], axis=1).ravel()
+        self._q_safe = np.concatenate([rest, np.zeros((4, 1))], axis=1).ravel()
+        self._v_max, self._tau_max = robot.velocity_limits, robot.effort_limits
         self._wheel_y = self._geom.hip_offsets[:, 1] + self._geom.l1
         self._dt = 1.0 / rate_hz
         self._cmd = self.DeclareVectorInputPort("modified_command", MODIFIED_COMMAND_SIZE)
@@ -71,7 +93,7 @@ class StandHold(LeafSystem):
 
     def targets(self, t: float, ramp: np.ndarray, cmd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(joint_desired_state (32), joint_feedforward_torque (16)) at time t; no Context needed."""
-        c = ModifiedCommand(cmd)
+        c = ModifiedCommand(np.where(np.isfinite(cmd), cmd, 0.0))
         q_start = ramp[2:].reshape(4, 3)
         stance = np.stack([np.zeros(4), self._geom.l1, np.full(4, -(self._h_def + c.height_off))], axis=1)
         q_goal, _ = kinematics.inverse_kinematics(self._geom, stance)
@@ -90,13 +112,17 @@ class StandHold(LeafSystem):
         q_all = np.concatenate([q_d, np.zeros((4, 1))], axis=1).ravel()
         v_all = np.concatenate([v_d, wheel_v[:, None]], axis=1).ravel()
         tau_all = np.concatenate([tau, np.zeros((4, 1))], axis=1).ravel()
-        return np.concatenate([q_all, v_all]), tau_all
+        desired, tau_all, _ = limit_command(np.concatenate([q_all, v_all]), tau_all, self._q_lo, self._q_hi,
+                                            self._v_max, self._tau_max, self._q_safe)
+        return desired, tau_all
 
     def _update(self, context: Context, state: DiscreteValues) -> None:
         ramp = context.get_discrete_state(0).get_value().copy()
         if ramp[0] == 0.0:
             ramp[0], ramp[1] = 1.0, context.get_time()
-            ramp[2:] = self._q_meas.Eval(context)
+            q = self._q_meas.Eval(context)
+            # A bad encoder sample at start-up must not become the ramp's origin.
+            ramp[2:] = np.where(np.isfinite(q), q, self._rest.ravel())
             state.set_value(0, ramp)
         desired, tau = self.targets(context.get_time(), ramp, self._cmd.Eval(context))
         state.set_value(1, desired)

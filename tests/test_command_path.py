@@ -119,6 +119,20 @@ class StandHoldTest(unittest.TestCase):
         np.testing.assert_allclose(p[:, 0], 0.0, atol=1e-9)
         self.assertTrue(np.all(np.abs(tau) <= self.robot.effort_limits))
 
+    def test_bad_input_never_leaves_as_nan_or_beyond_limits(self):
+        rest = np.tile(self.robot.params.rest_pose, 4)
+        ramp = np.concatenate([[1.0, 0.0], rest])
+        cmd = np.full(MODIFIED_COMMAND_SIZE, np.nan)
+        cmd[:5] = 1e6  # absurd accelerations and velocities
+        for t in (0.5, 5.0):
+            desired, tau = self.hold.targets(t, ramp, cmd)
+            self.assertTrue(np.all(np.isfinite(desired)) and np.all(np.isfinite(tau)))
+            self.assertTrue(np.all(np.abs(desired[16:]) <= self.robot.velocity_limits))
+            self.assertTrue(np.all(np.abs(tau) <= self.robot.effort_limits))
+        ramp[2:5] = np.nan  # a NaN captured as the ramp origin
+        desired, tau = self.hold.targets(0.5, ramp, np.zeros(MODIFIED_COMMAND_SIZE))
+        self.assertTrue(np.all(np.isfinite(desired)) and np.all(np.isfinite(tau)))
+
     def test_gravity_feedforward_balances_a_quarter_of_the_weight(self):
         g = self.robot.leg_geometry
         q, _ = kinematics.inverse_kinematics(g, self.robot.default_stance())
