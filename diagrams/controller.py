@@ -15,6 +15,8 @@ from pydrake.systems.primitives import PassThrough
 
 from hybrid_drake.command_source import USER_COMMAND_SIZE
 from hybrid_drake.controller_config import ControllerConfig
+from hybrid_drake.estimator import EstimatorConfig
+from hybrid_drake.estimator_system import Estimators, add_estimators
 from hybrid_drake.input_modifier import InputModifier
 from hybrid_drake.robot_interface import ROBOT_OUTPUTS
 from hybrid_drake.robot_model import RobotModel
@@ -26,9 +28,11 @@ class ControllerParts:
     diagram: Diagram
     input_modifier: InputModifier
     stand_hold: StandHold
+    estimators: Estimators | None = None  # StateEstimator (4.3): selected variant + shadow
 
 
-def build_controller(robot: RobotModel, cfg: ControllerConfig) -> ControllerParts:
+def build_controller(robot: RobotModel, cfg: ControllerConfig,
+                     estimator: EstimatorConfig | None = None) -> ControllerParts:
     """Assembles the blocks of Figure 5.1 that exist so far behind the fixed port set."""
     builder = DiagramBuilder()
     sensors = {}
@@ -49,6 +53,13 @@ def build_controller(robot: RobotModel, cfg: ControllerConfig) -> ControllerPart
     builder.ExportOutput(hold.GetOutputPort("joint_desired_state"), "joint_desired_state")
     builder.ExportOutput(hold.GetOutputPort("joint_feedforward_torque"), "joint_feedforward_torque")
     builder.ExportOutput(modifier.GetOutputPort("modified_command"), "modified_command")
+
+    # State estimator (4.3): the selected variant and the other beside it, on the same sensors.
+    est_cfg = estimator or EstimatorConfig(rate_hz=cfg.rates.estimator_hz, output_lead_s=1.0 / cfg.rates.estimator_hz)
+    estimators = add_estimators(builder, robot, est_cfg, sensors)
+    for suffix, system in (("", estimators.selected), ("_shadow", estimators.shadow)):
+        builder.ExportOutput(system.GetOutputPort("estimated_state"), f"estimated_state{suffix}")
+        builder.ExportOutput(system.GetOutputPort("estimator_diagnostics"), f"estimator_diagnostics{suffix}")
     diagram = builder.Build()
     diagram.set_name("controller")
-    return ControllerParts(diagram, modifier, hold)
+    return ControllerParts(diagram, modifier, hold, estimators)

@@ -40,6 +40,7 @@ from hybrid_drake.command_source import add_command_timeline
 from hybrid_drake.contact_monitor import ContactMonitor
 from hybrid_drake.controller_config import ControllerConfig
 from hybrid_drake.disturbances import Pushes
+from hybrid_drake.estimator_system import estimator_config
 from hybrid_drake.robot_interface import ROBOT_INPUTS, ROBOT_OUTPUTS
 from hybrid_drake.robot_model import RobotModel
 from hybrid_drake.scenario import PlantConfig, Scenario, Terrain
@@ -181,7 +182,8 @@ def build_simulation(scenario: Scenario, robot: RobotModel, cfg: ControllerConfi
                                                          scenario.disturbances))
         builder.Connect(pushes.get_output_port(), plant.get_applied_spatial_force_input_port())
 
-    controller = build_controller(robot, cfg)
+    controller = build_controller(robot, cfg, estimator_config(scenario.estimator.variant, scenario.estimator.overrides,
+                                                               cfg.rates.estimator_hz))
     builder.AddSystem(controller.diagram)
     for name in ROBOT_OUTPUTS:
         builder.Connect(sensors[name], controller.diagram.GetInputPort(name))
@@ -208,6 +210,8 @@ def build_simulation(scenario: Scenario, robot: RobotModel, cfg: ControllerConfi
     for name in list(ROBOT_OUTPUTS) + list(ROBOT_INPUTS):
         port = sensors[name] if name in sensors else controller.diagram.GetOutputPort(name)
         loggers[name] = LogVectorOutput(port, builder, log_period)
+    for name in ("estimated_state", "estimated_state_shadow", "estimator_diagnostics", "estimator_diagnostics_shadow"):
+        loggers[name] = LogVectorOutput(controller.diagram.GetOutputPort(name), builder, log_period)
 
     visualizer = None
     if meshcat is not None:

@@ -24,8 +24,8 @@ def align_truth(true_position: np.ndarray) -> np.ndarray:
 
 
 def _valid(est: np.ndarray) -> np.ndarray:
-    """Samples after the estimator's first output (before it, the estimate is all zeros)."""
-    return np.any(est != 0.0, axis=1)
+    """Samples after the estimator's first output (before it, all but the quaternion are zero)."""
+    return np.any(est[:, 0:6] != 0.0, axis=1) | np.any(est[:, 13:25] != 0.0, axis=1)
 
 
 def position_rmse_m(est_position: np.ndarray, true_position: np.ndarray) -> float:
@@ -74,10 +74,10 @@ def plot_estimator_tracking(axes, t: np.ndarray, true_position: np.ndarray, true
                             estimates: dict[str, np.ndarray]) -> None:
     """Figure 6.2: estimated against true position and velocity, one row per variant.
 
-    axes: (n_variants, 2) matplotlib axes (position | velocity); estimates: variant -> (N, 25).
+    axes: rows of (position axes, velocity axes), one per variant (e.g. plt.subplots(n, 2)[1]);
+    estimates: variant -> (N, 25) estimated_state logs.
     """
     truth = align_truth(true_position)
-    axes = np.atleast_2d(axes)
     for row, (variant, est) in zip(axes, estimates.items(), strict=False):
         ok = _valid(est)
         ax_p, ax_v = row[0], row[1]
@@ -93,3 +93,29 @@ def plot_estimator_tracking(axes, t: np.ndarray, true_position: np.ndarray, true
         ax_v.set_ylabel("m/s")
         for ax in (ax_p, ax_v):
             ax.legend(fontsize=6, ncol=3)
+
+
+def estimator_entries(logs: dict[str, np.ndarray], nq: int, selected_variant: str) -> dict:
+    """metrics.json's `estimator` and `estimator_shadow` from a run's logs (None when not logged).
+
+    Ground truth: the plant state log, position q[4:7] and translational velocity v[3:6] in G.
+    """
+    other = "baseline" if selected_variant == "wheel_aware" else "wheel_aware"
+    out = {}
+    for key, variant in (("", selected_variant), ("_shadow", other)):
+        est = logs.get(f"estimated_state{key}")
+        if est is None or "state" not in logs:
+            out[f"estimator{key}"] = None
+            continue
+        x = logs["state"]
+        out[f"estimator{key}"] = estimator_metrics(variant, est, x[:, 4:7], x[:, nq + 3:nq + 6],
+                                                   logs.get(f"estimator_diagnostics{key}"))
+    return out
+
+
+def estimator_timing(estimators, root_context) -> dict:
+    """timing.estimator_ms_p50 / _p99 of the selected estimator's LeafSystem update in a run."""
+    if estimators is None:
+        return {}
+    p50, p99 = estimators.selected.timing_ms(estimators.selected.GetMyContextFromRoot(root_context))
+    return {"estimator_ms_p50": p50, "estimator_ms_p99": p99}

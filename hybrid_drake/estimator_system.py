@@ -137,3 +137,45 @@ def add_estimators(builder: DiagramBuilder, robot: RobotModel, config: Estimator
             builder.Connect(contact_schedule, system.GetInputPort("contact_schedule"))
         systems.append(system)
     return Estimators(*systems)
+
+
+def estimator_config(variant: str, overrides: dict | None = None, rate_hz: float | None = None,
+                     source: str | None = None) -> EstimatorConfig:
+    """EstimatorConfig from a scenario's `estimator: {variant, overrides}` (strict: unknown keys are errors)."""
+    from hybrid_drake.typed_yaml import load_typed
+
+    data = {"variant": variant, **(overrides or {})}
+    if rate_hz is not None and "rate_hz" not in data:
+        data["rate_hz"] = rate_hz
+        data.setdefault("output_lead_s", 1.0 / rate_hz)
+    return load_typed(EstimatorConfig, data, source, prefix="estimator.overrides")
+
+
+def estimator_panels() -> list:
+    """plots.png panels (axes, logs, metrics, prepared) in the manner of Figure 6.2: position and
+    velocity, estimated against true, for the selected estimator and its shadow."""
+    from hybrid_drake.estimator_metrics import plot_estimator_tracking
+
+    def panel(key: str, column: int):
+        def draw(ax, logs, metrics, prepared) -> None:
+            if f"estimated_state{key}" not in logs:
+                ax.set_title("estimator not logged")
+                return
+            nq = 7 + len(prepared.robot.joint_names)
+            x = logs["state"]
+            variant = (metrics.get(f"estimator{key}") or {}).get("variant", key or "selected")
+            axes = [(ax, _Null())] if column == 0 else [(_Null(), ax)]
+            plot_estimator_tracking(axes, logs["t"], x[:, 4:7], x[:, nq + 3:nq + 6],
+                                    {variant: logs[f"estimated_state{key}"]})
+        return draw
+
+    return [panel("", 0), panel("", 1), panel("_shadow", 0), panel("_shadow", 1)]
+
+
+class _Null:
+    """Stands in for the axes a panel does not draw."""
+
+    def plot(self, *args, **kwargs) -> None: ...
+    def set_title(self, *args, **kwargs) -> None: ...
+    def set_ylabel(self, *args, **kwargs) -> None: ...
+    def legend(self, *args, **kwargs) -> None: ...
