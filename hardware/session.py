@@ -104,6 +104,8 @@ def start_up(drives: Drives, buses: dict[str, can.BusABC], imu: ImuDriver, lim: 
                                                       f"{', '.join(missing)}"))
     sent, _ = send_frames(buses, drives.exit_frames())
     res.frames_sent += sent
+    pump(dt)
+    _drain(drives, buses, res)
     return res
 
 

@@ -1,0 +1,331 @@
+"""The hardware diagram against the simulated robot on python-can's virtual bus.
+
+Runs are short in simulated time and not paced (realtime_rate 0), so they are
+deterministic and fast; one CLI run and the benchmark run in real time.
+Every frame any host sends is captured by a sniffer on each virtual channel and checked.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import io
+import math
+import tempfile
+import unittest
+from pathlib import Path
+
+import can
+import numpy as np
+from hybrid_drake.diagrams.hardware import build_hardware_diagram, run_hardware, run_session
+from hybrid_drake.diagrams.simulation import add_plant, add_sensors
+from hybrid_drake.hardware import mini_cheetah_motor as mc
+from hybrid_drake.hardware import odrive, safety
+from hybrid_drake.hardware.bench import run_loop_benchmark
+from hybrid_drake.hardware.config import bundled_config_path, load_hardware_config
+from hybrid_drake.hardware.errors import MalformedFrame
+from hybrid_drake.hardware.imu import SimulatedImu
+from hybrid_drake.hardware.session import new_virtual_prefix
+from pydrake.systems.framework import DiagramBuilder
+
+from hybrid_drake.command_source import USER_COMMAND_SIZE
+from hybrid_drake.robot_interface import ROBOT_INPUTS, ROBOT_OUTPUTS
+from hybrid_drake.robot_model import RobotModel
+from hybrid_drake.scenario import CommandEntry, PlantConfig
+
+CFG = load_hardware_config(bundled_config_path())
+ROBOT = RobotModel.load(CFG.robot)
+LIM = safety.JointLimits.from_config(CFG, ROBOT)
+PERIOD = 1.0 / CFG.loop_rate_hz
+
+
+class Sniffer:
+    """Listens on every virtual channel; frames are tagged with the loop time they were seen at."""
+
+    def __init__(self, prefix: str):
+        self.buses = {name: can.Bus(interface="virtual", channel=f"{prefix}-{name}") for name in CFG.buses}
+        self.frames: list[tuple[float, str, can.Message]] = []
+
+    def drain(self, t: float) -> None:
+        for name, bus in self.buses.items():
+            while (msg := bus.recv(0.0)) is not None:
+                self.frames.append((t, name, msg))
+
+    def close(self) -> None:
+        for bus in self.buses.values():
+            bus.shutdown()
+
+
+def decode_host_frame(bus: str, msg: can.Message):
+    """(joint index, kind, joint-side values) of a host -> drive frame; None for drive -> host."""
+    for i, j in enumerate(CFG.joints):
+        if j.bus != bus:
+            continue
+        d, g, z = j.direction, j.gear_ratio, j.zero_offset
+        if j.driver == "mini_cheetah" and msg.arbitration_id == j.id:
+            kind = mc.classify_command(bytes(msg.data))
+            if kind is not mc.FrameKind.COMMAND:
+                return i, kind.value, None
+            c = mc.unpack_command(bytes(msg.data), CFG.ranges_of(j))
+            return i, "command", (d * c.position / g + z, d * c.velocity / g, d * c.torque_ff * g,
+                                  c.kp * g**2, c.kd * g**2)
+        if j.driver == "odrive" and odrive.split_id(msg.arbitration_id)[0] == j.id:
+            f = odrive.decode(msg.arbitration_id, bytes(msg.data), msg.is_remote_frame)
+            if f.cmd in (odrive.Cmd.HEARTBEAT, odrive.Cmd.GET_ENCODER_ESTIMATES):
+                return None
+            if f.cmd is odrive.Cmd.SET_INPUT_VEL:
+                return i, "command", (0.0, d * f.signals["Input_Vel"] * 2 * math.pi / g,
+                                      d * f.signals["Input_Torque_FF"] * g, 0.0, None)
+            if f.cmd is odrive.Cmd.SET_AXIS_STATE:
+                return i, f"axis_state_{int(f.signals['Axis_Requested_State'])}", None
+            if f.cmd is odrive.Cmd.SET_VEL_GAINS:
+                return i, "vel_gains", f.signals["Vel_Gain"] * g**2 / (2 * math.pi)
+            return i, f.cmd.name.lower(), f.signals
+    return None  # a drive's reply
+
+
+class VirtualRun:
+    """One run_session on a fresh set of virtual channels, with a sniffer and hooks."""
+
+    def __init__(self, duration: float, commands=(), actions=None, before_start=None, cfg=CFG):
+        self.prefix = new_virtual_prefix()
+        self.sniffer = Sniffer(self.prefix)
+        self.samples: dict[float, np.ndarray] = {}
+        self.vrobot = None
+        actions = dict(actions or {})
+
+        def on_tick(t: float, run) -> None:
+            self.vrobot = run.vrobot
+            self.sniffer.drain(t - PERIOD)  # frames sent at the previous tick
+            for at in [a for a in actions if t >= a - 1e-9]:
+                actions.pop(at)(run, self)
+            if abs(t / 0.1 - round(t / 0.1)) < 1e-6:
+                self.samples[round(t, 3)] = run.vrobot.base_position().copy()
+
+        cfg = dataclasses.replace(cfg, commands=list(commands))
+        try:
+            self.summary = run_session(cfg, True, duration, prefix=self.prefix, on_tick=on_tick,
+                                       realtime_rate=0.0, before_start=before_start)
+            self.sniffer.drain(math.inf)
+        finally:
+            self.sniffer.close()
+
+    def host_frames(self):
+        for t, bus, msg in self.sniffer.frames:
+            try:
+                d = decode_host_frame(bus, msg)
+            except MalformedFrame:  # the garbage a test injected
+                continue
+            if d is not None:
+                yield (t, *d)
+
+
+class HardwareVirtualBusTest(unittest.TestCase):
+    @classmethod
+    def setUpClass(cls):
+        garbage = [(0x000, b"\x01\x02\x03", False), (0x7F0, bytes(8), False), (0x089, b"\x00\x01", False),
+                   (0x12345, bytes(8), True), (0x000, bytes.fromhex("097fff7ff7ff"), False)]
+
+        def inject(run, vrun):
+            bus = can.Bus(interface="virtual", channel=f"{vrun.prefix}-can0")
+            for arb, data, ext in garbage:
+                bus.send(can.Message(arbitration_id=arb, data=data, is_extended_id=ext))
+            bus.shutdown()
+
+        cls.n_garbage = len(garbage)
+        cls.vrun = VirtualRun(2.6, commands=[CommandEntry(t=1.3, drive_velocity=[0.4, 0.0])], actions={0.6: inject})
+
+    def test_stands_up_and_drives_with_the_hold_behaviour(self):
+        s = self.vrun.summary
+        self.assertTrue(s["startup"]["ok"])
+        self.assertEqual(s["faults"], [])
+        self.assertGreater(self.vrun.samples[1.2][2], 0.28)  # standing: body near p_def = 0.32 m
+        self.assertGreater(self.vrun.samples[2.6][2], 0.28)
+        self.assertGreater(self.vrun.samples[2.6][0] - self.vrun.samples[1.3][0], 0.1)
+
+    def test_malformed_frames_rejected_and_counted(self):
+        self.assertGreaterEqual(self.vrun.summary["frames"]["malformed"], self.n_garbage)
+        self.assertEqual(self.vrun.summary["faults"], [])
+
+    def test_every_frame_within_limits(self):
+        checked = 0
+        for _, i, kind, values in self.vrun.host_frames():
+            j = CFG.joints[i]
+            if kind == "command":
+                q, v, tau, kp, kd = values
+                if j.driver == "odrive":
+                    q, kp, kd = 0.0, 0.0, 0.0
+                    bad = safety.within_limits(LIM, i, LIM.q_lower[i] if np.isfinite(LIM.q_lower[i]) else 0.0,
+                                               v, tau, kp, kd, (0.0, 1e-4, 1e-5, 0.0, 0.0))
+                else:
+                    lsb = mc.resolution(CFG.ranges_of(j))
+                    g = j.gear_ratio
+                    tol = (lsb.position / g, lsb.velocity / g, lsb.torque_ff * g, lsb.kp * g**2, lsb.kd * g**2)
+                    bad = safety.within_limits(LIM, i, q, v, tau, kp, kd, tol)
+                self.assertEqual(bad, [], f"{j.joint}: {values}")
+                checked += 1
+            elif kind == "vel_gains":
+                self.assertLessEqual(values, max(LIM.kd[i], LIM.damping_kd[i]) + 1e-6)
+        self.assertGreater(checked, 16 * 1000)
+
+    def test_run_ends_with_every_motor_out_of_motor_mode(self):
+        self.assertEqual(self.vrun.summary["virtual"]["active_drives"], [])
+        self.assertFalse(self.vrun.vrobot.drive_states().active.any())
+        last = {}
+        for _, i, kind, _ in self.vrun.host_frames():
+            last[i] = kind
+        for i, j in enumerate(CFG.joints):
+            want = "exit_motor_mode" if j.driver == "mini_cheetah" else f"axis_state_{odrive.AxisState.IDLE}"
+            self.assertEqual(last[i], want, j.joint)
+
+
+def _damping_after(test: unittest.TestCase, run: VirtualRun, t_fault: float) -> None:
+    """Every command frame sent from the fault's tick on is a damping frame (kp 0, no feed-forward)."""
+    seen = set()
+    for t, i, kind, values in run.host_frames():
+        if kind != "command" or t < t_fault - 1e-9:
+            continue
+        q, v, tau, kp, kd = values
+        test.assertAlmostEqual(v, 0.0, delta=0.02, msg=CFG.joints[i].joint)
+        test.assertAlmostEqual(tau, 0.0, delta=0.01 * CFG.joints[i].gear_ratio, msg=CFG.joints[i].joint)
+        if CFG.joints[i].driver == "mini_cheetah":
+            test.assertLess(kp, 0.2)
+            test.assertAlmostEqual(kd, LIM.damping_kd[i], delta=0.01)
+        seen.add(i)
+    test.assertEqual(seen, set(range(16)))
+
+
+class WatchdogTest(unittest.TestCase):
+    def _silence(self, name: str, at: float, duration: float) -> VirtualRun:
+        run = VirtualRun(duration, actions={at: lambda r, _: r.vrobot.silence(name)})
+        faults = run.summary["faults"]
+        self.assertEqual(len(faults), 1, faults)
+        f = faults[0]
+        self.assertIn(name, f["cause"])
+        self.assertIn("silent", f["cause"])
+        timeout = CFG.safety.imu_timeout if name == "imu" else CFG.safety.motor_timeout
+        # The last message left at most one tick before the silence; the fault fires on the
+        # first tick past the timeout.
+        self.assertGreater(f["t"], at)
+        self.assertLessEqual(f["t"], at + timeout + 2 * PERIOD + 1e-9)
+        _damping_after(self, run, f["t"])
+        self.assertEqual(run.summary["virtual"]["active_drives"], [])
+        return run
+
+    def test_motor_that_stops_answering_damps_every_joint(self):
+        self._silence("FR_knee", 1.2, 1.5)
+
+    def test_silent_imu_damps_every_joint(self):
+        self._silence("imu", 0.4, 0.6)
+
+
+class SafetySequencesTest(unittest.TestCase):
+    def test_estop_damps_then_leaves_motor_mode(self):
+        run = VirtualRun(1.8, actions={1.0: lambda r, _: r.press_estop()})
+        faults = run.summary["faults"]
+        self.assertEqual([f["cause"] for f in faults], ["e-stop"])
+        t_stop = faults[0]["t"]
+        self.assertLessEqual(t_stop, 1.0 + 2 * PERIOD)
+        self.assertEqual(run.summary["loop"]["final_mode"], "OFF")
+        exits = [t for t, i, kind, _ in run.host_frames() if kind == "exit_motor_mode"]
+        self.assertGreaterEqual(min(exits), t_stop + CFG.safety.shutdown_damping - PERIOD)
+        _damping_after(self, run, t_stop + PERIOD)
+        self.assertEqual(run.summary["virtual"]["active_drives"], [])
+
+    def test_startup_fails_when_a_motor_does_not_answer(self):
+        run = VirtualRun(1.0, before_start=lambda vr: vr.silence("HL_hip"))
+        s = run.summary
+        self.assertFalse(s["startup"]["ok"])
+        self.assertNotIn("loop", s)
+        self.assertEqual(len(s["faults"]), 1)
+        self.assertIn("HL_hip", s["faults"][0]["cause"])
+        self.assertEqual(s["virtual"]["active_drives"], [])
+
+
+    def test_ctrl_c_damps_then_leaves_motor_mode(self):
+        def interrupt(r, _):
+            raise KeyboardInterrupt
+
+        run = VirtualRun(1.5, actions={0.5: interrupt})
+        s = run.summary
+        self.assertEqual([f["cause"] for f in s["faults"]], ["Ctrl-C"])
+        self.assertTrue(s["loop"]["interrupted"])
+        _damping_after(self, run, 0.5 + PERIOD)
+        self.assertEqual(s["virtual"]["active_drives"], [])
+
+    def test_missed_deadlines_damp_every_joint(self):
+        import time
+
+        prefix = new_virtual_prefix()
+        cfg = dataclasses.replace(CFG, realtime_rate=1.0)
+        faults_at = []
+
+        def on_tick(t, run):
+            if t > 0.3:
+                time.sleep(2.5 * PERIOD)  # a loop that cannot keep up
+            faults_at.append(t)
+
+        s = run_session(cfg, True, 0.4, prefix=prefix, on_tick=on_tick)
+        causes = [f["cause"] for f in s["faults"]]
+        self.assertTrue(any("deadlines" in c for c in causes), causes)
+        self.assertGreaterEqual(s["timing"]["deadline_misses"], CFG.safety.max_missed_deadlines)
+        self.assertEqual(s["loop"]["final_mode"], "DAMPING")
+
+
+class PortParityTest(unittest.TestCase):
+    def test_same_ports_as_the_simulated_robot(self):
+        builder = DiagramBuilder()
+        plant, _, instance = add_plant(builder, PlantConfig(), ROBOT)
+        plant.Finalize()
+        sim_ports = add_sensors(builder, plant, ROBOT, PERIOD, 0)
+        buses = {name: can.Bus(interface="virtual", channel=f"{new_virtual_prefix()}-{name}") for name in CFG.buses}
+        try:
+            station = build_hardware_diagram(CFG, ROBOT, LIM, buses, SimulatedImu(), 1.0)
+        finally:
+            for bus in buses.values():
+                bus.shutdown()
+        hw = station.hardware
+        hw_out = {hw.get_output_port(i).get_name(): hw.get_output_port(i).size() for i in range(hw.num_output_ports())}
+        self.assertEqual(hw_out, {n: p.size() for n, p in sim_ports.items()})
+        self.assertEqual(hw_out, ROBOT_OUTPUTS)
+        hw_in = {hw.get_input_port(i).get_name(): hw.get_input_port(i).size() for i in range(hw.num_input_ports())}
+        self.assertEqual({k: v for k, v in hw_in.items() if k != "estop"}, ROBOT_INPUTS)
+        self.assertEqual(plant.get_desired_state_input_port(instance).size(), ROBOT_INPUTS["joint_desired_state"])
+        self.assertEqual(plant.get_actuation_input_port(instance).size(), ROBOT_INPUTS["joint_feedforward_torque"])
+        ctrl = station.controller.diagram
+        ctrl_in = {ctrl.get_input_port(i).get_name(): ctrl.get_input_port(i).size()
+                   for i in range(ctrl.num_input_ports())}
+        self.assertEqual(ctrl_in, {**ROBOT_OUTPUTS, "user_command": USER_COMMAND_SIZE})
+
+
+class CliAndBenchTest(unittest.TestCase):
+    def test_cli_entry_point(self):
+        with tempfile.TemporaryDirectory() as d:
+            bad = Path(d) / "bad.yaml"
+            bad.write_text(bundled_config_path().read_text() + "loop_rate: 3\n")
+            err = io.StringIO()
+            with contextlib.redirect_stderr(err):
+                self.assertEqual(run_hardware(str(bad), "virtual", 0.2), 2)
+            self.assertEqual(len(err.getvalue().strip().splitlines()), 1)
+            self.assertIn("loop_rate", err.getvalue())
+            with contextlib.redirect_stderr(io.StringIO()):
+                self.assertEqual(run_hardware(str(bundled_config_path()), "bogus", 0.2), 2)
+            fast = Path(d) / "fast.yaml"
+            fast.write_text(bundled_config_path().read_text().replace("realtime_rate: 1.0", "realtime_rate: 0.0"))
+            out = io.StringIO()
+            with contextlib.redirect_stdout(out):
+                code = run_hardware(str(fast), "virtual", 0.3)
+            self.assertEqual(code, 0, out.getvalue())
+            self.assertIn("frames:", out.getvalue())
+            self.assertIn("faults: 0", out.getvalue())
+
+    def test_loop_benchmark_reports_period_statistics(self):
+        r = run_loop_benchmark(1.0)
+        for key in ("period_ms_p50", "period_ms_p99", "jitter_ms_std", "deadline_misses"):
+            self.assertIsNotNone(r[key], key)
+        self.assertGreater(r["ticks"], 400)
+        self.assertAlmostEqual(r["period_ms_p50"], 2.0, delta=0.5)
+
+
+if __name__ == "__main__":
+    unittest.main()
