@@ -170,7 +170,10 @@ def load_scenario(path: str | Path, overrides: list[str] | tuple[str, ...] = ())
     for assignment in overrides:
         data = set_override(data, assignment, str(path))
     scenario = load_typed(Scenario, data, path)
-    from hybrid_drake.controller_config import load_controller_config  # validates overrides now
+    # Validate the layered configs now, so their errors name this file.
+    from hybrid_drake.controller_config import load_controller_config
+    from hybrid_drake.estimator_system import estimator_config
 
-    load_controller_config(scenario, source=str(path))
+    cfg = load_controller_config(scenario, source=str(path))
+    estimator_config(scenario.estimator.variant, scenario.estimator.overrides, cfg.rates.estimator_hz, source=str(path))
     return scenario

@@ -39,6 +39,8 @@ BAD = [
      "allowed: wheel_aware, baseline"),
     ("controller override", "name: x\nduration: 1\ncontroller: {gains: {kp_legs: [1, 2, 3]}}\n",
      "controller.gains.kp_legs", "unknown key"),
+    ("estimator override", "name: x\nduration: 1\nestimator: {overrides: {kapa: 100}}\n",
+     "estimator.overrides.kapa", "unknown key"),
     ("unknown robot", "name: x\nduration: 1\nrobot: spot\n", "robot", "available: wheeled_mini_cheetah"),
     ("yaml syntax", "name: x\nduration: [1\n", "", "invalid YAML"),
 ]
