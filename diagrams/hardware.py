@@ -21,7 +21,7 @@ import numpy as np
 from hybrid_drake.diagrams.controller import ControllerParts, build_controller
 from hybrid_drake.hardware.config import HardwareConfig, load_hardware_config
 from hybrid_drake.hardware.imu import ImuDriver, make_imu
-from hybrid_drake.hardware.robot_hardware import RobotHardware, loop_timing
+from hybrid_drake.hardware.robot_hardware import RobotHardware, loop_timing, send_frames
 from hybrid_drake.hardware.safety import JointLimits, Mode
 from hybrid_drake.hardware.session import (
     LoopClock,
@@ -115,9 +115,10 @@ def run_session(cfg: HardwareConfig, virtual: bool, duration: float | None, *, p
             clock.run_excluded(vrobot.advance_by, dt)
     else:
         pump, clock = sleep_pump, None
-    buses = open_buses(cfg, prefix if virtual else None)
     imu = make_imu(cfg.imu, vrobot.imu if vrobot is not None else None)
+    buses: dict = {}
     try:
+        buses = open_buses(cfg, prefix if virtual else None)
         return _run(cfg, robot, limits, buses, imu, vrobot, pump, clock, duration, on_tick)
     finally:
         close_buses(buses)
@@ -130,7 +131,11 @@ def _run(cfg, robot, limits, buses, imu, vrobot, pump, clock, duration, on_tick)
     wall0 = time.perf_counter()
     station = build_hardware_diagram(cfg, robot, limits, buses, imu, duration if duration else 3600.0, clock)
     hw = station.hardware
-    start = start_up(hw.drives, buses, imu, limits, cfg, pump)
+    try:
+        start = start_up(hw.drives, buses, imu, limits, cfg, pump)
+    except KeyboardInterrupt:
+        send_frames(buses, hw.drives.exit_frames())
+        raise
     summary = {"startup": {"ok": start.ok, "frames_sent": start.frames_sent,
                            "frames_received": start.frames_received}}
     faults = [f.as_dict() for f in start.faults]
@@ -231,13 +236,19 @@ def run_hardware(config_path: str, bus: str | None, duration: float | None) -> i
         if duration is not None and duration <= 0.0:
             raise ConfigError(None, "--duration", "must be > 0 s")
         cfg = load_hardware_config(config_path)
+        if bus is None and cfg.imu.driver == "simulated":
+            raise ConfigError(config_path, "imu.driver",
+                              "'simulated' needs --bus virtual; on the robot: microstrain_mip")
     except ConfigError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
     try:
         summary = run_session(cfg, bus == "virtual", duration)
-    except (can.CanError, OSError) as err:
-        print(f"error: cannot use the CAN buses of {config_path}: {err}", file=sys.stderr)
+    except ConfigError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    except (can.CanError, OSError, ImportError) as err:
+        print(f"error: cannot open the robot's CAN buses or IMU ({config_path}): {err}", file=sys.stderr)
         return 1
     print(format_summary(summary))
     return 0 if not summary["faults"] and summary["startup"]["ok"] else 1

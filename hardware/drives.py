@@ -85,10 +85,12 @@ class Drives:
             clamped += c
         return frames, clamped
 
-    def enter_frames(self, wheel_kd: np.ndarray) -> list[Frame]:
+    def enter_frames(self, wheel_kd: np.ndarray, only: set[int] | None = None) -> list[Frame]:
         """Leg drives into motor mode; wheel axes to velocity control with their gains, closed loop."""
         out: list[Frame] = []
         for i, j in enumerate(self.joints):
+            if only is not None and i not in only:
+                continue
             if j.driver == "mini_cheetah":
                 out.append((j.bus, j.id, mc.ENTER_MOTOR_MODE))
             else:

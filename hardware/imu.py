@@ -197,7 +197,12 @@ class SimulatedImu(ImuDriver):
 
 
 def make_imu(cfg, simulated: SimulatedImu | None = None) -> ImuDriver:
-    """The configured driver (`cfg`: config.ImuConfig); the simulated robot passes its IMU."""
+    """The configured driver (`cfg`: config.ImuConfig). On the virtual bus the simulated robot
+    passes its IMU, which replaces whatever the config names."""
+    if simulated is not None:
+        return simulated
     if cfg.driver == "simulated":
-        return simulated if simulated is not None else SimulatedImu()
+        from hybrid_drake.typed_yaml import ConfigError
+
+        raise ConfigError(None, "imu.driver", "'simulated' needs --bus virtual; on the robot: microstrain_mip")
     return MicrostrainMipImu.open(cfg.port, cfg.baudrate)

@@ -6,6 +6,7 @@ virtual bus. Both sequences only send frames made by `Drives` and limited by `Jo
 
 from __future__ import annotations
 
+import math
 import time
 import uuid
 from collections.abc import Callable
@@ -22,16 +23,21 @@ from hybrid_drake.hardware.robot_hardware import send_frames
 from hybrid_drake.hardware.safety import Fault, JointLimits, damping_command
 
 Pump = Callable[[float], None]
+STARTUP_RETRY = 0.05  # s between repeated "enter motor mode" to drives that have not answered
 
 
 def open_buses(cfg: HardwareConfig, virtual_prefix: str | None = None) -> dict[str, can.BusABC]:
     """One python-can bus per configured bus; on the virtual bus, channels `<prefix>-<name>`."""
-    buses = {}
-    for name, b in cfg.buses.items():
-        if virtual_prefix is not None:
-            buses[name] = can.Bus(interface="virtual", channel=f"{virtual_prefix}-{name}")
-        else:
-            buses[name] = can.Bus(interface=b.interface, channel=b.channel, bitrate=b.bitrate)
+    buses: dict[str, can.BusABC] = {}
+    try:
+        for name, b in cfg.buses.items():
+            if virtual_prefix is not None:
+                buses[name] = can.Bus(interface="virtual", channel=f"{virtual_prefix}-{name}")
+            else:
+                buses[name] = can.Bus(interface=b.interface, channel=b.channel, bitrate=b.bitrate)
+    except BaseException:
+        close_buses(buses)
+        raise
     return buses
 
 
@@ -83,7 +89,7 @@ def start_up(drives: Drives, buses: dict[str, can.BusABC], imu: ImuDriver, lim: 
     dt = 1.0 / cfg.loop_rate_hz
     axis: dict[int, AxisStatus] = {}
     wheels = set(np.flatnonzero(drives.is_wheel).tolist())
-    elapsed = 0.0
+    elapsed, next_retry = 0.0, STARTUP_RETRY
     while elapsed < cfg.safety.startup_timeout:
         pump(dt)
         elapsed += dt
@@ -93,6 +99,11 @@ def start_up(drives: Drives, buses: dict[str, can.BusABC], imu: ImuDriver, lim: 
                  and a.axis_error == 0}
         if len(res.readings) == len(drives.joints) and wheels <= ready and res.imu is not None:
             return res
+        if elapsed >= next_retry - 1e-9:  # a lost frame or reply: ask the silent ones again
+            next_retry += STARTUP_RETRY
+            silent = {i for i in range(len(drives.joints)) if i not in res.readings and i not in wheels}
+            silent |= {i for i in wheels if i not in res.readings or i not in ready}
+            res.frames_sent += send_frames(buses, drives.enter_frames(lim.kd, silent))[0]
     names = [j.joint for j in drives.joints]
     missing = [names[i] for i in range(len(names)) if i not in res.readings]
     missing += [f"{names[i]} (not in closed loop)" for i in sorted(wheels - set(axis))
@@ -120,11 +131,14 @@ def shut_down(drives: Drives, buses: dict[str, can.BusABC], lim: JointLimits, cf
         for i in np.flatnonzero(drives.is_wheel):
             frames += drives.wheel_gain_frames(int(i), float(lim.damping_kd[i]))
         res.frames_sent += send_frames(buses, frames)[0]
-        for _ in range(max(1, round(cfg.safety.shutdown_damping / dt))):
-            frames, _ = drives.command_frames(*damping_command(lim, q_last))
-            res.frames_sent += send_frames(buses, frames)[0]
-            pump(dt)
-            _drain(drives, buses, res)
+        try:
+            for _ in range(max(1, round(cfg.safety.shutdown_damping / dt))):
+                frames, _ = drives.command_frames(*damping_command(lim, q_last))
+                res.frames_sent += send_frames(buses, frames)[0]
+                pump(dt)
+                _drain(drives, buses, res)
+        except KeyboardInterrupt:  # a second Ctrl-C: straight out of motor mode
+            res.faults.append(Fault(math.nan, "shutdown", "Ctrl-C during damping"))
     res.frames_sent += send_frames(buses, drives.exit_frames())[0]
     pump(dt)
     _drain(drives, buses, res)

@@ -39,7 +39,8 @@ joints:
   - {joint: HL_hip, driver: mini_cheetah, bus: can3, id: 2, direction: 1, kp: 60.0, kd: 1.5}
   - {joint: HL_knee, driver: mini_cheetah, bus: can3, id: 3, direction: 1, gear_ratio: 1.555, kp: 60.0, kd: 1.5}
   - {joint: HL_wheel, driver: odrive, bus: can3, id: 4, direction: 1, kp: 0.0, kd: 0.4}
-imu: {driver: simulated}   # microstrain_mip on the robot (3DM-GX5 over USB serial)
+# 3DM-GX5 over USB serial; with --bus virtual the simulated robot's IMU replaces it.
+imu: {driver: microstrain_mip, port: /dev/ttyACM0, baudrate: 921600}
 safety:
   motor_timeout: 0.02        # s; the issue's 20 ms
   imu_timeout: 0.02

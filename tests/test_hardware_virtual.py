@@ -242,6 +242,14 @@ class SafetySequencesTest(unittest.TestCase):
         self.assertEqual(s["virtual"]["active_drives"], [])
 
 
+    def test_latency_drops_and_noise_do_not_trip_the_watchdog(self):
+        rough = dataclasses.replace(CFG, virtual=dataclasses.replace(
+            CFG.virtual, latency=0.0015, drop_rate=0.1, position_noise=0.002, velocity_noise=0.05, seed=3))
+        run = VirtualRun(1.4, cfg=rough)
+        self.assertEqual(run.summary["faults"], [])
+        self.assertGreater(run.summary["virtual"]["dropped"], 500)
+        self.assertGreater(run.samples[1.4][2], 0.28)
+
     def test_ctrl_c_damps_then_leaves_motor_mode(self):
         def interrupt(r, _):
             raise KeyboardInterrupt
@@ -310,6 +318,13 @@ class CliAndBenchTest(unittest.TestCase):
             self.assertIn("loop_rate", err.getvalue())
             with contextlib.redirect_stderr(io.StringIO()):
                 self.assertEqual(run_hardware(str(bundled_config_path()), "bogus", 0.2), 2)
+            sim_imu = Path(d) / "sim_imu.yaml"
+            text = bundled_config_path().read_text()
+            sim_imu.write_text(text.replace("driver: microstrain_mip", "driver: simulated"))
+            err = io.StringIO()
+            with contextlib.redirect_stderr(err):
+                self.assertEqual(run_hardware(str(sim_imu), None, 0.2), 2)  # no simulated IMU on the robot
+            self.assertIn("imu.driver", err.getvalue())
             fast = Path(d) / "fast.yaml"
             fast.write_text(bundled_config_path().read_text().replace("realtime_rate: 1.0", "realtime_rate: 0.0"))
             out = io.StringIO()
