@@ -178,15 +178,13 @@ class MicrostrainMipImu(ImuDriver):
 
 
 class SimulatedImu(ImuDriver):
-    """Samples pushed by the simulated robot (`VirtualRobot`); `silence()` stops them."""
+    """Samples pushed by the simulated robot (`VirtualRobot`), like bytes arriving on a port."""
 
     def __init__(self, maxlen: int = 64):
         self._queue: deque[ImuSample] = deque(maxlen=maxlen)
-        self.silent = False
 
     def push(self, sample: ImuSample) -> None:
-        if not self.silent:
-            self._queue.append(sample)
+        self._queue.append(sample)
 
     def poll(self) -> ImuSample | None:
         if not self._queue:

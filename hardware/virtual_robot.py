@@ -308,7 +308,6 @@ class VirtualRobot:
         s = ctx.get_mutable_abstract_state(0).get_mutable_value()
         names = [j.joint for j in self.drives.joints] + ["imu"]
         s.silent[names.index(name)] = True
-        self.imu.silent = bool(s.silent[-1])
 
     def drive_states(self) -> DriveStates:
         return self._states()

@@ -16,6 +16,8 @@ buses:
 # Firmware default field ranges of the motor controllers (bgkatz/motorcontrol); the drives
 # report at their 6:1 gearbox output, so the knee adds its 1.555 belt (9.33 / 6, the URDF).
 motor_ranges: {p: [-12.5, 12.5], v: [-65.0, 65.0], kp: [0.0, 500.0], kd: [0.0, 5.0], t: [-18.0, 18.0]}
+# The ODrives must stream Get_Encoder_Estimates every 2 ms (encoder_rate_ms, set with
+# odrivetool): the watchdog hears the wheels through it.
 # Directions mirror left and right legs; TO VERIFY on the robot before the first power-up,
 # together with the zero offsets (all 0: the drives are zeroed in the URDF's zero pose).
 joints:
