@@ -154,7 +154,9 @@ def _run(cfg, robot, limits, buses, imu, vrobot, pump, clock, duration, on_tick)
             t = ctx.get_time()
             if vrobot is not None:
                 clock.run_excluded(vrobot.advance_to, t + offset)
-                clock.pace(t, cfg.realtime_rate)
+                st = hw.status(hw_context)
+                if st.wall_start is not None and cfg.realtime_rate > 0.0:  # the loop's own schedule
+                    clock.pace_until(st.wall_start + (t - st.t_start) / cfg.realtime_rate)
             if on_tick is not None:
                 on_tick(t, handle)
             return EventStatus.Succeeded()
@@ -163,13 +165,14 @@ def _run(cfg, robot, limits, buses, imu, vrobot, pump, clock, duration, on_tick)
         # On the robot Drake paces the loop; on the virtual bus the monitor does, on the loop
         # clock that leaves out the simulated robot's own computation (LoopClock).
         simulator.set_target_realtime_rate(cfg.realtime_rate if vrobot is None else 0.0)
-        simulator.Initialize()
         interrupted = False
         # Everything built so far is long-lived: keep the cyclic GC from walking it every few
         # ticks (those walks were the loop's worst stalls, up to 5 ms).
         gc.collect()
         gc.freeze()
         try:
+            simulator.Initialize()
+            simulator.ResetStatistics()  # Drake's real-time pacing starts here
             end = math.inf if duration is None else duration
             while context.get_time() < end:
                 simulator.AdvanceTo(min(end, context.get_time() + 1.0))

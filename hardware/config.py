@@ -114,7 +114,7 @@ class SafetyConfig:
     imu_timeout: float = 0.02  # s without an IMU sample -> damping
     startup_timeout: float = 0.5  # s for every drive to answer "enter motor mode"
     max_missed_deadlines: int = 5  # consecutive late loop ticks -> damping
-    deadline_slack: float = 0.5  # a tick is late when it starts this many periods after its slot
+    deadline_slack: float = 1.0  # periods: a tick is late when it starts after its slot is over
     damping_kd: float = 1.0  # N m s/rad, joint side, legs in damping
     wheel_damping_kd: float = 0.2  # N m s/rad, wheels in damping (ODrive velocity gain)
     shutdown_damping: float = 0.5  # s of damping before exiting motor mode

@@ -159,7 +159,6 @@ class LoopClock:
 
     def __init__(self) -> None:
         self.excluded = 0.0
-        self._anchor: float | None = None
 
     def __call__(self) -> float:
         return time.perf_counter() - self.excluded
@@ -171,12 +170,8 @@ class LoopClock:
         finally:
             self.excluded += time.perf_counter() - t
 
-    def pace(self, t: float, rate: float) -> None:
-        """Sleeps until loop time t is due at `rate` (sim seconds per loop-clock second)."""
-        if rate <= 0.0:
-            return
-        if self._anchor is None:
-            self._anchor = self() - t / rate
-        remaining = self._anchor + t / rate - self()
+    def pace_until(self, wall: float) -> None:
+        """Sleeps until the loop clock reads `wall`."""
+        remaining = wall - self()
         if remaining > 0.0:
             time.sleep(remaining)

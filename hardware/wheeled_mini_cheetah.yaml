@@ -48,7 +48,7 @@ safety:
   imu_timeout: 0.02
   startup_timeout: 0.5
   max_missed_deadlines: 5
-  deadline_slack: 0.5
+  deadline_slack: 1.0        # periods: a tick is late when it starts after its slot is over
   damping_kd: 1.0
   wheel_damping_kd: 0.2
   shutdown_damping: 0.5
