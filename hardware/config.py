@@ -212,11 +212,13 @@ def check_against_model(cfg: HardwareConfig, path: str | Path, joint_names: list
 
 def load_hardware_config(path: str | Path) -> HardwareConfig:
     """Loads and validates hardware/<robot>.yaml (ConfigError on any problem)."""
+    from hybrid_drake.hardware.safety import JointLimits
+
     from hybrid_drake.robot_model import RobotModel
 
     cfg = load_file(HardwareConfig, path)
     robot = RobotModel.load(cfg.robot)
-    check_against_model(cfg, path, robot.joint_names, robot.wheel_joint_names)
+    JointLimits.from_config(cfg, robot, str(path))  # joints, limits and drive ranges agree
     return cfg
 
 

@@ -75,8 +75,15 @@ class JointLimits:
         s = cfg.safety
         wheel = np.array([j.driver == "odrive" for j in cfg.joints])
         damping = np.where(wheel, s.wheel_damping_kd, s.damping_kd)
-        return cls(tuple(robot.joint_names), lo, hi, v_max, tau_max,
-                   np.array([j.kp for j in cfg.joints]), np.array([j.kd for j in cfg.joints]), damping)
+        lim = cls(tuple(robot.joint_names), lo, hi, v_max, tau_max,
+                  np.array([j.kp for j in cfg.joints]), np.array([j.kd for j in cfg.joints]), damping)
+        # A limited command must fit the drives' field ranges, or the protocol would clamp it again.
+        from hybrid_drake.hardware.drives import Drives
+
+        bad = Drives(cfg).check_ranges(lo, hi, v_max, tau_max, lim.kp, np.maximum(lim.kd, damping))
+        if bad:
+            raise ConfigError(source, "motor_ranges", f"{bad[0]}; widen the range or tighten the joint's limit")
+        return lim
 
 
 def limit_command(lim: JointLimits, q: np.ndarray, v: np.ndarray, tau: np.ndarray,

@@ -97,7 +97,7 @@ class MiniCheetahMotorTest(unittest.TestCase):
     def test_malformed_rejected(self):
         for bad in (b"", b"\x01\x02", bytes(7), bytes(9)):
             with self.assertRaises(MalformedFrame):
-                mc.unpack_reply(bad, R) if len(bad) != 6 else None
+                mc.unpack_reply(bad, R)
             with self.assertRaises(MalformedFrame):
                 mc.classify_command(bad)
         with self.assertRaises(MalformedFrame):
@@ -224,6 +224,11 @@ class ConfigTest(unittest.TestCase):
             with self.assertRaises(ConfigError) as ctx:
                 load_hardware_config(tmp / "bad.yaml")
             self.assertIn("joints[2].id", str(ctx.exception))
+            text = self.path.read_text().replace("t: [-18.0, 18.0]", "t: [-10.0, 10.0]", 1)
+            (tmp / "bad.yaml").write_text(text)
+            with self.assertRaises(ConfigError) as ctx:
+                load_hardware_config(tmp / "bad.yaml")
+            self.assertIn("motor_ranges", str(ctx.exception))  # knee 27 N m / 1.555 > 10
             text = self.path.read_text().replace("direction: -1", "direction: 2", 1)
             (tmp / "bad.yaml").write_text(text)
             with self.assertRaises(ConfigError) as ctx:
