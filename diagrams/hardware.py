@@ -224,7 +224,8 @@ def format_summary(s: dict) -> str:
                      f"{t['deadline_misses']} deadline misses")
     if "virtual" in s:
         v = s["virtual"]
-        lines.append(f"virtual robot: {v['replies']} replies, {v['dropped']} dropped, base at {v['base_xyz']}, "
+        lines.append(f"virtual robot: {v['replies']} replies, {v['dropped']} dropped, "
+                     f"base after shutdown at {v['base_xyz']}, "
                      f"drives still active: {', '.join(v['active_drives']) or 'none'}")
     lines.append(f"faults: {len(s['faults'])}")
     lines += [f"  t={x['t']:.3f} s  {x['block']}: {x['cause']}" for x in s["faults"]]
