@@ -4,11 +4,12 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 from pydrake.geometry import Meshcat
 
 from hybrid_drake.command_source import command_at
 from hybrid_drake.diagrams.simulation import build_simulation
-from hybrid_drake.run import make_simulator, prepare
+from hybrid_drake.run import aim_camera, make_simulator, prepare
 from hybrid_drake.teleop import MeshcatTeleop
 
 
@@ -24,6 +25,7 @@ def view_scenario(scenario: str, overrides=(), duration: float | None = None, me
     sim = build_simulation(p.scenario, p.robot, p.config, meshcat=meshcat, command_source=teleop)
     simulator = make_simulator(sim, p.robot)
     simulator.set_target_realtime_rate(1.0)
+    aim_camera(meshcat, np.array([[-1.0, -1.0, 0.0], [1.0, 1.0, 0.0]]))
     print(f"Meshcat: {meshcat.web_url()}  (open it in a browser; Ctrl-C stops)", flush=True)
     end = math.inf if duration is None else duration
     try:
