@@ -85,7 +85,8 @@ class StandHold(LeafSystem):
         self._q_meas = self.DeclareVectorInputPort("leg_joint_position", 12)
         # [started flag, start time, q_start (12)]
         self._ramp = self.DeclareDiscreteState(14)
-        desired = self.DeclareDiscreteState(2 * N_JOINTS)
+        # Until the first tick, command the resting pose (what the robot starts in), not zeros.
+        desired = self.DeclareDiscreteState(np.concatenate([self._q_safe, np.zeros(N_JOINTS)]))
         ff = self.DeclareDiscreteState(N_JOINTS)
         self.DeclarePeriodicDiscreteUpdateEvent(self._dt, 0.0, self._update)
         self.DeclareStateOutputPort("joint_desired_state", desired)
