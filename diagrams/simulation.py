@@ -202,7 +202,7 @@ def build_simulation(scenario: Scenario, robot: RobotModel, cfg: ControllerConfi
     loggers = {
         "state": LogVectorOutput(plant.get_state_output_port(instance), builder, log_period),
         "net_actuation": LogVectorOutput(plant.get_net_actuation_output_port(instance), builder, log_period),
-        "wheel_contact": LogVectorOutput(contacts.get_output_port(), builder, log_period),
+        "contacts": LogVectorOutput(contacts.get_output_port(), builder, log_period),
         "user_command": LogVectorOutput(user_command, builder, log_period),
         "modified_command": LogVectorOutput(controller.diagram.GetOutputPort("modified_command"), builder,
                                             log_period),

@@ -15,7 +15,7 @@ class ContactMonitor(LeafSystem):
     Input ports:
       contact_results (abstract ContactResults, from the plant)
     Output ports (from discrete state):
-      wheel_contact (5): 1 for each wheel (FR, FL, HR, HL) touching anything, then 1 if any
+      contacts (5): 1 for each wheel (FR, FL, HR, HL) touching anything, then 1 if any
         robot body touches an obstacle (geometry welded to the world body).
     """
 
@@ -27,7 +27,7 @@ class ContactMonitor(LeafSystem):
             "contact_results", plant.get_contact_results_output_port().Allocate())
         state = self.DeclareDiscreteState(5)
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
-        self.DeclareStateOutputPort("wheel_contact", state)
+        self.DeclareStateOutputPort("contacts", state)
 
     def _update(self, context: Context, state: DiscreteValues) -> None:
         results = self._results.Eval(context)

@@ -84,7 +84,7 @@ def _torques(ax, logs, metrics, p) -> None:
 
 
 def _contacts(ax, logs, metrics, p) -> None:
-    c = logs["wheel_contact"][:, :4]
+    c = logs["contacts"][:, :4]
     for i, _leg in enumerate(LEGS):
         ax.fill_between(logs["t"], i, i + 0.8 * c[:, i], step="post", alpha=0.7)
     ax.set_yticks(np.arange(4) + 0.4, LEGS)
