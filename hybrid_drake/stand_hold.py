@@ -16,6 +16,7 @@ from hybrid_drake.robot_interface import N_JOINTS
 from hybrid_drake.robot_model import RobotModel
 
 GRAVITY = 9.81
+RAMP_SIZE = 39  # see StandHold.__init__
 
 
 def smoothstep(s: float) -> tuple[float, float]:
@@ -83,8 +84,10 @@ class StandHold(LeafSystem):
         self._dt = 1.0 / rate_hz
         self._cmd = self.DeclareVectorInputPort("modified_command", MODIFIED_COMMAND_SIZE)
         self._q_meas = self.DeclareVectorInputPort("leg_joint_position", 12)
-        # [started flag, start time, q_start (12)]
-        self._ramp = self.DeclareDiscreteState(14)
+        # [started flag, start time, q_start (12), goal height, q_goal (12), tau_goal (12)]: the
+        # goal pose and its feed-forward change only with the height command, so they are
+        # computed when it changes and kept here rather than every tick.
+        self._ramp = self.DeclareDiscreteState(RAMP_SIZE)
         # Until the first tick, command the resting pose (what the robot starts in), not zeros.
         desired = self.DeclareDiscreteState(np.concatenate([self._q_safe, np.zeros(N_JOINTS)]))
         ff = self.DeclareDiscreteState(N_JOINTS)
@@ -92,24 +95,50 @@ class StandHold(LeafSystem):
         self.DeclareStateOutputPort("joint_desired_state", desired)
         self.DeclareStateOutputPort("joint_feedforward_torque", ff)
 
+    def start_ramp(self, t: float, q_measured: np.ndarray, cmd: np.ndarray) -> np.ndarray:
+        """The ramp state for a stand-up starting at t from the measured leg angles."""
+        ramp = np.zeros(RAMP_SIZE)
+        ramp[0], ramp[1] = 1.0, t
+        # A bad encoder sample at start-up must not become the ramp's origin.
+        ramp[2:14] = np.where(np.isfinite(q_measured), q_measured, self._rest.ravel())
+        ramp[14] = np.nan  # no goal yet
+        return self.update_goal(ramp, cmd)
+
+    def update_goal(self, ramp: np.ndarray, cmd: np.ndarray) -> np.ndarray:
+        """Ramp state with the goal pose (IK of the stance at the commanded height) and its
+        gravity feed-forward; unchanged when the height command has not changed."""
+        height = self._h_def + float(np.nan_to_num(ModifiedCommand(cmd).height_off))
+        if ramp[14] == height:
+            return ramp
+        stance = np.stack([np.zeros(4), self._geom.l1, np.full(4, -height)], axis=1)
+        q_goal = np.clip(kinematics.inverse_kinematics(self._geom, stance)[0], self._lower, self._upper)
+        out = ramp.copy()
+        out[14], out[15:27] = height, q_goal.ravel()
+        out[27:39] = self._feedforward(q_goal).ravel()
+        return out
+
+    def _feedforward(self, q: np.ndarray) -> np.ndarray:
+        if not self._cfg.gravity_feedforward:
+            return np.zeros((4, 3))
+        return gravity_feedforward(self._geom, q, self._mass)
+
     def targets(self, t: float, ramp: np.ndarray, cmd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(joint_desired_state (32), joint_feedforward_torque (16)) at time t; no Context needed."""
+        """(joint_desired_state (32), joint_feedforward_torque (16)) at time t for a ramp state
+        from `start_ramp` / `update_goal`; no Context needed."""
         c = ModifiedCommand(np.where(np.isfinite(cmd), cmd, 0.0))
-        q_start = ramp[2:].reshape(4, 3)
-        stance = np.stack([np.zeros(4), self._geom.l1, np.full(4, -(self._h_def + c.height_off))], axis=1)
-        q_goal, _ = kinematics.inverse_kinematics(self._geom, stance)
-        q_goal = np.clip(q_goal, self._lower, self._upper)
+        q_start, q_goal = ramp[2:14].reshape(4, 3), ramp[15:27].reshape(4, 3)
         s, ds = smoothstep((t - ramp[1]) / self._cfg.stand_up_duration)
-        q_d = q_start + s * (q_goal - q_start)
-        v_d = ds / self._cfg.stand_up_duration * (q_goal - q_start)
         if s >= 1.0:
-            # Height changes: joint rate from the pose rate through the stance Jacobian.
-            v_stance = np.tile([0.0, 0.0, -c.height_rate], (4, 1))[:, :, None]
-            v_d = np.linalg.solve(kinematics.jacobian(self._geom, q_d), v_stance)[:, :, 0]
+            q_d, tau = q_goal, ramp[27:39].reshape(4, 3)
+            v_d = np.zeros((4, 3))
+            if c.height_rate != 0.0:  # joint rates from the pose rate through the stance Jacobian
+                v_stance = np.tile([0.0, 0.0, -c.height_rate], (4, 1))[:, :, None]
+                v_d = np.linalg.solve(kinematics.jacobian(self._geom, q_d), v_stance)[:, :, 0]
             wheel_v = wheel_speeds(c.v_drive_x, c.v_yaw, self._wheel_y, np.full(4, self._geom.a_end))
         else:
-            wheel_v = np.zeros(4)
-        tau = gravity_feedforward(self._geom, q_d, self._mass) if self._cfg.gravity_feedforward else np.zeros((4, 3))
+            q_d = q_start + s * (q_goal - q_start)
+            v_d = ds / self._cfg.stand_up_duration * (q_goal - q_start)
+            tau, wheel_v = self._feedforward(q_d), np.zeros(4)
         q_all = np.concatenate([q_d, np.zeros((4, 1))], axis=1).ravel()
         v_all = np.concatenate([v_d, wheel_v[:, None]], axis=1).ravel()
         tau_all = np.concatenate([tau, np.zeros((4, 1))], axis=1).ravel()
@@ -118,13 +147,14 @@ class StandHold(LeafSystem):
         return desired, tau_all
 
     def _update(self, context: Context, state: DiscreteValues) -> None:
-        ramp = context.get_discrete_state(0).get_value().copy()
+        ramp = context.get_discrete_state(0).get_value()
+        cmd = self._cmd.Eval(context)
         if ramp[0] == 0.0:
-            ramp[0], ramp[1] = 1.0, context.get_time()
-            q = self._q_meas.Eval(context)
-            # A bad encoder sample at start-up must not become the ramp's origin.
-            ramp[2:] = np.where(np.isfinite(q), q, self._rest.ravel())
-            state.set_value(0, ramp)
-        desired, tau = self.targets(context.get_time(), ramp, self._cmd.Eval(context))
+            new = self.start_ramp(context.get_time(), self._q_meas.Eval(context), cmd)
+        else:
+            new = self.update_goal(ramp, cmd)
+        if new is not ramp:
+            state.set_value(0, new)
+        desired, tau = self.targets(context.get_time(), new, cmd)
         state.set_value(1, desired)
         state.set_value(2, tau)

@@ -108,8 +108,8 @@ class StandHoldTest(unittest.TestCase):
 
     def test_ramp_starts_at_rest_and_ends_at_default_stance(self):
         rest = np.tile(self.robot.params.rest_pose, 4)
-        ramp = np.concatenate([[1.0, 0.0], rest])
         cmd = np.zeros(MODIFIED_COMMAND_SIZE)
+        ramp = self.hold.start_ramp(0.0, rest, cmd)
         desired, _ = self.hold.targets(0.0, ramp, cmd)
         np.testing.assert_allclose(desired[:16].reshape(4, 4)[:, :3].ravel(), rest)
         desired, tau = self.hold.targets(5.0, ramp, cmd)
@@ -121,17 +121,36 @@ class StandHoldTest(unittest.TestCase):
 
     def test_bad_input_never_leaves_as_nan_or_beyond_limits(self):
         rest = np.tile(self.robot.params.rest_pose, 4)
-        ramp = np.concatenate([[1.0, 0.0], rest])
         cmd = np.full(MODIFIED_COMMAND_SIZE, np.nan)
-        cmd[:5] = 1e6  # absurd accelerations and velocities
+        cmd[:10] = 1e6  # absurd accelerations and velocities
+        ramp = self.hold.start_ramp(0.0, rest, cmd)
         for t in (0.5, 5.0):
             desired, tau = self.hold.targets(t, ramp, cmd)
             self.assertTrue(np.all(np.isfinite(desired)) and np.all(np.isfinite(tau)))
             self.assertTrue(np.all(np.abs(desired[16:]) <= self.robot.velocity_limits))
             self.assertTrue(np.all(np.abs(tau) <= self.robot.effort_limits))
-        ramp[2:5] = np.nan  # a NaN captured as the ramp origin
+        q = rest.copy()
+        q[:3] = np.nan  # a NaN from the encoders when the ramp starts
+        ramp = self.hold.start_ramp(0.0, q, np.zeros(MODIFIED_COMMAND_SIZE))
+        np.testing.assert_array_equal(ramp[2:14], rest)
         desired, tau = self.hold.targets(0.5, ramp, np.zeros(MODIFIED_COMMAND_SIZE))
         self.assertTrue(np.all(np.isfinite(desired)) and np.all(np.isfinite(tau)))
+
+    def test_goal_follows_the_height_command(self):
+        rest = np.tile(self.robot.params.rest_pose, 4)
+        cmd = ModifiedCommand(np.zeros(MODIFIED_COMMAND_SIZE))
+        ramp = self.hold.start_ramp(0.0, rest, cmd[:])
+        self.assertIs(self.hold.update_goal(ramp, cmd[:]), ramp)  # unchanged command: nothing recomputed
+        cmd.height_off, cmd.height_rate = -0.05, -0.15
+        lowered = self.hold.update_goal(ramp, cmd[:])
+        desired, _ = self.hold.targets(5.0, lowered, cmd[:])
+        q = desired[:16].reshape(4, 4)[:, :3]
+        p = kinematics.touchdown_point(self.robot.leg_geometry, q)
+        np.testing.assert_allclose(p[:, 2], -(self.robot.params.default_height - 0.05), atol=1e-9)
+        # Lowering: the stance Jacobian maps the joint rates to a downward wheel-to-hip rate.
+        v = desired[16:].reshape(4, 4)[:, :3]
+        J = kinematics.jacobian(self.robot.leg_geometry, q)
+        np.testing.assert_allclose(np.einsum("lij,lj->li", J, v), np.tile([0.0, 0.0, 0.15], (4, 1)), atol=1e-9)
 
     def test_gravity_feedforward_balances_a_quarter_of_the_weight(self):
         g = self.robot.leg_geometry
