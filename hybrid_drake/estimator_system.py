@@ -7,14 +7,15 @@ Input ports (robot_interface.ROBOT_OUTPUTS, plus the planned contacts):
   contact_schedule (8, optional): planned contact s_phi per leg (FR, FL, HR, HL; 1 contact, 0 swing),
     then the phase through the leg's current contact or swing sub-phase in [0, 1] (Eq. 4.8); a
     negative phase means "no phase": P(c) = s_phi. Unconnected: every leg in contact, P(c) = 1.
-Output ports (computed from state only, so no direct feedthrough):
+Output ports (state outputs, written by the update, so no direct feedthrough):
   estimated_state (25): ESTIMATED_STATE_FIELDS, in G: position (3), velocity (3), orientation
     quaternion w, x, y, z (4), angular velocity of B in G (3), contact points FR, FL, HR, HL (12).
     Zero (identity orientation) until the first valid sample.
   estimator_diagnostics (4): rejected samples by cause (non_finite, stale_imu, wheel_jump), total.
 
-State: one abstract value (the filter's FilterState plus a histogram of update times), updated
-by a periodic unrestricted update at config.rate_hz. Nothing mutable lives on the system.
+State: one abstract value (the filter's FilterState plus a histogram of update times) and the
+two published vectors, all written by a periodic unrestricted update at config.rate_hz.
+Nothing mutable lives on the system.
 """
 
 from __future__ import annotations
@@ -29,7 +30,6 @@ from pydrake.systems.framework import Context, DiagramBuilder, LeafSystem, Outpu
 
 from hybrid_drake.estimator import (
     ESTIMATE_SIZE,
-    REJECTION_CAUSES,
     EstimatorConfig,
     FilterState,
     KalmanEstimator,
@@ -81,12 +81,13 @@ class StateEstimator(LeafSystem):
         self._schedule = self.DeclareVectorInputPort("contact_schedule", CONTACT_SCHEDULE_SIZE)
         initial = EstimatorContextState(self._kf.initial_state(), np.zeros(TIMING_BINS))
         self._state_index = self.DeclareAbstractState(AbstractValue.Make(initial))
+        # The published vectors are copies of what the filter state implies, written by the same
+        # update, so the output ports are plain state outputs (no Python call per evaluation).
+        self._estimate_index = self.DeclareDiscreteState(self._kf.estimate(initial.filter))
+        self._diagnostics_index = self.DeclareDiscreteState(self._kf.diagnostics(initial.filter))
         self.DeclarePeriodicUnrestrictedUpdateEvent(1.0 / config.rate_hz, 0.0, self._update)
-        ticket = {self.abstract_state_ticket(self._state_index)}
-        self.DeclareVectorOutputPort("estimated_state", ESTIMATE_SIZE, self._calc_estimate,
-                                     prerequisites_of_calc=ticket)
-        self.DeclareVectorOutputPort("estimator_diagnostics", len(REJECTION_CAUSES) + 1, self._calc_diagnostics,
-                                     prerequisites_of_calc=ticket)
+        self.DeclareStateOutputPort("estimated_state", self._estimate_index)
+        self.DeclareStateOutputPort("estimator_diagnostics", self._diagnostics_index)
 
     def _read(self, context: Context) -> EstimatorContextState:
         return context.get_abstract_state(self._state_index).get_value()
@@ -103,12 +104,8 @@ class StateEstimator(LeafSystem):
         hist = old.timing_hist.copy()
         hist[min(TIMING_BINS - 1, int((time.perf_counter() - start) * 1e6 / TIMING_BIN_US))] += 1
         state.get_mutable_abstract_state(self._state_index).set_value(EstimatorContextState(new_filter, hist))
-
-    def _calc_estimate(self, context: Context, output) -> None:
-        output.SetFromVector(self._kf.estimate(self._read(context).filter))
-
-    def _calc_diagnostics(self, context: Context, output) -> None:
-        output.SetFromVector(self._kf.diagnostics(self._read(context).filter))
+        state.get_mutable_discrete_state(self._estimate_index).SetFromVector(self._kf.estimate(new_filter))
+        state.get_mutable_discrete_state(self._diagnostics_index).SetFromVector(self._kf.diagnostics(new_filter))
 
     def timing_ms(self, context: Context) -> list[float | None]:
         """(p50, p99) of this estimator's update time in a context, ms (the LeafSystem update, all in)."""
