@@ -24,5 +24,4 @@ ROBOT_INPUTS: dict[str, int] = {
     "joint_feedforward_torque": 16,  # N m, added to the joint PD of the motor drivers
 }
 
-N_LEGS = 4
 N_JOINTS = 16

@@ -146,11 +146,6 @@ def load_file(cls: type[T], path: str | Path) -> T:
     return load_typed(cls, read_yaml(path), path)
 
 
-def as_dict(obj: Any) -> Any:
-    """Dataclass -> plain data (for overrides and for writing configs back)."""
-    return dataclasses.asdict(obj) if dataclasses.is_dataclass(obj) else obj
-
-
 def merge(base: Any, override: Any) -> Any:
     """Recursive mapping merge: keys of `override` replace those of `base`; lists replace whole."""
     if isinstance(base, dict) and isinstance(override, dict):

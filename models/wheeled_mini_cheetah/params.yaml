@@ -5,7 +5,9 @@ scene: scene.dmd.yaml
 base_link: body
 leg_order: [FR, FL, HR, HL]            # thesis figures; also the order of every per-leg array
 joint_suffixes: [abad, hip, knee, wheel]  # joint "<leg>_<suffix>", q1..q4 of Figure 4.3
-# Sign that maps a URDF joint angle to the motor's angle (hardware side); all +1 in simulation.
+# Sign of each URDF joint (abad, hip, knee, wheel) against the angles of Figure 4.3 / Eq. 4.4.
+# All +1: the URDF's axes (abad +x; hip, knee, wheel -y) were chosen so Eq. 4.4 holds as printed.
+# The motors' own directions are per joint in hardware/<robot>.yaml.
 joint_directions: [1, 1, 1, 1]
 a_end: 0.05        # m, wheel radius (thesis 4.2, Figure 4.3)
 b_end: 0.02        # m, tire rim radius (Figure 4.3); the thesis gives no value: 40 mm tire width
