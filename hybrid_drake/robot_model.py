@@ -46,8 +46,9 @@ class RobotParams:
             out.append(("joint_suffixes", "needs abad, hip, knee and wheel"))
         if not 0.0 < self.b_end <= self.a_end:
             out.append(("b_end", "must satisfy 0 < b_end <= a_end (Figure 4.3)"))
-        if len(self.joint_directions) != 4 or any(d not in (-1, 1) for d in self.joint_directions):
-            out.append(("joint_directions", "needs 4 signs, each 1 or -1 (abad, hip, knee, wheel)"))
+        if self.joint_directions != [1, 1, 1, 1]:
+            out.append(("joint_directions", "only [1, 1, 1, 1] is supported: kinematics.py implements Eq. 4.4 "
+                                            "with the URDF's axes as they are"))
         if len(self.rest_pose) != 3:
             out.append(("rest_pose", "needs (abad, hip, knee)"))
         if self.hall_pulses_per_rev <= 0:
