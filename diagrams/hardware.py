@@ -37,10 +37,10 @@ from pydrake.systems.framework import Context, Diagram, DiagramBuilder, EventSta
 from pydrake.systems.primitives import ConstantVectorSource
 
 from hybrid_drake.command_source import add_command_timeline
-from hybrid_drake.controller_config import ControllerConfig
+from hybrid_drake.controller_config import load_controller_config
 from hybrid_drake.robot_interface import ROBOT_INPUTS, ROBOT_OUTPUTS
 from hybrid_drake.robot_model import RobotModel
-from hybrid_drake.typed_yaml import ConfigError, load_typed, read_yaml
+from hybrid_drake.typed_yaml import ConfigError
 
 
 @dataclass
@@ -64,17 +64,12 @@ class RunHandle:
         button.get_mutable_source_value(button.GetMyMutableContextFromRoot(self.context)).SetAtIndex(0, 1.0)
 
 
-def load_robot_controller_config(robot: RobotModel) -> ControllerConfig:
-    path = robot.folder / "controller.yaml"
-    return load_typed(ControllerConfig, read_yaml(path), path)
-
-
 def build_hardware_diagram(cfg: HardwareConfig, robot: RobotModel, limits: JointLimits,
                            buses: dict[str, can.BusABC], imu: ImuDriver, duration: float,
                            clock: Callable[[], float] | None = None) -> HardwareStation:
     builder = DiagramBuilder()
     hw = builder.AddNamedSystem("robot_hardware", RobotHardware(cfg, limits, buses, imu, clock or time.perf_counter))
-    controller = build_controller(robot, load_robot_controller_config(robot))
+    controller = build_controller(robot, load_controller_config(robot.name))
     builder.AddSystem(controller.diagram)
     for name in ROBOT_OUTPUTS:
         builder.Connect(hw.GetOutputPort(name), controller.diagram.GetInputPort(name))

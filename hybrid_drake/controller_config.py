@@ -89,9 +89,11 @@ class ControllerConfig:
     input_modifier: InputModifierConfig = field(default_factory=InputModifierConfig)
 
 
-def load_controller_config(scenario, source: str | None = None) -> ControllerConfig:
-    """The robot's controller.yaml merged with `scenario.controller` (a plain mapping)."""
-    path = robot_dir(scenario.robot) / "controller.yaml"
+def load_controller_config(robot: str, overrides: dict | None = None, source: str | None = None) -> ControllerConfig:
+    """The robot's controller.yaml, with `overrides` (a scenario's `controller:` mapping) on top."""
+    path = robot_dir(robot) / "controller.yaml"
     defaults = read_yaml(path) or {}
-    load_typed(ControllerConfig, defaults, path)  # the defaults file must be valid on its own
-    return load_typed(ControllerConfig, merge(defaults, scenario.controller), source, prefix="controller")
+    config = load_typed(ControllerConfig, defaults, path)  # the defaults file must be valid on its own
+    if not overrides:
+        return config
+    return load_typed(ControllerConfig, merge(defaults, overrides), source, prefix="controller")

@@ -46,7 +46,7 @@ def prepare(scenario: str | Path, overrides: list[str] | tuple[str, ...] = ()) -
     path = find_scenario(scenario)
     sc = load_scenario(path, overrides)
     robot = RobotModel.load(sc.robot)
-    return Prepared(sc, robot, load_controller_config(sc, source=str(path)), path)
+    return Prepared(sc, robot, load_controller_config(sc.robot, sc.controller, source=str(path)), path)
 
 
 def make_simulator(sim: Simulation, robot: RobotModel) -> Simulator:

@@ -174,6 +174,6 @@ def load_scenario(path: str | Path, overrides: list[str] | tuple[str, ...] = ())
     from hybrid_drake.controller_config import load_controller_config
     from hybrid_drake.estimator_system import estimator_config
 
-    cfg = load_controller_config(scenario, source=str(path))
+    cfg = load_controller_config(scenario.robot, scenario.controller, source=str(path))
     estimator_config(scenario.estimator.variant, scenario.estimator.overrides, cfg.rates.estimator_hz, source=str(path))
     return scenario
