@@ -13,14 +13,13 @@ from dataclasses import dataclass
 from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import PassThrough
 
-from hybrid_drake.command_source import USER_COMMAND_SIZE
-from hybrid_drake.controller_config import ControllerConfig
-from hybrid_drake.estimator import EstimatorConfig
-from hybrid_drake.estimator_system import Estimators, add_estimators
-from hybrid_drake.input_modifier import InputModifier
-from hybrid_drake.robot_interface import ROBOT_OUTPUTS
-from hybrid_drake.robot_model import RobotModel
-from hybrid_drake.stand_hold import StandHold
+from hybrid_drake.config.controller_config import ControllerConfig
+from hybrid_drake.control.stand_hold import StandHold
+from hybrid_drake.estimation.state_estimator import Estimators, add_estimators
+from hybrid_drake.model.robot_interface import ROBOT_OUTPUTS
+from hybrid_drake.model.robot_model import RobotModel
+from hybrid_drake.planning.command_source import USER_COMMAND_SIZE
+from hybrid_drake.planning.input_modifier import InputModifier
 
 
 @dataclass
@@ -31,8 +30,7 @@ class ControllerParts:
     estimators: Estimators | None = None  # StateEstimator (4.3): selected variant + shadow
 
 
-def build_controller(robot: RobotModel, cfg: ControllerConfig,
-                     estimator: EstimatorConfig | None = None) -> ControllerParts:
+def build_controller(robot: RobotModel, cfg: ControllerConfig) -> ControllerParts:
     """Assembles the blocks of Figure 5.1 that exist so far behind the fixed port set."""
     builder = DiagramBuilder()
     sensors = {}
@@ -55,8 +53,7 @@ def build_controller(robot: RobotModel, cfg: ControllerConfig,
     builder.ExportOutput(modifier.GetOutputPort("modified_command"), "modified_command")
 
     # State estimator (4.3): the selected variant and the other beside it, on the same sensors.
-    est_cfg = estimator or EstimatorConfig(rate_hz=cfg.rates.estimator_hz, output_lead_s=1.0 / cfg.rates.estimator_hz)
-    estimators = add_estimators(builder, robot, est_cfg, sensors)
+    estimators = add_estimators(builder, robot, cfg.estimator, sensors, rate_hz=cfg.rates.estimator_hz)
     for suffix, system in (("", estimators.selected), ("_shadow", estimators.shadow)):
         builder.ExportOutput(system.GetOutputPort("estimated_state"), f"estimated_state{suffix}")
         builder.ExportOutput(system.GetOutputPort("estimator_diagnostics"), f"estimator_diagnostics{suffix}")

@@ -18,6 +18,12 @@ from dataclasses import dataclass
 
 import can
 import numpy as np
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import Context, Diagram, DiagramBuilder, EventStatus
+from pydrake.systems.primitives import ConstantVectorSource
+
+from hybrid_drake.config.controller_config import load_controller_config
+from hybrid_drake.config.typed_yaml import ConfigError
 from hybrid_drake.diagrams.controller import ControllerParts, build_controller
 from hybrid_drake.hardware.config import HardwareConfig, load_hardware_config
 from hybrid_drake.hardware.imu import ImuDriver, make_imu
@@ -32,15 +38,9 @@ from hybrid_drake.hardware.session import (
     sleep_pump,
     start_up,
 )
-from pydrake.systems.analysis import Simulator
-from pydrake.systems.framework import Context, Diagram, DiagramBuilder, EventStatus
-from pydrake.systems.primitives import ConstantVectorSource
-
-from hybrid_drake.command_source import add_command_timeline
-from hybrid_drake.controller_config import load_controller_config
-from hybrid_drake.robot_interface import ROBOT_INPUTS, ROBOT_OUTPUTS
-from hybrid_drake.robot_model import RobotModel
-from hybrid_drake.typed_yaml import ConfigError
+from hybrid_drake.model.robot_interface import ROBOT_INPUTS, ROBOT_OUTPUTS
+from hybrid_drake.model.robot_model import RobotModel
+from hybrid_drake.planning.command_source import add_command_timeline
 
 
 @dataclass

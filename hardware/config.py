@@ -20,11 +20,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
 
+from hybrid_drake.config.scenario import CommandEntry
+from hybrid_drake.config.typed_yaml import ConfigError, load_file
 from hybrid_drake.hardware import odrive
 from hybrid_drake.hardware.mini_cheetah_motor import MotorRanges
-
-from hybrid_drake.scenario import CommandEntry
-from hybrid_drake.typed_yaml import ConfigError, load_file
 
 
 @dataclass
@@ -213,8 +212,7 @@ def check_against_model(cfg: HardwareConfig, path: str | Path, joint_names: list
 def load_hardware_config(path: str | Path) -> HardwareConfig:
     """Loads and validates hardware/<robot>.yaml (ConfigError on any problem)."""
     from hybrid_drake.hardware.safety import JointLimits
-
-    from hybrid_drake.robot_model import RobotModel
+    from hybrid_drake.model.robot_model import RobotModel
 
     cfg = load_file(HardwareConfig, path)
     robot = RobotModel.load(cfg.robot)

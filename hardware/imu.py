@@ -200,7 +200,7 @@ def make_imu(cfg, simulated: SimulatedImu | None = None) -> ImuDriver:
     if simulated is not None:
         return simulated
     if cfg.driver == "simulated":
-        from hybrid_drake.typed_yaml import ConfigError
+        from hybrid_drake.config.typed_yaml import ConfigError
 
         raise ConfigError(None, "imu.driver", "'simulated' needs --bus virtual; on the robot: microstrain_mip")
     return MicrostrainMipImu.open(cfg.port, cfg.baudrate)

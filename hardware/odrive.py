@@ -19,6 +19,7 @@ from importlib import resources
 from typing import Any
 
 import cantools
+
 from hybrid_drake.hardware.errors import MalformedFrame
 
 NODE_SHIFT = 5

@@ -14,6 +14,9 @@ from collections.abc import Callable
 
 import can
 import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import Context, LeafSystem, State
+
 from hybrid_drake.hardware import odrive
 from hybrid_drake.hardware.config import HardwareConfig
 from hybrid_drake.hardware.drives import AxisStatus, Drives, Frame, JointReading
@@ -29,10 +32,7 @@ from hybrid_drake.hardware.safety import (
     measured_limit_faults,
     watchdog,
 )
-from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import Context, LeafSystem, State
-
-from hybrid_drake.robot_interface import ROBOT_INPUTS, ROBOT_OUTPUTS
+from hybrid_drake.model.robot_interface import ROBOT_INPUTS, ROBOT_OUTPUTS
 
 # Layout of the sensor vector: ROBOT_OUTPUTS in order.
 SLICES: dict[str, slice] = {}

@@ -13,9 +13,9 @@ from dataclasses import dataclass
 from enum import IntEnum
 
 import numpy as np
-from hybrid_drake.hardware.config import HardwareConfig, check_against_model
 
-from hybrid_drake.typed_yaml import ConfigError
+from hybrid_drake.config.typed_yaml import ConfigError
+from hybrid_drake.hardware.config import HardwareConfig, check_against_model
 
 
 class Mode(IntEnum):

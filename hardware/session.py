@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 
 import can
 import numpy as np
+
 from hybrid_drake.hardware import odrive
 from hybrid_drake.hardware.config import HardwareConfig
 from hybrid_drake.hardware.drives import AxisStatus, Drives, JointReading

@@ -1,6 +1,6 @@
 """A simulated robot on python-can's virtual bus: the Drake plant behind emulated drives.
 
-The plant, its sensors and its start pose are the simulation diagram's (`diagrams/simulation.py`:
+The plant, its sensors and its start pose are the simulation diagram's (`hybrid_drake/sim/plant.py`:
 add_plant, set_joint_gains, add_sensors, initial_state). `EmulatedDrives` stands where the
 drives' firmware would: it reads frames from the virtual buses, answers them as the Mini
 Cheetah controllers and ODrives do (every leg frame gets a reply; ODrives stream encoder
@@ -16,7 +16,21 @@ import math
 
 import can
 import numpy as np
-from hybrid_drake.diagrams.simulation import (
+from pydrake.common.value import AbstractValue
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import Context, DiagramBuilder, LeafSystem, State
+
+from hybrid_drake.config.controller_config import ControllerConfig
+from hybrid_drake.config.scenario import PlantConfig
+from hybrid_drake.config.typed_yaml import load_typed, read_yaml
+from hybrid_drake.hardware import mini_cheetah_motor as mc
+from hybrid_drake.hardware import odrive
+from hybrid_drake.hardware.config import HardwareConfig
+from hybrid_drake.hardware.drives import TWO_PI, Drives
+from hybrid_drake.hardware.errors import MalformedFrame
+from hybrid_drake.hardware.imu import ImuSample, SimulatedImu
+from hybrid_drake.model.robot_model import RobotModel
+from hybrid_drake.sim.plant import (
     add_plant,
     add_sensors,
     check_actuator_order,
@@ -24,20 +38,6 @@ from hybrid_drake.diagrams.simulation import (
     set_friction,
     set_joint_gains,
 )
-from hybrid_drake.hardware import mini_cheetah_motor as mc
-from hybrid_drake.hardware import odrive
-from hybrid_drake.hardware.config import HardwareConfig
-from hybrid_drake.hardware.drives import TWO_PI, Drives
-from hybrid_drake.hardware.errors import MalformedFrame
-from hybrid_drake.hardware.imu import ImuSample, SimulatedImu
-from pydrake.common.value import AbstractValue
-from pydrake.systems.analysis import Simulator
-from pydrake.systems.framework import Context, DiagramBuilder, LeafSystem, State
-
-from hybrid_drake.controller_config import ControllerConfig
-from hybrid_drake.robot_model import RobotModel
-from hybrid_drake.scenario import PlantConfig
-from hybrid_drake.typed_yaml import load_typed, read_yaml
 
 AXIS_ERROR_ESTOP = 0x4000  # flag the emulated ODrive raises on Estop (cleared by Clear_Errors)
 

@@ -14,7 +14,7 @@ class RunCommandTest(unittest.TestCase):
     def test_failed_expect_exits_nonzero_and_says_which(self):
         with tempfile.TemporaryDirectory() as out:
             proc = subprocess.run(
-                [sys.executable, "-m", "hybrid_drake.cli", "run", "stand", "--out", out,
+                [sys.executable, "-m", "hybrid_drake.app.cli", "run", "stand", "--out", out,
                  "--set", "duration=1.2", "--set", "expect.min_distance_m=50"],
                 capture_output=True, text=True, timeout=300)
             self.assertEqual(proc.returncode, 1, proc.stderr)
@@ -27,8 +27,8 @@ class RunCommandTest(unittest.TestCase):
     def test_diagram_command_writes_graph(self):
         with tempfile.TemporaryDirectory() as out:
             target = Path(out) / "d.svg"
-            proc = subprocess.run([sys.executable, "-m", "hybrid_drake.cli", "diagram", "stand", "--out", str(target)],
-                                  capture_output=True, text=True, timeout=300)
+            proc = subprocess.run([sys.executable, "-m", "hybrid_drake.app.cli", "diagram", "stand",
+                                   "--out", str(target)], capture_output=True, text=True, timeout=300)
             self.assertEqual(proc.returncode, 0, proc.stderr)
             written = target if target.exists() else target.with_suffix(".dot")
             text = written.read_text()

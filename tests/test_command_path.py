@@ -9,15 +9,21 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
-from hybrid_drake import kinematics
-from hybrid_drake.command_source import GAIT_NAMES, UserCommand, command_at, timeline_trajectory
-from hybrid_drake.controller_config import InputModifierConfig, StandHoldConfig
-from hybrid_drake.disturbances import wrench_at
-from hybrid_drake.input_modifier import MODIFIED_COMMAND_SIZE, InputModifier, ModifiedCommand, modify, step_offset
-from hybrid_drake.robot_model import RobotModel
-from hybrid_drake.scenario import CommandEntry, Disturbance, PoseOffset
-from hybrid_drake.stand_hold import StandHold, gravity_feedforward, smoothstep, wheel_speeds
-from hybrid_drake.wheel_pll import pll_step
+from hybrid_drake.config.controller_config import InputModifierConfig, StandHoldConfig
+from hybrid_drake.config.scenario import CommandEntry, Disturbance, PoseOffset
+from hybrid_drake.control.stand_hold import StandHold, gravity_feedforward, smoothstep, wheel_speeds
+from hybrid_drake.model import kinematics
+from hybrid_drake.model.robot_model import RobotModel
+from hybrid_drake.planning.command_source import GAIT_NAMES, UserCommand, command_at, timeline_trajectory
+from hybrid_drake.planning.input_modifier import (
+    MODIFIED_COMMAND_SIZE,
+    InputModifier,
+    ModifiedCommand,
+    modify,
+    step_offset,
+)
+from hybrid_drake.sim.disturbances import wrench_at
+from hybrid_drake.sim.wheel_pll import pll_step
 
 TIMELINE = [
     CommandEntry(t=0.0, behavior="drive_step", gait="trot", drive_velocity=[0.5, 0.0]),

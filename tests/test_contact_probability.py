@@ -7,7 +7,7 @@ import unittest
 
 import numpy as np
 
-from hybrid_drake.contact_probability import (
+from hybrid_drake.estimation.contact_probability import (
     ContactProbabilityParams,
     contact_probability,
     contact_probability_scalar,

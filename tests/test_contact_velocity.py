@@ -13,8 +13,8 @@ import unittest
 import numpy as np
 import pinocchio as pin
 
-from hybrid_drake import contact_velocity as cv
-from hybrid_drake.robot_model import RobotModel
+from hybrid_drake.model import contact_velocity as cv
+from hybrid_drake.model.robot_model import RobotModel
 
 ROBOT = RobotModel.load("wheeled_mini_cheetah")
 GEOM = ROBOT.leg_geometry

@@ -13,13 +13,14 @@ import numpy as np
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
+from synthetic_driving import drive_straight
 
-from hybrid_drake.estimator import EstimatorConfig, KalmanEstimator, SensorSample, quaternion_to_rotation
-from hybrid_drake.estimator_metrics import estimator_metrics, final_position_error_m, position_rmse_m
-from hybrid_drake.estimator_synthetic import drive_straight
-from hybrid_drake.estimator_system import EstimatedState, add_estimators
-from hybrid_drake.robot_model import RobotModel
-from hybrid_drake.typed_yaml import ConfigError, load_typed
+from hybrid_drake.app.estimator_metrics import estimator_metrics, final_position_error_m, position_rmse_m
+from hybrid_drake.config.estimator_config import EstimatorConfig
+from hybrid_drake.config.typed_yaml import ConfigError, load_typed
+from hybrid_drake.estimation.kalman import KalmanEstimator, SensorSample, quaternion_to_rotation
+from hybrid_drake.estimation.state_estimator import EstimatedState, add_estimators
+from hybrid_drake.model.robot_model import RobotModel
 
 ROBOT = RobotModel.load("wheeled_mini_cheetah")
 WHEEL_LIMIT = float(np.min(ROBOT.velocity_limits[3::4]))
@@ -111,7 +112,7 @@ class FullMatrixEquivalenceTest(unittest.TestCase):
                              height_period_s=0.4)
         cfg = EstimatorConfig(output_lead_s=0.0)
         kf = make("wheel_aware")
-        dt = 1.0 / cfg.rate_hz
+        dt = 1.0 / 500.0
         I3, Z3 = np.eye(3), np.zeros((3, 3))
         F = np.eye(24)
         F[0:3, 3:6] = dt * I3

@@ -9,15 +9,15 @@ import unittest
 from pathlib import Path
 
 import numpy as np
+
+from hybrid_drake.config.typed_yaml import ConfigError, read_yaml
 from hybrid_drake.hardware import mini_cheetah_motor as mc
 from hybrid_drake.hardware import odrive, safety
 from hybrid_drake.hardware.config import bundled_config_path, load_hardware_config
 from hybrid_drake.hardware.drives import AxisStatus, Drives, JointReading
 from hybrid_drake.hardware.errors import MalformedFrame
 from hybrid_drake.hardware.imu import ImuSample, MicrostrainMipImu, MipParser, mip_packet, sample_packet
-
-from hybrid_drake.robot_model import RobotModel
-from hybrid_drake.typed_yaml import ConfigError, read_yaml
+from hybrid_drake.model.robot_model import RobotModel
 
 R = mc.MotorRanges()
 

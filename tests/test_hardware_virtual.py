@@ -17,6 +17,9 @@ from pathlib import Path
 
 import can
 import numpy as np
+from pydrake.systems.framework import DiagramBuilder
+
+from hybrid_drake.config.scenario import CommandEntry, PlantConfig
 from hybrid_drake.diagrams.hardware import build_hardware_diagram, run_hardware, run_session
 from hybrid_drake.diagrams.simulation import add_plant, add_sensors
 from hybrid_drake.hardware import mini_cheetah_motor as mc
@@ -26,12 +29,9 @@ from hybrid_drake.hardware.config import bundled_config_path, load_hardware_conf
 from hybrid_drake.hardware.errors import MalformedFrame
 from hybrid_drake.hardware.imu import SimulatedImu
 from hybrid_drake.hardware.session import new_virtual_prefix
-from pydrake.systems.framework import DiagramBuilder
-
-from hybrid_drake.command_source import USER_COMMAND_SIZE
-from hybrid_drake.robot_interface import ROBOT_INPUTS, ROBOT_OUTPUTS
-from hybrid_drake.robot_model import RobotModel
-from hybrid_drake.scenario import CommandEntry, PlantConfig
+from hybrid_drake.model.robot_interface import ROBOT_INPUTS, ROBOT_OUTPUTS
+from hybrid_drake.model.robot_model import RobotModel
+from hybrid_drake.planning.command_source import USER_COMMAND_SIZE
 
 CFG = load_hardware_config(bundled_config_path())
 ROBOT = RobotModel.load(CFG.robot)

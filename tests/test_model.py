@@ -11,9 +11,9 @@ from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
-from hybrid_drake import kinematics
-from hybrid_drake.resources import models_dir
-from hybrid_drake.robot_model import RobotModel
+from hybrid_drake.config.resources import models_dir
+from hybrid_drake.model import kinematics
+from hybrid_drake.model.robot_model import RobotModel
 
 ROBOT = "wheeled_mini_cheetah"
 

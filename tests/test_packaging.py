@@ -29,7 +29,7 @@ class WheelContentsTest(unittest.TestCase):
             self.assertIn(needed, names)
 
     def test_resources_found_from_the_installed_package(self):
-        from hybrid_drake.resources import find_scenario, robot_dir
+        from hybrid_drake.config.resources import find_scenario, robot_dir
 
         self.assertTrue((robot_dir("wheeled_mini_cheetah") / "wheeled_mini_cheetah.urdf").is_file())
         self.assertEqual(find_scenario("stand").name, "stand.yaml")

@@ -9,8 +9,8 @@ import textwrap
 import unittest
 from pathlib import Path
 
-from hybrid_drake.scenario import load_scenario
-from hybrid_drake.typed_yaml import ConfigError
+from hybrid_drake.config.scenario import load_scenario
+from hybrid_drake.config.typed_yaml import ConfigError
 
 GOOD = """
 name: ok
@@ -39,8 +39,8 @@ BAD = [
      "allowed: wheel_aware, baseline"),
     ("controller override", "name: x\nduration: 1\ncontroller: {gains: {kp_legs: [1, 2, 3]}}\n",
      "controller.gains.kp_legs", "unknown key"),
-    ("estimator override", "name: x\nduration: 1\nestimator: {overrides: {kapa: 100}}\n",
-     "estimator.overrides.kapa", "unknown key"),
+    ("estimator override", "name: x\nduration: 1\ncontroller: {estimator: {kapa: 100}}\n",
+     "controller.estimator.kapa", "unknown key"),
     ("unknown robot", "name: x\nduration: 1\nrobot: spot\n", "robot", "available: wheeled_mini_cheetah"),
     ("yaml syntax", "name: x\nduration: [1\n", "", "invalid YAML"),
 ]
@@ -98,7 +98,7 @@ class CliBadInputTest(unittest.TestCase):
     """Through the real console entry: one line on stderr, exit code 2, no traceback."""
 
     def run_cli(self, *args: str) -> subprocess.CompletedProcess:
-        return subprocess.run([sys.executable, "-m", "hybrid_drake.cli", *args], capture_output=True, text=True,
+        return subprocess.run([sys.executable, "-m", "hybrid_drake.app.cli", *args], capture_output=True, text=True,
                               timeout=120)
 
     def test_bad_files_exit_2_with_one_line(self):

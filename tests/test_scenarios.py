@@ -10,8 +10,8 @@ import tempfile
 import unittest
 from pathlib import Path
 
-from hybrid_drake.resources import scenarios_dir
-from hybrid_drake.run import run_scenario
+from hybrid_drake.app.run import run_scenario
+from hybrid_drake.config.resources import scenarios_dir
 
 OUTPUTS = ("metrics.json", "log.npz", "plots.png", "replay.html")
 DESIGN_KEYS = ("scenario", "sim_time_s", "wall_time_s", "realtime_factor", "fell", "distance_m", "final_base_xyz",

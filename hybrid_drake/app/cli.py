@@ -1,0 +1,132 @@
+"""The `hybrid-drake` command line (DESIGN.md, CLI contract).
+
+Bad input (unknown key, wrong type, missing file, impossible value) ends with one line
+naming the file, the key and what is allowed, exit code 2, and no traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from hybrid_drake.config.typed_yaml import ConfigError
+
+EXIT_EXPECT_FAILED = 1
+EXIT_BAD_INPUT = 2
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from hybrid_drake.app.run import run_scenario
+
+    meshcat = None
+    if args.meshcat:
+        from pydrake.geometry import Meshcat
+
+        meshcat = Meshcat()
+        print(f"Meshcat: {meshcat.web_url()}")
+    result = run_scenario(args.scenario, args.out, args.set, progress=not args.quiet, meshcat=meshcat)
+    mt = result.metrics
+    print(f"{mt['scenario']}: fell={mt['fell']} distance={mt['distance_m']:.2f} m "
+          f"realtime={mt['realtime_factor']:.2f}x")
+    print(f"outputs in {result.out_dir}/ (metrics.json, log.npz, plots.png, replay.html)")
+    if result.failures:
+        for line in result.failures:
+            print(f"FAILED {line}", file=sys.stderr)
+        return EXIT_EXPECT_FAILED
+    return 0
+
+
+def _cmd_view(args: argparse.Namespace) -> int:
+    from hybrid_drake.app.view import view_scenario
+
+    return view_scenario(args.scenario, args.set, duration=args.duration)
+
+
+def _cmd_diagram(args: argparse.Namespace) -> int:
+    from hybrid_drake.app.run import prepare
+    from hybrid_drake.diagrams.simulation import build_simulation
+
+    p = prepare(args.scenario, args.set)
+    sim = build_simulation(p.scenario, p.robot, p.config)
+    out = Path(args.out or f"out/{p.scenario.name}/diagram.svg")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    import pydot
+
+    graphs = pydot.graph_from_dot_data(sim.diagram.GetGraphvizString(max_depth=2))
+    try:
+        out.write_bytes(graphs[0].create_svg())
+    except FileNotFoundError:  # Graphviz's `dot` binary is not installed: keep the source
+        out = out.with_suffix(".dot")
+        out.write_text(sim.diagram.GetGraphvizString(max_depth=2))
+        print("Graphviz `dot` not found (apt-get install graphviz); wrote the DOT source instead")
+    print(f"diagram written to {out}")
+    return 0
+
+
+def _cmd_hardware(args: argparse.Namespace) -> int:
+    try:
+        from hybrid_drake.diagrams.hardware import run_hardware
+    except ImportError as err:
+        print(f"hardware support is not available: {err}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    return run_hardware(args.config, args.bus, args.duration)
+
+
+def _cmd_bench(args: argparse.Namespace) -> int:
+    from hybrid_drake.app.bench import run_benchmarks
+
+    return run_benchmarks(quick=args.quick)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="hybrid-drake", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    run = sub.add_parser("run", help="simulate a scenario and write metrics, logs, plots, replay")
+    run.add_argument("scenario", help="scenario YAML file (or the name of a bundled scenario)")
+    run.add_argument("--out", help="output folder (default out/<scenario name>/)")
+    run.add_argument("--meshcat", action="store_true", help="also show the run live in Meshcat")
+    run.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                     help="override a scenario field, e.g. --set duration=3 --set plant.friction=0.6")
+    run.add_argument("--quiet", action="store_true", help="no progress bar")
+    run.set_defaults(func=_cmd_run)
+
+    view = sub.add_parser("view", help="run a scenario live in Meshcat with browser controls")
+    view.add_argument("scenario")
+    view.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    view.add_argument("--duration", type=float, default=None, help="stop after S simulated seconds")
+    view.set_defaults(func=_cmd_view)
+
+    hw = sub.add_parser("hardware", help="run the controller on the robot over CAN")
+    hw.add_argument("config", help="hardware/<robot>.yaml")
+    hw.add_argument("--bus", choices=["virtual"], default=None, help="run against a simulated robot on a virtual bus")
+    hw.add_argument("--duration", type=float, default=None, help="stop after S seconds")
+    hw.set_defaults(func=_cmd_hardware)
+
+    diagram = sub.add_parser("diagram", help="write the assembled diagram as a Graphviz SVG")
+    diagram.add_argument("scenario")
+    diagram.add_argument("--out")
+    diagram.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    diagram.set_defaults(func=_cmd_diagram)
+
+    bench = sub.add_parser("bench", help="benchmarks: realtime factor, per-block tick times")
+    bench.add_argument("--quick", action="store_true", help="shorter runs")
+    bench.set_defaults(func=_cmd_bench)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except ConfigError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,131 @@
+"""metrics.json of DESIGN.md, computed from a run's logs (plain arrays in, dict out)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import fields
+from typing import Any
+
+import numpy as np
+
+from hybrid_drake.config.scenario import Expect
+
+FALL_HEIGHT_M = 0.12  # DESIGN.md: base below 0.12 m ...
+FALL_TILT_DEG = 60.0  # ... or |roll| / |pitch| above 60 deg at any time
+
+
+def quat_to_rpy(quat_wxyz: np.ndarray) -> np.ndarray:
+    """(N, 4) quaternions -> (N, 3) roll, pitch, yaw (Eq. 4.1 convention, R = Rz Ry Rx)."""
+    w, x, y, z = quat_wxyz.T
+    roll = np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+    pitch = np.arcsin(np.clip(2 * (w * y - z * x), -1.0, 1.0))
+    yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    return np.stack([roll, pitch, yaw], axis=1)
+
+
+def base_metrics(t: np.ndarray, q: np.ndarray, v: np.ndarray, t_settled: float) -> dict[str, Any]:
+    """Fall, distance, pose and tilt from the floating-base state (q: quat wxyz, xyz first; v: w, v in W).
+
+    The fall check covers the whole run (the rest pose sits above the 0.12 m threshold); the
+    tilt maximum starts at t_settled, after the stand-up.
+    """
+    rpy = quat_to_rpy(q[:, :4])
+    xyz = q[:, 4:7]
+    after = t >= t_settled
+    tilt = np.degrees(np.max(np.abs(rpy[:, :2]), axis=1))
+    fell = bool(np.any((xyz[:, 2] < FALL_HEIGHT_M) | (tilt > FALL_TILT_DEG)))
+    return {
+        "fell": fell,
+        "distance_m": float(np.sum(np.linalg.norm(np.diff(xyz[:, :2], axis=0), axis=1))),
+        "final_base_xyz": xyz[-1].tolist(),
+        "final_yaw_rad": float(rpy[-1, 2]),
+        "max_tilt_deg": float(np.max(tilt[after])) if np.any(after) else float(np.max(tilt)),
+    }
+
+
+def velocity_tracking_rmse(t: np.ndarray, q: np.ndarray, v: np.ndarray, v_cmd_yaw: np.ndarray,
+                           t_settled: float) -> float | None:
+    """RMSE between the commanded (filtered, yaw-frame) velocity and the true one, after stand-up."""
+    after = t >= t_settled
+    if not np.any(after):
+        return None
+    yaw = quat_to_rpy(q[:, :4])[:, 2]
+    c, s = np.cos(yaw), np.sin(yaw)
+    v_w = v[:, 3:5]
+    v_yaw = np.stack([c * v_w[:, 0] + s * v_w[:, 1], -s * v_w[:, 0] + c * v_w[:, 1]], axis=1)
+    err = v_yaw[after] - v_cmd_yaw[after]
+    return float(np.sqrt(np.mean(np.sum(err**2, axis=1))))
+
+
+def swing_counts(contact: np.ndarray, dt: float, min_air_s: float = 0.02) -> dict[str, Any]:
+    """Lift-offs per wheel: contact -> no contact lasting at least min_air_s (ignores chatter)."""
+    per_leg = []
+    need = max(1, int(round(min_air_s / dt)))
+    for leg in range(contact.shape[1]):
+        c = contact[:, leg] > 0.5
+        count, air, was_down = 0, 0, bool(c[0])
+        for touching in c:
+            if touching:
+                if air >= need and was_down:
+                    count += 1
+                air, was_down = 0, True
+            else:
+                air += 1
+        if air >= need and was_down:
+            count += 1
+        per_leg.append(count)
+    return {"per_leg": per_leg, "total": int(sum(per_leg))}
+
+
+def work(tau: np.ndarray, qdot: np.ndarray, dt: float, wheel_mask: np.ndarray) -> dict[str, float]:
+    """Sum of |tau * qdot| dt over leg joints and over wheels."""
+    p = np.abs(tau * qdot) * dt
+    return {"legs": float(np.sum(p[:, ~wheel_mask])), "wheels": float(np.sum(p[:, wheel_mask]))}
+
+
+def percentiles_ms(samples_s: list[float]) -> tuple[float | None, float | None]:
+    if not samples_s:
+        return None, None
+    a = np.asarray(samples_s) * 1e3
+    return float(np.percentile(a, 50)), float(np.percentile(a, 99))
+
+
+# expect key -> (metrics path, comparison)
+_CHECKS = {
+    "fell": (("fell",), "eq"),
+    "min_distance_m": (("distance_m",), "ge"),
+    "max_distance_m": (("distance_m",), "le"),
+    "max_tilt_deg": (("max_tilt_deg",), "le"),
+    "max_velocity_tracking_rmse_mps": (("velocity_tracking_rmse_mps",), "le"),
+    "max_estimator_position_rmse_m": (("estimator", "position_rmse_m"), "le"),
+    "max_final_base_height_m": (("final_base_xyz", 2), "le"),
+    "min_final_base_height_m": (("final_base_xyz", 2), "ge"),
+    "max_faults": (("faults", len), "le"),
+    "min_obstacle_contact_s": (("obstacle_contact_s",), "ge"),
+}
+
+
+def _lookup(metrics: dict, path: tuple) -> Any:
+    value: Any = metrics
+    for key in path:
+        if value is None:
+            return None
+        value = key(value) if callable(key) else value[key]
+    return value
+
+
+def check_expect(expect: Expect, metrics: dict) -> list[str]:
+    """The failed checks of a scenario's `expect`, each as one readable line."""
+    failures = []
+    for f in fields(expect):
+        want = getattr(expect, f.name)
+        if want is None:
+            continue
+        path, op = _CHECKS[f.name]
+        got = _lookup(metrics, path)
+        ok = got is not None and not (isinstance(got, float) and math.isnan(got)) and (
+            got == want if op == "eq" else got >= want if op == "ge" else got <= want)
+        if not ok:
+            sign = {"eq": "==", "ge": ">=", "le": "<="}[op]
+            failures.append(f"expect.{f.name}: wanted {sign} {want}, got {got}")
+    return failures

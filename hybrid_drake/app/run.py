@@ -1,0 +1,150 @@
+"""`hybrid-drake run`: simulate a scenario, then write metrics, logs, plots and a replay."""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from pydrake.geometry import Meshcat
+from pydrake.systems.analysis import Simulator
+from tqdm import tqdm
+
+from hybrid_drake.app import metrics as m
+from hybrid_drake.app.estimator_metrics import estimator_entries, estimator_panels, estimator_timing
+from hybrid_drake.app.plots import save_plots
+from hybrid_drake.config.controller_config import ControllerConfig
+from hybrid_drake.config.resources import find_scenario
+from hybrid_drake.config.scenario import Scenario, load_scenario
+from hybrid_drake.diagrams.simulation import Simulation, build_simulation
+from hybrid_drake.model.robot_model import RobotModel
+from hybrid_drake.planning.input_modifier import ModifiedCommand
+from hybrid_drake.sim.plant import initial_state
+
+PROGRESS_CHUNK_S = 0.05
+
+
+@dataclass
+class Prepared:
+    scenario: Scenario
+    robot: RobotModel
+    config: ControllerConfig
+    source: Path
+
+
+@dataclass
+class RunResult:
+    out_dir: Path
+    metrics: dict
+    failures: list[str] = field(default_factory=list)
+
+
+def prepare(scenario: str | Path, overrides: list[str] | tuple[str, ...] = ()) -> Prepared:
+    """Loads and validates everything a run needs; raises ConfigError on bad input."""
+    path = find_scenario(scenario)
+    sc = load_scenario(path, overrides)
+    robot = RobotModel.load(sc.robot)
+    return Prepared(sc, robot, sc.controller, path)
+
+
+def make_simulator(sim: Simulation, robot: RobotModel) -> Simulator:
+    simulator = Simulator(sim.diagram)
+    context = simulator.get_mutable_context()
+    initial_state(sim.plant, sim.plant.GetMyMutableContextFromRoot(context), robot)
+    simulator.Initialize()
+    return simulator
+
+
+def advance(simulator: Simulator, duration: float, progress: bool, label: str) -> float:
+    """Advances to `duration` in chunks with a progress bar in simulated seconds; returns wall time."""
+    start = time.perf_counter()
+    steps = int(np.ceil(duration / PROGRESS_CHUNK_S))
+    with tqdm(total=round(duration, 3), unit="sim s", desc=label, disable=not progress,
+              bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.2f}/{total:.2f} sim s [{elapsed}{postfix}]") as bar:
+        for k in range(1, steps + 1):
+            t = min(duration, k * PROGRESS_CHUNK_S)
+            simulator.AdvanceTo(t)
+            bar.set_postfix_str(f"{t / (time.perf_counter() - start):.1f}x realtime", refresh=False)
+            bar.update(round(t, 3) - bar.n)  # tqdm throttles the redraws itself
+    return time.perf_counter() - start
+
+
+def collect_logs(sim: Simulation, context) -> dict[str, np.ndarray]:
+    """Every logger's samples, plus their common time base `t` (all log at the same period)."""
+    logs = {}
+    for name, logger in sim.loggers.items():
+        log = logger.FindLog(context)
+        logs[name] = log.data().T.copy()
+        logs.setdefault("t", log.sample_times().copy())
+    return logs
+
+
+def compute_metrics(p: Prepared, logs: dict[str, np.ndarray], wall_s: float) -> dict:
+    sc, robot, cfg = p.scenario, p.robot, p.config
+    t = logs["t"]
+    nq = 7 + len(robot.joint_names)  # floating base (quaternion, xyz) + one angle per joint
+    q, v = logs["state"][:, :nq], logs["state"][:, nq:]
+    settled = cfg.hold.stand_up_duration
+    cmd = ModifiedCommand(logs["modified_command"].T)
+    v_cmd = np.stack([cmd.v_drive_x + cmd.v_step_x, cmd.v_drive_y + cmd.v_step_y], axis=1)
+    dt = float(np.median(np.diff(t))) if len(t) > 1 else 0.0
+    wheel_mask = np.array([n.endswith("wheel") for n in robot.joint_names])
+    out = {
+        "scenario": sc.name,
+        "sim_time_s": float(sc.duration),
+        "wall_time_s": wall_s,
+        "realtime_factor": sc.duration / wall_s if wall_s > 0 else None,
+        **m.base_metrics(t, q, v, settled),
+        "velocity_tracking_rmse_mps": m.velocity_tracking_rmse(t, q, v, v_cmd, settled),
+        **estimator_entries(logs, nq, sc.estimator.variant),
+        "swings": m.swing_counts(logs["contacts"][:, :4], dt),
+        "obstacle_contact_s": float(np.sum(logs["contacts"][:, 4]) * dt),
+        "max_base_height_m": float(np.max(q[:, 6])),
+        "work_j": m.work(logs["net_actuation"], v[:, 6:], dt, wheel_mask),
+        "jump": None,
+        "timing": {"mpc_ms_p50": None, "mpc_ms_p99": None, "wbic_ms_p50": None, "wbic_ms_p99": None,
+                   "estimator_ms_p50": None},
+        "rates_hz": {"mpc": cfg.rates.mpc_hz, "wbic": cfg.rates.wbic_hz, "estimator": cfg.rates.estimator_hz},
+        "faults": [],
+    }
+    return out
+
+
+def aim_camera(meshcat: Meshcat, path_xyz: np.ndarray) -> None:
+    """Looks at the middle of the base's path from the side, far enough to see all of it."""
+    lo, hi = path_xyz.min(axis=0), path_xyz.max(axis=0)
+    target = 0.5 * (lo + hi) * np.array([1.0, 1.0, 0.0]) + [0.0, 0.0, 0.2]
+    span = max(1.0, float(np.max(hi[:2] - lo[:2])))
+    meshcat.SetCameraPose(target + np.array([-0.3 * span, -1.1 * span - 0.8, 0.5 * span + 0.4]), target)
+
+
+def run_scenario(scenario: str | Path, out_dir: str | Path | None = None, overrides=(), *,
+                 progress: bool = True, meshcat: Meshcat | None = None, replay: bool = True) -> RunResult:
+    """Simulates a scenario and writes DESIGN.md's outputs into out_dir."""
+    p = prepare(scenario, overrides)
+    out = Path(out_dir) if out_dir else Path("out") / p.scenario.name
+    out.mkdir(parents=True, exist_ok=True)
+    if meshcat is None and replay:
+        meshcat = Meshcat()
+    sim = build_simulation(p.scenario, p.robot, p.config, meshcat=meshcat)
+    simulator = make_simulator(sim, p.robot)
+    if sim.visualizer is not None:
+        sim.visualizer.StartRecording(set_transforms_while_recording=False)
+    wall = advance(simulator, p.scenario.duration, progress, p.scenario.name)
+    context = simulator.get_context()
+    logs = collect_logs(sim, context)
+    metrics = compute_metrics(p, logs, wall)
+    metrics["timing"].update(estimator_timing(sim.controller.estimators, context))
+    failures = m.check_expect(p.scenario.expect, metrics)
+    metrics["expect_failures"] = failures
+    (out / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
+    np.savez_compressed(out / "log.npz", **logs)
+    save_plots(logs, metrics, p, out / "plots.png", extra=estimator_panels())
+    if sim.visualizer is not None:
+        sim.visualizer.StopRecording()
+        sim.visualizer.PublishRecording()
+        aim_camera(meshcat, logs["state"][:, 4:7])
+        (out / "replay.html").write_text(meshcat.StaticHtml())
+    return RunResult(out, metrics, failures)

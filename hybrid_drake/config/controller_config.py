@@ -1,0 +1,127 @@
+"""The one typed controller configuration: the robot's defaults (models/<robot>/controller.yaml)
+with the scenario's `controller:` overrides layered on top, loaded strictly.
+
+Sections: rates, gains (the drives' joint PD, also used by the hardware config), hold,
+input_modifier, estimator, wheel; mpc, wbic, assistant and jump are reserved for the blocks
+of issues #7-#10 and accept no keys until those land.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from hybrid_drake.config.estimator_config import EstimatorConfig
+from hybrid_drake.config.resources import robot_dir
+from hybrid_drake.config.typed_yaml import load_typed, merge, read_yaml
+
+
+@dataclass
+class Rates:
+    estimator_hz: float = 500.0  # thesis 4.1 / 5.5: estimator and WBIC at 500 Hz
+    wbic_hz: float = 500.0
+    mpc_hz: float = 80.0  # thesis 6: MPC above 80 Hz
+    planner_hz: float = 80.0  # trajectory/contact planner and input modifier run with the MPC
+
+    def check(self) -> list[tuple[str, str]]:
+        # A plant at 1-2 kHz bounds every controller rate; below 1 Hz nothing is controlled.
+        return [(k, "must be in [1, 2000] Hz") for k, v in vars(self).items() if not 1.0 <= v <= 2000.0]
+
+
+@dataclass
+class JointGains:
+    """Joint PD of the motor drivers (the plant's actuator PD in simulation)."""
+
+    kp_leg: list[float] = field(default_factory=lambda: [60.0, 60.0, 60.0])  # N m/rad (abad, hip, knee)
+    kd_leg: list[float] = field(default_factory=lambda: [1.5, 1.5, 1.5])  # N m s/rad
+    kd_wheel: float = 0.4  # N m s/rad, wheel velocity loop (ODrive velocity mode)
+
+    def check(self) -> list[tuple[str, str]]:
+        out = []
+        for key, hi in (("kp_leg", 500.0), ("kd_leg", 50.0)):
+            v = getattr(self, key)
+            if len(v) != 3 or not all(0.0 <= g <= hi for g in v):
+                out.append((key, f"needs 3 gains in [0, {hi:g}] (abad, hip, knee)"))
+        if not 0.0 < self.kd_wheel <= 10.0:
+            out.append(("kd_wheel", "must be in (0, 10] N m s/rad"))
+        return out
+
+
+@dataclass
+class StandHoldConfig:
+    """Stand-up and hold behaviour (start-up, and fallback on a controller fault)."""
+
+    stand_up_duration: float = 1.0  # s, rest pose -> default pose along a smooth ramp
+    gravity_feedforward: bool = True  # add -J^T f with f = m g / 4 per wheel
+
+    def check(self) -> list[tuple[str, str]]:
+        out = []
+        if not 0.05 <= self.stand_up_duration <= 60.0:
+            out.append(("stand_up_duration", "must be in [0.05, 60] s"))
+        return out
+
+
+@dataclass
+class InputModifierConfig:
+    """Eq. 5.1-5.5 filter parameters (yaw frame)."""
+
+    beta: float = 0.1  # filter value of Eq. 5.1 per planner tick: 0.125 s time constant at 80 Hz
+    v_max_drive: float = 3.5  # m/s; wheeled ANYmal drives to 4 m/s, our wheels top at 11 m/s
+    a_max_drive: float = 2.0  # m/s^2; 4 wheels x 2.1 N m / 0.05 m / 12.5 kg = 13 m/s^2 peak
+    v_max_step: float = 1.5  # m/s
+    a_max_step: float = 2.0  # m/s^2
+    v_max_yaw: float = 2.0  # rad/s
+    a_max_yaw: float = 4.0  # rad/s^2
+    # Velocity errors that ask for the full acceleration (see input_modifier.filter_velocity).
+    err_scale_drive: float = 0.3  # m/s
+    err_scale_step: float = 0.3  # m/s
+    err_scale_yaw: float = 0.5  # rad/s
+    pose_rate_rpy: float = 0.5  # rad/s, theta_dot_max (Eq. 5.5)
+    pose_rate_height: float = 0.15  # m/s, p_dot_max (Eq. 5.4)
+    max_rpy: list[float] = field(default_factory=lambda: [0.3, 0.3, 0.4])  # rad, posture limits
+    height_range: list[float] = field(default_factory=lambda: [-0.1, 0.05])  # m, h_off limits
+
+    def check(self) -> list[tuple[str, str]]:
+        out = [(k, "must be in (0, 100]") for k, v in vars(self).items()
+               if isinstance(v, float) and not 0.0 < v <= 100.0]
+        if not 0.0 < self.beta <= 1.0:
+            out.append(("beta", "must be in (0, 1]"))
+        if len(self.max_rpy) != 3 or not all(0.0 <= a <= 1.0 for a in self.max_rpy):
+            out.append(("max_rpy", "needs 3 angles in [0, 1] rad"))
+        lo_hi = self.height_range
+        if len(lo_hi) != 2 or not -0.2 <= lo_hi[0] <= 0.0 <= lo_hi[1] <= 0.1:
+            out.append(("height_range", "needs [low, high] with -0.2 <= low <= 0 <= high <= 0.1 m"))
+        return out
+
+
+@dataclass
+class Reserved:
+    """A section kept for a block that has not landed yet: it accepts no keys."""
+
+
+@dataclass
+class ControllerConfig:
+    rates: Rates = field(default_factory=Rates)
+    gains: JointGains = field(default_factory=JointGains)
+    hold: StandHoldConfig = field(default_factory=StandHoldConfig)
+    input_modifier: InputModifierConfig = field(default_factory=InputModifierConfig)
+    estimator: EstimatorConfig = field(default_factory=EstimatorConfig)  # thesis 4.3
+    mpc: Reserved = field(default_factory=Reserved)  # 5.4, issue #7
+    wbic: Reserved = field(default_factory=Reserved)  # 5.5, issue #7
+    assistant: Reserved = field(default_factory=Reserved)  # 5.3, issue #9
+    jump: Reserved = field(default_factory=Reserved)  # 5.1.2, issue #10
+
+
+def controller_defaults(robot: str) -> dict:
+    """The robot's controller.yaml as plain data, checked on its own (errors name that file)."""
+    path = robot_dir(robot) / "controller.yaml"
+    defaults = read_yaml(path) or {}
+    load_typed(ControllerConfig, defaults, path)
+    return defaults
+
+
+def load_controller_config(robot: str, overrides: dict | None = None, source: str | None = None) -> ControllerConfig:
+    """The robot's controller.yaml, with `overrides` (a scenario's `controller:` mapping) on top."""
+    defaults = controller_defaults(robot)
+    if not overrides:
+        return load_typed(ControllerConfig, defaults, robot_dir(robot) / "controller.yaml")
+    return load_typed(ControllerConfig, merge(defaults, overrides), source, prefix="controller")

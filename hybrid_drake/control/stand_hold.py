@@ -1,0 +1,160 @@
+"""Stand-up and hold: joint-space PD from the resting pose to the default pose, then hold it
+while the wheels follow the drive command. Start-up behaviour, and the fallback when the
+locomotion controller reports a fault. The PD itself runs in the joint drivers (the plant's
+actuator PD); this block sends desired joint states and feed-forward torques.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
+
+from hybrid_drake.config.controller_config import StandHoldConfig
+from hybrid_drake.model import kinematics
+from hybrid_drake.model.robot_interface import N_JOINTS
+from hybrid_drake.model.robot_model import RobotModel
+from hybrid_drake.planning.input_modifier import MODIFIED_COMMAND_SIZE, ModifiedCommand
+
+GRAVITY = 9.81
+RAMP_SIZE = 39  # see StandHold.__init__
+
+
+def smoothstep(s: float) -> tuple[float, float]:
+    """Quintic ramp 0 -> 1 on s in [0, 1] with zero end velocities: (value, d value / d s)."""
+    s = min(max(s, 0.0), 1.0)
+    return s**3 * (10 - 15 * s + 6 * s**2), 30 * s**2 * (1 - s) ** 2
+
+
+def wheel_speeds(v_forward: float, yaw_rate: float, wheel_y: np.ndarray, r_eff: np.ndarray) -> np.ndarray:
+    """Wheel joint rates (rad/s) for skid-steer driving at v_forward with yaw_rate.
+
+    A wheel at lateral position y moves at v - yaw_rate * y along the body x axis. The wheel
+    joint turns about -y, so rolling forward is a negative joint rate.
+    """
+    return -(v_forward - yaw_rate * wheel_y) / r_eff
+
+
+def limit_command(desired: np.ndarray, tau: np.ndarray, q_lo: np.ndarray, q_hi: np.ndarray, v_max: np.ndarray,
+                  tau_max: np.ndarray, q_safe: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool]:
+    """Clamps a joint command (32 desired, 16 torques) to the model's limits; a non-finite
+    entry becomes the safe value (q_safe, zero velocity, zero torque). Returns (desired, tau,
+    clean) where clean is False when anything had to be replaced."""
+    n = len(tau)
+    q, v = desired[:n], desired[n:]
+    clean = bool(np.all(np.isfinite(desired)) and np.all(np.isfinite(tau)))
+    q = np.clip(np.where(np.isfinite(q), q, q_safe), q_lo, q_hi)
+    v = np.clip(np.where(np.isfinite(v), v, 0.0), -v_max, v_max)
+    tau = np.clip(np.where(np.isfinite(tau), tau, 0.0), -tau_max, tau_max)
+    return np.concatenate([q, v]), tau, clean
+
+
+def gravity_feedforward(geom: kinematics.LegGeometry, q: np.ndarray, mass: float) -> np.ndarray:
+    """Leg joint torques (4, 3) that hold m g / 4 on each wheel: tau = -J^T f_ground."""
+    f_ground = np.array([0.0, 0.0, mass * GRAVITY / 4.0])
+    return -np.einsum("lij,i->lj", kinematics.jacobian(geom, q), f_ground)
+
+
+class StandHold(LeafSystem):
+    """Stand up from wherever the legs are, then hold the default pose and drive.
+
+    Input ports:
+      modified_command (ModifiedCommand layout): drive velocity, yaw rate, height offset.
+      leg_joint_position (12): measured, to start the ramp from the resting pose.
+    Output ports (from discrete state, updated at `rate_hz`):
+      joint_desired_state (32): desired positions (16) then velocities (16), leg-major.
+      joint_feedforward_torque (16)
+    Every output is finite and within the URDF's position, velocity and effort limits.
+    """
+
+    def __init__(self, robot: RobotModel, cfg: StandHoldConfig, rate_hz: float):
+        super().__init__()
+        self._geom = robot.leg_geometry
+        self._cfg = cfg
+        self._mass = robot.total_mass
+        self._h_def = robot.params.default_height
+        self._lower, self._upper = robot.leg_position_limits
+        rest = np.tile(robot.params.rest_pose, (4, 1))
+        self._rest = rest
+        # Limits of all 16 joints (wheels: unbounded angle) for the final clamp.
+        self._q_lo = np.concatenate([self._lower, np.full((4, 1), -np.inf)], axis=1).ravel()
+        self._q_hi = np.concatenate([self._upper, np.full((4, 1), np.inf)], axis=1).ravel()
+        self._q_safe = np.concatenate([rest, np.zeros((4, 1))], axis=1).ravel()
+        self._v_max, self._tau_max = robot.velocity_limits, robot.effort_limits
+        self._wheel_y = self._geom.hip_offsets[:, 1] + self._geom.l1
+        self._dt = 1.0 / rate_hz
+        self._cmd = self.DeclareVectorInputPort("modified_command", MODIFIED_COMMAND_SIZE)
+        self._q_meas = self.DeclareVectorInputPort("leg_joint_position", 12)
+        # [started flag, start time, q_start (12), goal height, q_goal (12), tau_goal (12)]: the
+        # goal pose and its feed-forward change only with the height command, so they are
+        # computed when it changes and kept here rather than every tick.
+        self._ramp = self.DeclareDiscreteState(RAMP_SIZE)
+        # Until the first tick, command the resting pose (what the robot starts in), not zeros.
+        desired = self.DeclareDiscreteState(np.concatenate([self._q_safe, np.zeros(N_JOINTS)]))
+        ff = self.DeclareDiscreteState(N_JOINTS)
+        self.DeclarePeriodicDiscreteUpdateEvent(self._dt, 0.0, self._update)
+        self.DeclareStateOutputPort("joint_desired_state", desired)
+        self.DeclareStateOutputPort("joint_feedforward_torque", ff)
+
+    def start_ramp(self, t: float, q_measured: np.ndarray, cmd: np.ndarray) -> np.ndarray:
+        """The ramp state for a stand-up starting at t from the measured leg angles."""
+        ramp = np.zeros(RAMP_SIZE)
+        ramp[0], ramp[1] = 1.0, t
+        # A bad encoder sample at start-up must not become the ramp's origin.
+        ramp[2:14] = np.where(np.isfinite(q_measured), q_measured, self._rest.ravel())
+        ramp[14] = np.nan  # no goal yet
+        return self.update_goal(ramp, cmd)
+
+    def update_goal(self, ramp: np.ndarray, cmd: np.ndarray) -> np.ndarray:
+        """Ramp state with the goal pose (IK of the stance at the commanded height) and its
+        gravity feed-forward; unchanged when the height command has not changed."""
+        height = self._h_def + float(np.nan_to_num(ModifiedCommand(cmd).height_off))
+        if ramp[14] == height:
+            return ramp
+        stance = np.stack([np.zeros(4), self._geom.l1, np.full(4, -height)], axis=1)
+        q_goal = np.clip(kinematics.inverse_kinematics(self._geom, stance)[0], self._lower, self._upper)
+        out = ramp.copy()
+        out[14], out[15:27] = height, q_goal.ravel()
+        out[27:39] = self._feedforward(q_goal).ravel()
+        return out
+
+    def _feedforward(self, q: np.ndarray) -> np.ndarray:
+        if not self._cfg.gravity_feedforward:
+            return np.zeros((4, 3))
+        return gravity_feedforward(self._geom, q, self._mass)
+
+    def targets(self, t: float, ramp: np.ndarray, cmd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(joint_desired_state (32), joint_feedforward_torque (16)) at time t for a ramp state
+        from `start_ramp` / `update_goal`; no Context needed."""
+        c = ModifiedCommand(np.where(np.isfinite(cmd), cmd, 0.0))
+        q_start, q_goal = ramp[2:14].reshape(4, 3), ramp[15:27].reshape(4, 3)
+        s, ds = smoothstep((t - ramp[1]) / self._cfg.stand_up_duration)
+        if s >= 1.0:
+            q_d, tau = q_goal, ramp[27:39].reshape(4, 3)
+            v_d = np.zeros((4, 3))
+            if c.height_rate != 0.0:  # joint rates from the pose rate through the stance Jacobian
+                v_stance = np.tile([0.0, 0.0, -c.height_rate], (4, 1))[:, :, None]
+                v_d = np.linalg.solve(kinematics.jacobian(self._geom, q_d), v_stance)[:, :, 0]
+            wheel_v = wheel_speeds(c.v_drive_x, c.v_yaw, self._wheel_y, np.full(4, self._geom.a_end))
+        else:
+            q_d = q_start + s * (q_goal - q_start)
+            v_d = ds / self._cfg.stand_up_duration * (q_goal - q_start)
+            tau, wheel_v = self._feedforward(q_d), np.zeros(4)
+        q_all = np.concatenate([q_d, np.zeros((4, 1))], axis=1).ravel()
+        v_all = np.concatenate([v_d, wheel_v[:, None]], axis=1).ravel()
+        tau_all = np.concatenate([tau, np.zeros((4, 1))], axis=1).ravel()
+        desired, tau_all, _ = limit_command(np.concatenate([q_all, v_all]), tau_all, self._q_lo, self._q_hi,
+                                            self._v_max, self._tau_max, self._q_safe)
+        return desired, tau_all
+
+    def _update(self, context: Context, state: DiscreteValues) -> None:
+        ramp = context.get_discrete_state(0).get_value()
+        cmd = self._cmd.Eval(context)
+        if ramp[0] == 0.0:
+            new = self.start_ramp(context.get_time(), self._q_meas.Eval(context), cmd)
+        else:
+            new = self.update_goal(ramp, cmd)
+        if new is not ramp:
+            state.set_value(0, new)
+        desired, tau = self.targets(context.get_time(), new, cmd)
+        state.set_value(1, desired)
+        state.set_value(2, tau)

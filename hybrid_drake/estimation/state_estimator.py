@@ -1,0 +1,137 @@
+"""StateEstimator: the Kalman filter of thesis 4.3 as a Drake LeafSystem (block "StateEstimator" of Figure 5.1).
+
+Input ports (robot_interface.ROBOT_OUTPUTS, plus the planned contacts):
+  imu_orientation (4: w, x, y, z of B in G), imu_angular_velocity (3, B),
+  imu_linear_acceleration (3, specific force in B), leg_joint_position (12), leg_joint_velocity (12),
+  wheel_position (4), wheel_velocity (4),
+  contact_schedule (8, optional): planned contact s_phi per leg (FR, FL, HR, HL; 1 contact, 0 swing),
+    then the phase through the leg's current contact or swing sub-phase in [0, 1] (Eq. 4.8); a
+    negative phase means "no phase": P(c) = s_phi. Unconnected: every leg in contact, P(c) = 1.
+Output ports (state outputs, written by the update, so no direct feedthrough):
+  estimated_state (25): ESTIMATED_STATE_FIELDS, in G: position (3), velocity (3), orientation
+    quaternion w, x, y, z (4), angular velocity of B in G (3), contact points FR, FL, HR, HL (12).
+    Zero (identity orientation) until the first valid sample.
+  estimator_diagnostics (4): rejected samples by cause (non_finite, stale_imu, wheel_jump), total.
+
+State: one abstract value (the filter's FilterState plus a histogram of update times) and the
+two published vectors, all written by a periodic unrestricted update at rate_hz.
+Nothing mutable lives on the system.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.common.containers import namedview
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import Context, DiagramBuilder, LeafSystem, OutputPort, State
+
+from hybrid_drake.config.estimator_config import EstimatorConfig
+from hybrid_drake.estimation.kalman import (
+    ESTIMATE_SIZE,
+    FilterState,
+    KalmanEstimator,
+    SensorSample,
+)
+from hybrid_drake.model.robot_interface import ROBOT_OUTPUTS
+from hybrid_drake.model.robot_model import RobotModel
+
+ESTIMATED_STATE_FIELDS = (["x", "y", "z", "vx", "vy", "vz", "qw", "qx", "qy", "qz", "wx", "wy", "wz"]
+                          + [f"{leg}_{c}" for leg in ("FR", "FL", "HR", "HL") for c in "xyz"])
+EstimatedState = namedview("EstimatedState", ESTIMATED_STATE_FIELDS)
+assert len(ESTIMATED_STATE_FIELDS) == ESTIMATE_SIZE
+CONTACT_SCHEDULE_SIZE = 8
+DEFAULT_SCHEDULE = np.array([1.0] * 4 + [-1.0] * 4)
+TIMING_BIN_US = 2.0  # update-time histogram: 2 us bins up to 4 ms, the last bin catches the rest
+TIMING_BINS = 2000
+SENSOR_PORTS = tuple(ROBOT_OUTPUTS)
+
+
+@dataclass(frozen=True)
+class EstimatorContextState:
+    """The abstract state: the filter state and the histogram of its update times."""
+
+    filter: FilterState
+    timing_hist: np.ndarray  # (TIMING_BINS,) counts
+
+    def __deepcopy__(self, memo) -> EstimatorContextState:
+        return self  # a value (see FilterState.__deepcopy__); the histogram is replaced, never written
+
+
+def timing_percentiles_ms(hist: np.ndarray, percentiles=(50.0, 99.0)) -> list[float | None]:
+    """Percentiles of the update time from the histogram (bin centres), ms."""
+    total = hist.sum()
+    if total == 0:
+        return [None for _ in percentiles]
+    cdf = np.cumsum(hist) / total
+    return [float((np.searchsorted(cdf, p / 100.0) + 0.5) * TIMING_BIN_US * 1e-3) for p in percentiles]
+
+
+class StateEstimator(LeafSystem):
+    """See the module docstring for ports and state."""
+
+    def __init__(self, robot: RobotModel, config: EstimatorConfig, rate_hz: float = 500.0):
+        super().__init__()
+        wheel_limit = float(np.min(robot.velocity_limits[3::4]))
+        self._kf = KalmanEstimator(robot.leg_geometry, config, wheel_limit, robot.params.hall_pulses_per_rev, rate_hz)
+        self.variant = config.variant
+        self._inputs = {name: self.DeclareVectorInputPort(name, size) for name, size in ROBOT_OUTPUTS.items()}
+        self._schedule = self.DeclareVectorInputPort("contact_schedule", CONTACT_SCHEDULE_SIZE)
+        initial = EstimatorContextState(self._kf.initial_state(), np.zeros(TIMING_BINS))
+        self._state_index = self.DeclareAbstractState(AbstractValue.Make(initial))
+        # The published vectors are copies of what the filter state implies, written by the same
+        # update, so the output ports are plain state outputs (no Python call per evaluation).
+        self._estimate_index = self.DeclareDiscreteState(self._kf.estimate(initial.filter))
+        self._diagnostics_index = self.DeclareDiscreteState(self._kf.diagnostics(initial.filter))
+        self.DeclarePeriodicUnrestrictedUpdateEvent(1.0 / rate_hz, 0.0, self._update)
+        self.DeclareStateOutputPort("estimated_state", self._estimate_index)
+        self.DeclareStateOutputPort("estimator_diagnostics", self._diagnostics_index)
+
+    def _read(self, context: Context) -> EstimatorContextState:
+        return context.get_abstract_state(self._state_index).get_value()
+
+    def _update(self, context: Context, state: State) -> None:
+        start = time.perf_counter()
+        get = {name: port.Eval(context) for name, port in self._inputs.items()}
+        schedule = self._schedule.Eval(context) if self._schedule.HasValue(context) else DEFAULT_SCHEDULE
+        sample = SensorSample(get["imu_orientation"], get["imu_angular_velocity"], get["imu_linear_acceleration"],
+                              get["leg_joint_position"], get["leg_joint_velocity"], get["wheel_position"],
+                              get["wheel_velocity"], schedule)
+        old = self._read(context)
+        new_filter = self._kf.step(old.filter, sample)
+        hist = old.timing_hist.copy()
+        hist[min(TIMING_BINS - 1, int((time.perf_counter() - start) * 1e6 / TIMING_BIN_US))] += 1
+        state.get_mutable_abstract_state(self._state_index).set_value(EstimatorContextState(new_filter, hist))
+        state.get_mutable_discrete_state(self._estimate_index).SetFromVector(self._kf.estimate(new_filter))
+        state.get_mutable_discrete_state(self._diagnostics_index).SetFromVector(self._kf.diagnostics(new_filter))
+
+    def timing_ms(self, context: Context) -> list[float | None]:
+        """(p50, p99) of this estimator's update time in a context, ms (the LeafSystem update, all in)."""
+        return timing_percentiles_ms(self._read(context).timing_hist)
+
+
+@dataclass
+class Estimators:
+    """The selected estimator (feeds the controller) and the shadow (the other variant, beside it)."""
+
+    selected: StateEstimator
+    shadow: StateEstimator
+
+
+def add_estimators(builder: DiagramBuilder, robot: RobotModel, config: EstimatorConfig,
+                   sensors: dict[str, OutputPort], contact_schedule: OutputPort | None = None,
+                   rate_hz: float = 500.0) -> Estimators:
+    """Adds the selected variant and the other one, both reading the same sensor ports."""
+    other = "baseline" if config.variant == "wheel_aware" else "wheel_aware"
+    systems = []
+    for variant, name in ((config.variant, "state_estimator"), (other, "state_estimator_shadow")):
+        cfg = EstimatorConfig(**{**vars(config), "variant": variant})
+        system = builder.AddNamedSystem(name, StateEstimator(robot, cfg, rate_hz))
+        for port in SENSOR_PORTS:
+            builder.Connect(sensors[port], system.GetInputPort(port))
+        if contact_schedule is not None:
+            builder.Connect(contact_schedule, system.GetInputPort("contact_schedule"))
+        systems.append(system)
+    return Estimators(*systems)

@@ -1,0 +1,172 @@
+"""The robot as the controller sees it: params YAML + the URDF read through pinocchio.
+
+Everything physical (masses, inertias, link lengths, hip positions, limits, rotor
+inertias) comes from the URDF; `params.yaml` holds only what a URDF cannot say.
+"""
+
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass, field
+from functools import cached_property
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from hybrid_drake.config.resources import robot_dir
+from hybrid_drake.config.typed_yaml import load_file
+from hybrid_drake.model.kinematics import LegGeometry
+
+DRAKE_NS = "{http://drake.mit.edu}"
+
+
+@dataclass
+class RobotParams:
+    """models/<robot>/params.yaml."""
+
+    urdf: str
+    scene: str
+    base_link: str
+    leg_order: list[str]
+    joint_suffixes: list[str]
+    joint_directions: list[int]
+    a_end: float  # m, wheel radius (Figure 4.3)
+    b_end: float  # m, tire rim radius (Figure 4.3)
+    default_height: float  # m, default pose height p_def
+    rest_pose: list[float]  # rad, (abad, hip, knee) of the folded start pose
+    hall_pulses_per_rev: int
+    imu_frame: str
+
+    def check(self) -> list[tuple[str, str]]:
+        out = []
+        if len(self.leg_order) != 4:
+            out.append(("leg_order", "needs 4 legs"))
+        if len(self.joint_suffixes) != 4:
+            out.append(("joint_suffixes", "needs abad, hip, knee and wheel"))
+        if not 0.0 < self.b_end <= self.a_end:
+            out.append(("b_end", "must satisfy 0 < b_end <= a_end (Figure 4.3)"))
+        if self.joint_directions != [1, 1, 1, 1]:
+            out.append(("joint_directions", "only [1, 1, 1, 1] is supported: kinematics.py implements Eq. 4.4 "
+                                            "with the URDF's axes as they are"))
+        if len(self.rest_pose) != 3:
+            out.append(("rest_pose", "needs (abad, hip, knee)"))
+        if self.hall_pulses_per_rev <= 0:
+            out.append(("hall_pulses_per_rev", "must be positive"))
+        return out
+
+
+@dataclass
+class RobotModel:
+    """One robot: its folder, params, pinocchio model and derived leg geometry."""
+
+    name: str
+    folder: Path
+    params: RobotParams
+    pin_model: pin.Model = field(repr=False)
+
+    @classmethod
+    def load(cls, name: str) -> RobotModel:
+        folder = robot_dir(name)
+        params = load_file(RobotParams, folder / "params.yaml")
+        urdf = folder / params.urdf
+        model = pin.buildModelFromUrdf(str(urdf), pin.JointModelFreeFlyer())
+        _set_armature(model, urdf)
+        return cls(name, folder, params, model)
+
+    @property
+    def urdf_path(self) -> Path:
+        return self.folder / self.params.urdf
+
+    @property
+    def scene_path(self) -> Path:
+        return self.folder / self.params.scene
+
+    @property
+    def legs(self) -> list[str]:
+        return list(self.params.leg_order)
+
+    @property
+    def joint_names(self) -> list[str]:
+        """All 16 actuated joints, leg-major: FR_abad, FR_hip, FR_knee, FR_wheel, FL_abad, ..."""
+        return [f"{leg}_{s}" for leg in self.legs for s in self.params.joint_suffixes]
+
+    @property
+    def leg_joint_names(self) -> list[str]:
+        return [f"{leg}_{s}" for leg in self.legs for s in self.params.joint_suffixes[:3]]
+
+    @property
+    def wheel_joint_names(self) -> list[str]:
+        return [f"{leg}_{self.params.joint_suffixes[3]}" for leg in self.legs]
+
+    @cached_property
+    def total_mass(self) -> float:
+        return float(pin.computeTotalMass(self.pin_model))
+
+    def _joint(self, name: str):
+        jid = self.pin_model.getJointId(name)
+        if jid >= self.pin_model.njoints:
+            raise KeyError(f"joint {name} not in {self.urdf_path}")
+        return jid
+
+    @cached_property
+    def leg_geometry(self) -> LegGeometry:
+        """Hip positions and link lengths of Eq. 4.4, from the URDF joint placements."""
+        abad, hip, knee, wheel = self.params.joint_suffixes
+        m = self.pin_model
+        offsets, l1, l2, l3 = [], [], [], []
+        for leg in self.legs:
+            p_abad = m.jointPlacements[self._joint(f"{leg}_{abad}")].translation
+            p_hip = m.jointPlacements[self._joint(f"{leg}_{hip}")].translation
+            p_knee = m.jointPlacements[self._joint(f"{leg}_{knee}")].translation
+            p_wheel = m.jointPlacements[self._joint(f"{leg}_{wheel}")].translation
+            offsets.append(p_abad.copy())
+            l1.append(p_hip[1] + p_knee[1] + p_wheel[1])
+            l2.append(-p_knee[2])
+            l3.append(-p_wheel[2])
+        return LegGeometry(np.array(offsets), np.array(l1), np.array(l2), np.array(l3),
+                           self.params.a_end, self.params.b_end)
+
+    def _limits(self, attr: str, names: list[str]) -> np.ndarray:
+        vec = getattr(self.pin_model, attr)
+        return np.array([vec[self._idx(n, attr)] for n in names])
+
+    def _idx(self, name: str, attr: str) -> int:
+        j = self.pin_model.joints[self._joint(name)]
+        return j.idx_v if attr in ("effortLimit", "velocityLimit") else j.idx_q
+
+    @cached_property
+    def effort_limits(self) -> np.ndarray:
+        """(16,) N m, joint order of `joint_names`."""
+        return self._limits("effortLimit", self.joint_names)
+
+    @cached_property
+    def velocity_limits(self) -> np.ndarray:
+        return self._limits("velocityLimit", self.joint_names)
+
+    @cached_property
+    def leg_position_limits(self) -> tuple[np.ndarray, np.ndarray]:
+        """(lower, upper), each (4, 3) rad."""
+        lo = self._limits("lowerPositionLimit", self.leg_joint_names).reshape(4, 3)
+        hi = self._limits("upperPositionLimit", self.leg_joint_names).reshape(4, 3)
+        return lo, hi
+
+    def default_stance(self, height: float | None = None) -> np.ndarray:
+        """Hip-frame touch-down points with each wheel under its hip at `height` (default p_def)."""
+        h = self.params.default_height if height is None else height
+        g = self.leg_geometry
+        return np.stack([np.zeros(4), g.l1, np.full(4, -h)], axis=1)
+
+
+def _set_armature(model: pin.Model, urdf: Path) -> None:
+    """Reflected rotor inertia (rotor_inertia * gear_ratio^2) from the URDF's Drake tags."""
+    root = ET.parse(urdf).getroot()
+    for tr in root.iter("transmission"):
+        joint = tr.find("joint").get("name")
+        act = tr.find("actuator")
+        rotor = act.find(f"{DRAKE_NS}rotor_inertia")
+        gear = act.find(f"{DRAKE_NS}gear_ratio")
+        if rotor is None or gear is None:
+            continue
+        jid = model.getJointId(joint)
+        model.armature[model.joints[jid].idx_v] = float(rotor.get("value")) * float(gear.get("value")) ** 2

@@ -1,0 +1,93 @@
+"""The user input of Figure 4.1, played from the scenario's `commands` timeline.
+
+`UserCommand` is the vector layout every command source (timeline, Meshcat teleop,
+hardware joystick) publishes on its `user_command` port.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+from pydrake.common.containers import namedview
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import TrajectorySource
+from pydrake.trajectories import PiecewisePolynomial
+
+from hybrid_drake.config.scenario import BEHAVIORS, CommandEntry
+from hybrid_drake.config.scenario import GAIT_NAMES as SCENARIO_GAITS
+
+GAIT_NAMES = list(SCENARIO_GAITS)
+
+UserCommand = namedview(
+    "UserCommand",
+    [
+        "behavior",  # index into scenario.BEHAVIORS (0 drive_step, 1 jump)
+        "gait",  # index into GAIT_NAMES
+        "gait_character",
+        "drive_vx", "drive_vy",  # m/s, yaw frame (v_d^user)
+        "step_vx", "step_vy",  # m/s, yaw frame (v_g^user)
+        "yaw_rate",  # rad/s (v_y^user)
+        "jump_height",  # m (h_J)
+        "jump_time",  # s, time of the last jump request; -1 if none
+        "roll_off", "pitch_off", "yaw_off",  # rad (theta_off^user)
+        "height_off",  # m (h_off)
+    ],
+)
+USER_COMMAND_SIZE = len(UserCommand.get_fields())
+
+
+def default_command() -> np.ndarray:
+    cmd = UserCommand(np.zeros(USER_COMMAND_SIZE))
+    cmd.gait = GAIT_NAMES.index("stand")
+    cmd.jump_time = -1.0
+    return cmd[:]
+
+
+def command_at(entries: Sequence[CommandEntry], t: float) -> np.ndarray:
+    """The user command in force at time t: each entry with entry.t <= t changes the keys it names."""
+    cmd = UserCommand(default_command())
+    for e in entries:
+        if e.t > t:
+            break
+        if e.behavior is not None:
+            cmd.behavior = BEHAVIORS.index(e.behavior)
+            if e.behavior == "jump":
+                cmd.jump_time = e.t
+        if e.gait is not None:
+            cmd.gait = GAIT_NAMES.index(e.gait)
+        if e.gait_character is not None:
+            cmd.gait_character = e.gait_character
+        if e.drive_velocity is not None:
+            cmd.drive_vx, cmd.drive_vy = e.drive_velocity
+        if e.step_velocity is not None:
+            cmd.step_vx, cmd.step_vy = e.step_velocity
+        if e.yaw_rate is not None:
+            cmd.yaw_rate = e.yaw_rate
+        if e.jump_height is not None:
+            cmd.jump_height = e.jump_height
+        if e.pose_offset is not None:
+            if e.pose_offset.rpy is not None:
+                cmd.roll_off, cmd.pitch_off, cmd.yaw_off = e.pose_offset.rpy
+            if e.pose_offset.height is not None:
+                cmd.height_off = e.pose_offset.height
+    return cmd[:]
+
+
+def timeline_trajectory(entries: Sequence[CommandEntry], duration: float) -> PiecewisePolynomial:
+    """The timeline as a zero-order-hold trajectory: one sample per entry time (and t = 0)."""
+    times = sorted({0.0, *(e.t for e in entries if e.t <= duration)})
+    samples = np.stack([command_at(entries, t) for t in times], axis=1)
+    times.append(max(duration, times[-1]) + 1.0)  # hold the last command past the end
+    samples = np.concatenate([samples, samples[:, -1:]], axis=1)
+    return PiecewisePolynomial.ZeroOrderHold(times, samples)
+
+
+def add_command_timeline(builder: DiagramBuilder, entries: Sequence[CommandEntry], duration: float):
+    """Adds the scenario's command timeline as a TrajectorySource; returns its `user_command` port.
+
+    A C++ TrajectorySource of the zero-order-hold timeline: a pure function of time, so
+    re-initialising a Simulator replays it, and it costs nothing per evaluation in Python.
+    """
+    source = builder.AddNamedSystem("command_timeline", TrajectorySource(timeline_trajectory(entries, duration)))
+    return source.get_output_port()

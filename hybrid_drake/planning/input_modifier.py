@@ -1,0 +1,105 @@
+"""Input modifier (thesis 5.1.1): filtered accelerations and velocities, pose offsets.
+
+The math works in the yaw frame; the rotation ^G R_y of Eq. 5.2 into the global frame is
+applied by whoever holds the heading estimate (the planner), so this block needs no
+estimate and has no feedback loop.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.common.containers import namedview
+from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
+
+from hybrid_drake.config.controller_config import InputModifierConfig
+from hybrid_drake.planning.command_source import USER_COMMAND_SIZE, UserCommand
+
+ModifiedCommand = namedview(
+    "ModifiedCommand",
+    [
+        "a_drive_x", "a_drive_y", "a_step_x", "a_step_y", "a_yaw",  # filtered accelerations (Eq. 5.1)
+        "v_drive_x", "v_drive_y", "v_step_x", "v_step_y", "v_yaw",  # filtered velocities (Eq. 5.2)
+        "roll_off", "pitch_off", "yaw_off", "height_off",  # pose offsets (Eq. 5.4, 5.5)
+        "roll_rate", "pitch_rate", "yaw_off_rate", "height_rate",  # pose offset rates
+    ],
+)
+MODIFIED_COMMAND_SIZE = len(ModifiedCommand.get_fields())
+
+
+def filter_velocity(
+    a_prev: np.ndarray, v_prev: np.ndarray, v_user: np.ndarray, v_max: float, a_max: float, err_scale: float,
+    beta: float, dt: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """One step of Eq. 5.1 and 5.2 (yaw frame): returns (a_k, v_k), both clamped.
+
+    Eq. 5.1 as printed divides the velocity error by v_max, a dimensionless "acceleration"
+    that reaches a_max only for errors near v_max (a 1 m/s step would take seconds). Here the
+    normalised error (v_user - v) / err_scale is scaled by a_max: same low-pass form, and any
+    error above err_scale asks for the full acceleration.
+    """
+    a = (1.0 - beta) * a_prev + beta * a_max * (v_user - v_prev) / err_scale
+    a = np.clip(a, -a_max, a_max)
+    v = v_prev + a * dt
+    # Land on the target instead of stepping past it (the filtered acceleration lags): stop there.
+    crossed = np.sign(v_user - v) * np.sign(v_user - v_prev) < 0
+    v = np.where(crossed, v_user, v)
+    a = np.where(crossed, 0.0, a)
+    return a, np.clip(v, -v_max, v_max)
+
+
+def step_offset(prev: np.ndarray, target: np.ndarray, rate: float, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Eq. 5.4 / 5.5: move each offset towards its target at the maximum pose rate.
+
+    Returns (offset_k, rate_k); the last step lands exactly on the target.
+    """
+    step = np.clip(target - prev, -rate * dt, rate * dt)
+    return prev + step, step / dt
+
+
+def modify(cfg: InputModifierConfig, state: np.ndarray, user: np.ndarray, dt: float) -> np.ndarray:
+    """One tick of the input modifier: previous ModifiedCommand + UserCommand -> new one."""
+    s, u = ModifiedCommand(state), UserCommand(user)
+    out = ModifiedCommand(np.zeros(MODIFIED_COMMAND_SIZE))
+    a, v = filter_velocity(np.array([s.a_drive_x, s.a_drive_y]), np.array([s.v_drive_x, s.v_drive_y]),
+                           np.array([u.drive_vx, u.drive_vy]), cfg.v_max_drive, cfg.a_max_drive, cfg.err_scale_drive,
+                           cfg.beta, dt)
+    out.a_drive_x, out.a_drive_y = a
+    out.v_drive_x, out.v_drive_y = v
+    a, v = filter_velocity(np.array([s.a_step_x, s.a_step_y]), np.array([s.v_step_x, s.v_step_y]),
+                           np.array([u.step_vx, u.step_vy]), cfg.v_max_step, cfg.a_max_step, cfg.err_scale_step,
+                           cfg.beta, dt)
+    out.a_step_x, out.a_step_y = a
+    out.v_step_x, out.v_step_y = v
+    a, v = filter_velocity(np.array([s.a_yaw]), np.array([s.v_yaw]), np.array([u.yaw_rate]),
+                           cfg.v_max_yaw, cfg.a_max_yaw, cfg.err_scale_yaw, cfg.beta, dt)
+    out.a_yaw, out.v_yaw = a[0], v[0]
+    rpy_target = np.clip([u.roll_off, u.pitch_off, u.yaw_off], -np.array(cfg.max_rpy), cfg.max_rpy)
+    rpy, rpy_rate = step_offset(np.array([s.roll_off, s.pitch_off, s.yaw_off]), rpy_target, cfg.pose_rate_rpy, dt)
+    out.roll_off, out.pitch_off, out.yaw_off = rpy
+    out.roll_rate, out.pitch_rate, out.yaw_off_rate = rpy_rate
+    h_target = np.clip(u.height_off, *cfg.height_range)
+    h, h_rate = step_offset(np.array([s.height_off]), np.array([h_target]), cfg.pose_rate_height, dt)
+    out.height_off, out.height_rate = h[0], h_rate[0]
+    return out[:]
+
+
+class InputModifier(LeafSystem):
+    """Thesis 5.1.1 at the planner rate.
+
+    Input ports:
+      user_command (UserCommand layout)
+    Output ports:
+      modified_command (ModifiedCommand layout, yaw frame), published from discrete state.
+    """
+
+    def __init__(self, cfg: InputModifierConfig, rate_hz: float):
+        super().__init__()
+        self._cfg, self._dt = cfg, 1.0 / rate_hz
+        self._user = self.DeclareVectorInputPort("user_command", USER_COMMAND_SIZE)
+        state = self.DeclareDiscreteState(MODIFIED_COMMAND_SIZE)
+        self.DeclarePeriodicDiscreteUpdateEvent(self._dt, 0.0, self._update)
+        self.DeclareStateOutputPort("modified_command", state)
+
+    def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
+        prev = context.get_discrete_state(0).get_value()
+        discrete_state.set_value(0, modify(self._cfg, prev, self._user.Eval(context), self._dt))

@@ -1,0 +1,125 @@
+"""Plant-side builders shared by the simulation diagram and the virtual-bus robot: the discrete
+MultibodyPlant with the robot's scene, friction, obstacles, the drives' joint PD, the sensors
+and the resting start pose. Each is one small step taking the builder and its own config.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.geometry import Box, ProximityProperties, Role, RoleAssign, SceneGraph
+from pydrake.math import RigidTransform, RollPitchYaw
+from pydrake.multibody.parsing import LoadModelDirectives, Parser, ProcessModelDirectives
+from pydrake.multibody.plant import AddMultibodyPlant, CoulombFriction, MultibodyPlant, MultibodyPlantConfig
+from pydrake.multibody.tree import ModelInstanceIndex, PdControllerGains
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.sensors import Accelerometer, Gyroscope
+
+from hybrid_drake.config.controller_config import ControllerConfig
+from hybrid_drake.config.scenario import PlantConfig, Terrain
+from hybrid_drake.config.typed_yaml import ConfigError
+from hybrid_drake.model import kinematics
+from hybrid_drake.model.robot_interface import ROBOT_OUTPUTS
+from hybrid_drake.model.robot_model import RobotModel
+from hybrid_drake.sim.sensors import BodyPoseSelector, Imu, JointEncoders, WheelEncoders
+
+GRAVITY = np.array([0.0, 0.0, -9.81])
+WHEEL_PLL_BANDWIDTH = 100.0  # rad/s; the ODrive default (1000) is tuned for fine encoders
+
+
+def add_plant(builder: DiagramBuilder, cfg: PlantConfig, robot: RobotModel) -> tuple[MultibodyPlant, SceneGraph,
+                                                                                      ModelInstanceIndex]:
+    """Discrete MultibodyPlant (SAP family, so actuator PD gains act) with the robot's scene."""
+    plant, scene_graph = AddMultibodyPlant(
+        MultibodyPlantConfig(time_step=cfg.time_step, contact_model=cfg.contact_model,
+                             discrete_contact_approximation=cfg.discrete_contact_approximation),
+        builder)
+    parser = Parser(plant)
+    parser.package_map().Add(robot.name, str(robot.folder))
+    ProcessModelDirectives(LoadModelDirectives(str(robot.scene_path)), plant, parser)
+    return plant, scene_graph, plant.GetModelInstanceByName(robot.name)
+
+
+def set_friction(plant: MultibodyPlant, scene_graph: SceneGraph, mu: float) -> None:
+    """Every collision geometry gets Coulomb friction mu (the URDF says nothing about it)."""
+    inspector = scene_graph.model_inspector()
+    source = plant.get_source_id()
+    for gid in inspector.GetAllGeometryIds(Role.kProximity):
+        props = ProximityProperties(inspector.GetProximityProperties(gid))
+        if props.HasProperty("material", "coulomb_friction"):
+            props.UpdateProperty("material", "coulomb_friction", CoulombFriction(mu, mu))
+        else:
+            props.AddProperty("material", "coulomb_friction", CoulombFriction(mu, mu))
+        scene_graph.AssignRole(source, gid, props, RoleAssign.kReplace)
+
+
+def add_obstacles(plant: MultibodyPlant, terrain: Terrain, mu: float) -> None:
+    """Static boxes welded to the world."""
+    for i, ob in enumerate(terrain.obstacles):
+        X = RigidTransform(RollPitchYaw(ob.rpy), ob.center)
+        shape = Box(*ob.size)
+        plant.RegisterCollisionGeometry(plant.world_body(), X, shape, f"obstacle_{i}", CoulombFriction(mu, mu))
+        plant.RegisterVisualGeometry(plant.world_body(), X, shape, f"obstacle_{i}_visual",
+                                     np.array([0.8, 0.45, 0.2, 1.0]))
+
+
+def set_joint_gains(plant: MultibodyPlant, robot: RobotModel, cfg: ControllerConfig) -> None:
+    """Joint PD of the motor drivers as Drake actuator PD gains (wheels: velocity loop only)."""
+    for i, name in enumerate(robot.joint_names):
+        actuator = plant.GetJointActuatorByName(f"{name}_motor")
+        j = i % 4
+        if j < 3:
+            gains = PdControllerGains(p=cfg.gains.kp_leg[j], d=cfg.gains.kd_leg[j])
+        else:
+            gains = PdControllerGains(p=0.0, d=cfg.gains.kd_wheel)
+        actuator.set_controller_gains(gains)
+
+
+def check_actuator_order(plant: MultibodyPlant, instance: ModelInstanceIndex, robot: RobotModel) -> None:
+    """The plant's actuator order must be robot.joint_names (the command port layout)."""
+    names = [plant.get_joint_actuator(i).joint().name() for i in plant.GetJointActuatorIndices(instance)]
+    if names != robot.joint_names:
+        raise ConfigError(robot.urdf_path, "transmission", f"actuators must be ordered {robot.joint_names}")
+
+
+def add_sensors(builder: DiagramBuilder, plant: MultibodyPlant, robot: RobotModel, period: float, seed: int) -> dict:
+    """IMU, leg joint encoders and wheel Hall encoders; returns {port name: OutputPort}."""
+    body = plant.GetBodyByName(robot.params.imu_frame)
+    gyro = builder.AddNamedSystem("gyroscope", Gyroscope(body, RigidTransform()))
+    accel = builder.AddNamedSystem("accelerometer", Accelerometer(body, RigidTransform(), GRAVITY))
+    for sensor in (gyro, accel):
+        builder.Connect(plant.get_body_poses_output_port(), sensor.get_body_poses_input_port())
+        builder.Connect(plant.get_body_spatial_velocities_output_port(), sensor.get_body_velocities_input_port())
+    builder.Connect(plant.get_body_spatial_accelerations_output_port(), accel.get_body_accelerations_input_port())
+    imu = builder.AddNamedSystem("imu", Imu(period, seed))
+    builder.Connect(gyro.get_measurement_output_port(), imu.GetInputPort("angular_velocity"))
+    builder.Connect(accel.get_measurement_output_port(), imu.GetInputPort("linear_acceleration"))
+    selector = builder.AddNamedSystem("imu_pose", BodyPoseSelector(plant, body.index()))
+    builder.Connect(plant.get_body_poses_output_port(), selector.get_input_port())
+    builder.Connect(selector.get_output_port(), imu.GetInputPort("X_WB"))
+
+    nq = plant.num_positions()
+    nx = nq + plant.num_velocities()
+    legs = [plant.GetJointByName(n) for n in robot.leg_joint_names]
+    wheels = [plant.GetJointByName(n) for n in robot.wheel_joint_names]
+    enc = builder.AddNamedSystem("joint_encoders", JointEncoders(
+        period, [j.position_start() for j in legs], [nq + j.velocity_start() for j in legs], nx, seed))
+    hall = builder.AddNamedSystem("wheel_encoders", WheelEncoders(
+        period, [j.position_start() for j in wheels], nx, robot.params.hall_pulses_per_rev, WHEEL_PLL_BANDWIDTH))
+    for system in (enc, hall):
+        builder.Connect(plant.get_state_output_port(), system.GetInputPort("plant_state"))
+    ports = {}
+    for system in (imu, enc, hall):
+        for i in range(system.num_output_ports()):
+            ports[system.get_output_port(i).get_name()] = system.get_output_port(i)
+    assert set(ports) == set(ROBOT_OUTPUTS), ports.keys()
+    return ports
+
+
+def initial_state(plant: MultibodyPlant, context, robot: RobotModel) -> None:
+    """Resting pose: legs folded, body level at the height where the wheels touch the ground."""
+    rest = np.tile(robot.params.rest_pose, (4, 1))
+    z = -kinematics.touchdown_point(robot.leg_geometry, rest)[:, 2].max() + 1e-4
+    body = plant.GetBodyByName(robot.params.base_link)
+    plant.SetFreeBodyPose(context, body, RigidTransform([0.0, 0.0, z]))
+    for name, q in zip(robot.leg_joint_names, rest.ravel(), strict=True):
+        plant.GetJointByName(name).set_angle(context, q)
