@@ -19,7 +19,8 @@ from hybrid_drake.app.estimator_metrics import estimator_metrics, final_position
 from hybrid_drake.config.estimator_config import EstimatorConfig
 from hybrid_drake.config.typed_yaml import ConfigError, load_typed
 from hybrid_drake.estimation.kalman import KalmanEstimator, SensorSample, quaternion_to_rotation
-from hybrid_drake.estimation.state_estimator import EstimatedState, add_estimators
+from hybrid_drake.estimation.state_estimator import add_estimators
+from hybrid_drake.model.estimated_state import CONTACT_POINTS, ESTIMATE_SIZE, EstimatedState, rpy_from_rotation
 from hybrid_drake.model.robot_model import RobotModel
 
 ROBOT = RobotModel.load("wheeled_mini_cheetah")
@@ -63,7 +64,7 @@ class DrivingTest(unittest.TestCase):
         self.assertLess(np.sqrt(np.mean(vel_err[50:] ** 2)), 0.05)
         self.assertEqual(state_w.rejected, (0, 0, 0))
         # Contact points in G: on the ground, and moving with the robot.
-        contacts = est_w[-1, 13:25].reshape(4, 3)
+        contacts = est_w[-1, CONTACT_POINTS].reshape(4, 3)
         np.testing.assert_allclose(contacts[:, 2], 0.0, atol=0.01)
 
     def test_bad_samples_rejected_counted_and_harmless(self):
@@ -193,7 +194,8 @@ class LeafSystemTest(unittest.TestCase):
         sim.AdvanceTo(0.1)
         out = EstimatedState(est.selected.GetOutputPort("estimated_state").Eval(sub))
         self.assertAlmostEqual(out.z, 0.30, delta=0.01)
-        self.assertAlmostEqual(out.FR_z, 0.0, delta=0.01)
+        self.assertAlmostEqual(out.cp_FR_z, 0.0, delta=0.01)
+        self.assertAlmostEqual(out.roll, 0.0, delta=1e-6)
         diag = est.selected.GetOutputPort("estimator_diagnostics").Eval(sub)
         self.assertEqual(diag[1], 49)  # ticks at 0, 2, ..., 98 ms of constant IMU sources: all but the first repeat
         first = est.selected.GetOutputPort("estimated_state").Eval(sub).copy()
@@ -212,7 +214,7 @@ class MetricsTest(unittest.TestCase):
         n = 100
         true_p = np.column_stack([np.linspace(5, 6, n), np.full(n, 2.0), np.full(n, 0.3)])
         true_v = np.tile([1.0, 0, 0], (n, 1))
-        est = np.zeros((n, 25))
+        est = np.zeros((n, ESTIMATE_SIZE))
         est[:, 0:3] = true_p - [5.0, 2.0, 0.0] + [0.03, 0.04, 0.0]  # G starts under the robot
         est[:, 3:6] = true_v + [0.0, 0.1, 0.0]
         est[:, 6] = 1.0
@@ -225,3 +227,21 @@ class MetricsTest(unittest.TestCase):
 
 if __name__ == "__main__":
     unittest.main()
+
+
+class EstimatedStateContractTest(unittest.TestCase):
+    def test_euler_angles_against_drake(self):
+        """Eq. 4.1 (R = Rz Ry Rx) against Drake's RollPitchYaw, which uses the same sequence."""
+        from pydrake.math import RollPitchYaw
+
+        rng = np.random.default_rng(3)
+        for _ in range(50):
+            rpy = rng.uniform([-3, -1.5, -3], [3, 1.5, 3])
+            R = RollPitchYaw(rpy).ToRotationMatrix().matrix()
+            np.testing.assert_allclose(rpy_from_rotation(R), rpy, atol=1e-9)
+
+    def test_fields_cover_the_contract(self):
+        names = list(EstimatedState.get_fields())
+        self.assertEqual(len(names), ESTIMATE_SIZE)
+        for field in ("x", "vz", "qw", "roll", "pitch", "yaw", "wz_G", "wx_B", "cp_HL_z"):
+            self.assertIn(field, names)

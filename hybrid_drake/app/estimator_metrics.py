@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from hybrid_drake.estimation.kalman import REJECTION_CAUSES
-from hybrid_drake.estimation.state_estimator import ESTIMATED_STATE_FIELDS
+from hybrid_drake.model.estimated_state import CONTACT_POINTS, ESTIMATED_STATE_FIELDS
 
 _P = slice(0, 3)
 _V = slice(3, 6)
@@ -25,7 +25,7 @@ def align_truth(true_position: np.ndarray) -> np.ndarray:
 
 def _valid(est: np.ndarray) -> np.ndarray:
     """Samples after the estimator's first output (before it, all but the quaternion are zero)."""
-    return np.any(est[:, 0:6] != 0.0, axis=1) | np.any(est[:, 13:25] != 0.0, axis=1)
+    return np.any(est[:, 0:6] != 0.0, axis=1) | np.any(est[:, CONTACT_POINTS] != 0.0, axis=1)
 
 
 def position_rmse_m(est_position: np.ndarray, true_position: np.ndarray) -> float:
@@ -47,7 +47,7 @@ def final_position_error_m(est_position: np.ndarray, true_position: np.ndarray) 
 
 def estimator_metrics(variant: str, estimated_state: np.ndarray, true_position: np.ndarray,
                       true_velocity: np.ndarray, diagnostics: np.ndarray | None = None) -> dict:
-    """metrics.json's `estimator` / `estimator_shadow` entry from logged arrays (N, 25), (N, 3), (N, 3)."""
+    """metrics.json's `estimator` / `estimator_shadow` entry from logged arrays (N, ESTIMATE_SIZE), (N, 3), (N, 3)."""
     ok = _valid(estimated_state)
     est, p, v = estimated_state[ok], true_position[ok], true_velocity[ok]
     if len(est) == 0:
@@ -75,7 +75,7 @@ def plot_estimator_tracking(axes, t: np.ndarray, true_position: np.ndarray, true
     """Figure 6.2: estimated against true position and velocity, one row per variant.
 
     axes: rows of (position axes, velocity axes), one per variant (e.g. plt.subplots(n, 2)[1]);
-    estimates: variant -> (N, 25) estimated_state logs.
+    estimates: variant -> (N, ESTIMATE_SIZE) estimated_state logs.
     """
     truth = align_truth(true_position)
     for row, (variant, est) in zip(axes, estimates.items(), strict=False):

@@ -27,16 +27,19 @@ import numpy as np
 from hybrid_drake.config.estimator_config import EstimatorConfig
 from hybrid_drake.estimation.contact_probability import contact_probability_scalar
 from hybrid_drake.model.contact_velocity import LegConstants, wheel_aware_matrix, wheel_centre_matrix
+from hybrid_drake.model.estimated_state import (
+    ANGULAR_VELOCITY_B,
+    ANGULAR_VELOCITY_G,
+    CONTACT_POINTS,
+    ESTIMATE_SIZE,
+    POSITION,
+    QUATERNION,
+    RPY,
+    VELOCITY,
+    rpy_from_rotation,
+)
 from hybrid_drake.model.kinematics import LegGeometry
 
-# estimated_state output layout (G frame): position, velocity, quaternion (w, x, y, z) of B in G,
-# angular velocity of B in G expressed in G, contact points of FR, FL, HR, HL.
-POSITION = slice(0, 3)
-VELOCITY = slice(3, 6)
-QUATERNION = slice(6, 10)
-ANGULAR_VELOCITY = slice(10, 13)
-CONTACT_POINTS = slice(13, 25)
-ESTIMATE_SIZE = 25
 # estimator_diagnostics output: rejected sample counts by cause, then their total.
 REJECTION_CAUSES = ("non_finite", "stale_imu", "wheel_jump")
 
@@ -310,15 +313,18 @@ class KalmanEstimator:
         return FilterState(x, P, *keep, initialized=True, gain=gain, gain_xi=gain_xi)
 
     def estimate(self, state: FilterState) -> np.ndarray:
-        """The estimated_state vector (ESTIMATE_SIZE) in the layout of the module constants."""
+        """The estimated_state vector in the layout of model/estimated_state.py."""
         out = np.zeros(ESTIMATE_SIZE)
         out[QUATERNION] = state.quaternion
+        R = quaternion_to_rotation(state.quaternion)
+        out[RPY] = rpy_from_rotation(R)
         if not state.initialized:
             return out
         x = state.x
         out[POSITION] = x[0] + x[1] * self.config.output_lead_s
         out[VELOCITY] = x[1]
-        out[ANGULAR_VELOCITY] = quaternion_to_rotation(state.quaternion) @ state.gyro
+        out[ANGULAR_VELOCITY_G] = R @ state.gyro
+        out[ANGULAR_VELOCITY_B] = state.gyro
         out[CONTACT_POINTS] = self.model.contact_points(x)
         return out
 

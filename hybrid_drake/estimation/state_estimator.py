@@ -8,9 +8,9 @@ Input ports (robot_interface.ROBOT_OUTPUTS, plus the planned contacts):
     then the phase through the leg's current contact or swing sub-phase in [0, 1] (Eq. 4.8); a
     negative phase means "no phase": P(c) = s_phi. Unconnected: every leg in contact, P(c) = 1.
 Output ports (state outputs, written by the update, so no direct feedthrough):
-  estimated_state (25): ESTIMATED_STATE_FIELDS, in G: position (3), velocity (3), orientation
-    quaternion w, x, y, z (4), angular velocity of B in G (3), contact points FR, FL, HR, HL (12).
-    Zero (identity orientation) until the first valid sample.
+  estimated_state (31): the contract of model/estimated_state.py (position and velocity in G,
+    orientation as quaternion and as the thesis's Euler angles, angular velocity in G and in B,
+    contact points in G). Zero (identity orientation) until the first valid sample.
   estimator_diagnostics (4): rejected samples by cause (non_finite, stale_imu, wheel_jump), total.
 
 State: one abstract value (the filter's FilterState plus a histogram of update times) and the
@@ -24,24 +24,19 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
-from pydrake.common.containers import namedview
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import Context, DiagramBuilder, LeafSystem, OutputPort, State
 
 from hybrid_drake.config.estimator_config import EstimatorConfig
 from hybrid_drake.estimation.kalman import (
-    ESTIMATE_SIZE,
     FilterState,
     KalmanEstimator,
     SensorSample,
 )
+from hybrid_drake.model.estimated_state import ESTIMATED_STATE_FIELDS, EstimatedState  # noqa: F401 (re-export)
 from hybrid_drake.model.robot_interface import ROBOT_OUTPUTS
 from hybrid_drake.model.robot_model import RobotModel
 
-ESTIMATED_STATE_FIELDS = (["x", "y", "z", "vx", "vy", "vz", "qw", "qx", "qy", "qz", "wx", "wy", "wz"]
-                          + [f"{leg}_{c}" for leg in ("FR", "FL", "HR", "HL") for c in "xyz"])
-EstimatedState = namedview("EstimatedState", ESTIMATED_STATE_FIELDS)
-assert len(ESTIMATED_STATE_FIELDS) == ESTIMATE_SIZE
 CONTACT_SCHEDULE_SIZE = 8
 DEFAULT_SCHEDULE = np.array([1.0] * 4 + [-1.0] * 4)
 TIMING_BIN_US = 2.0  # update-time histogram: 2 us bins up to 4 ms, the last bin catches the rest
