@@ -1,9 +1,15 @@
 """The controller diagram: one Diagram with the same ports in simulation and on hardware.
 
-Inputs: `user_command` (command_source.UserCommand) and every robot sensor port of
-robot_interface.ROBOT_OUTPUTS. Outputs: the robot command ports of ROBOT_INPUTS.
+Inputs: `user_command` (planning.command_source.UserCommand) and every robot sensor port of
+model.robot_interface.ROBOT_OUTPUTS. Outputs: the robot command ports of ROBOT_INPUTS, plus
+`modified_command`, `estimated_state[_shadow]`, `estimator_diagnostics[_shadow]`,
+`contact_schedule`, `controller_mode` and `faults` for logging.
 Each sensor input enters through a PassThrough ("sensor bus"), so blocks that are not
 built yet leave the port in place and the wiring of simulation and hardware never changes.
+
+Event offsets (Rates.event_stagger_s = d): sensors sample at 0, the estimators update at d,
+stand/hold (and the WBIC, #7) at 2 d, the arbiter at 3 d, all with the 500 Hz period, so a
+sample reaches the joint command within one control period.
 """
 
 from __future__ import annotations
@@ -14,7 +20,9 @@ from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import PassThrough
 
 from hybrid_drake.config.controller_config import ControllerConfig
+from hybrid_drake.control.arbiter import CommandArbiter
 from hybrid_drake.control.stand_hold import StandHold
+from hybrid_drake.estimation.state_estimator import FAULT_CAUSES as ESTIMATOR_FAULTS
 from hybrid_drake.estimation.state_estimator import Estimators, add_estimators
 from hybrid_drake.model.robot_interface import ROBOT_OUTPUTS
 from hybrid_drake.model.robot_model import RobotModel
@@ -27,12 +35,14 @@ class ControllerParts:
     diagram: Diagram
     input_modifier: InputModifier
     stand_hold: StandHold
+    arbiter: CommandArbiter
     estimators: Estimators | None = None  # StateEstimator (4.3): selected variant + shadow
 
 
 def build_controller(robot: RobotModel, cfg: ControllerConfig) -> ControllerParts:
     """Assembles the blocks of Figure 5.1 that exist so far behind the fixed port set."""
     builder = DiagramBuilder()
+    d = cfg.rates.event_stagger_s
     sensors = {}
     for name, size in ROBOT_OUTPUTS.items():
         bus = builder.AddNamedSystem(f"sensor_{name}", PassThrough(size))
@@ -43,20 +53,30 @@ def build_controller(robot: RobotModel, cfg: ControllerConfig) -> ControllerPart
 
     modifier = builder.AddNamedSystem("input_modifier", InputModifier(cfg.input_modifier, cfg.rates.planner_hz))
     builder.Connect(user.get_output_port(), modifier.GetInputPort("user_command"))
+    builder.ExportOutput(modifier.GetOutputPort("modified_command"), "modified_command")
 
-    hold = builder.AddNamedSystem("stand_hold", StandHold(robot, cfg.hold, cfg.rates.wbic_hz))
+    hold = builder.AddNamedSystem("stand_hold", StandHold(robot, cfg.hold, cfg.rates.wbic_hz, offset_s=2 * d))
     builder.Connect(modifier.GetOutputPort("modified_command"), hold.GetInputPort("modified_command"))
     builder.Connect(sensors["leg_joint_position"], hold.GetInputPort("leg_joint_position"))
 
-    builder.ExportOutput(hold.GetOutputPort("joint_desired_state"), "joint_desired_state")
-    builder.ExportOutput(hold.GetOutputPort("joint_feedforward_torque"), "joint_feedforward_torque")
-    builder.ExportOutput(modifier.GetOutputPort("modified_command"), "modified_command")
+    arbiter = builder.AddNamedSystem("arbiter", CommandArbiter(
+        robot, {"state_estimator": ESTIMATOR_FAULTS}, cfg.rates.wbic_hz, 3 * d, cfg.hold.stand_up_duration))
+    builder.Connect(modifier.GetOutputPort("modified_command"), arbiter.GetInputPort("modified_command"))
+    for port in ("joint_desired_state", "joint_feedforward_torque", "contact_schedule"):
+        builder.Connect(hold.GetOutputPort(port), arbiter.GetInputPort(f"hold_{port}"))
+    for port in ("leg_joint_position", "wheel_position"):
+        builder.Connect(sensors[port], arbiter.GetInputPort(port))
+    for port in ("joint_desired_state", "joint_feedforward_torque", "contact_schedule", "controller_mode", "faults"):
+        builder.ExportOutput(arbiter.GetOutputPort(port), port)
 
-    # State estimator (4.3): the selected variant and the other beside it, on the same sensors.
-    estimators = add_estimators(builder, robot, cfg.estimator, sensors, rate_hz=cfg.rates.estimator_hz)
+    # State estimator (4.3): the selected variant and the other beside it, on the same sensors, with
+    # the contacts the active controller plans (Eq. 4.8/4.9 in closed loop).
+    estimators = add_estimators(builder, robot, cfg.estimator, sensors, arbiter.GetOutputPort("contact_schedule"),
+                                rate_hz=cfg.rates.estimator_hz, offset_s=d)
+    builder.Connect(estimators.selected.GetOutputPort("fault"), arbiter.GetInputPort("fault_state_estimator"))
     for suffix, system in (("", estimators.selected), ("_shadow", estimators.shadow)):
         builder.ExportOutput(system.GetOutputPort("estimated_state"), f"estimated_state{suffix}")
         builder.ExportOutput(system.GetOutputPort("estimator_diagnostics"), f"estimator_diagnostics{suffix}")
     diagram = builder.Build()
     diagram.set_name("controller")
-    return ControllerParts(diagram, modifier, hold, estimators)
+    return ControllerParts(diagram, modifier, hold, arbiter, estimators)

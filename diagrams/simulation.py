@@ -23,7 +23,7 @@ from pydrake.systems.framework import Diagram, DiagramBuilder, OutputPort
 from pydrake.systems.primitives import LogVectorOutput, VectorLogSink
 
 from hybrid_drake.config.controller_config import ControllerConfig
-from hybrid_drake.config.scenario import Scenario
+from hybrid_drake.config.scenario import Scenario, SensorFault
 from hybrid_drake.diagrams.controller import ControllerParts, build_controller
 from hybrid_drake.model.robot_interface import ROBOT_INPUTS, ROBOT_OUTPUTS
 from hybrid_drake.model.robot_model import RobotModel
@@ -38,6 +38,7 @@ from hybrid_drake.sim.plant import (
     set_friction,
     set_joint_gains,
 )
+from hybrid_drake.sim.sensor_faults import SensorFaultInjector
 
 CONTACT_PERIOD = 0.005  # s; 200 Hz resolves lift-offs for the swing count
 
@@ -52,6 +53,17 @@ class Simulation:
     meshcat: Meshcat | None = None
     visualizer: MeshcatVisualizer | None = None
     robot_ports: dict = field(default_factory=dict)
+
+
+def add_sensor_faults(builder: DiagramBuilder, sensors: dict, faults: list[SensorFault]) -> dict:
+    """Puts a fault injector behind every sensor port the scenario fails; returns the ports the controller reads."""
+    out = dict(sensors)
+    for port in sorted({f.port for f in faults}):
+        mine = [f for f in faults if f.port == port]
+        injector = builder.AddNamedSystem(f"fault_{port}", SensorFaultInjector(sensors[port].size(), mine))
+        builder.Connect(sensors[port], injector.get_input_port())
+        out[port] = injector.get_output_port()
+    return out
 
 
 def build_simulation(scenario: Scenario, robot: RobotModel, cfg: ControllerConfig, *,
@@ -73,6 +85,7 @@ def build_simulation(scenario: Scenario, robot: RobotModel, cfg: ControllerConfi
                                                          scenario.disturbances))
         builder.Connect(pushes.get_output_port(), plant.get_applied_spatial_force_input_port())
 
+    sensors = add_sensor_faults(builder, sensors, scenario.sensor_faults)
     controller = build_controller(robot, cfg)
     builder.AddSystem(controller.diagram)
     for name in ROBOT_OUTPUTS:
@@ -100,7 +113,8 @@ def build_simulation(scenario: Scenario, robot: RobotModel, cfg: ControllerConfi
     for name in list(ROBOT_OUTPUTS) + list(ROBOT_INPUTS):
         port = sensors[name] if name in sensors else controller.diagram.GetOutputPort(name)
         loggers[name] = LogVectorOutput(port, builder, log_period)
-    for name in ("estimated_state", "estimated_state_shadow", "estimator_diagnostics", "estimator_diagnostics_shadow"):
+    for name in ("estimated_state", "estimated_state_shadow", "estimator_diagnostics", "estimator_diagnostics_shadow",
+                 "controller_mode", "faults", "contact_schedule"):
         loggers[name] = LogVectorOutput(controller.diagram.GetOutputPort(name), builder, log_period)
 
     visualizer = None

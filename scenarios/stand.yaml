@@ -10,3 +10,4 @@ expect:
   min_final_base_height_m: 0.30
   max_final_base_height_m: 0.34
   max_tilt_deg: 3.0
+  max_faults: 0

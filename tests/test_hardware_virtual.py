@@ -19,12 +19,12 @@ import can
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder
 
+from hybrid_drake.app.hardware_bench import run_loop_benchmark
 from hybrid_drake.config.scenario import CommandEntry, PlantConfig
 from hybrid_drake.diagrams.hardware import build_hardware_diagram, run_hardware, run_session
 from hybrid_drake.diagrams.simulation import add_plant, add_sensors
 from hybrid_drake.hardware import mini_cheetah_motor as mc
 from hybrid_drake.hardware import odrive, safety
-from hybrid_drake.hardware.bench import run_loop_benchmark
 from hybrid_drake.hardware.config import bundled_config_path, load_hardware_config
 from hybrid_drake.hardware.errors import MalformedFrame
 from hybrid_drake.hardware.imu import SimulatedImu

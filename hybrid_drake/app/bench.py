@@ -63,7 +63,7 @@ def bench_blocks(n: int) -> dict[str, dict[str, float]]:
 # Benchmarks contributed by other parts: module -> function returning a dict of figures.
 OPTIONAL = {
     "estimator": ("hybrid_drake.app.estimator_bench", "bench_estimator"),
-    "hardware_loop": ("hybrid_drake.hardware.bench", "run_loop_benchmark"),
+    "hardware_loop": ("hybrid_drake.app.hardware_bench", "run_loop_benchmark"),
 }
 
 

@@ -101,6 +101,7 @@ _CHECKS = {
     "max_final_base_height_m": (("final_base_xyz", 2), "le"),
     "min_final_base_height_m": (("final_base_xyz", 2), "ge"),
     "max_faults": (("faults", len), "le"),
+    "min_faults": (("faults", len), "ge"),
     "min_obstacle_contact_s": (("obstacle_contact_s",), "ge"),
 }
 

@@ -81,7 +81,7 @@ def collect_logs(sim: Simulation, context) -> dict[str, np.ndarray]:
     return logs
 
 
-def compute_metrics(p: Prepared, logs: dict[str, np.ndarray], wall_s: float) -> dict:
+def compute_metrics(p: Prepared, logs: dict[str, np.ndarray], wall_s: float, fault_table=None) -> dict:
     sc, robot, cfg = p.scenario, p.robot, p.config
     t = logs["t"]
     nq = 7 + len(robot.joint_names)  # floating base (quaternion, xyz) + one angle per joint
@@ -107,9 +107,16 @@ def compute_metrics(p: Prepared, logs: dict[str, np.ndarray], wall_s: float) -> 
         "timing": {"mpc_ms_p50": None, "mpc_ms_p99": None, "wbic_ms_p50": None, "wbic_ms_p99": None,
                    "estimator_ms_p50": None},
         "rates_hz": {"mpc": cfg.rates.mpc_hz, "wbic": cfg.rates.wbic_hz, "estimator": cfg.rates.estimator_hz},
-        "faults": [],
+        "faults": faults_entries(fault_table, logs),
     }
     return out
+
+
+def faults_entries(table, logs: dict[str, np.ndarray]) -> list[dict]:
+    """metrics.json `faults`: what the arbiter latched, from its last logged `faults` sample."""
+    if table is None or "faults" not in logs or len(logs["faults"]) == 0:
+        return []
+    return table.decode(logs["faults"][-1])
 
 
 def aim_camera(meshcat: Meshcat, path_xyz: np.ndarray) -> None:
@@ -135,7 +142,7 @@ def run_scenario(scenario: str | Path, out_dir: str | Path | None = None, overri
     wall = advance(simulator, p.scenario.duration, progress, p.scenario.name)
     context = simulator.get_context()
     logs = collect_logs(sim, context)
-    metrics = compute_metrics(p, logs, wall)
+    metrics = compute_metrics(p, logs, wall, sim.controller.arbiter.fault_table)
     metrics["timing"].update(estimator_timing(sim.controller.estimators, context))
     failures = m.check_expect(p.scenario.expect, metrics)
     metrics["expect_failures"] = failures

@@ -67,6 +67,9 @@ class EstimatorConfig:
     output_lead_s: float = 0.002  # s
     # Wheel-encoder jump: a step larger than the speed limit allows plus this many Hall pulses.
     wheel_jump_margin_pulses: float = 2.0  # pulses
+    # Fault: this many rejected samples in a row (the estimate is dead reckoning). Chosen: 10 ticks,
+    # 20 ms at 500 Hz: one bad sample is a transient the filter rides out, 20 ms of none is not.
+    max_consecutive_rejections: int = 10
     contact: ContactProbabilityParams = field(default_factory=ContactProbabilityParams)  # Eq. 4.9
 
     def check(self) -> list[tuple[str, str]]:
@@ -77,6 +80,8 @@ class EstimatorConfig:
             out.append(("gravity", "must be in [9, 10.5] m/s^2"))
         if not 0.0 <= self.output_lead_s <= 0.05:
             out.append(("output_lead_s", "must be in [0, 0.05] s"))
+        if not 1 <= self.max_consecutive_rejections <= 10000:
+            out.append(("max_consecutive_rejections", "must be in [1, 10000] ticks"))
         if not 0.0 <= self.wheel_jump_margin_pulses <= 1e3:
             out.append(("wheel_jump_margin_pulses", "must be in [0, 1e3]"))
         for name in ("process_noise_position", "process_noise_velocity", "process_noise_drive_position",

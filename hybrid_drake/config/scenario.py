@@ -78,6 +78,25 @@ class Disturbance:
 
 
 @dataclass
+class SensorFault:
+    """A sensor that fails for a while: its port reads `value` (NaN by default) from start on."""
+
+    port: Literal["imu_orientation", "imu_angular_velocity", "imu_linear_acceleration", "leg_joint_position",
+                  "leg_joint_velocity", "wheel_position", "wheel_velocity"]
+    start: float  # s
+    duration: float  # s
+    value: Literal["nan", "zero", "inf"] = "nan"
+
+    def check(self) -> list[tuple[str, str]]:
+        out = []
+        if not 0.0 <= self.start <= 1e4:
+            out.append(("start", "must be in [0, 1e4] s"))
+        if not 0.0 < self.duration <= 1e4:
+            out.append(("duration", "must be in (0, 1e4] s"))
+        return out
+
+
+@dataclass
 class PoseOffset:
     rpy: list[float] | None = None  # rad, theta_off^user (thesis 5.1.1)
     height: float | None = None  # m, h_off
@@ -138,7 +157,8 @@ class Expect:
     max_estimator_position_rmse_m: float | None = None
     max_final_base_height_m: float | None = None
     min_final_base_height_m: float | None = None
-    max_faults: int | None = None
+    max_faults: int | None = None  # latched faults in metrics.json `faults`
+    min_faults: int | None = None  # a scenario that injects a fault expects it to be caught
     min_obstacle_contact_s: float | None = None  # the robot touched an obstacle this long
 
 
@@ -151,6 +171,7 @@ class Scenario:
     plant: PlantConfig = field(default_factory=PlantConfig)
     terrain: Terrain = field(default_factory=Terrain)
     disturbances: list[Disturbance] = field(default_factory=list)
+    sensor_faults: list[SensorFault] = field(default_factory=list)  # injected between sensors and controller
     commands: list[CommandEntry] = field(default_factory=list)
     # The robot's controller.yaml with this mapping layered on top (load_scenario does the layering).
     controller: ControllerConfig = field(default_factory=ControllerConfig)

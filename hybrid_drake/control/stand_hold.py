@@ -63,10 +63,11 @@ class StandHold(LeafSystem):
     Output ports (from discrete state, updated at `rate_hz`):
       joint_desired_state (32): desired positions (16) then velocities (16), leg-major.
       joint_feedforward_torque (16)
+      contact_schedule (8): all wheels planned in contact, no phase (the estimator's Eq. 4.9 input).
     Every output is finite and within the URDF's position, velocity and effort limits.
     """
 
-    def __init__(self, robot: RobotModel, cfg: StandHoldConfig, rate_hz: float):
+    def __init__(self, robot: RobotModel, cfg: StandHoldConfig, rate_hz: float, offset_s: float = 0.0):
         super().__init__()
         self._geom = robot.leg_geometry
         self._cfg = cfg
@@ -91,9 +92,11 @@ class StandHold(LeafSystem):
         # Until the first tick, command the resting pose (what the robot starts in), not zeros.
         desired = self.DeclareDiscreteState(np.concatenate([self._q_safe, np.zeros(N_JOINTS)]))
         ff = self.DeclareDiscreteState(N_JOINTS)
-        self.DeclarePeriodicDiscreteUpdateEvent(self._dt, 0.0, self._update)
+        self.DeclarePeriodicDiscreteUpdateEvent(self._dt, offset_s, self._update)
         self.DeclareStateOutputPort("joint_desired_state", desired)
         self.DeclareStateOutputPort("joint_feedforward_torque", ff)
+        all_contact = self.DeclareDiscreteState(np.array([1.0] * 4 + [-1.0] * 4))  # never updated
+        self.DeclareStateOutputPort("contact_schedule", all_contact)
 
     def start_ramp(self, t: float, q_measured: np.ndarray, cmd: np.ndarray) -> np.ndarray:
         """The ramp state for a stand-up starting at t from the measured leg angles."""

@@ -12,6 +12,8 @@ Output ports (state outputs, written by the update, so no direct feedthrough):
     orientation as quaternion and as the thesis's Euler angles, angular velocity in G and in B,
     contact points in G). Zero (identity orientation) until the first valid sample.
   estimator_diagnostics (4): rejected samples by cause (non_finite, stale_imu, wheel_jump), total.
+  fault (1): 0, or 1 + the index into FAULT_CAUSES once `max_consecutive_rejections` samples in a
+    row were rejected (stays set: the arbiter latches it anyway).
 
 State: one abstract value (the filter's FilterState plus a histogram of update times) and the
 two published vectors, all written by a periodic unrestricted update at rate_hz.
@@ -42,6 +44,7 @@ DEFAULT_SCHEDULE = np.array([1.0] * 4 + [-1.0] * 4)
 TIMING_BIN_US = 2.0  # update-time histogram: 2 us bins up to 4 ms, the last bin catches the rest
 TIMING_BINS = 2000
 SENSOR_PORTS = tuple(ROBOT_OUTPUTS)
+FAULT_CAUSES = ("samples_rejected",)
 
 
 @dataclass(frozen=True)
@@ -67,7 +70,7 @@ def timing_percentiles_ms(hist: np.ndarray, percentiles=(50.0, 99.0)) -> list[fl
 class StateEstimator(LeafSystem):
     """See the module docstring for ports and state."""
 
-    def __init__(self, robot: RobotModel, config: EstimatorConfig, rate_hz: float = 500.0):
+    def __init__(self, robot: RobotModel, config: EstimatorConfig, rate_hz: float = 500.0, offset_s: float = 0.0):
         super().__init__()
         wheel_limit = float(np.min(robot.velocity_limits[3::4]))
         self._kf = KalmanEstimator(robot.leg_geometry, config, wheel_limit, robot.params.hall_pulses_per_rev, rate_hz)
@@ -80,9 +83,14 @@ class StateEstimator(LeafSystem):
         # update, so the output ports are plain state outputs (no Python call per evaluation).
         self._estimate_index = self.DeclareDiscreteState(self._kf.estimate(initial.filter))
         self._diagnostics_index = self.DeclareDiscreteState(self._kf.diagnostics(initial.filter))
-        self.DeclarePeriodicUnrestrictedUpdateEvent(1.0 / rate_hz, 0.0, self._update)
+        # [rejected samples in a row, fault code]
+        self._fault_index = self.DeclareDiscreteState(2)
+        self._max_rejections = config.max_consecutive_rejections
+        self.DeclarePeriodicUnrestrictedUpdateEvent(1.0 / rate_hz, offset_s, self._update)
         self.DeclareStateOutputPort("estimated_state", self._estimate_index)
         self.DeclareStateOutputPort("estimator_diagnostics", self._diagnostics_index)
+        self.DeclareVectorOutputPort("fault", 1, self._calc_fault,
+                                     prerequisites_of_calc={self.discrete_state_ticket(self._fault_index)})
 
     def _read(self, context: Context) -> EstimatorContextState:
         return context.get_abstract_state(self._state_index).get_value()
@@ -100,7 +108,16 @@ class StateEstimator(LeafSystem):
         hist[min(TIMING_BINS - 1, int((time.perf_counter() - start) * 1e6 / TIMING_BIN_US))] += 1
         state.get_mutable_abstract_state(self._state_index).set_value(EstimatorContextState(new_filter, hist))
         state.get_mutable_discrete_state(self._estimate_index).SetFromVector(self._kf.estimate(new_filter))
-        state.get_mutable_discrete_state(self._diagnostics_index).SetFromVector(self._kf.diagnostics(new_filter))
+        diagnostics = self._kf.diagnostics(new_filter)
+        run, code = context.get_discrete_state(self._fault_index).get_value()
+        run = run + 1 if sum(new_filter.rejected) > sum(old.filter.rejected) else 0
+        if run >= self._max_rejections:
+            code = 1
+        state.get_mutable_discrete_state(self._diagnostics_index).SetFromVector(diagnostics)
+        state.get_mutable_discrete_state(self._fault_index).SetFromVector([run, code])
+
+    def _calc_fault(self, context: Context, output) -> None:
+        output.SetAtIndex(0, context.get_discrete_state(self._fault_index).GetAtIndex(1))
 
     def timing_ms(self, context: Context) -> list[float | None]:
         """(p50, p99) of this estimator's update time in a context, ms (the LeafSystem update, all in)."""
@@ -117,13 +134,13 @@ class Estimators:
 
 def add_estimators(builder: DiagramBuilder, robot: RobotModel, config: EstimatorConfig,
                    sensors: dict[str, OutputPort], contact_schedule: OutputPort | None = None,
-                   rate_hz: float = 500.0) -> Estimators:
+                   rate_hz: float = 500.0, offset_s: float = 0.0) -> Estimators:
     """Adds the selected variant and the other one, both reading the same sensor ports."""
     other = "baseline" if config.variant == "wheel_aware" else "wheel_aware"
     systems = []
     for variant, name in ((config.variant, "state_estimator"), (other, "state_estimator_shadow")):
         cfg = EstimatorConfig(**{**vars(config), "variant": variant})
-        system = builder.AddNamedSystem(name, StateEstimator(robot, cfg, rate_hz))
+        system = builder.AddNamedSystem(name, StateEstimator(robot, cfg, rate_hz, offset_s))
         for port in SENSOR_PORTS:
             builder.Connect(sensors[port], system.GetInputPort(port))
         if contact_schedule is not None:

@@ -1,0 +1,176 @@
+"""Command arbiter: which controller's joint command reaches the joint controller (Figure 5.1's
+last stage before the drives), and the one place where faults are latched and reported.
+
+Candidates are the locomotion controller (MPC + WBIC + wheel controller, issue #7; its ports
+stay unconnected until it lands) and stand/hold, which is the start-up behaviour and the
+fallback. Every block that can fail publishes a `fault` code (0 = fine, k = its k-th cause);
+the arbiter latches the first fault of each block with its time, and also checks the chosen
+command itself: a non-finite entry or one outside the URDF limits is a fault of the block that
+sent it. Policy, per tick:
+  * locomotion is used when it is connected, the stand-up has finished, and neither it nor the
+    estimator it depends on has a latched fault;
+  * otherwise stand/hold;
+  * if the hold command itself is bad, damping: hold the measured joint angles, zero velocity
+    and torque. The published command is always finite and within limits.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
+
+from hybrid_drake.model.robot_interface import N_JOINTS
+from hybrid_drake.model.robot_model import RobotModel
+from hybrid_drake.planning.input_modifier import MODIFIED_COMMAND_SIZE
+
+CONTACT_SCHEDULE_SIZE = 8
+MODES = ("hold", "locomotion", "damping")
+COMMAND_CAUSES = ("non_finite_command", "command_out_of_limits")
+# Blocks whose command the arbiter checks, and the blocks each mode depends on.
+COMMAND_SOURCES = ("stand_hold", "locomotion")
+LOCOMOTION_NEEDS = ("state_estimator", "locomotion")
+
+
+@dataclass(frozen=True)
+class FaultTable:
+    """Block names and their cause names; the `faults` port holds (code, t) per block in this order."""
+
+    blocks: tuple[str, ...]
+    causes: tuple[tuple[str, ...], ...]
+
+    def decode(self, faults: np.ndarray) -> list[dict]:
+        """metrics.json `faults`: [{t, block, cause}] for every latched fault, by time."""
+        out = []
+        for i, (block, causes) in enumerate(zip(self.blocks, self.causes, strict=True)):
+            code = int(faults[2 * i])
+            if code > 0:
+                out.append({"t": float(faults[2 * i + 1]), "block": block, "cause": causes[code - 1]})
+        return sorted(out, key=lambda f: f["t"])
+
+
+def check_command(desired: np.ndarray, tau: np.ndarray, q_lo: np.ndarray, q_hi: np.ndarray,
+                  v_max: np.ndarray, tau_max: np.ndarray) -> int:
+    """0 if the command is finite and within limits, else the 1-based index into COMMAND_CAUSES."""
+    if not (np.all(np.isfinite(desired)) and np.all(np.isfinite(tau))):
+        return 1
+    q, v = desired[:N_JOINTS], desired[N_JOINTS:]
+    tol = 1e-9
+    if np.any(q < q_lo - tol) or np.any(q > q_hi + tol) or np.any(np.abs(v) > v_max + tol) \
+            or np.any(np.abs(tau) > tau_max + tol):
+        return 2
+    return 0
+
+
+def choose_mode(locomotion_available: bool, stood_up: bool, latched: dict[str, int], hold_ok: bool) -> int:
+    """Index into MODES from the policy of the module docstring."""
+    if locomotion_available and stood_up and not any(latched.get(b, 0) for b in LOCOMOTION_NEEDS):
+        return 1
+    return 0 if hold_ok else 2
+
+
+def damping_command(q_measured_legs: np.ndarray, wheel_position: np.ndarray, q_lo: np.ndarray,
+                    q_hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Hold where the joints are, at rest, without torque; non-finite readings become the limit midpoint."""
+    q = np.concatenate([q_measured_legs.reshape(4, 3), wheel_position.reshape(4, 1)], axis=1).ravel()
+    finite = np.isfinite(q_lo) & np.isfinite(q_hi)
+    mid = np.where(finite, 0.5 * (np.where(finite, q_lo, 0.0) + np.where(finite, q_hi, 0.0)), 0.0)
+    q = np.clip(np.where(np.isfinite(q), q, mid), q_lo, q_hi)
+    return np.concatenate([q, np.zeros(N_JOINTS)]), np.zeros(N_JOINTS)
+
+
+class CommandArbiter(LeafSystem):
+    """Chooses the joint command and latches faults (see the module docstring).
+
+    Input ports:
+      modified_command (ModifiedCommand layout): the user's behaviour, filtered.
+      hold_joint_desired_state (32), hold_joint_feedforward_torque (16), hold_contact_schedule (8)
+      locomotion_joint_desired_state (32), locomotion_joint_feedforward_torque (16),
+        locomotion_contact_schedule (8): optional; unconnected means no locomotion controller.
+      leg_joint_position (12), wheel_position (4): measured, for damping.
+      fault_<block> (1) for every block given in `fault_sources`.
+    Output ports (from discrete state, updated at `rate_hz`, `offset_s` after the period start):
+      joint_desired_state (32), joint_feedforward_torque (16): the chosen command, finite, in limits.
+      contact_schedule (8): the chosen controller's planned contacts (for the estimator, Eq. 4.8/4.9).
+      controller_mode (1): index into MODES.
+      faults (2 per block of `fault_table`): latched cause code (0 none) and the time it was latched.
+    """
+
+    def __init__(self, robot: RobotModel, fault_sources: dict[str, tuple[str, ...]], rate_hz: float,
+                 offset_s: float, stand_up_s: float):
+        super().__init__()
+        lo, hi = robot.leg_position_limits
+        self._q_lo = np.concatenate([lo, np.full((4, 1), -np.inf)], axis=1).ravel()
+        self._q_hi = np.concatenate([hi, np.full((4, 1), np.inf)], axis=1).ravel()
+        self._v_max, self._tau_max = robot.velocity_limits, robot.effort_limits
+        self._stand_up_s = stand_up_s
+        blocks = tuple(fault_sources) + tuple(b for b in COMMAND_SOURCES if b not in fault_sources)
+        causes = tuple(tuple(fault_sources.get(b, ())) + (COMMAND_CAUSES if b in COMMAND_SOURCES else ())
+                       for b in blocks)
+        self.fault_table = FaultTable(blocks, causes)
+        self._n_own = {b: len(fault_sources.get(b, ())) for b in blocks}  # command causes follow the block's own
+        self._cmd = self.DeclareVectorInputPort("modified_command", MODIFIED_COMMAND_SIZE)
+        self._cand = {}
+        for source in ("hold", "locomotion"):
+            self._cand[source] = (
+                self.DeclareVectorInputPort(f"{source}_joint_desired_state", 2 * N_JOINTS),
+                self.DeclareVectorInputPort(f"{source}_joint_feedforward_torque", N_JOINTS),
+                self.DeclareVectorInputPort(f"{source}_contact_schedule", CONTACT_SCHEDULE_SIZE))
+        self._q_legs = self.DeclareVectorInputPort("leg_joint_position", 12)
+        self._q_wheels = self.DeclareVectorInputPort("wheel_position", 4)
+        self._fault_in = {b: self.DeclareVectorInputPort(f"fault_{b}", 1) for b in fault_sources}
+        rest = np.concatenate([np.tile(robot.params.rest_pose, (4, 1)), np.zeros((4, 1))], axis=1).ravel()
+        self._desired = self.DeclareDiscreteState(np.concatenate([rest, np.zeros(N_JOINTS)]))
+        self._ff = self.DeclareDiscreteState(N_JOINTS)
+        all_contact = np.array([1.0] * 4 + [-1.0] * 4)
+        self._schedule = self.DeclareDiscreteState(all_contact)
+        self._mode = self.DeclareDiscreteState(1)
+        self._faults = self.DeclareDiscreteState(2 * len(blocks))
+        self.DeclarePeriodicDiscreteUpdateEvent(1.0 / rate_hz, offset_s, self._update)
+        self.DeclareStateOutputPort("joint_desired_state", self._desired)
+        self.DeclareStateOutputPort("joint_feedforward_torque", self._ff)
+        self.DeclareStateOutputPort("contact_schedule", self._schedule)
+        self.DeclareStateOutputPort("controller_mode", self._mode)
+        self.DeclareStateOutputPort("faults", self._faults)
+
+    def _latch(self, faults: np.ndarray, block: str, code: int, t: float) -> None:
+        i = self.fault_table.blocks.index(block)
+        if code > 0 and faults[2 * i] == 0:
+            faults[2 * i], faults[2 * i + 1] = code, t
+
+    def _candidate(self, context: Context, source: str):
+        ports = self._cand[source]
+        if not ports[0].HasValue(context):
+            return None
+        return ports[0].Eval(context), ports[1].Eval(context), ports[2].Eval(context)
+
+    def _update(self, context: Context, state: DiscreteValues) -> None:
+        t = context.get_time()
+        faults = context.get_discrete_state(self._faults).get_value().copy()
+        for block, port in self._fault_in.items():
+            code = port.Eval(context)[0]
+            self._latch(faults, block, int(code) if np.isfinite(code) and code >= 0 else 1, t)
+        latched = {b: int(faults[2 * i]) for i, b in enumerate(self.fault_table.blocks)}
+        hold = self._candidate(context, "hold")
+        hold_code = check_command(hold[0], hold[1], self._q_lo, self._q_hi, self._v_max, self._tau_max)
+        self._latch(faults, "stand_hold", hold_code and self._n_own["stand_hold"] + hold_code, t)
+        loco = self._candidate(context, "locomotion")
+        if loco is not None:
+            code = check_command(loco[0], loco[1], self._q_lo, self._q_hi, self._v_max, self._tau_max)
+            self._latch(faults, "locomotion", code and self._n_own["locomotion"] + code, t)
+            latched["locomotion"] = int(faults[2 * self.fault_table.blocks.index("locomotion")])
+        mode = choose_mode(loco is not None, t >= self._stand_up_s, latched, hold_code == 0)
+        if mode == 1:
+            desired, tau, schedule = loco
+        elif mode == 0:
+            desired, tau, schedule = hold
+        else:
+            desired, tau = damping_command(self._q_legs.Eval(context), self._q_wheels.Eval(context),
+                                           self._q_lo, self._q_hi)
+            schedule = np.array([1.0] * 4 + [-1.0] * 4)
+        state.set_value(self._desired, desired)
+        state.set_value(self._ff, tau)
+        state.set_value(self._schedule, schedule)
+        state.set_value(self._mode, [float(mode)])
+        state.set_value(self._faults, faults)
