@@ -67,7 +67,7 @@ def build_simulation(scenario: Scenario, robot: RobotModel, cfg: ControllerConfi
     set_friction(plant, scene_graph, scenario.plant.friction)
     check_actuator_order(plant, instance, robot)
 
-    sensors = add_sensors(builder, plant, robot, 1.0 / cfg.rates.estimator_hz, scenario.seed)
+    sensors = add_sensors(builder, plant, robot, 1.0 / cfg.rates.estimator_hz, scenario.seed, scenario.sensors)
     if scenario.disturbances:  # a Python system evaluated every plant step: only when needed
         pushes = builder.AddNamedSystem("pushes", Pushes(plant.GetBodyByName(robot.params.base_link).index(),
                                                          scenario.disturbances))

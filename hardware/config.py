@@ -21,6 +21,7 @@ from pathlib import Path
 from typing import Literal
 
 from hybrid_drake.config.scenario import CommandEntry
+from hybrid_drake.config.sensors_config import ImuNoise
 from hybrid_drake.config.typed_yaml import ConfigError, load_file
 from hybrid_drake.hardware import odrive
 from hybrid_drake.hardware.mini_cheetah_motor import MotorRanges
@@ -135,8 +136,8 @@ class VirtualConfig:
     position_noise: float = 0.0005  # rad, std of reported positions
     velocity_noise: float = 0.01  # rad/s
     torque_noise: float = 0.05  # N m
-    imu_gyro_noise: float = 0.002  # rad/s
-    imu_accel_noise: float = 0.02  # m/s^2
+    # The simulated IMU's errors: the scenario's `sensors.imu` section, same defaults.
+    imu_noise: ImuNoise = field(default_factory=ImuNoise)
     imu_rate_hz: float = 500.0  # the 3DM-GX5 streams up to 1 kHz
     encoder_rate_ms: int = 2  # ODrive cyclic Get_Encoder_Estimates period
     heartbeat_rate_ms: int = 100
@@ -147,7 +148,7 @@ class VirtualConfig:
         out = []
         if not 0.0 <= self.drop_rate < 1.0:
             out.append(("drop_rate", "must be in [0, 1)"))
-        for k in ("latency", "position_noise", "velocity_noise", "torque_noise", "imu_gyro_noise", "imu_accel_noise"):
+        for k in ("latency", "position_noise", "velocity_noise", "torque_noise"):
             if getattr(self, k) < 0.0:
                 out.append((k, "must be >= 0"))
         for k in ("imu_rate_hz", "encoder_rate_ms", "heartbeat_rate_ms", "plant_time_step"):

@@ -22,6 +22,7 @@ from pydrake.systems.framework import Context, DiagramBuilder, LeafSystem, State
 
 from hybrid_drake.config.controller_config import ControllerConfig
 from hybrid_drake.config.scenario import PlantConfig
+from hybrid_drake.config.sensors_config import SensorsConfig
 from hybrid_drake.config.typed_yaml import load_typed, read_yaml
 from hybrid_drake.hardware import mini_cheetah_motor as mc
 from hybrid_drake.hardware import odrive
@@ -265,7 +266,9 @@ class VirtualRobot:
         plant.Finalize()
         set_friction(plant, scene_graph, PlantConfig().friction)
         check_actuator_order(plant, instance, robot)
-        sensors = add_sensors(builder, plant, robot, 1.0 / cfg.virtual.imu_rate_hz, cfg.virtual.seed)
+        # Only the IMU is read from these sensors; the drives report their own encoders.
+        sensors = add_sensors(builder, plant, robot, 1.0 / cfg.virtual.imu_rate_hz, cfg.virtual.seed,
+                              SensorsConfig(imu=cfg.virtual.imu_noise))
         nq = plant.num_positions()
         joints = [plant.GetJointByName(n) for n in robot.joint_names]
         kp = np.array([ctrl.gains.kp_leg[i % 4] if i % 4 < 3 else 0.0 for i in range(16)])

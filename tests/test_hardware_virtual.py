@@ -20,6 +20,7 @@ import numpy as np
 from pydrake.systems.framework import DiagramBuilder
 
 from hybrid_drake.config.scenario import CommandEntry, PlantConfig
+from hybrid_drake.config.sensors_config import SensorsConfig
 from hybrid_drake.diagrams.hardware import build_hardware_diagram, run_hardware, run_session
 from hybrid_drake.diagrams.simulation import add_plant, add_sensors
 from hybrid_drake.hardware import mini_cheetah_motor as mc
@@ -285,7 +286,7 @@ class PortParityTest(unittest.TestCase):
         builder = DiagramBuilder()
         plant, _, instance = add_plant(builder, PlantConfig(), ROBOT)
         plant.Finalize()
-        sim_ports = add_sensors(builder, plant, ROBOT, PERIOD, 0)
+        sim_ports = add_sensors(builder, plant, ROBOT, PERIOD, 0, SensorsConfig())
         buses = {name: can.Bus(interface="virtual", channel=f"{new_virtual_prefix()}-{name}") for name in CFG.buses}
         try:
             station = build_hardware_diagram(CFG, ROBOT, LIM, buses, SimulatedImu(), 1.0)

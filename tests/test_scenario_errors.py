@@ -41,6 +41,12 @@ BAD = [
      "controller.gains.kp_legs", "unknown key"),
     ("estimator override", "name: x\nduration: 1\ncontroller: {estimator: {kapa: 100}}\n",
      "controller.estimator.kapa", "unknown key"),
+    ("sensors unknown key", "name: x\nduration: 1\nsensors: {imu: {gyro_nois: 0.0}}\n", "sensors.imu.gyro_nois",
+     "unknown key; allowed: gyro_noise, accel_noise"),
+    ("sensors NaN", "name: x\nduration: 1\nsensors: {joint_encoders: {velocity_noise: .nan}}\n",
+     "sensors.joint_encoders.velocity_noise", "must be in [0, 10] rad/s"),
+    ("sensors bias vector", "name: x\nduration: 1\nsensors: {imu: {accel_bias: [0.1]}}\n",
+     "sensors.imu.accel_bias", "needs 3 numbers"),
     ("unknown robot", "name: x\nduration: 1\nrobot: spot\n", "robot", "available: wheeled_mini_cheetah"),
     ("yaml syntax", "name: x\nduration: [1\n", "", "invalid YAML"),
 ]

@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Literal
 
 from hybrid_drake.config.controller_config import ControllerConfig, controller_defaults
+from hybrid_drake.config.sensors_config import SensorsConfig
 from hybrid_drake.config.typed_yaml import ConfigError, load_typed, merge, read_yaml, set_override
 
 
@@ -155,6 +156,7 @@ class Scenario:
     # The robot's controller.yaml with this mapping layered on top (load_scenario does the layering).
     controller: ControllerConfig = field(default_factory=ControllerConfig)
     estimator: EstimatorChoice = field(default_factory=EstimatorChoice)
+    sensors: SensorsConfig = field(default_factory=SensorsConfig)  # how the simulated sensors err
     expect: Expect = field(default_factory=Expect)
 
     def check(self) -> list[tuple[str, str]]:

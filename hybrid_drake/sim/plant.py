@@ -16,6 +16,7 @@ from pydrake.systems.sensors import Accelerometer, Gyroscope
 
 from hybrid_drake.config.controller_config import ControllerConfig
 from hybrid_drake.config.scenario import PlantConfig, Terrain
+from hybrid_drake.config.sensors_config import SensorsConfig
 from hybrid_drake.config.typed_yaml import ConfigError
 from hybrid_drake.model import kinematics
 from hybrid_drake.model.robot_interface import ROBOT_OUTPUTS
@@ -23,7 +24,7 @@ from hybrid_drake.model.robot_model import RobotModel
 from hybrid_drake.sim.sensors import BodyPoseSelector, Imu, JointEncoders, WheelEncoders
 
 GRAVITY = np.array([0.0, 0.0, -9.81])
-WHEEL_PLL_BANDWIDTH = 100.0  # rad/s; the ODrive default (1000) is tuned for fine encoders
+PLL_STABLE = 0.9  # bandwidth x period below which the discrete PLL (wheel_pll.py) converges
 
 
 def add_plant(builder: DiagramBuilder, cfg: PlantConfig, robot: RobotModel) -> tuple[MultibodyPlant, SceneGraph,
@@ -81,8 +82,15 @@ def check_actuator_order(plant: MultibodyPlant, instance: ModelInstanceIndex, ro
         raise ConfigError(robot.urdf_path, "transmission", f"actuators must be ordered {robot.joint_names}")
 
 
-def add_sensors(builder: DiagramBuilder, plant: MultibodyPlant, robot: RobotModel, period: float, seed: int) -> dict:
-    """IMU, leg joint encoders and wheel Hall encoders; returns {port name: OutputPort}."""
+def add_sensors(builder: DiagramBuilder, plant: MultibodyPlant, robot: RobotModel, period: float, seed: int,
+                cfg: SensorsConfig) -> dict:
+    """IMU, leg joint encoders and wheel Hall encoders with `cfg`'s errors, sampled every `period`
+    s; returns {port name: OutputPort}."""
+    bandwidth = cfg.wheel_encoders.pll_bandwidth
+    if not bandwidth * period < PLL_STABLE:  # the figure is fine alone, not at this sample rate
+        raise ConfigError(None, "sensors.wheel_encoders.pll_bandwidth",
+                          f"{bandwidth:g} rad/s at a {period:g} s sample period diverges; "
+                          f"needs bandwidth x period < {PLL_STABLE}")
     body = plant.GetBodyByName(robot.params.imu_frame)
     gyro = builder.AddNamedSystem("gyroscope", Gyroscope(body, RigidTransform()))
     accel = builder.AddNamedSystem("accelerometer", Accelerometer(body, RigidTransform(), GRAVITY))
@@ -90,7 +98,7 @@ def add_sensors(builder: DiagramBuilder, plant: MultibodyPlant, robot: RobotMode
         builder.Connect(plant.get_body_poses_output_port(), sensor.get_body_poses_input_port())
         builder.Connect(plant.get_body_spatial_velocities_output_port(), sensor.get_body_velocities_input_port())
     builder.Connect(plant.get_body_spatial_accelerations_output_port(), accel.get_body_accelerations_input_port())
-    imu = builder.AddNamedSystem("imu", Imu(period, seed))
+    imu = builder.AddNamedSystem("imu", Imu(period, seed, cfg.imu))
     builder.Connect(gyro.get_measurement_output_port(), imu.GetInputPort("angular_velocity"))
     builder.Connect(accel.get_measurement_output_port(), imu.GetInputPort("linear_acceleration"))
     selector = builder.AddNamedSystem("imu_pose", BodyPoseSelector(plant, body.index()))
@@ -102,9 +110,10 @@ def add_sensors(builder: DiagramBuilder, plant: MultibodyPlant, robot: RobotMode
     legs = [plant.GetJointByName(n) for n in robot.leg_joint_names]
     wheels = [plant.GetJointByName(n) for n in robot.wheel_joint_names]
     enc = builder.AddNamedSystem("joint_encoders", JointEncoders(
-        period, [j.position_start() for j in legs], [nq + j.velocity_start() for j in legs], nx, seed))
+        period, [j.position_start() for j in legs], [nq + j.velocity_start() for j in legs], nx, seed,
+        cfg.joint_encoders))
     hall = builder.AddNamedSystem("wheel_encoders", WheelEncoders(
-        period, [j.position_start() for j in wheels], nx, robot.params.hall_pulses_per_rev, WHEEL_PLL_BANDWIDTH))
+        period, [j.position_start() for j in wheels], nx, robot.params.hall_pulses_per_rev, bandwidth))
     for system in (enc, hall):
         builder.Connect(plant.get_state_output_port(), system.GetInputPort("plant_state"))
     ports = {}

@@ -3,7 +3,8 @@
 They read only what the sensor would see: the IMU reads Drake's accelerometer and
 gyroscope (C++), the encoders read joint positions and velocities from the plant state.
 Noise is seeded from the scenario and drawn from a counter in the Context, so a run is
-reproducible and a Simulator can be re-initialised.
+reproducible and a Simulator can be re-initialised. The error figures are the scenario's
+`sensors:` section (config/sensors_config.py), passed in by sim/plant.py add_sensors.
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
 
+from hybrid_drake.config.sensors_config import ImuNoise, JointEncoderNoise
 from hybrid_drake.sim.wheel_pll import pll_step
 
 NOISE_TABLE = 4096  # samples of unit white noise per sensor channel, drawn once from the seed
@@ -55,9 +57,10 @@ class Imu(LeafSystem):
       imu_orientation (4: w, x, y, z), imu_angular_velocity (3), imu_linear_acceleration (3).
     """
 
-    def __init__(self, period: float, seed: int, gyro_noise: float = 0.002, accel_noise: float = 0.02):
+    def __init__(self, period: float, seed: int, cfg: ImuNoise):
         super().__init__()
-        self._noise = noise_table(seed, 1, 6) * np.repeat([gyro_noise, accel_noise], 3)
+        self._noise = noise_table(seed, 1, 6) * np.repeat([cfg.gyro_noise, cfg.accel_noise], 3)
+        self._gyro_bias, self._accel_bias = np.array(cfg.gyro_bias), np.array(cfg.accel_bias)
         self._pose = self.DeclareAbstractInputPort("X_WB", AbstractValue.Make(RigidTransform()))
         self._gyro = self.DeclareVectorInputPort("angular_velocity", 3)
         self._accel = self.DeclareVectorInputPort("linear_acceleration", 3)
@@ -76,12 +79,12 @@ class Imu(LeafSystem):
         noise = self._noise[tick % NOISE_TABLE]
         state.set_value(0, [tick + 1.0])
         state.set_value(1, self._pose.Eval(context).rotation().ToQuaternion().wxyz())
-        state.set_value(2, self._gyro.Eval(context) + noise[:3])
-        state.set_value(3, self._accel.Eval(context) + noise[3:])
+        state.set_value(2, self._gyro.Eval(context) + self._gyro_bias + noise[:3])
+        state.set_value(3, self._accel.Eval(context) + self._accel_bias + noise[3:])
 
 
 class JointEncoders(LeafSystem):
-    """Leg joint encoders (position, velocity), sampled.
+    """Leg joint encoders (position, velocity), sampled; position optionally noisy and quantised.
 
     Input ports:
       plant_state (nq + nv): the plant's state; only the leg joints are read.
@@ -90,10 +93,13 @@ class JointEncoders(LeafSystem):
     """
 
     def __init__(self, period: float, q_index: np.ndarray, v_index: np.ndarray, nx: int,
-                 seed: int, velocity_noise: float = 0.01):
+                 seed: int, cfg: JointEncoderNoise):
         super().__init__()
         self._q_index, self._v_index = np.asarray(q_index), np.asarray(v_index)
-        self._noise = noise_table(seed, 2, len(v_index)) * velocity_noise
+        # Own salts per channel kind, so enabling position noise leaves the velocity draws as they were.
+        self._noise = noise_table(seed, 2, len(v_index)) * cfg.velocity_noise
+        self._q_noise = noise_table(seed, 3, len(q_index)) * cfg.position_noise if cfg.position_noise else None
+        self._resolution = cfg.position_resolution
         self._x = self.DeclareVectorInputPort("plant_state", nx)
         self._tick = self.DeclareDiscreteState(1)
         q = self.DeclareDiscreteState(len(q_index))
@@ -107,7 +113,12 @@ class JointEncoders(LeafSystem):
         tick = int(context.get_discrete_state(0).get_value()[0])
         x = self._x.Eval(context)
         state.set_value(0, [tick + 1.0])
-        state.set_value(1, x[self._q_index])
+        q = x[self._q_index]
+        if self._q_noise is not None:
+            q = q + self._q_noise[tick % NOISE_TABLE]
+        if self._resolution > 0.0:
+            q = np.floor(q / self._resolution) * self._resolution
+        state.set_value(1, q)
         state.set_value(2, x[self._v_index] + self._noise[tick % NOISE_TABLE])
 
 

@@ -1,0 +1,99 @@
+"""The scenario's `sensors:` section reaches the simulated sensors (sim/sensors.py)."""
+
+from __future__ import annotations
+
+import tempfile
+import textwrap
+import unittest
+from pathlib import Path
+
+import numpy as np
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+
+from hybrid_drake.app.run import prepare
+from hybrid_drake.config.scenario import PlantConfig
+from hybrid_drake.config.sensors_config import JointEncoderNoise, SensorsConfig, WheelEncoderFilter
+from hybrid_drake.config.typed_yaml import ConfigError
+from hybrid_drake.diagrams.simulation import build_simulation
+from hybrid_drake.model.robot_model import RobotModel
+from hybrid_drake.sim.plant import add_plant, add_sensors, initial_state
+from hybrid_drake.sim.sensors import JointEncoders
+
+SCENARIO = """
+name: sensors
+duration: 0.3
+commands:
+  - {t: 0.0, behavior: drive_step, gait: stand}
+"""
+T_SAMPLE = 0.2  # s: standing up, the body turns; an IMU tick (500 Hz)
+
+
+def gyro_and_imu(text: str) -> tuple[np.ndarray, np.ndarray]:
+    """(Drake gyroscope, IMU angular velocity) at one IMU sample of the scenario's simulation."""
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "sensors.yaml"
+        path.write_text(textwrap.dedent(text))
+        p = prepare(path)
+    sim = build_simulation(p.scenario, p.robot, p.config)
+    simulator = Simulator(sim.diagram)
+    context = simulator.get_mutable_context()
+    initial_state(sim.plant, sim.plant.GetMyMutableContextFromRoot(context), p.robot)
+    simulator.Initialize()
+    # Just after the tick at T_SAMPLE, before the next plant step, the IMU's sample and the
+    # gyroscope's output describe the same plant state.
+    simulator.AdvanceTo(T_SAMPLE + 1e-4)
+    gyro = sim.diagram.GetSubsystemByName("gyroscope")
+    truth = gyro.get_measurement_output_port().Eval(gyro.GetMyContextFromRoot(context))
+    imu = sim.diagram.GetSubsystemByName("imu")
+    return truth, imu.GetOutputPort("imu_angular_velocity").Eval(imu.GetMyContextFromRoot(context))
+
+
+class ScenarioSensorsTest(unittest.TestCase):
+    def test_gyro_noise_and_bias_from_the_scenario(self):
+        truth, measured = gyro_and_imu(SCENARIO + "sensors: {imu: {gyro_noise: 0.0, gyro_bias: [0.1, 0.0, -0.2]}}\n")
+        self.assertGreater(np.abs(truth).max(), 1e-4)  # the body does turn: the comparison means something
+        np.testing.assert_allclose(measured, truth + [0.1, 0.0, -0.2], rtol=0.0, atol=1e-12)
+
+    def test_default_gyro_is_noisy(self):
+        truth, measured = gyro_and_imu(SCENARIO)
+        error = measured - truth
+        # 0.002 rad/s std per axis: three draws all below 1e-5 have probability ~1e-7.
+        self.assertGreater(np.abs(error).max(), 1e-5)
+        self.assertLess(np.abs(error).max(), 5 * SensorsConfig().imu.gyro_noise)
+
+
+class JointEncoderTest(unittest.TestCase):
+    def test_position_noise_and_quantisation(self):
+        x = np.linspace(-1.0, 1.0, 12)
+        cfg = JointEncoderNoise(position_noise=0.0, velocity_noise=0.0, position_resolution=0.01)
+        enc = JointEncoders(0.002, np.arange(12), np.arange(12), 12, 0, cfg)
+        simulator = Simulator(enc)
+        enc.GetInputPort("plant_state").FixValue(simulator.get_mutable_context(), x)
+        simulator.Initialize()
+        q = enc.GetOutputPort("leg_joint_position").Eval(simulator.get_context())
+        np.testing.assert_allclose(q / 0.01, np.round(q / 0.01), atol=1e-9)  # whole counts
+        self.assertTrue(np.all((x - 0.01 < q + 1e-12) & (q <= x + 1e-12)))
+
+        noisy = JointEncoders(0.002, np.arange(12), np.arange(12), 12, 0, JointEncoderNoise(position_noise=0.001))
+        simulator = Simulator(noisy)
+        noisy.GetInputPort("plant_state").FixValue(simulator.get_mutable_context(), x)
+        simulator.Initialize()
+        error = noisy.GetOutputPort("leg_joint_position").Eval(simulator.get_context()) - x
+        self.assertTrue(0.0 < np.abs(error).max() < 0.005)
+
+
+class PllStabilityTest(unittest.TestCase):
+    def test_bandwidth_too_high_for_the_rate(self):
+        robot = RobotModel.load("wheeled_mini_cheetah")
+        builder = DiagramBuilder()
+        plant, _, _ = add_plant(builder, PlantConfig(), robot)
+        plant.Finalize()
+        cfg = SensorsConfig(wheel_encoders=WheelEncoderFilter(pll_bandwidth=500.0))
+        with self.assertRaises(ConfigError) as ctx:
+            add_sensors(builder, plant, robot, 0.002, 0, cfg)  # 500 rad/s x 2 ms = 1: diverges
+        self.assertEqual(ctx.exception.key, "sensors.wheel_encoders.pll_bandwidth")
+
+
+if __name__ == "__main__":
+    unittest.main()
