@@ -22,7 +22,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import Context, Diagram, DiagramBuilder, EventStatus
 from pydrake.systems.primitives import ConstantVectorSource
 
-from hybrid_drake.config.controller_config import load_controller_config
+from hybrid_drake.config.controller_config import ControllerConfig, load_controller_config
 from hybrid_drake.config.typed_yaml import ConfigError
 from hybrid_drake.diagrams.controller import ControllerParts, build_controller
 from hybrid_drake.hardware.config import HardwareConfig, load_hardware_config
@@ -66,10 +66,17 @@ class RunHandle:
 
 def build_hardware_diagram(cfg: HardwareConfig, robot: RobotModel, limits: JointLimits,
                            buses: dict[str, can.BusABC], imu: ImuDriver, duration: float,
-                           clock: Callable[[], float] | None = None) -> HardwareStation:
+                           clock: Callable[[], float] | None = None,
+                           ctrl: ControllerConfig | None = None) -> HardwareStation:
+    """`ctrl` defaults to the robot's controller.yaml; the joint gains the drives are sent
+    (`limits.kp`, `limits.kd`) must be its `gains` (JointLimits.from_config with them)."""
+    ctrl = ctrl or load_controller_config(robot.name)
+    kp, kd = ctrl.gains.per_joint(len(robot.legs))
+    if not (np.array_equal(limits.kp, kp) and np.array_equal(limits.kd, kd)):
+        raise ValueError("limits carry other joint gains than the controller config's `gains`")
     builder = DiagramBuilder()
     hw = builder.AddNamedSystem("robot_hardware", RobotHardware(cfg, limits, buses, imu, clock or time.perf_counter))
-    controller = build_controller(robot, load_controller_config(robot.name))
+    controller = build_controller(robot, ctrl)
     builder.AddSystem(controller.diagram)
     for name in ROBOT_OUTPUTS:
         builder.Connect(hw.GetOutputPort(name), controller.diagram.GetInputPort(name))
@@ -95,7 +102,8 @@ def run_session(cfg: HardwareConfig, virtual: bool, duration: float | None, *, p
     if realtime_rate is not None:
         cfg = dataclasses.replace(cfg, realtime_rate=realtime_rate)
     robot = RobotModel.load(cfg.robot)
-    limits = JointLimits.from_config(cfg, robot)
+    ctrl = load_controller_config(robot.name)
+    limits = JointLimits.from_config(cfg, robot, gains=ctrl.gains)
     vrobot = None
     if virtual:
         from hybrid_drake.hardware.virtual_robot import VirtualRobot
@@ -114,7 +122,7 @@ def run_session(cfg: HardwareConfig, virtual: bool, duration: float | None, *, p
     buses: dict = {}
     try:
         buses = open_buses(cfg, prefix if virtual else None)
-        return _run(cfg, robot, limits, buses, imu, vrobot, pump, clock, duration, on_tick)
+        return _run(cfg, robot, ctrl, limits, buses, imu, vrobot, pump, clock, duration, on_tick)
     finally:
         close_buses(buses)
         imu.close()
@@ -122,9 +130,9 @@ def run_session(cfg: HardwareConfig, virtual: bool, duration: float | None, *, p
             vrobot.close()
 
 
-def _run(cfg, robot, limits, buses, imu, vrobot, pump, clock, duration, on_tick) -> dict:
+def _run(cfg, robot, ctrl, limits, buses, imu, vrobot, pump, clock, duration, on_tick) -> dict:
     wall0 = time.perf_counter()
-    station = build_hardware_diagram(cfg, robot, limits, buses, imu, duration if duration else 3600.0, clock)
+    station = build_hardware_diagram(cfg, robot, limits, buses, imu, duration if duration else 3600.0, clock, ctrl)
     hw = station.hardware
     try:
         start = start_up(hw.drives, buses, imu, limits, cfg, pump)

@@ -12,6 +12,8 @@ the Mini Cheetah; the drive itself already reports at its gearbox output). ODriv
 quantities are in turns, so wheels also convert rad <-> turns.
 
 Limits come from the URDF (via RobotModel); a joint may tighten them here, never widen.
+The joint PD gains are not here: they are the robot's controller config (`gains:` of
+models/<robot>/controller.yaml, the same the simulated plant uses), which JointLimits reads.
 """
 
 from __future__ import annotations
@@ -63,8 +65,6 @@ class JointConfig:
     driver: Literal["mini_cheetah", "odrive"]
     bus: str  # a key of `buses`
     id: int  # motor controller CAN id, or ODrive node id
-    kp: float  # N m/rad, joint side (0 for wheels: ODrive velocity mode)
-    kd: float  # N m s/rad, joint side (the ODrive velocity gain for wheels)
     direction: int = 1  # +1 or -1
     zero_offset: float = 0.0  # rad, joint angle at which the drive reads zero
     gear_ratio: float = 1.0  # reduction between the drive's reported angle and the joint
@@ -79,8 +79,6 @@ class JointConfig:
             out.append(("direction", "must be 1 or -1"))
         if self.gear_ratio <= 0.0:
             out.append(("gear_ratio", "must be > 0"))
-        if self.kp < 0.0 or self.kd < 0.0:
-            out.append(("kp" if self.kp < 0.0 else "kd", "must be >= 0"))
         if self.position_limits is not None and (len(self.position_limits) != 2
                                                  or not self.position_limits[0] < self.position_limits[1]):
             out.append(("position_limits", "needs [lower, upper] with lower < upper"))

@@ -14,6 +14,7 @@ from enum import IntEnum
 
 import numpy as np
 
+from hybrid_drake.config.controller_config import JointGains, load_controller_config
 from hybrid_drake.config.typed_yaml import ConfigError
 from hybrid_drake.hardware.config import HardwareConfig, check_against_model
 
@@ -46,13 +47,17 @@ class JointLimits:
     q_upper: np.ndarray
     v_max: np.ndarray  # rad/s
     tau_max: np.ndarray  # N m
-    kp: np.ndarray  # configured gains: a command carries these or less
+    kp: np.ndarray  # the controller config's joint gains: a command carries these or less
     kd: np.ndarray
     damping_kd: np.ndarray
 
     @classmethod
-    def from_config(cls, cfg: HardwareConfig, robot, source: str = "<config>") -> JointLimits:
-        """Limits of `robot` (a RobotModel) tightened by `cfg`; ConfigError if `cfg` widens one."""
+    def from_config(cls, cfg: HardwareConfig, robot, source: str = "<config>",
+                    gains: JointGains | None = None) -> JointLimits:
+        """Limits of `robot` (a RobotModel) tightened by `cfg`; ConfigError if `cfg` widens one.
+        The gains are `gains`, by default the robot's controller config (controller.yaml)."""
+        if gains is None:
+            gains = load_controller_config(robot.name).gains
         check_against_model(cfg, source, robot.joint_names, robot.wheel_joint_names)
         lo_leg, hi_leg = robot.leg_position_limits
         lo, hi = np.full(16, -np.inf), np.full(16, np.inf)
@@ -75,8 +80,8 @@ class JointLimits:
         s = cfg.safety
         wheel = np.array([j.driver == "odrive" for j in cfg.joints])
         damping = np.where(wheel, s.wheel_damping_kd, s.damping_kd)
-        lim = cls(tuple(robot.joint_names), lo, hi, v_max, tau_max,
-                  np.array([j.kp for j in cfg.joints]), np.array([j.kd for j in cfg.joints]), damping)
+        kp, kd = gains.per_joint(len(robot.legs))
+        lim = cls(tuple(robot.joint_names), lo, hi, v_max, tau_max, np.array(kp), np.array(kd), damping)
         # A limited command must fit the drives' field ranges, or the protocol would clamp it again.
         from hybrid_drake.hardware.drives import Drives
 

@@ -20,10 +20,9 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import Context, DiagramBuilder, LeafSystem, State
 
-from hybrid_drake.config.controller_config import ControllerConfig
+from hybrid_drake.config.controller_config import load_controller_config
 from hybrid_drake.config.scenario import PlantConfig
 from hybrid_drake.config.sensors_config import SensorsConfig
-from hybrid_drake.config.typed_yaml import load_typed, read_yaml
 from hybrid_drake.hardware import mini_cheetah_motor as mc
 from hybrid_drake.hardware import odrive
 from hybrid_drake.hardware.config import HardwareConfig
@@ -258,8 +257,7 @@ class VirtualRobot:
         self.cfg, self.robot = cfg, robot
         self.buses = {name: can.Bus(interface="virtual", channel=f"{prefix}-{name}") for name in cfg.buses}
         self.imu = SimulatedImu()
-        ctrl_path = robot.folder / "controller.yaml"
-        ctrl = load_typed(ControllerConfig, read_yaml(ctrl_path), ctrl_path)
+        ctrl = load_controller_config(robot.name)
         builder = DiagramBuilder()
         plant, scene_graph, instance = add_plant(builder, PlantConfig(time_step=cfg.virtual.plant_time_step), robot)
         set_joint_gains(plant, robot, ctrl)
@@ -271,8 +269,7 @@ class VirtualRobot:
                               SensorsConfig(imu=cfg.virtual.imu_noise))
         nq = plant.num_positions()
         joints = [plant.GetJointByName(n) for n in robot.joint_names]
-        kp = np.array([ctrl.gains.kp_leg[i % 4] if i % 4 < 3 else 0.0 for i in range(16)])
-        kd = np.array([ctrl.gains.kd_leg[i % 4] if i % 4 < 3 else ctrl.gains.kd_wheel for i in range(16)])
+        kp, kd = (np.array(g) for g in ctrl.gains.per_joint(len(robot.legs)))
         self.drives = Drives(cfg)
         self.emulator = builder.AddNamedSystem("emulated_drives", EmulatedDrives(
             cfg, self.drives, self.buses, self.imu, np.array([j.position_start() for j in joints]),

@@ -1,7 +1,7 @@
 # The wheeled Mini Cheetah's drives (hardware/config.py documents every field and the unit
-# conversions). Limits are the URDF's unless a joint tightens them here. The gains are the
-# joint PD of the drives: the same numbers as models/wheeled_mini_cheetah/controller.yaml,
-# which the simulated plant uses (a test keeps them equal).
+# conversions). Limits are the URDF's unless a joint tightens them here. The joint PD gains
+# are not repeated here: the drives get the `gains:` of models/<robot>/controller.yaml, the
+# same the simulated plant uses.
 robot: wheeled_mini_cheetah
 loop_rate_hz: 500.0     # estimator and WBIC rate (thesis 4.1, 5.5)
 realtime_rate: 1.0
@@ -22,25 +22,25 @@ motor_ranges: {p: [-12.5, 12.5], v: [-65.0, 65.0], kp: [0.0, 500.0], kd: [0.0, 5
 # together with the zero offsets (all 0: the drives are zeroed in the URDF's zero pose).
 joints:
   # FR leg on can0
-  - {joint: FR_abad, driver: mini_cheetah, bus: can0, id: 1, direction: -1, kp: 60.0, kd: 1.5}
-  - {joint: FR_hip, driver: mini_cheetah, bus: can0, id: 2, direction: -1, kp: 60.0, kd: 1.5}
-  - {joint: FR_knee, driver: mini_cheetah, bus: can0, id: 3, direction: -1, gear_ratio: 1.555, kp: 60.0, kd: 1.5}
-  - {joint: FR_wheel, driver: odrive, bus: can0, id: 4, direction: -1, kp: 0.0, kd: 0.4}
+  - {joint: FR_abad, driver: mini_cheetah, bus: can0, id: 1, direction: -1}
+  - {joint: FR_hip, driver: mini_cheetah, bus: can0, id: 2, direction: -1}
+  - {joint: FR_knee, driver: mini_cheetah, bus: can0, id: 3, direction: -1, gear_ratio: 1.555}
+  - {joint: FR_wheel, driver: odrive, bus: can0, id: 4, direction: -1}
   # FL leg on can1
-  - {joint: FL_abad, driver: mini_cheetah, bus: can1, id: 1, direction: -1, kp: 60.0, kd: 1.5}
-  - {joint: FL_hip, driver: mini_cheetah, bus: can1, id: 2, direction: 1, kp: 60.0, kd: 1.5}
-  - {joint: FL_knee, driver: mini_cheetah, bus: can1, id: 3, direction: 1, gear_ratio: 1.555, kp: 60.0, kd: 1.5}
-  - {joint: FL_wheel, driver: odrive, bus: can1, id: 4, direction: 1, kp: 0.0, kd: 0.4}
+  - {joint: FL_abad, driver: mini_cheetah, bus: can1, id: 1, direction: -1}
+  - {joint: FL_hip, driver: mini_cheetah, bus: can1, id: 2, direction: 1}
+  - {joint: FL_knee, driver: mini_cheetah, bus: can1, id: 3, direction: 1, gear_ratio: 1.555}
+  - {joint: FL_wheel, driver: odrive, bus: can1, id: 4, direction: 1}
   # HR leg on can2
-  - {joint: HR_abad, driver: mini_cheetah, bus: can2, id: 1, direction: 1, kp: 60.0, kd: 1.5}
-  - {joint: HR_hip, driver: mini_cheetah, bus: can2, id: 2, direction: -1, kp: 60.0, kd: 1.5}
-  - {joint: HR_knee, driver: mini_cheetah, bus: can2, id: 3, direction: -1, gear_ratio: 1.555, kp: 60.0, kd: 1.5}
-  - {joint: HR_wheel, driver: odrive, bus: can2, id: 4, direction: -1, kp: 0.0, kd: 0.4}
+  - {joint: HR_abad, driver: mini_cheetah, bus: can2, id: 1, direction: 1}
+  - {joint: HR_hip, driver: mini_cheetah, bus: can2, id: 2, direction: -1}
+  - {joint: HR_knee, driver: mini_cheetah, bus: can2, id: 3, direction: -1, gear_ratio: 1.555}
+  - {joint: HR_wheel, driver: odrive, bus: can2, id: 4, direction: -1}
   # HL leg on can3
-  - {joint: HL_abad, driver: mini_cheetah, bus: can3, id: 1, direction: 1, kp: 60.0, kd: 1.5}
-  - {joint: HL_hip, driver: mini_cheetah, bus: can3, id: 2, direction: 1, kp: 60.0, kd: 1.5}
-  - {joint: HL_knee, driver: mini_cheetah, bus: can3, id: 3, direction: 1, gear_ratio: 1.555, kp: 60.0, kd: 1.5}
-  - {joint: HL_wheel, driver: odrive, bus: can3, id: 4, direction: 1, kp: 0.0, kd: 0.4}
+  - {joint: HL_abad, driver: mini_cheetah, bus: can3, id: 1, direction: 1}
+  - {joint: HL_hip, driver: mini_cheetah, bus: can3, id: 2, direction: 1}
+  - {joint: HL_knee, driver: mini_cheetah, bus: can3, id: 3, direction: 1, gear_ratio: 1.555}
+  - {joint: HL_wheel, driver: odrive, bus: can3, id: 4, direction: 1}
 # 3DM-GX5 over USB serial; with --bus virtual the simulated robot's IMU replaces it.
 imu: {driver: microstrain_mip, port: /dev/ttyACM0, baudrate: 921600}
 safety:

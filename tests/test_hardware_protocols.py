@@ -10,7 +10,8 @@ from pathlib import Path
 
 import numpy as np
 
-from hybrid_drake.config.typed_yaml import ConfigError, read_yaml
+from hybrid_drake.config.controller_config import JointGains, load_controller_config
+from hybrid_drake.config.typed_yaml import ConfigError
 from hybrid_drake.hardware import mini_cheetah_motor as mc
 from hybrid_drake.hardware import odrive, safety
 from hybrid_drake.hardware.config import bundled_config_path, load_hardware_config
@@ -195,13 +196,28 @@ class ConfigTest(unittest.TestCase):
         kd_max = np.maximum(lim.kd, lim.damping_kd)
         self.assertEqual(drives.check_ranges(lim.q_lower, lim.q_upper, lim.v_max, lim.tau_max, lim.kp, kd_max), [])
 
-    def test_gains_are_the_simulated_plants(self):
-        ctrl = read_yaml(self.robot.folder / "controller.yaml")["gains"]
-        for i, j in enumerate(self.cfg.joints):
-            if j.driver == "odrive":
-                self.assertEqual((j.kp, j.kd), (0.0, ctrl["kd_wheel"]), j.joint)
-            else:
-                self.assertEqual((j.kp, j.kd), (ctrl["kp_leg"][i % 4], ctrl["kd_leg"][i % 4]), j.joint)
+    def test_gains_are_the_controller_configs(self):
+        gains = load_controller_config(self.robot.name).gains
+        lim = safety.JointLimits.from_config(self.cfg, self.robot)
+        for i, name in enumerate(self.robot.joint_names):
+            part = ("abad", "hip", "knee", "wheel").index(name.split("_")[1])
+            want = (0.0, gains.kd_wheel) if part == 3 else (gains.kp_leg[part], gains.kd_leg[part])
+            self.assertEqual((lim.kp[i], lim.kd[i]), want, name)
+        other = JointGains(kp_leg=[40.0, 50.0, 70.0], kd_leg=[1.0, 1.2, 2.0], kd_wheel=0.3)
+        lim = safety.JointLimits.from_config(self.cfg, self.robot, gains=other)
+        np.testing.assert_array_equal(lim.kp[:4], [40.0, 50.0, 70.0, 0.0])
+        np.testing.assert_array_equal(lim.kd[:4], [1.0, 1.2, 2.0, 0.3])
+
+    def test_joint_gains_are_not_hardware_keys(self):
+        import tempfile
+
+        with tempfile.TemporaryDirectory() as d:
+            text = self.path.read_text().replace("id: 1, direction: -1}", "id: 1, direction: -1, kp: 60.0}", 1)
+            (Path(d) / "bad.yaml").write_text(text)
+            with self.assertRaises(ConfigError) as ctx:
+                load_hardware_config(Path(d) / "bad.yaml")
+            self.assertEqual(ctx.exception.key, "joints[0].kp")
+            self.assertIn("unknown key", str(ctx.exception))
 
     def _bad(self, tmp: Path, patch: str, key: str):
         text = self.path.read_text() + patch

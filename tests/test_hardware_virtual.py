@@ -19,6 +19,7 @@ import can
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder
 
+from hybrid_drake.config.controller_config import JointGains, load_controller_config
 from hybrid_drake.config.scenario import CommandEntry, PlantConfig
 from hybrid_drake.config.sensors_config import SensorsConfig
 from hybrid_drake.diagrams.hardware import build_hardware_diagram, run_hardware, run_session
@@ -169,6 +170,23 @@ class HardwareVirtualBusTest(unittest.TestCase):
                 self.assertLessEqual(values, max(LIM.kd[i], LIM.damping_kd[i]) + 1e-6)
         self.assertGreater(checked, 16 * 1000)
 
+    def test_commands_carry_the_controller_gains(self):
+        gains = load_controller_config(ROBOT.name).gains
+        legs, wheels = set(), set()
+        for _, i, kind, values in self.vrun.host_frames():
+            j = CFG.joints[i]
+            part = i % 4
+            if kind == "command" and j.driver == "mini_cheetah" and values[3] > 0.0:  # RUN (damping: kp 0)
+                lsb = mc.resolution(CFG.ranges_of(j))
+                g2 = j.gear_ratio**2
+                self.assertAlmostEqual(values[3], gains.kp_leg[part], delta=lsb.kp * g2, msg=j.joint)
+                self.assertAlmostEqual(values[4], gains.kd_leg[part], delta=lsb.kd * g2, msg=j.joint)
+                legs.add(i)
+            elif kind == "vel_gains" and i not in wheels:  # the first is start-up's: the run's gain
+                self.assertAlmostEqual(values, gains.kd_wheel, delta=1e-6, msg=j.joint)
+                wheels.add(i)
+        self.assertEqual(legs | wheels, set(range(16)))
+
     def test_run_ends_with_every_motor_out_of_motor_mode(self):
         self.assertEqual(self.vrun.summary["virtual"]["active_drives"], [])
         self.assertFalse(self.vrun.vrobot.drive_states().active.any())
@@ -305,6 +323,17 @@ class PortParityTest(unittest.TestCase):
         ctrl_in = {ctrl.get_input_port(i).get_name(): ctrl.get_input_port(i).size()
                    for i in range(ctrl.num_input_ports())}
         self.assertEqual(ctrl_in, {**ROBOT_OUTPUTS, "user_command": USER_COMMAND_SIZE})
+
+
+    def test_limits_must_carry_the_controller_gains(self):
+        other = safety.JointLimits.from_config(CFG, ROBOT, gains=JointGains(kp_leg=[40.0, 40.0, 40.0]))
+        buses = {name: can.Bus(interface="virtual", channel=f"{new_virtual_prefix()}-{name}") for name in CFG.buses}
+        try:
+            with self.assertRaises(ValueError):
+                build_hardware_diagram(CFG, ROBOT, other, buses, SimulatedImu(), 1.0)
+        finally:
+            for bus in buses.values():
+                bus.shutdown()
 
 
 class CliAndBenchTest(unittest.TestCase):

@@ -1,7 +1,7 @@
 """The one typed controller configuration: the robot's defaults (models/<robot>/controller.yaml)
 with the scenario's `controller:` overrides layered on top, loaded strictly.
 
-Sections: rates, gains (the drives' joint PD, also used by the hardware config), hold,
+Sections: rates, gains (the drives' joint PD, in simulation and on the robot), hold,
 input_modifier, estimator, wheel; mpc, wbic, assistant and jump are reserved for the blocks
 of issues #7-#10 and accept no keys until those land.
 """
@@ -44,6 +44,13 @@ class JointGains:
         if not 0.0 < self.kd_wheel <= 10.0:
             out.append(("kd_wheel", "must be in (0, 10] N m s/rad"))
         return out
+
+    def per_joint(self, n_legs: int = 4) -> tuple[list[float], list[float]]:
+        """(kp, kd) of every joint, leg-major (abad, hip, knee, wheel): RobotModel.joint_names order.
+        Wheels have no position loop (kp 0): the drives run them in velocity mode."""
+        kp = [*self.kp_leg, 0.0] * n_legs
+        kd = [*self.kd_leg, self.kd_wheel] * n_legs
+        return kp, kd
 
 
 @dataclass

@@ -65,14 +65,8 @@ def add_obstacles(plant: MultibodyPlant, terrain: Terrain, mu: float) -> None:
 
 def set_joint_gains(plant: MultibodyPlant, robot: RobotModel, cfg: ControllerConfig) -> None:
     """Joint PD of the motor drivers as Drake actuator PD gains (wheels: velocity loop only)."""
-    for i, name in enumerate(robot.joint_names):
-        actuator = plant.GetJointActuatorByName(f"{name}_motor")
-        j = i % 4
-        if j < 3:
-            gains = PdControllerGains(p=cfg.gains.kp_leg[j], d=cfg.gains.kd_leg[j])
-        else:
-            gains = PdControllerGains(p=0.0, d=cfg.gains.kd_wheel)
-        actuator.set_controller_gains(gains)
+    for name, kp, kd in zip(robot.joint_names, *cfg.gains.per_joint(len(robot.legs)), strict=True):
+        plant.GetJointActuatorByName(f"{name}_motor").set_controller_gains(PdControllerGains(p=kp, d=kd))
 
 
 def check_actuator_order(plant: MultibodyPlant, instance: ModelInstanceIndex, robot: RobotModel) -> None:
