@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib.util
 import unittest
 
 import numpy as np
@@ -13,7 +14,7 @@ from pydrake.systems.framework import DiagramBuilder
 
 from hybrid_drake.config.resources import models_dir
 from hybrid_drake.model import kinematics
-from hybrid_drake.model.robot_model import RobotModel
+from hybrid_drake.model.robot_model import RobotModel, tire_of_mesh
 
 ROBOT = "wheeled_mini_cheetah"
 
@@ -113,6 +114,35 @@ def tire_ground_contact(robot: RobotModel, q_leg: np.ndarray, depth: float):
         mid = 0.5 * (pp.p_WCa + pp.p_WCb)
         results.append((pp.depth, mid, p_cp[leg] + [0.0, 0.0, z]))
     return results
+
+
+def load_generator(robot: RobotModel):
+    spec = importlib.util.spec_from_file_location(f"{robot.name}_generate", robot.folder / "generate.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+class TireSourceTest(unittest.TestCase):
+    """a_end and b_end have one source, generate.py; the controller reads them from the tire mesh."""
+
+    def test_generated_files_are_current(self):
+        robot = RobotModel.load(ROBOT)
+        gen = load_generator(robot)
+        self.assertEqual((robot.folder / "wheel.obj").read_text(), gen.wheel_obj(), "rerun generate.py")
+        self.assertEqual(robot.urdf_path.read_text(), gen.urdf(), "rerun generate.py")
+
+    def test_tire_is_read_from_the_collision_mesh(self):
+        robot = RobotModel.load(ROBOT)
+        self.assertEqual(robot.tire, (0.05, 0.02))  # thesis 4.2 wheel radius; chosen 40 mm tire width
+        self.assertEqual((robot.leg_geometry.a_end, robot.leg_geometry.b_end), robot.tire)
+
+    def test_torus_radii(self):
+        a, b = 0.07, 0.015
+        u, v = np.meshgrid(np.linspace(0, 2 * np.pi, 48, endpoint=False), np.linspace(0, 2 * np.pi, 16, endpoint=False))
+        rho = (a - b) + b * np.cos(v)
+        torus = np.stack([rho * np.cos(u), b * np.sin(v), rho * np.sin(u)], axis=-1).reshape(-1, 3)
+        self.assertEqual(tire_of_mesh(torus), (a, b))
 
 
 class TireContactPointTest(unittest.TestCase):

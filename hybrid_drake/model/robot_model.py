@@ -1,7 +1,8 @@
 """The robot as the controller sees it: params YAML + the URDF read through pinocchio.
 
 Everything physical (masses, inertias, link lengths, hip positions, limits, rotor
-inertias) comes from the URDF; `params.yaml` holds only what a URDF cannot say.
+inertias, the tire's a_end and b_end) comes from the URDF; `params.yaml` holds only what a
+URDF cannot say.
 """
 
 from __future__ import annotations
@@ -15,10 +16,11 @@ import numpy as np
 import pinocchio as pin
 
 from hybrid_drake.config.resources import robot_dir
-from hybrid_drake.config.typed_yaml import load_file
+from hybrid_drake.config.typed_yaml import ConfigError, load_file
 from hybrid_drake.model.kinematics import LegGeometry
 
 DRAKE_NS = "{http://drake.mit.edu}"
+TIRE_DIGITS = 6  # a_end, b_end read to 1 um: generate.py writes the mesh to 0.1 um
 
 
 @dataclass
@@ -31,8 +33,6 @@ class RobotParams:
     leg_order: list[str]
     joint_suffixes: list[str]
     joint_directions: list[int]
-    a_end: float  # m, wheel radius (Figure 4.3)
-    b_end: float  # m, tire rim radius (Figure 4.3)
     default_height: float  # m, default pose height p_def
     rest_pose: list[float]  # rad, (abad, hip, knee) of the folded start pose
     hall_pulses_per_rev: int
@@ -44,8 +44,6 @@ class RobotParams:
             out.append(("leg_order", "needs 4 legs"))
         if len(self.joint_suffixes) != 4:
             out.append(("joint_suffixes", "needs abad, hip, knee and wheel"))
-        if not 0.0 < self.b_end <= self.a_end:
-            out.append(("b_end", "must satisfy 0 < b_end <= a_end (Figure 4.3)"))
         if self.joint_directions != [1, 1, 1, 1]:
             out.append(("joint_directions", "only [1, 1, 1, 1] is supported: kinematics.py implements Eq. 4.4 "
                                             "with the URDF's axes as they are"))
@@ -124,8 +122,21 @@ class RobotModel:
             l1.append(p_hip[1] + p_knee[1] + p_wheel[1])
             l2.append(-p_knee[2])
             l3.append(-p_wheel[2])
-        return LegGeometry(np.array(offsets), np.array(l1), np.array(l2), np.array(l3),
-                           self.params.a_end, self.params.b_end)
+        a_end, b_end = self.tire
+        return LegGeometry(np.array(offsets), np.array(l1), np.array(l2), np.array(l3), a_end, b_end)
+
+    @cached_property
+    def tire(self) -> tuple[float, float]:
+        """(a_end, b_end) of Figure 4.3, m, from the wheels' collision meshes (see `tire_of_mesh`):
+        the controller's tire is the one the simulation rolls on."""
+        wheel = self.params.joint_suffixes[3]
+        root = ET.parse(self.urdf_path).getroot()
+        children = {j.get("name"): j.find("child").get("link") for j in root.findall("joint")}
+        links = {link.get("name"): link for link in root.findall("link")}
+        tires = {leg: _tire_of_link(links[children[f"{leg}_{wheel}"]], self.urdf_path) for leg in self.legs}
+        if len(set(tires.values())) != 1:
+            raise ConfigError(self.urdf_path, "collision", f"the four tires differ (a_end, b_end): {tires}")
+        return tires[self.legs[0]]
 
     def _limits(self, attr: str, names: list[str]) -> np.ndarray:
         vec = getattr(self.pin_model, attr)
@@ -170,3 +181,32 @@ def _set_armature(model: pin.Model, urdf: Path) -> None:
             continue
         jid = model.getJointId(joint)
         model.armature[model.joints[jid].idx_v] = float(rotor.get("value")) * float(gear.get("value")) ** 2
+
+
+def tire_of_mesh(vertices: np.ndarray) -> tuple[float, float]:
+    """(a_end, b_end) of a tire mesh in its wheel frame (spin axis y): a_end the largest radius
+    about the axis, b_end the half width along it. For the torus of Figure 4.3 (tube radius
+    b_end around a circle of radius a_end - b_end) these are exactly the figure's two radii."""
+    a_end = round(float(np.hypot(vertices[:, 0], vertices[:, 2]).max()), TIRE_DIGITS)
+    b_end = round(float(np.abs(vertices[:, 1]).max()), TIRE_DIGITS)
+    return a_end, b_end
+
+
+def _tire_of_link(link: ET.Element, urdf: Path) -> tuple[float, float]:
+    name = link.get("name")
+    meshes = [c for c in link.iter("collision") if c.find("geometry/mesh") is not None]
+    if len(meshes) != 1:
+        raise ConfigError(urdf, f"link {name}", "a wheel link needs one collision mesh (the tire)")
+    origin = meshes[0].find("origin")
+    mesh = meshes[0].find("geometry/mesh")
+    moved = origin is not None and any(float(x) != 0.0 for key in ("xyz", "rpy") for x in origin.get(key, "").split())
+    if moved or mesh.get("scale", "1 1 1").split() != ["1", "1", "1"]:
+        raise ConfigError(urdf, f"link {name}", "the tire mesh must sit at the wheel frame, unscaled")
+    path = urdf.parent / mesh.get("filename")
+    if not path.is_file():
+        raise ConfigError(urdf, f"link {name}", f"tire mesh {mesh.get('filename')} not found beside the URDF")
+    rows = [line.split()[1:4] for line in path.read_text().splitlines() if line.startswith("v ")]
+    a_end, b_end = tire_of_mesh(np.array(rows, dtype=float))
+    if not 0.0 < b_end <= a_end:
+        raise ConfigError(path, "v", f"a tire needs 0 < b_end <= a_end (Figure 4.3), got {a_end}, {b_end}")
+    return a_end, b_end

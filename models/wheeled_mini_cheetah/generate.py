@@ -13,7 +13,8 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 
 TOTAL_MASS = 12.5  # kg, thesis ch. 6 / 4.1
-# Tire geometry of Figure 4.3 (the same numbers are in params.yaml for Eq. 4.4).
+# Tire geometry of Figure 4.3, written only into wheel.obj (and the wheel inertia): the
+# controller reads a_end and b_end back from the tire mesh (RobotModel.tire).
 A_END = 0.05  # wheel radius, thesis 4.2
 B_END = 0.02  # tire (rim rounding) radius: thesis leaves it open; 40 mm wide tire
 

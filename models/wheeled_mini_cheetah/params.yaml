@@ -1,5 +1,6 @@
-# What the controller needs that the URDF cannot say. Masses, inertias, link lengths
-# and hip positions are read from wheeled_mini_cheetah.urdf, never copied here.
+# What the controller needs that the URDF cannot say. Masses, inertias, link lengths,
+# hip positions and the tire (a_end, b_end: its collision mesh) are read from
+# wheeled_mini_cheetah.urdf, never copied here.
 urdf: wheeled_mini_cheetah.urdf
 scene: scene.dmd.yaml
 base_link: body
@@ -9,8 +10,6 @@ joint_suffixes: [abad, hip, knee, wheel]  # joint "<leg>_<suffix>", q1..q4 of Fi
 # All +1: the URDF's axes (abad +x; hip, knee, wheel -y) were chosen so Eq. 4.4 holds as printed.
 # The motors' own directions are per joint in hardware/<robot>.yaml.
 joint_directions: [1, 1, 1, 1]
-a_end: 0.05        # m, wheel radius (thesis 4.2, Figure 4.3)
-b_end: 0.02        # m, tire rim radius (Figure 4.3); the thesis gives no value: 40 mm tire width
 default_height: 0.32   # m, driving-stepping pose height (thesis 5, "for our robot, 32cm")
 # Folded resting pose (abad, hip, knee) the robot starts in, lying on its wheels.
 rest_pose: [0.0, -1.35, 2.7]
