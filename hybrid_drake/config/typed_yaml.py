@@ -1,7 +1,12 @@
 """Strict YAML -> dataclass loading, in the style of Drake's `yaml_load_typed`.
 
-Drake's loader names an unknown key but not where it sits; the CLI contract wants one line
-naming the file, the full key path and what is allowed, so the walk is done here. Supported
+Why not `pydrake.common.yaml.yaml_load_typed` itself: tried with drake 1.51.1 on a nested
+dataclass, loaded from a file, it reports an unknown key as "The fields ['gyro_nois'] were
+unknown to the schema" and a wrong type as "could not convert string to float: 'fast'" --
+neither names the file, the key path (imu.gyro_nois) or the allowed keys, and it accepts
+`.nan` for a float and has no place for range checks. The CLI contract wants one line naming
+the file, the full key path and what is allowed, and every range checked, so the walk (and the
+`check()` hook below) is done here. Supported
 field types: dataclasses, float, int, bool, str, list[T], dict[str, T], Optional[T] and
 Literal[...]. A dataclass may define `check(self) -> list[tuple[str, str]]` returning
 (key, problem) pairs for impossible values; they are raised with the key path prefixed.
