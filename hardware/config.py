@@ -12,6 +12,8 @@ the Mini Cheetah; the drive itself already reports at its gearbox output). ODriv
 quantities are in turns, so wheels also convert rad <-> turns.
 
 Limits come from the URDF (via RobotModel); a joint may tighten them here, never widen.
+The joint PD gains are not here: they are the robot's controller config (`gains:` of
+models/<robot>/controller.yaml, the same the simulated plant uses), which JointLimits reads.
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ from pathlib import Path
 from typing import Literal
 
 from hybrid_drake.config.scenario import CommandEntry
+from hybrid_drake.config.sensors_config import ImuNoise
 from hybrid_drake.config.typed_yaml import ConfigError, load_file
 from hybrid_drake.hardware import odrive
 from hybrid_drake.hardware.mini_cheetah_motor import MotorRanges
@@ -62,8 +65,6 @@ class JointConfig:
     driver: Literal["mini_cheetah", "odrive"]
     bus: str  # a key of `buses`
     id: int  # motor controller CAN id, or ODrive node id
-    kp: float  # N m/rad, joint side (0 for wheels: ODrive velocity mode)
-    kd: float  # N m s/rad, joint side (the ODrive velocity gain for wheels)
     direction: int = 1  # +1 or -1
     zero_offset: float = 0.0  # rad, joint angle at which the drive reads zero
     gear_ratio: float = 1.0  # reduction between the drive's reported angle and the joint
@@ -78,8 +79,6 @@ class JointConfig:
             out.append(("direction", "must be 1 or -1"))
         if self.gear_ratio <= 0.0:
             out.append(("gear_ratio", "must be > 0"))
-        if self.kp < 0.0 or self.kd < 0.0:
-            out.append(("kp" if self.kp < 0.0 else "kd", "must be >= 0"))
         if self.position_limits is not None and (len(self.position_limits) != 2
                                                  or not self.position_limits[0] < self.position_limits[1]):
             out.append(("position_limits", "needs [lower, upper] with lower < upper"))
@@ -135,8 +134,8 @@ class VirtualConfig:
     position_noise: float = 0.0005  # rad, std of reported positions
     velocity_noise: float = 0.01  # rad/s
     torque_noise: float = 0.05  # N m
-    imu_gyro_noise: float = 0.002  # rad/s
-    imu_accel_noise: float = 0.02  # m/s^2
+    # The simulated IMU's errors: the scenario's `sensors.imu` section, same defaults.
+    imu_noise: ImuNoise = field(default_factory=ImuNoise)
     imu_rate_hz: float = 500.0  # the 3DM-GX5 streams up to 1 kHz
     encoder_rate_ms: int = 2  # ODrive cyclic Get_Encoder_Estimates period
     heartbeat_rate_ms: int = 100
@@ -147,7 +146,7 @@ class VirtualConfig:
         out = []
         if not 0.0 <= self.drop_rate < 1.0:
             out.append(("drop_rate", "must be in [0, 1)"))
-        for k in ("latency", "position_noise", "velocity_noise", "torque_noise", "imu_gyro_noise", "imu_accel_noise"):
+        for k in ("latency", "position_noise", "velocity_noise", "torque_noise"):
             if getattr(self, k) < 0.0:
                 out.append((k, "must be >= 0"))
         for k in ("imu_rate_hz", "encoder_rate_ms", "heartbeat_rate_ms", "plant_time_step"):
