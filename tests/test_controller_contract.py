@@ -283,7 +283,8 @@ class ConfigTreeTest(unittest.TestCase):
     def test_one_tree_with_every_section(self):
         cfg = load_controller_config("wheeled_mini_cheetah")
         names = {f.name for f in dataclasses.fields(cfg)}
-        for section in ("rates", "gains", "hold", "input_modifier", "estimator", "mpc", "wbic", "assistant", "jump"):
+        for section in ("rates", "gains", "hold", "input_modifier", "estimator", "planner", "footstep", "mpc", "wbic",
+                        "assistant", "jump"):
             self.assertIn(section, names)
 
 
