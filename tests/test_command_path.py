@@ -19,6 +19,8 @@ from hybrid_drake.planning.input_modifier import (
     MODIFIED_COMMAND_SIZE,
     InputModifier,
     ModifiedCommand,
+    filter_velocity,
+    landing_acceleration,
     modify,
     step_offset,
 )
@@ -68,6 +70,36 @@ class InputModifierTest(unittest.TestCase):
         self.assertLessEqual(np.max(np.abs(accel)), self.cfg.a_max_drive + 1e-12)
         self.assertLessEqual(np.max(np.diff(vel)) * 80, self.cfg.a_max_drive + 1e-9)
         self.assertTrue(np.all(vel <= 1.5 + 1e-12))  # no overshoot past the target
+
+    def test_landing_is_jerk_limited_without_overshoot(self):
+        dt, c = 1 / 80, self.cfg
+        jerk_max = c.beta * c.a_max_drive / dt  # what the filter allows itself from rest
+        for target in (0.05, 0.3, 1.0, 2.0, 3.0, -1.3, 10.0):
+            a, v, vel, acc = np.zeros(1), np.zeros(1), [0.0], [0.0]
+            for _ in range(int(4.0 / dt)):
+                a, v = filter_velocity(a, v, np.array([target]), c.v_max_drive, c.a_max_drive, c.err_scale_drive,
+                                       c.beta, dt)
+                vel.append(v[0])
+                acc.append(a[0])
+            vel, acc = np.array(vel), np.array(acc)
+            goal = float(np.clip(target, -c.v_max_drive, c.v_max_drive))
+            self.assertEqual(vel[-1], goal, target)  # lands exactly ...
+            self.assertEqual(acc[-1], 0.0, target)  # ... at rest
+            self.assertTrue(np.all(np.sign(goal) * (vel - goal) <= 1e-12), target)  # never past it
+            # Jerk from the velocity alone (second difference), independent of the returned a.
+            jerk = np.diff(np.diff(vel) / dt) / dt
+            self.assertLessEqual(np.max(np.abs(jerk)), jerk_max * (1 + 1e-9), target)
+            self.assertLessEqual(np.max(np.abs(np.diff(acc))) / dt, jerk_max * (1 + 1e-9), target)
+
+    def test_landing_acceleration_covers_exactly_the_error(self):
+        dt, jerk = 1 / 80, 16.0
+        rng = np.random.default_rng(0)
+        for error in np.concatenate([rng.uniform(0.0, 1.0, 50), [0.0, jerk * dt * dt, 3 * jerk * dt * dt]]):
+            a0 = float(landing_acceleration(np.array([error]), jerk, dt)[0])
+            steps = np.arange(a0, 0.0, -jerk * dt)  # a0, a0 - j dt, ... while positive
+            self.assertAlmostEqual(float(np.sum(steps) * dt), error, places=12)
+            more = np.arange(a0 * 1.001 + 1e-9, 0.0, -jerk * dt)
+            self.assertGreater(float(np.sum(more) * dt), error)  # any more would pass the target
 
     def test_velocity_clamped_to_v_max(self):
         user = UserCommand(command_at(TIMELINE, 0.0))

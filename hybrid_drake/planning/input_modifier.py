@@ -26,6 +26,20 @@ ModifiedCommand = namedview(
 MODIFIED_COMMAND_SIZE = len(ModifiedCommand.get_fields())
 
 
+def landing_acceleration(error: np.ndarray, jerk: float, dt: float) -> np.ndarray:
+    """Largest acceleration (>= 0) from which decreasing it by `jerk * dt` every tick brings the
+    velocity to rest exactly on a target `error` (>= 0) away, never past it.
+
+    In units of u = jerk dt (acceleration) and jerk dt^2 (velocity), from a = x u the steps
+    x, x - 1, ..., x - m (m = floor x) cover S(x) = (m + 1) x - m (m + 1) / 2, increasing and
+    piecewise linear; this inverts it. Following the cap, a drops by exactly u per tick and
+    the last step (x < 1) lands on the target.
+    """
+    e = np.asarray(error) / (jerk * dt * dt)
+    m = np.floor(0.5 * (np.sqrt(1.0 + 8.0 * e) - 1.0))
+    return (e + 0.5 * m * (m + 1.0)) / (m + 1.0) * jerk * dt
+
+
 def filter_velocity(
     a_prev: np.ndarray, v_prev: np.ndarray, v_user: np.ndarray, v_max: float, a_max: float, err_scale: float,
     beta: float, dt: float,
@@ -35,15 +49,22 @@ def filter_velocity(
     Eq. 5.1 as printed divides the velocity error by v_max, a dimensionless "acceleration"
     that reaches a_max only for errors near v_max (a 1 m/s step would take seconds). Here the
     normalised error (v_user - v) / err_scale is scaled by a_max: same low-pass form, and any
-    error above err_scale asks for the full acceleration.
+    error above err_scale asks for the full acceleration. That request is clamped to a_max before
+    the low-pass (not only after it), so the acceleration never moves by more than beta a_max
+    per tick: a large step starts as smoothly as a small one.
+
+    The filtered acceleration lags, so on its own the velocity would overshoot the target.
+    Towards the target the acceleration is therefore capped by `landing_acceleration` with
+    the jerk the filter itself uses from rest (beta a_max per tick): it decays linearly to
+    zero as the velocity lands on the target, without overshoot and without the jerk of
+    cutting it to zero at once, which is what Eq. 5.1 exists to remove.
     """
-    a = (1.0 - beta) * a_prev + beta * a_max * (v_user - v_prev) / err_scale
-    a = np.clip(a, -a_max, a_max)
+    error = np.clip(v_user, -v_max, v_max) - v_prev  # land on v_max too, not run into the clamp
+    a = (1.0 - beta) * a_prev + beta * np.clip(a_max * error / err_scale, -a_max, a_max)
+    towards = np.sign(a) * np.sign(error) >= 0.0  # on the target (error 0) the cap is 0
+    cap = landing_acceleration(np.abs(error), beta * a_max / dt, dt)
+    a = np.where(towards, np.sign(a) * np.minimum(np.abs(a), cap), a)
     v = v_prev + a * dt
-    # Land on the target instead of stepping past it (the filtered acceleration lags): stop there.
-    crossed = np.sign(v_user - v) * np.sign(v_user - v_prev) < 0
-    v = np.where(crossed, v_user, v)
-    a = np.where(crossed, 0.0, a)
     return a, np.clip(v, -v_max, v_max)
 
 
