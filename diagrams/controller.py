@@ -30,8 +30,10 @@ class ControllerParts:
     estimators: Estimators | None = None  # StateEstimator (4.3): selected variant + shadow
 
 
-def build_controller(robot: RobotModel, cfg: ControllerConfig) -> ControllerParts:
-    """Assembles the blocks of Figure 5.1 that exist so far behind the fixed port set."""
+def build_controller(robot: RobotModel, cfg: ControllerConfig, *, estimators: bool = True) -> ControllerParts:
+    """Assembles the blocks of Figure 5.1 that exist so far behind the fixed port set.
+    `estimators=False` leaves the state estimator out (for `hybrid-drake bench`): nothing
+    feeds back from it yet, so the robot's behaviour is the same without it."""
     builder = DiagramBuilder()
     sensors = {}
     for name, size in ROBOT_OUTPUTS.items():
@@ -44,19 +46,22 @@ def build_controller(robot: RobotModel, cfg: ControllerConfig) -> ControllerPart
     modifier = builder.AddNamedSystem("input_modifier", InputModifier(cfg.input_modifier, cfg.rates.planner_hz))
     builder.Connect(user.get_output_port(), modifier.GetInputPort("user_command"))
 
-    hold = builder.AddNamedSystem("stand_hold", StandHold(robot, cfg.hold, cfg.rates.wbic_hz))
+    hold = builder.AddNamedSystem("stand_hold", StandHold(robot, cfg.hold, cfg.rates.wbic_hz, cfg.wheel))
     builder.Connect(modifier.GetOutputPort("modified_command"), hold.GetInputPort("modified_command"))
     builder.Connect(sensors["leg_joint_position"], hold.GetInputPort("leg_joint_position"))
+    builder.Connect(sensors["wheel_position"], hold.GetInputPort("wheel_position"))
 
     builder.ExportOutput(hold.GetOutputPort("joint_desired_state"), "joint_desired_state")
     builder.ExportOutput(hold.GetOutputPort("joint_feedforward_torque"), "joint_feedforward_torque")
     builder.ExportOutput(modifier.GetOutputPort("modified_command"), "modified_command")
 
     # State estimator (4.3): the selected variant and the other beside it, on the same sensors.
-    estimators = add_estimators(builder, robot, cfg.estimator, sensors, rate_hz=cfg.rates.estimator_hz)
-    for suffix, system in (("", estimators.selected), ("_shadow", estimators.shadow)):
-        builder.ExportOutput(system.GetOutputPort("estimated_state"), f"estimated_state{suffix}")
-        builder.ExportOutput(system.GetOutputPort("estimator_diagnostics"), f"estimator_diagnostics{suffix}")
+    parts = None
+    if estimators:
+        parts = add_estimators(builder, robot, cfg.estimator, sensors, rate_hz=cfg.rates.estimator_hz)
+        for suffix, system in (("", parts.selected), ("_shadow", parts.shadow)):
+            builder.ExportOutput(system.GetOutputPort("estimated_state"), f"estimated_state{suffix}")
+            builder.ExportOutput(system.GetOutputPort("estimator_diagnostics"), f"estimator_diagnostics{suffix}")
     diagram = builder.Build()
     diagram.set_name("controller")
-    return ControllerParts(diagram, modifier, hold, estimators)
+    return ControllerParts(diagram, modifier, hold, parts)

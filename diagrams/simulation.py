@@ -56,9 +56,11 @@ class Simulation:
 
 def build_simulation(scenario: Scenario, robot: RobotModel, cfg: ControllerConfig, *,
                      meshcat: Meshcat | None = None, log_period: float = 0.002,
-                     command_source: Callable[[DiagramBuilder], OutputPort] | None = None) -> Simulation:
+                     command_source: Callable[[DiagramBuilder], OutputPort] | None = None,
+                     estimators: bool = True) -> Simulation:
     """The whole simulation. `command_source(builder)` adds the user input and returns its
-    `user_command` port; by default the scenario's timeline."""
+    `user_command` port; by default the scenario's timeline. `estimators=False` builds the
+    controller without its state estimator (and logs none)."""
     builder = DiagramBuilder()
     plant, scene_graph, instance = add_plant(builder, scenario.plant, robot)
     add_obstacles(plant, scenario.terrain, scenario.plant.friction)
@@ -73,7 +75,7 @@ def build_simulation(scenario: Scenario, robot: RobotModel, cfg: ControllerConfi
                                                          scenario.disturbances))
         builder.Connect(pushes.get_output_port(), plant.get_applied_spatial_force_input_port())
 
-    controller = build_controller(robot, cfg)
+    controller = build_controller(robot, cfg, estimators=estimators)
     builder.AddSystem(controller.diagram)
     for name in ROBOT_OUTPUTS:
         builder.Connect(sensors[name], controller.diagram.GetInputPort(name))
@@ -100,7 +102,8 @@ def build_simulation(scenario: Scenario, robot: RobotModel, cfg: ControllerConfi
     for name in list(ROBOT_OUTPUTS) + list(ROBOT_INPUTS):
         port = sensors[name] if name in sensors else controller.diagram.GetOutputPort(name)
         loggers[name] = LogVectorOutput(port, builder, log_period)
-    for name in ("estimated_state", "estimated_state_shadow", "estimator_diagnostics", "estimator_diagnostics_shadow"):
+    names = ("estimated_state", "estimated_state_shadow", "estimator_diagnostics", "estimator_diagnostics_shadow")
+    for name in names if estimators else ():
         loggers[name] = LogVectorOutput(controller.diagram.GetOutputPort(name), builder, log_period)
 
     visualizer = None

@@ -13,4 +13,5 @@ estimator: {variant: wheel_aware}
 expect:
   fell: false
   min_distance_m: 12
+  max_speed_error_pct: 1.0  # issue 4: the wheel loop holds the commanded speed
   max_estimator_position_rmse_m: 0.02

@@ -12,6 +12,7 @@ from hybrid_drake.config.scenario import Expect
 
 FALL_HEIGHT_M = 0.12  # DESIGN.md: base below 0.12 m ...
 FALL_TILT_DEG = 60.0  # ... or |roll| / |pitch| above 60 deg at any time
+SPEED_SETTLE_S = 0.5  # s after the filtered command reaches the user's: the wheel loop settles in ~0.1 s
 
 
 def quat_to_rpy(quat_wxyz: np.ndarray) -> np.ndarray:
@@ -57,6 +58,28 @@ def velocity_tracking_rmse(t: np.ndarray, q: np.ndarray, v: np.ndarray, v_cmd_ya
     return float(np.sqrt(np.mean(np.sum(err**2, axis=1))))
 
 
+def speed_error_pct(t: np.ndarray, q: np.ndarray, v: np.ndarray, user_vx: np.ndarray,
+                    filtered_vx: np.ndarray) -> float | None:
+    """Signed error (%) of the mean forward speed (yaw frame) against the user's forward speed
+    command, over the last stretch where that command is constant and non-zero, from
+    SPEED_SETTLE_S after the filtered command (Eq. 5.2) has reached it to the end of the stretch.
+    None when there is no such stretch or it never settles."""
+    changes = np.flatnonzero(np.diff(user_vx) != 0.0) + 1
+    start = int(changes[-1]) if len(changes) else 0
+    target = float(user_vx[-1])
+    if target == 0.0:
+        return None
+    reached = np.flatnonzero(np.abs(filtered_vx[start:] - target) < 1e-9)
+    if not len(reached):
+        return None
+    window = t >= t[start + reached[0]] + SPEED_SETTLE_S
+    if np.count_nonzero(window) < 2:
+        return None
+    yaw = quat_to_rpy(q[window, :4])[:, 2]
+    forward = np.cos(yaw) * v[window, 3] + np.sin(yaw) * v[window, 4]
+    return float(100.0 * (np.mean(forward) - target) / abs(target))
+
+
 def swing_counts(contact: np.ndarray, dt: float, min_air_s: float = 0.02) -> dict[str, Any]:
     """Lift-offs per wheel: contact -> no contact lasting at least min_air_s (ignores chatter)."""
     per_leg = []
@@ -97,6 +120,7 @@ _CHECKS = {
     "max_distance_m": (("distance_m",), "le"),
     "max_tilt_deg": (("max_tilt_deg",), "le"),
     "max_velocity_tracking_rmse_mps": (("velocity_tracking_rmse_mps",), "le"),
+    "max_speed_error_pct": (("speed_error_pct", abs), "le"),
     "max_estimator_position_rmse_m": (("estimator", "position_rmse_m"), "le"),
     "max_final_base_height_m": (("final_base_xyz", 2), "le"),
     "min_final_base_height_m": (("final_base_xyz", 2), "ge"),

@@ -20,6 +20,7 @@ from hybrid_drake.config.resources import find_scenario
 from hybrid_drake.config.scenario import Scenario, load_scenario
 from hybrid_drake.diagrams.simulation import Simulation, build_simulation
 from hybrid_drake.model.robot_model import RobotModel
+from hybrid_drake.planning.command_source import UserCommand
 from hybrid_drake.planning.input_modifier import ModifiedCommand
 from hybrid_drake.sim.plant import initial_state
 
@@ -98,6 +99,7 @@ def compute_metrics(p: Prepared, logs: dict[str, np.ndarray], wall_s: float) -> 
         "realtime_factor": sc.duration / wall_s if wall_s > 0 else None,
         **m.base_metrics(t, q, v, settled),
         "velocity_tracking_rmse_mps": m.velocity_tracking_rmse(t, q, v, v_cmd, settled),
+        "speed_error_pct": m.speed_error_pct(t, q, v, UserCommand(logs["user_command"].T).drive_vx, cmd.v_drive_x),
         **estimator_entries(logs, nq, sc.estimator.variant),
         "swings": m.swing_counts(logs["contacts"][:, :4], dt),
         "obstacle_contact_s": float(np.sum(logs["contacts"][:, 4]) * dt),

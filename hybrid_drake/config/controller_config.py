@@ -94,6 +94,29 @@ class InputModifierConfig:
 
 
 @dataclass
+class WheelConfig:
+    """The wheel velocity loop beyond the D gain (gains.kd_wheel), as an ODrive runs it: a
+    velocity integrator and a torque feed-forward. Joint side; the wheels are direct drive."""
+
+    # N m/rad, ODrive vel_integrator_gain. With kd_wheel 0.4 on the ~0.008 kg m^2 a wheel carries
+    # (a quarter of 12.5 kg at 0.05 m) the D loop closes at ~50 rad/s; the PI zero ki/kd = 10 rad/s
+    # sits a factor 5 below it, so the integrator removes steady errors in ~0.1 s without ringing.
+    ki: float = 4.0
+    # rad, bound on the integrated speed error (anti-windup): ki * 0.5 = 2 N m, the motor's 2.1 N m
+    # peak, and well above one Hall count (2 pi / 84 = 0.075 rad) of the position it is held to.
+    integrator_limit: float = 0.5
+    feedforward: bool = True  # add the URDF wheel joint damping * v_des to the wheel torque
+
+    def check(self) -> list[tuple[str, str]]:
+        out = []
+        if not 0.0 <= self.ki <= 100.0:
+            out.append(("ki", "must be in [0, 100] N m/rad"))
+        if not 0.1 <= self.integrator_limit <= 10.0:
+            out.append(("integrator_limit", "must be in [0.1, 10] rad (above a Hall count, 0.075 rad)"))
+        return out
+
+
+@dataclass
 class Reserved:
     """A section kept for a block that has not landed yet: it accepts no keys."""
 
@@ -105,6 +128,7 @@ class ControllerConfig:
     hold: StandHoldConfig = field(default_factory=StandHoldConfig)
     input_modifier: InputModifierConfig = field(default_factory=InputModifierConfig)
     estimator: EstimatorConfig = field(default_factory=EstimatorConfig)  # thesis 4.3
+    wheel: WheelConfig = field(default_factory=WheelConfig)
     mpc: Reserved = field(default_factory=Reserved)  # 5.4, issue #7
     wbic: Reserved = field(default_factory=Reserved)  # 5.5, issue #7
     assistant: Reserved = field(default_factory=Reserved)  # 5.3, issue #9

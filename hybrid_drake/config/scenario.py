@@ -135,6 +135,8 @@ class Expect:
     max_distance_m: float | None = None
     max_tilt_deg: float | None = None
     max_velocity_tracking_rmse_mps: float | None = None
+    # |mean forward speed - command| / command in %, once the constant drive command has settled
+    max_speed_error_pct: float | None = None
     max_estimator_position_rmse_m: float | None = None
     max_final_base_height_m: float | None = None
     min_final_base_height_m: float | None = None

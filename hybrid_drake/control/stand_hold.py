@@ -2,6 +2,10 @@
 while the wheels follow the drive command. Start-up behaviour, and the fallback when the
 locomotion controller reports a fault. The PD itself runs in the joint drivers (the plant's
 actuator PD); this block sends desired joint states and feed-forward torques.
+
+The wheels run the ODrive's velocity loop: a D gain, a velocity integrator and a torque
+feed-forward. The integrator is the drive's position term on the wheel's desired angle, the
+integral of its desired rate, which this block keeps in its state (with anti-windup).
 """
 
 from __future__ import annotations
@@ -9,8 +13,9 @@ from __future__ import annotations
 import numpy as np
 from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
 
-from hybrid_drake.config.controller_config import StandHoldConfig
+from hybrid_drake.config.controller_config import StandHoldConfig, WheelConfig
 from hybrid_drake.model import kinematics
+from hybrid_drake.model.contact_velocity import rolling_radius
 from hybrid_drake.model.robot_interface import N_JOINTS
 from hybrid_drake.model.robot_model import RobotModel
 from hybrid_drake.planning.input_modifier import MODIFIED_COMMAND_SIZE, ModifiedCommand
@@ -29,9 +34,22 @@ def wheel_speeds(v_forward: float, yaw_rate: float, wheel_y: np.ndarray, r_eff: 
     """Wheel joint rates (rad/s) for skid-steer driving at v_forward with yaw_rate.
 
     A wheel at lateral position y moves at v - yaw_rate * y along the body x axis. The wheel
-    joint turns about -y, so rolling forward is a negative joint rate.
+    joint turns about -y, so rolling forward is a negative joint rate: Eq. 4.10's driving term
+    v = -sigma r_eff solved for the wheel rate, r_eff from `contact_velocity.rolling_radius`.
     """
     return -(v_forward - yaw_rate * wheel_y) / r_eff
+
+
+def integrate_wheel(q_prev: np.ndarray, v_des: np.ndarray, q_meas: np.ndarray, dt: float,
+                    limit: float) -> np.ndarray:
+    """Desired wheel angles: the integral of the desired rates, so the drive's position gain on
+    q_des - q is the ODrive's velocity integrator ki * integral(v_des - v). Anti-windup: when
+    the integrated error passes `limit` (a blocked or slipping wheel), q_des is pulled back
+    to within `limit` of the measured angle. A non-finite measurement leaves q_des unbounded
+    for that tick rather than corrupting it."""
+    q = q_prev + v_des * dt
+    ref = np.where(np.isfinite(q_meas), q_meas, q)
+    return np.clip(q, ref - limit, ref + limit)
 
 
 def limit_command(desired: np.ndarray, tau: np.ndarray, q_lo: np.ndarray, q_hi: np.ndarray, v_max: np.ndarray,
@@ -60,16 +78,20 @@ class StandHold(LeafSystem):
     Input ports:
       modified_command (ModifiedCommand layout): drive velocity, yaw rate, height offset.
       leg_joint_position (12): measured, to start the ramp from the resting pose.
+      wheel_position (4): measured (Hall), the anti-windup reference of the wheel integrator.
     Output ports (from discrete state, updated at `rate_hz`):
       joint_desired_state (32): desired positions (16) then velocities (16), leg-major.
       joint_feedforward_torque (16)
     Every output is finite and within the URDF's position, velocity and effort limits.
     """
 
-    def __init__(self, robot: RobotModel, cfg: StandHoldConfig, rate_hz: float):
+    def __init__(self, robot: RobotModel, cfg: StandHoldConfig, rate_hz: float, wheel: WheelConfig | None = None):
         super().__init__()
         self._geom = robot.leg_geometry
         self._cfg = cfg
+        self._wheel = wheel or WheelConfig()
+        # Feed-forward against the wheel joints' viscous damping, as the URDF (and so the plant) has it.
+        self._wheel_damping = robot.joint_damping[3::4] if self._wheel.feedforward else np.zeros(4)
         self._mass = robot.total_mass
         self._h_def = robot.params.default_height
         self._lower, self._upper = robot.leg_position_limits
@@ -84,6 +106,7 @@ class StandHold(LeafSystem):
         self._dt = 1.0 / rate_hz
         self._cmd = self.DeclareVectorInputPort("modified_command", MODIFIED_COMMAND_SIZE)
         self._q_meas = self.DeclareVectorInputPort("leg_joint_position", 12)
+        self._wheel_meas = self.DeclareVectorInputPort("wheel_position", 4)
         # [started flag, start time, q_start (12), goal height, q_goal (12), tau_goal (12)]: the
         # goal pose and its feed-forward change only with the height command, so they are
         # computed when it changes and kept here rather than every tick.
@@ -91,6 +114,7 @@ class StandHold(LeafSystem):
         # Until the first tick, command the resting pose (what the robot starts in), not zeros.
         desired = self.DeclareDiscreteState(np.concatenate([self._q_safe, np.zeros(N_JOINTS)]))
         ff = self.DeclareDiscreteState(N_JOINTS)
+        self._wheel_q = self.DeclareDiscreteState(4)  # desired wheel angles (integral of the rates)
         self.DeclarePeriodicDiscreteUpdateEvent(self._dt, 0.0, self._update)
         self.DeclareStateOutputPort("joint_desired_state", desired)
         self.DeclareStateOutputPort("joint_feedforward_torque", ff)
@@ -134,14 +158,15 @@ class StandHold(LeafSystem):
             if c.height_rate != 0.0:  # joint rates from the pose rate through the stance Jacobian
                 v_stance = np.tile([0.0, 0.0, -c.height_rate], (4, 1))[:, :, None]
                 v_d = np.linalg.solve(kinematics.jacobian(self._geom, q_d), v_stance)[:, :, 0]
-            wheel_v = wheel_speeds(c.v_drive_x, c.v_yaw, self._wheel_y, np.full(4, self._geom.a_end))
+            # The hold keeps the body level (no roll offset), so the tilt is the abad angle alone.
+            wheel_v = wheel_speeds(c.v_drive_x, c.v_yaw, self._wheel_y, rolling_radius(self._geom, q_d[:, 0], 0.0))
         else:
             q_d = q_start + s * (q_goal - q_start)
             v_d = ds / self._cfg.stand_up_duration * (q_goal - q_start)
             tau, wheel_v = self._feedforward(q_d), np.zeros(4)
         q_all = np.concatenate([q_d, np.zeros((4, 1))], axis=1).ravel()
         v_all = np.concatenate([v_d, wheel_v[:, None]], axis=1).ravel()
-        tau_all = np.concatenate([tau, np.zeros((4, 1))], axis=1).ravel()
+        tau_all = np.concatenate([tau, (self._wheel_damping * wheel_v)[:, None]], axis=1).ravel()
         desired, tau_all, _ = limit_command(np.concatenate([q_all, v_all]), tau_all, self._q_lo, self._q_hi,
                                             self._v_max, self._tau_max, self._q_safe)
         return desired, tau_all
@@ -156,5 +181,9 @@ class StandHold(LeafSystem):
         if new is not ramp:
             state.set_value(0, new)
         desired, tau = self.targets(context.get_time(), new, cmd)
+        wheel_q = integrate_wheel(context.get_discrete_state(self._wheel_q).get_value(), desired[16 + 3::4],
+                                  self._wheel_meas.Eval(context), self._dt, self._wheel.integrator_limit)
+        desired[3:16:4] = wheel_q
         state.set_value(1, desired)
         state.set_value(2, tau)
+        state.set_value(self._wheel_q, wheel_q)

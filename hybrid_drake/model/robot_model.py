@@ -133,7 +133,7 @@ class RobotModel:
 
     def _idx(self, name: str, attr: str) -> int:
         j = self.pin_model.joints[self._joint(name)]
-        return j.idx_v if attr in ("effortLimit", "velocityLimit") else j.idx_q
+        return j.idx_v if attr in ("effortLimit", "velocityLimit", "damping") else j.idx_q
 
     @cached_property
     def effort_limits(self) -> np.ndarray:
@@ -143,6 +143,11 @@ class RobotModel:
     @cached_property
     def velocity_limits(self) -> np.ndarray:
         return self._limits("velocityLimit", self.joint_names)
+
+    @cached_property
+    def joint_damping(self) -> np.ndarray:
+        """(16,) N m s/rad, the URDF's viscous joint damping (what the plant applies)."""
+        return self._limits("damping", self.joint_names)
 
     @cached_property
     def leg_position_limits(self) -> tuple[np.ndarray, np.ndarray]:

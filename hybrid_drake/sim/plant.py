@@ -63,14 +63,15 @@ def add_obstacles(plant: MultibodyPlant, terrain: Terrain, mu: float) -> None:
 
 
 def set_joint_gains(plant: MultibodyPlant, robot: RobotModel, cfg: ControllerConfig) -> None:
-    """Joint PD of the motor drivers as Drake actuator PD gains (wheels: velocity loop only)."""
+    """Joint PD of the motor drivers as Drake actuator PD gains. Wheels: the ODrive velocity loop,
+    D = kd_wheel and its integrator as the position gain on the integrated desired angle."""
     for i, name in enumerate(robot.joint_names):
         actuator = plant.GetJointActuatorByName(f"{name}_motor")
         j = i % 4
         if j < 3:
             gains = PdControllerGains(p=cfg.gains.kp_leg[j], d=cfg.gains.kd_leg[j])
         else:
-            gains = PdControllerGains(p=0.0, d=cfg.gains.kd_wheel)
+            gains = PdControllerGains(p=cfg.wheel.ki, d=cfg.gains.kd_wheel)
         actuator.set_controller_gains(gains)
 
 

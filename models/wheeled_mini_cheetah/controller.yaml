@@ -10,3 +10,9 @@ gains:
 hold:
   stand_up_duration: 1.0
   gravity_feedforward: true
+wheel:
+  # ODrive velocity mode beyond the D gain: the integrator removes the steady speed error the
+  # wheel hub's viscous damping leaves behind a D-only loop; the feed-forward cancels that damping.
+  ki: 4.0
+  integrator_limit: 0.5
+  feedforward: true
