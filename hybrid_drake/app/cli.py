@@ -7,6 +7,7 @@ naming the file, the key and what is allowed, exit code 2, and no traceback.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 
@@ -74,9 +75,12 @@ def _cmd_hardware(args: argparse.Namespace) -> int:
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
+    # One BLAS thread, set before numpy is first imported (it reads these once, at load).
+    for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ[var] = "1"
     from hybrid_drake.app.bench import run_benchmarks
 
-    return run_benchmarks(quick=args.quick)
+    return run_benchmarks(quick=args.quick, out=args.out)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -112,6 +116,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     bench = sub.add_parser("bench", help="benchmarks: realtime factor, per-block tick times")
     bench.add_argument("--quick", action="store_true", help="shorter runs")
+    bench.add_argument("--out", default="out/bench.json", help="where to write the figures (JSON)")
     bench.set_defaults(func=_cmd_bench)
     return parser
 

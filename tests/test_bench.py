@@ -1,0 +1,48 @@
+"""`hybrid-drake bench --quick` end to end through the CLI: it runs and writes every figure.
+
+No timing thresholds here (a loaded machine must not fail the suite); the targets are printed
+by the bench itself.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+import tempfile
+import unittest
+from pathlib import Path
+
+REALTIME = ("estimators_and_replay", "estimators", "no_estimators", "plant_only")
+BLOCKS = ("input_modifier", "stand_hold", "estimator_wheel_aware_all_contact", "estimator_wheel_aware_trot",
+          "estimator_baseline_all_contact", "estimator_baseline_trot")
+
+
+class BenchCommandTest(unittest.TestCase):
+    def test_quick_bench_writes_every_figure(self):
+        with tempfile.TemporaryDirectory() as out:
+            path = Path(out) / "bench.json"
+            cmd = [sys.executable, "-m", "hybrid_drake.app.cli", "bench", "--quick", "--out", str(path)]
+            proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300, cwd=out)
+            self.assertEqual(proc.returncode, 0, proc.stderr[-2000:])
+            figures = json.loads(path.read_text())
+        self.assertEqual(figures["blas_threads"], "1")
+        for name in REALTIME:
+            fig = figures["realtime"][name]
+            self.assertEqual(fig["sim_s"], 2.0, name)
+            self.assertTrue(math.isfinite(fig["realtime_factor"]) and fig["realtime_factor"] > 0.0, name)
+            self.assertAlmostEqual(fig["realtime_factor"], fig["sim_s"] / fig["wall_s"], places=9)
+            self.assertIn(f"{fig['realtime_factor']:.2f}x", proc.stdout)
+        for name in BLOCKS:
+            fig = figures["blocks"][name]
+            self.assertTrue(0.0 < fig["p50_ms"] <= fig["p99_ms"], name)
+            self.assertIn(name, proc.stdout)
+        # The estimator ran on the simulated run's samples from the end of the stand-up (t = 1 s to
+        # 2 s at 500 Hz, both ends included), less the 10 % warm-up.
+        n = 501
+        self.assertEqual(figures["blocks"]["estimator_wheel_aware_trot"]["ticks"], n - n // 10)
+
+
+if __name__ == "__main__":
+    unittest.main()
