@@ -104,14 +104,6 @@ class JacobianTest(unittest.TestCase):
                 np.testing.assert_allclose(J[leg], J6[:3, cols], atol=1e-9)
 
 
-class EffectiveRadiusTest(unittest.TestCase):
-    def test_as_printed_and_equal_to_wheel_radius_upright(self):
-        q1 = np.array([0.0, 0.1, -0.2, 0.3])
-        np.testing.assert_allclose(kin.effective_radius(GEOM, q1, 0.0), GEOM.a_end - GEOM.b_end * np.sin(q1))
-        np.testing.assert_allclose(kin.effective_radius(GEOM, np.zeros(4), 0.0), GEOM.a_end)
-        np.testing.assert_allclose(kin.effective_radius(GEOM, np.full(4, 0.2), -0.2), GEOM.a_end)
-
-
 class InverseKinematicsTest(unittest.TestCase):
     def test_inverts_forward_kinematics(self):
         rng = np.random.default_rng(3)

@@ -77,15 +77,6 @@ def jacobian(geom: LegGeometry, q: np.ndarray, r: float | None = None) -> np.nda
     return J
 
 
-def effective_radius(geom: LegGeometry, q1: np.ndarray, roll: float) -> np.ndarray:
-    """Effective rolling radius of each wheel, r_eff = a_end - b_end sin(q1 + roll) (Eq. 4.7).
-
-    Implemented as printed. (For an ideal torus tire the rolling radius would be
-    r + b_end cos(q1 + roll); the two agree at zero tilt.)
-    """
-    return geom.a_end - geom.b_end * np.sin(np.asarray(q1) + roll)
-
-
 def inverse_kinematics(geom: LegGeometry, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Joint angles putting each touch-down point at p (4, 3), hip frame; inverse of Eq. 4.4.
 
