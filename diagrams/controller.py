@@ -39,8 +39,10 @@ class ControllerParts:
     estimators: Estimators | None = None  # StateEstimator (4.3): selected variant + shadow
 
 
-def build_controller(robot: RobotModel, cfg: ControllerConfig) -> ControllerParts:
-    """Assembles the blocks of Figure 5.1 that exist so far behind the fixed port set."""
+def build_controller(robot: RobotModel, cfg: ControllerConfig, *, estimators: bool = True) -> ControllerParts:
+    """Assembles the blocks of Figure 5.1 that exist so far behind the fixed port set.
+    `estimators=False` leaves the state estimator out (for `hybrid-drake bench`): nothing
+    feeds back from it yet, so the robot's behaviour is the same without it."""
     builder = DiagramBuilder()
     d = cfg.rates.event_stagger_s
     sensors = {}
@@ -55,9 +57,11 @@ def build_controller(robot: RobotModel, cfg: ControllerConfig) -> ControllerPart
     builder.Connect(user.get_output_port(), modifier.GetInputPort("user_command"))
     builder.ExportOutput(modifier.GetOutputPort("modified_command"), "modified_command")
 
-    hold = builder.AddNamedSystem("stand_hold", StandHold(robot, cfg.hold, cfg.rates.wbic_hz, offset_s=2 * d))
+    hold = builder.AddNamedSystem("stand_hold", StandHold(robot, cfg.hold, cfg.rates.wbic_hz, cfg.wheel,
+                                                          offset_s=2 * d))
     builder.Connect(modifier.GetOutputPort("modified_command"), hold.GetInputPort("modified_command"))
     builder.Connect(sensors["leg_joint_position"], hold.GetInputPort("leg_joint_position"))
+    builder.Connect(sensors["wheel_position"], hold.GetInputPort("wheel_position"))
 
     arbiter = builder.AddNamedSystem("arbiter", CommandArbiter(
         robot, {"state_estimator": ESTIMATOR_FAULTS}, cfg.rates.wbic_hz, 3 * d, cfg.hold.stand_up_duration))
@@ -70,13 +74,16 @@ def build_controller(robot: RobotModel, cfg: ControllerConfig) -> ControllerPart
         builder.ExportOutput(arbiter.GetOutputPort(port), port)
 
     # State estimator (4.3): the selected variant and the other beside it, on the same sensors, with
-    # the contacts the active controller plans (Eq. 4.8/4.9 in closed loop).
-    estimators = add_estimators(builder, robot, cfg.estimator, sensors, arbiter.GetOutputPort("contact_schedule"),
-                                rate_hz=cfg.rates.estimator_hz, offset_s=d)
-    builder.Connect(estimators.selected.GetOutputPort("fault"), arbiter.GetInputPort("fault_state_estimator"))
-    for suffix, system in (("", estimators.selected), ("_shadow", estimators.shadow)):
-        builder.ExportOutput(system.GetOutputPort("estimated_state"), f"estimated_state{suffix}")
-        builder.ExportOutput(system.GetOutputPort("estimator_diagnostics"), f"estimator_diagnostics{suffix}")
+    # the contacts the active controller plans (Eq. 4.8/4.9 in closed loop). `estimators=False`
+    # leaves them out (benchmarks only: nothing else reads estimated_state yet).
+    parts = None
+    if estimators:
+        parts = add_estimators(builder, robot, cfg.estimator, sensors, arbiter.GetOutputPort("contact_schedule"),
+                               rate_hz=cfg.rates.estimator_hz, offset_s=d)
+        builder.Connect(parts.selected.GetOutputPort("fault"), arbiter.GetInputPort("fault_state_estimator"))
+        for suffix, system in (("", parts.selected), ("_shadow", parts.shadow)):
+            builder.ExportOutput(system.GetOutputPort("estimated_state"), f"estimated_state{suffix}")
+            builder.ExportOutput(system.GetOutputPort("estimator_diagnostics"), f"estimator_diagnostics{suffix}")
     diagram = builder.Build()
     diagram.set_name("controller")
-    return ControllerParts(diagram, modifier, hold, arbiter, estimators)
+    return ControllerParts(diagram, modifier, hold, arbiter, parts)

@@ -68,9 +68,11 @@ def add_sensor_faults(builder: DiagramBuilder, sensors: dict, faults: list[Senso
 
 def build_simulation(scenario: Scenario, robot: RobotModel, cfg: ControllerConfig, *,
                      meshcat: Meshcat | None = None, log_period: float = 0.002,
-                     command_source: Callable[[DiagramBuilder], OutputPort] | None = None) -> Simulation:
+                     command_source: Callable[[DiagramBuilder], OutputPort] | None = None,
+                     estimators: bool = True) -> Simulation:
     """The whole simulation. `command_source(builder)` adds the user input and returns its
-    `user_command` port; by default the scenario's timeline."""
+    `user_command` port; by default the scenario's timeline. `estimators=False` builds the
+    controller without its state estimator (and logs none)."""
     builder = DiagramBuilder()
     plant, scene_graph, instance = add_plant(builder, scenario.plant, robot)
     add_obstacles(plant, scenario.terrain, scenario.plant.friction)
@@ -86,7 +88,7 @@ def build_simulation(scenario: Scenario, robot: RobotModel, cfg: ControllerConfi
         builder.Connect(pushes.get_output_port(), plant.get_applied_spatial_force_input_port())
 
     sensors = add_sensor_faults(builder, sensors, scenario.sensor_faults)
-    controller = build_controller(robot, cfg)
+    controller = build_controller(robot, cfg, estimators=estimators)
     builder.AddSystem(controller.diagram)
     for name in ROBOT_OUTPUTS:
         builder.Connect(sensors[name], controller.diagram.GetInputPort(name))
@@ -113,8 +115,10 @@ def build_simulation(scenario: Scenario, robot: RobotModel, cfg: ControllerConfi
     for name in list(ROBOT_OUTPUTS) + list(ROBOT_INPUTS):
         port = sensors[name] if name in sensors else controller.diagram.GetOutputPort(name)
         loggers[name] = LogVectorOutput(port, builder, log_period)
-    for name in ("estimated_state", "estimated_state_shadow", "estimator_diagnostics", "estimator_diagnostics_shadow",
-                 "controller_mode", "faults", "contact_schedule"):
+    for name in ("controller_mode", "faults", "contact_schedule"):
+        loggers[name] = LogVectorOutput(controller.diagram.GetOutputPort(name), builder, log_period)
+    names = ("estimated_state", "estimated_state_shadow", "estimator_diagnostics", "estimator_diagnostics_shadow")
+    for name in names if estimators else ():
         loggers[name] = LogVectorOutput(controller.diagram.GetOutputPort(name), builder, log_period)
 
     visualizer = None

@@ -89,7 +89,7 @@ class CommandArbiter(LeafSystem):
       locomotion_joint_desired_state (32), locomotion_joint_feedforward_torque (16),
         locomotion_contact_schedule (8): optional; unconnected means no locomotion controller.
       leg_joint_position (12), wheel_position (4): measured, for damping.
-      fault_<block> (1) for every block given in `fault_sources`.
+      fault_<block> (1) for every block given in `fault_sources` (unconnected: that block is not built).
     Output ports (from discrete state, updated at `rate_hz`, `offset_s` after the period start):
       joint_desired_state (32), joint_feedforward_torque (16): the chosen command, finite, in limits.
       contact_schedule (8): the chosen controller's planned contacts (for the estimator, Eq. 4.8/4.9).
@@ -149,6 +149,8 @@ class CommandArbiter(LeafSystem):
         t = context.get_time()
         faults = context.get_discrete_state(self._faults).get_value().copy()
         for block, port in self._fault_in.items():
+            if not port.HasValue(context):  # a block left out of this diagram reports nothing
+                continue
             code = port.Eval(context)[0]
             self._latch(faults, block, int(code) if np.isfinite(code) and code >= 0 else 1, t)
         latched = {b: int(faults[2 * i]) for i, b in enumerate(self.fault_table.blocks)}

@@ -64,9 +64,12 @@ def add_obstacles(plant: MultibodyPlant, terrain: Terrain, mu: float) -> None:
 
 
 def set_joint_gains(plant: MultibodyPlant, robot: RobotModel, cfg: ControllerConfig) -> None:
-    """Joint PD of the motor drivers as Drake actuator PD gains (wheels: velocity loop only)."""
-    for name, kp, kd in zip(robot.joint_names, *cfg.gains.per_joint(len(robot.legs)), strict=True):
-        plant.GetJointActuatorByName(f"{name}_motor").set_controller_gains(PdControllerGains(p=kp, d=kd))
+    """Joint PD of the motor drivers as Drake actuator PD gains. Wheels: the ODrive velocity loop,
+    D = kd_wheel and its integrator as the position gain on the integrated desired angle."""
+    kp, kd = cfg.gains.per_joint(len(robot.legs))
+    for i, name in enumerate(robot.joint_names):
+        p = cfg.wheel.ki if i % 4 == 3 else kp[i]
+        plant.GetJointActuatorByName(f"{name}_motor").set_controller_gains(PdControllerGains(p=p, d=kd[i]))
 
 
 def check_actuator_order(plant: MultibodyPlant, instance: ModelInstanceIndex, robot: RobotModel) -> None:
