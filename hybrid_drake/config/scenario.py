@@ -8,20 +8,46 @@ every problem is a ConfigError naming the file, the key and what is allowed.
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
 
 from hybrid_drake.config.controller_config import ControllerConfig, controller_defaults
+from hybrid_drake.config.strict_yaml import short_repr
 from hybrid_drake.config.typed_yaml import ConfigError, load_typed, merge, read_yaml, set_override
 
+# Ranges wide enough for any meaningful scenario, narrow enough that nothing downstream hangs
+# (a 1e300 s duration) or overflows. The typed loader already rejects NaN and inf.
+MAX_TIME_S = 1e4  # command times, disturbance start and length
+MAX_DURATION_S = 600.0
+MAX_COORD_M = 1e4
+MAX_ITEMS = 10_000  # commands, obstacles, disturbances
+SAFE_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,63}")  # usable as a folder name
 
-def _vec(value: list[float] | None, n: int, key: str) -> list[tuple[str, str]]:
+
+def _vec(value: list[float] | None, n: int, key: str, bound: float | None = None,
+         unit: str = "") -> list[tuple[str, str]]:
+    """A length-n vector; with `bound`, every |component| <= bound."""
     if value is not None and len(value) != n:
         return [(key, f"needs {n} numbers, got {len(value)}")]
     if value is not None and not all(math.isfinite(v) for v in value):
         return [(key, "must be finite numbers")]
+    if value is not None and bound is not None and not all(abs(v) <= bound for v in value):
+        return [(key, f"every component must be within +-{bound:g}{unit}")]
     return []
+
+
+def _within(value: float | None, lo: float, hi: float, key: str, unit: str = "", *,
+            open_low: bool = False) -> list[tuple[str, str]]:
+    """[lo, hi] (or (lo, hi] with open_low) for a set value; None passes."""
+    if value is None or (lo < value <= hi if open_low else lo <= value <= hi):
+        return []
+    return [(key, f"must be in {'(' if open_low else '['}{lo:g}, {hi:g}]{unit}, got {value:g}")]
+
+
+def _count(items: list, key: str) -> list[tuple[str, str]]:
+    return [(key, f"at most {MAX_ITEMS} entries, got {len(items)}")] if len(items) > MAX_ITEMS else []
 
 
 @dataclass
@@ -36,9 +62,7 @@ class PlantConfig:
         out = []
         if not 0.0 < self.time_step <= 0.002:
             out.append(("time_step", "must be in (0, 0.002] s (the plant runs at 500 Hz or faster)"))
-        if self.friction <= 0.0:
-            out.append(("friction", "must be positive"))
-        return out
+        return out + _within(self.friction, 0.0, 5.0, "friction", open_low=True)
 
 
 @dataclass
@@ -48,15 +72,19 @@ class Obstacle:
     rpy: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])  # rad
 
     def check(self) -> list[tuple[str, str]]:
-        out = _vec(self.center, 3, "center") + _vec(self.size, 3, "size") + _vec(self.rpy, 3, "rpy")
-        if not out and min(self.size) <= 0.0:
-            out.append(("size", f"every edge must be > 0 m, got {self.size}"))
+        out = (_vec(self.center, 3, "center", MAX_COORD_M, " m") + _vec(self.size, 3, "size")
+               + _vec(self.rpy, 3, "rpy", math.tau, " rad"))
+        if not out and not all(0.0 < e <= 100.0 for e in self.size):
+            out.append(("size", f"every edge must be > 0 m and <= 100 m, got {self.size}"))
         return out
 
 
 @dataclass
 class Terrain:
     obstacles: list[Obstacle] = field(default_factory=list)
+
+    def check(self) -> list[tuple[str, str]]:
+        return _count(self.obstacles, "obstacles")
 
 
 @dataclass
@@ -69,12 +97,9 @@ class Disturbance:
     torque: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])  # N m
 
     def check(self) -> list[tuple[str, str]]:
-        out = _vec(self.force, 3, "force") + _vec(self.torque, 3, "torque")
-        if self.start < 0.0:
-            out.append(("start", "must be >= 0 s"))
-        if self.duration <= 0.0:
-            out.append(("duration", "must be > 0 s"))
-        return out
+        return (_vec(self.force, 3, "force", 1e4, " N") + _vec(self.torque, 3, "torque", 1e3, " N m")
+                + _within(self.start, 0.0, MAX_TIME_S, "start", " s")
+                + _within(self.duration, 0.0, MAX_TIME_S, "duration", " s", open_low=True))
 
 
 @dataclass
@@ -83,7 +108,7 @@ class PoseOffset:
     height: float | None = None  # m, h_off
 
     def check(self) -> list[tuple[str, str]]:
-        return _vec(self.rpy, 3, "rpy")
+        return _vec(self.rpy, 3, "rpy", 1.0, " rad") + _within(self.height, -0.3, 0.3, "height", " m")
 
 
 BEHAVIORS = ("drive_step", "jump")
@@ -106,11 +131,12 @@ class CommandEntry:
     pose_offset: PoseOffset | None = None
 
     def check(self) -> list[tuple[str, str]]:
-        out = _vec(self.drive_velocity, 2, "drive_velocity") + _vec(self.step_velocity, 2, "step_velocity")
-        if self.t < 0.0:
-            out.append(("t", "must be >= 0 s"))
+        out = (_vec(self.drive_velocity, 2, "drive_velocity", 20.0, " m/s")
+               + _vec(self.step_velocity, 2, "step_velocity", 20.0, " m/s")
+               + _within(self.t, 0.0, MAX_TIME_S, "t", " s")
+               + _within(self.yaw_rate, -20.0, 20.0, "yaw_rate", " rad/s"))
         if self.gait is not None and self.gait not in GAIT_NAMES:
-            out.append(("gait", f"{self.gait!r} is not a gait; allowed: {', '.join(GAIT_NAMES)}"))
+            out.append(("gait", f"{short_repr(self.gait)} is not a gait; allowed: {', '.join(GAIT_NAMES)}"))
         if self.gait_character is not None and not 0.0 <= self.gait_character <= 1.0:
             out.append(("gait_character", "must be in [0, 1]"))
         if self.jump_height is not None and not 0.0 <= self.jump_height <= 0.5:
@@ -141,6 +167,14 @@ class Expect:
     max_faults: int | None = None
     min_obstacle_contact_s: float | None = None  # the robot touched an obstacle this long
 
+    def check(self) -> list[tuple[str, str]]:
+        ranges = {"min_distance_m": 1e5, "max_distance_m": 1e5, "max_tilt_deg": 180.0,
+                  "max_velocity_tracking_rmse_mps": 1e3, "max_estimator_position_rmse_m": 1e3,
+                  "max_faults": 1e6, "min_obstacle_contact_s": MAX_TIME_S}
+        out = [p for k, hi in ranges.items() for p in _within(getattr(self, k), 0.0, hi, k)]
+        return (out + _within(self.max_final_base_height_m, -10.0, 10.0, "max_final_base_height_m", " m")
+                + _within(self.min_final_base_height_m, -10.0, 10.0, "min_final_base_height_m", " m"))
+
 
 @dataclass
 class Scenario:
@@ -159,12 +193,19 @@ class Scenario:
 
     def check(self) -> list[tuple[str, str]]:
         out = []
-        if not self.duration > 0.0:
-            out.append(("duration", f"must be > 0 s, got {self.duration}"))
-        times = [c.t for c in self.commands]
-        if times != sorted(times):
+        if not SAFE_NAME.fullmatch(self.name):
+            out.append(("name", f"{short_repr(self.name)} is not a safe folder name: 1-64 of A-Z a-z 0-9 _ . -, "
+                                "starting with a letter or digit"))
+        if not 0.0 < self.duration <= MAX_DURATION_S:
+            out.append(("duration", f"must be > 0 s and <= {MAX_DURATION_S:g} s, got {self.duration:g}"))
+        if not 0 <= self.seed <= 2**31 - 1:
+            out.append(("seed", "must be in [0, 2**31 - 1]"))
+        if not SAFE_NAME.fullmatch(self.robot):
+            out.append(("robot", f"{short_repr(self.robot)} is not a model folder name"))
+        times = [c.t for c in self.commands]  # finite: the loader rejects NaN
+        if any(b < a for a, b in zip(times, times[1:], strict=False)):
             out.append(("commands", "entries must be in increasing t"))
-        return out
+        return out + _count(self.commands, "commands") + _count(self.disturbances, "disturbances")
 
 
 def load_scenario(path: str | Path, overrides: list[str] | tuple[str, ...] = ()) -> Scenario:
@@ -178,11 +219,11 @@ def load_scenario(path: str | Path, overrides: list[str] | tuple[str, ...] = ())
     if isinstance(data, dict):
         data = dict(data)
         robot = data.get("robot", Scenario.robot)
-        if not isinstance(robot, str):
-            raise ConfigError(path, "robot", f"must be a string, got {robot!r}")
+        if not isinstance(robot, str) or not SAFE_NAME.fullmatch(robot):
+            raise ConfigError(path, "robot", f"must be a model folder name, got {short_repr(robot)}")
         user = data.get("controller") or {}
         if not isinstance(user, dict):
-            raise ConfigError(path, "controller", f"must be a mapping, got {user!r}")
+            raise ConfigError(path, "controller", f"must be a mapping, got {short_repr(user)}")
         data["controller"] = merge(controller_defaults(robot), user)
         variant = (data.get("estimator") or {}).get("variant") if isinstance(data.get("estimator"), dict) else None
         if variant is not None:  # the scenario's choice selects the variant the controller's estimator runs

@@ -5,28 +5,41 @@ naming the file, the full key path and what is allowed, so the walk is done here
 field types: dataclasses, float, int, bool, str, list[T], dict[str, T], Optional[T] and
 Literal[...]. A dataclass may define `check(self) -> list[tuple[str, str]]` returning
 (key, problem) pairs for impossible values; they are raised with the key path prefixed.
+Every number must be finite (NaN and inf are errors everywhere) and every string at most
+MAX_TEXT characters; error messages print values cut short (see strict_yaml.short_repr).
 """
 
 from __future__ import annotations
 
 import copy
 import dataclasses
+import math
+import re
 import types
 import typing
 from pathlib import Path
 from typing import Any, TypeVar
 
-import yaml
+from hybrid_drake.config.strict_yaml import MAX_BYTES, StrictYamlError, parse_bytes, parse_text, short_repr
 
 T = TypeVar("T")
+MAX_TEXT = 1000  # characters in any string field
+MAX_INT = 2**63  # |int| beyond this is never a meaningful setting
+# `--set` keys: dotted names, each optionally followed by [index]s.
+_SET_KEY = re.compile(r"[A-Za-z_][A-Za-z0-9_]*(\[[0-9]{1,6}\])*(\.[A-Za-z_][A-Za-z0-9_]*(\[[0-9]{1,6}\])*)*")
 
 
 class ConfigError(Exception):
     """A configuration problem: which file, which key, what is wrong and what is allowed."""
 
     def __init__(self, file: str | Path | None, key: str, message: str):
+        key, message = _clip(key, 120), _clip(" ".join(message.split()), 400)  # one bounded line
         self.file, self.key, self.message = str(file) if file else "<input>", key, message
         super().__init__(f"{self.file}: {key or '<top>'}: {message}")
+
+
+def _clip(text: str, limit: int) -> str:
+    return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
 def _type_name(tp: Any) -> str:
@@ -64,42 +77,57 @@ def _convert(tp: Any, value: Any, key: str, file: str | None) -> Any:
     if origin is typing.Literal:
         allowed = typing.get_args(tp)
         if value not in allowed:
-            raise ConfigError(file, key, f"{value!r} is not allowed; allowed: {', '.join(map(str, allowed))}")
+            raise ConfigError(file, key, f"{short_repr(value)} is not allowed; allowed: {', '.join(map(str, allowed))}")
         return value
     if origin in (list, tuple):
         if not isinstance(value, list):
-            raise ConfigError(file, key, f"must be a list, got {value!r}")
+            raise ConfigError(file, key, f"must be a list, got {short_repr(value)}")
         (item_tp,) = typing.get_args(tp)[:1]
         return [_convert(item_tp, v, f"{key}[{i}]", file) for i, v in enumerate(value)]
     if origin is dict:
         if not isinstance(value, dict):
-            raise ConfigError(file, key, f"must be a mapping, got {value!r}")
+            raise ConfigError(file, key, f"must be a mapping, got {short_repr(value)}")
         _, val_tp = typing.get_args(tp)
         return {str(k): _convert(val_tp, v, f"{key}.{k}", file) for k, v in value.items()}
     if tp is bool:
         if not isinstance(value, bool):
-            raise ConfigError(file, key, f"must be true or false, got {value!r}")
+            raise ConfigError(file, key, f"must be true or false, got {short_repr(value)}")
         return value
     if tp is int:
         if isinstance(value, bool) or not isinstance(value, int):
-            raise ConfigError(file, key, f"must be an integer, got {value!r}")
+            raise ConfigError(file, key, f"must be an integer, got {short_repr(value)}")
+        if abs(value) > MAX_INT:
+            raise ConfigError(file, key, f"{short_repr(value)} is out of range")
         return value
     if tp is float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ConfigError(file, key, f"must be a number, got {value!r}")
-        return float(value)
+        return _finite(value, key, file)
     if tp is str:
         if not isinstance(value, str):
-            raise ConfigError(file, key, f"must be a string, got {value!r}")
+            raise ConfigError(file, key, f"must be a string, got {short_repr(value)}")
+        if len(value) > MAX_TEXT:
+            raise ConfigError(file, key, f"must be at most {MAX_TEXT} characters, got {len(value)}")
         return value
     if tp is Any:
         return value
     raise TypeError(f"unsupported schema type {tp!r} at {key}")
 
 
+def _finite(value: Any, key: str, file: str | None) -> float:
+    """A float from an int or float; NaN, inf and ints too large for a float are errors."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ConfigError(file, key, f"must be a number, got {short_repr(value)}")
+    try:
+        out = float(value)
+    except OverflowError:
+        out = math.inf
+    if not math.isfinite(out):
+        raise ConfigError(file, key, f"must be a finite number, got {short_repr(value)}")
+    return out
+
+
 def _load(cls: type[T], data: Any, prefix: str, file: str | None) -> T:
     if not isinstance(data, dict):
-        raise ConfigError(file, prefix, f"must be a mapping, got {data!r}")
+        raise ConfigError(file, prefix, f"must be a mapping, got {short_repr(data)}")
     hints = typing.get_type_hints(cls)
     fields = {f.name: f for f in dataclasses.fields(cls)}
     unknown = [k for k in data if k not in fields]
@@ -130,16 +158,20 @@ def load_typed(cls: type[T], data: Any, file: str | Path | None = None, prefix: 
 
 
 def read_yaml(path: str | Path) -> Any:
-    """Parses a YAML file; a missing file or a syntax error is a ConfigError."""
+    """Parses a YAML file strictly (strict_yaml); any unreadable or invalid file is a ConfigError."""
     path = Path(path)
     if not path.is_file():
         raise ConfigError(path, "", "file not found")
     try:
-        return yaml.safe_load(path.read_text())
-    except yaml.YAMLError as err:
-        mark = getattr(err, "problem_mark", None)
-        where = f"line {mark.line + 1}" if mark else "syntax"
-        raise ConfigError(path, "", f"invalid YAML ({where}): {getattr(err, 'problem', err)}") from None
+        with path.open("rb") as f:
+            raw = f.read(MAX_BYTES + 1)  # never read a huge file whole
+    except OSError as err:
+        raise ConfigError(path, "", f"cannot read: {err.strerror or err}") from None
+    try:
+        return parse_bytes(raw)
+    except StrictYamlError as err:
+        raise ConfigError(path, "", str(err)) from None
+
 
 
 def load_file(cls: type[T], path: str | Path) -> T:
@@ -157,7 +189,7 @@ def merge(base: Any, override: Any) -> Any:
 
 
 def set_override(data: dict, assignment: str, file: str | None = None) -> dict:
-    """Applies one `--set a.b[2].c=value` (value parsed as YAML) to plain data, returning a copy.
+    """Applies one `--set a.b[2].c=value` (value parsed as YAML 1.2) to plain data, returning a copy.
 
     Mapping keys that do not exist yet are created (the typed load then rejects unknown ones);
     list indices must exist.
@@ -166,19 +198,16 @@ def set_override(data: dict, assignment: str, file: str | None = None) -> dict:
         raise ConfigError(file, assignment, "--set expects key=value")
     key, raw = assignment.split("=", 1)
     key = key.strip()
+    if not _SET_KEY.fullmatch(key):
+        raise ConfigError(file, key, "--set key must look like name, a.b or a.b[2].c")
     try:
-        value = yaml.safe_load(raw)
-    except yaml.YAMLError:
-        raise ConfigError(file, key, f"--set value {raw!r} is not valid YAML") from None
+        value = parse_text(raw)
+    except StrictYamlError as err:
+        raise ConfigError(file, key, f"--set value {short_repr(raw)}: {err}") from None
     steps: list[str | int] = []
     for part in key.split("."):
-        name, _, rest = part.partition("[")
-        if name:
-            steps.append(name)
-        for index in filter(None, rest.replace("]", "").split("[")) if rest else []:
-            if not index.isdigit():
-                raise ConfigError(file, key, f"list index {index!r} is not a number")
-            steps.append(int(index))
+        name, *indices = part.replace("]", "").split("[")
+        steps += [name, *map(int, indices)]
     out = copy.deepcopy(data)
     node: Any = out
     for step, nxt in zip(steps[:-1], steps[1:], strict=True):
