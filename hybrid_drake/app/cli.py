@@ -1,19 +1,23 @@
 """The `hybrid-drake` command line (DESIGN.md, CLI contract).
 
-Bad input (unknown key, wrong type, missing file, impossible value) ends with one line
-naming the file, the key and what is allowed, exit code 2, and no traceback.
+Exit codes mean one thing each: 0 ok, 1 an `expect` check failed, 2 bad input (one line
+naming the file, the key and what is allowed; no traceback), 3 an internal error (one line;
+the traceback goes to error.log in the output folder, or to a temporary file).
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
+import tempfile
+import traceback
 from pathlib import Path
 
 from hybrid_drake.config.typed_yaml import ConfigError
 
 EXIT_EXPECT_FAILED = 1
 EXIT_BAD_INPUT = 2
+EXIT_INTERNAL = 3
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
@@ -27,14 +31,18 @@ def _cmd_run(args: argparse.Namespace) -> int:
         print(f"Meshcat: {meshcat.web_url()}")
     result = run_scenario(args.scenario, args.out, args.set, progress=not args.quiet, meshcat=meshcat)
     mt = result.metrics
-    print(f"{mt['scenario']}: fell={mt['fell']} distance={mt['distance_m']:.2f} m "
-          f"realtime={mt['realtime_factor']:.2f}x")
+    print(f"{mt['scenario']}: fell={mt['fell']} distance={_num(mt['distance_m'])} m "
+          f"realtime={_num(mt['realtime_factor'])}x")
     print(f"outputs in {result.out_dir}/ (metrics.json, log.npz, plots.png, replay.html)")
     if result.failures:
         for line in result.failures:
             print(f"FAILED {line}", file=sys.stderr)
         return EXIT_EXPECT_FAILED
     return 0
+
+
+def _num(value: float | None) -> str:
+    return "n/a" if value is None else f"{value:.2f}"
 
 
 def _cmd_view(args: argparse.Namespace) -> int:
@@ -126,6 +134,23 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130
+    except Exception as err:  # anything else is our bug: one line here, the traceback in a file
+        from hybrid_drake.app.outputs import RunFailedError
+
+        if isinstance(err, RunFailedError):
+            cause, log = err.cause, str(err.log)
+        else:
+            cause, log = err, _write_traceback()
+        text = " ".join(str(cause).split())[:300]
+        print(f"error: internal error: {type(cause).__name__}: {text} (traceback in {log})", file=sys.stderr)
+        return EXIT_INTERNAL
+
+
+def _write_traceback() -> str:
+    """The current exception's traceback in a new temporary file; returns its path."""
+    with tempfile.NamedTemporaryFile("w", prefix="hybrid-drake-error-", suffix=".log", delete=False) as f:
+        f.write(traceback.format_exc())
+    return f.name
 
 
 if __name__ == "__main__":

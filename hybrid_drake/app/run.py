@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -14,6 +13,7 @@ from tqdm import tqdm
 
 from hybrid_drake.app import metrics as m
 from hybrid_drake.app.estimator_metrics import estimator_entries, estimator_panels, estimator_timing
+from hybrid_drake.app.outputs import package_version, staged_output, write_json
 from hybrid_drake.app.plots import save_plots
 from hybrid_drake.config.controller_config import ControllerConfig
 from hybrid_drake.config.resources import find_scenario
@@ -122,10 +122,19 @@ def aim_camera(meshcat: Meshcat, path_xyz: np.ndarray) -> None:
 
 def run_scenario(scenario: str | Path, out_dir: str | Path | None = None, overrides=(), *,
                  progress: bool = True, meshcat: Meshcat | None = None, replay: bool = True) -> RunResult:
-    """Simulates a scenario and writes DESIGN.md's outputs into out_dir."""
+    """Simulates a scenario and writes DESIGN.md's outputs into out_dir, atomically (outputs.py).
+
+    Bad input, including an `--out` that cannot be written, is a ConfigError raised before the
+    simulation; an unexpected error is a RunFailedError whose traceback is out_dir/error.log."""
     p = prepare(scenario, overrides)
     out = Path(out_dir) if out_dir else Path("out") / p.scenario.name
-    out.mkdir(parents=True, exist_ok=True)
+    with staged_output(out) as stage:
+        metrics, failures = _simulate_into(stage, p, list(overrides), progress, meshcat, replay)
+    return RunResult(out, metrics, failures)
+
+
+def _simulate_into(stage: Path, p: Prepared, overrides: list[str], progress: bool, meshcat: Meshcat | None,
+                   replay: bool) -> tuple[dict, list[str]]:
     if meshcat is None and replay:
         meshcat = Meshcat()
     sim = build_simulation(p.scenario, p.robot, p.config, meshcat=meshcat)
@@ -137,14 +146,15 @@ def run_scenario(scenario: str | Path, out_dir: str | Path | None = None, overri
     logs = collect_logs(sim, context)
     metrics = compute_metrics(p, logs, wall)
     metrics["timing"].update(estimator_timing(sim.controller.estimators, context))
+    metrics.update(seed=p.scenario.seed, overrides=overrides, version=package_version())
     failures = m.check_expect(p.scenario.expect, metrics)
     metrics["expect_failures"] = failures
-    (out / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
-    np.savez_compressed(out / "log.npz", **logs)
-    save_plots(logs, metrics, p, out / "plots.png", extra=estimator_panels())
+    write_json(stage / "metrics.json", metrics)
+    np.savez_compressed(stage / "log.npz", **logs)
+    save_plots(logs, metrics, p, stage / "plots.png", extra=estimator_panels())
     if sim.visualizer is not None:
         sim.visualizer.StopRecording()
         sim.visualizer.PublishRecording()
         aim_camera(meshcat, logs["state"][:, 4:7])
-        (out / "replay.html").write_text(meshcat.StaticHtml())
-    return RunResult(out, metrics, failures)
+        (stage / "replay.html").write_text(meshcat.StaticHtml())
+    return metrics, failures
