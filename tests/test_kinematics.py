@@ -137,3 +137,21 @@ class InverseKinematicsTest(unittest.TestCase):
 
 if __name__ == "__main__":
     unittest.main()
+
+
+class ScalarFormTest(unittest.TestCase):
+    def test_scalar_wheel_centre_equals_the_vector_form(self):
+        """The estimator's per-leg float path (wheel_centre_scalar) is Eq. 4.4/4.6 with r = 0, as
+        wheel_center and jacobian(r=0) compute it."""
+        rng = np.random.default_rng(7)
+        k = kin.LegConstants(GEOM)
+        for _ in range(20):
+            q = rng.uniform([-0.5, -1.5, 0.5], [0.5, 1.0, 2.5], (4, 3))
+            qd = rng.normal(size=(4, 3))
+            centre = kin.wheel_center(GEOM, q) + GEOM.hip_offsets
+            vel = np.einsum("lij,lj->li", kin.jacobian(GEOM, q, r=0.0), qd)
+            for i in range(4):
+                c, v, s1, c1 = kin.wheel_centre_scalar(k, i, q.ravel(), qd.ravel())
+                np.testing.assert_allclose(c, centre[i], atol=1e-12)
+                np.testing.assert_allclose(v, vel[i], atol=1e-12)
+                self.assertAlmostEqual(s1, np.sin(q[i, 0]))

@@ -26,7 +26,7 @@ import numpy as np
 
 from hybrid_drake.config.estimator_config import EstimatorConfig
 from hybrid_drake.estimation.contact_probability import contact_probability_scalar
-from hybrid_drake.model.contact_velocity import LegConstants, wheel_aware_matrix, wheel_centre_matrix
+from hybrid_drake.model.contact_velocity import wheel_aware_matrix, wheel_centre_matrix
 from hybrid_drake.model.estimated_state import (
     ANGULAR_VELOCITY_B,
     ANGULAR_VELOCITY_G,
@@ -38,7 +38,7 @@ from hybrid_drake.model.estimated_state import (
     VELOCITY,
     rpy_from_rotation,
 )
-from hybrid_drake.model.kinematics import LegGeometry
+from hybrid_drake.model.kinematics import LegConstants, LegGeometry
 
 # estimator_diagnostics output: rejected sample counts by cause, then their total.
 REJECTION_CAUSES = ("non_finite", "stale_imu", "wheel_jump")

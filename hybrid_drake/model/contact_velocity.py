@@ -35,16 +35,7 @@ import math
 
 import numpy as np
 
-from hybrid_drake.model.kinematics import LegGeometry
-
-
-class LegConstants:
-    """The leg geometry as plain floats, for the per-tick path (built once per estimator)."""
-
-    def __init__(self, geom: LegGeometry):
-        self.hip = [tuple(float(v) for v in row) for row in geom.hip_offsets]
-        self.l1, self.l2, self.l3 = (tuple(float(v) for v in a) for a in (geom.l1, geom.l2, geom.l3))
-        self.r, self.b = float(geom.r), float(geom.b_end)
+from hybrid_drake.model.kinematics import LegConstants, LegGeometry, wheel_centre_scalar
 
 
 def wheel_aware_matrix(k: LegConstants, R_WB: np.ndarray, w_B, q, qd, wheel_rate) -> np.ndarray:
@@ -59,7 +50,7 @@ def wheel_aware_matrix(k: LegConstants, R_WB: np.ndarray, w_B, q, qd, wheel_rate
     out = [[0.0] * 12 for _ in range(3)]
     ox_, oy_, oz_ = out
     for i in range(4):
-        (cx, cy, cz), (vx, vy, vz), s1, c1 = _centre(k, i, q, qd)
+        (cx, cy, cz), (vx, vy, vz), s1, c1 = wheel_centre_scalar(k, i, q, qd)
         qd1 = float(qd[3 * i])
         # Eq. 4.4 (body level): p_cp = c + r (0, s1, -c1) - b z; d p_cp / dt = cdot + r qdot1 (0, c1, s1)
         px, py, pz = cx, cy + r * s1, cz - r * c1 - b
@@ -86,29 +77,13 @@ def wheel_aware_matrix(k: LegConstants, R_WB: np.ndarray, w_B, q, qd, wheel_rate
     return R_WB @ np.array(out)
 
 
-def _centre(k: LegConstants, i: int, q, qd):
-    """Wheel centre c in B and its velocity relative to B, J_c qdot (Eq. 4.4 / 4.6 with r = 0), leg i."""
-    q1, q2, q3 = float(q[3 * i]), float(q[3 * i + 1]), float(q[3 * i + 2])
-    qd1, qd2, qd3 = float(qd[3 * i]), float(qd[3 * i + 1]), float(qd[3 * i + 2])
-    q23, qd23 = q2 + q3, qd2 + qd3
-    s1, c1, s2, c2 = math.sin(q1), math.cos(q1), math.sin(q2), math.cos(q2)
-    s23, c23 = math.sin(q23), math.cos(q23)
-    l1, l2, l3 = k.l1[i], k.l2[i], k.l3[i]
-    hx, hy, hz = k.hip[i]
-    h = l3 * c23 + l2 * c2  # leg length in the wheel plane
-    hd = -(l3 * s23 * qd23 + l2 * s2 * qd2)
-    c = (l3 * s23 + l2 * s2 + hx, l1 * c1 + h * s1 + hy, l1 * s1 - h * c1 + hz)
-    v = (l3 * c23 * qd23 + l2 * c2 * qd2, (h * c1 - l1 * s1) * qd1 + hd * s1, (l1 * c1 + h * s1) * qd1 - hd * c1)
-    return c, v, s1, c1
-
-
 def wheel_centre_matrix(k: LegConstants, R_WB: np.ndarray, w_B, q, qd) -> np.ndarray:
     """(3, 8) in G, columns [p_rel (4 legs) | v_rel (4)]: `wheel_centre_measurements` component-major."""
     wx, wy, wz = (float(v) for v in w_B)
     out = [[0.0] * 8 for _ in range(3)]
     ox_, oy_, oz_ = out
     for i in range(4):
-        (cx, cy, cz), (vx, vy, vz), _, _ = _centre(k, i, q, qd)
+        (cx, cy, cz), (vx, vy, vz), _, _ = wheel_centre_scalar(k, i, q, qd)
         ox_[i], oy_[i], oz_[i] = cx, cy, cz
         ox_[4 + i] = wy * cz - wz * cy + vx
         oy_[4 + i] = wz * cx - wx * cz + vy

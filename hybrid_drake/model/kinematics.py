@@ -9,6 +9,7 @@ with the joint angles as they are.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -102,3 +103,31 @@ def inverse_kinematics(geom: LegGeometry, p: np.ndarray) -> tuple[np.ndarray, np
     q3 = np.arccos(np.clip(cos3, -1.0, 1.0))
     q2 = np.arctan2(x, d) - np.arctan2(l3 * np.sin(q3), l2 + l3 * np.cos(q3))
     return np.stack([q1, q2, q3], axis=1), reachable
+
+
+class LegConstants:
+    """The leg geometry as plain floats, for the per-tick path (built once per estimator)."""
+
+    def __init__(self, geom: LegGeometry):
+        self.hip = [tuple(float(v) for v in row) for row in geom.hip_offsets]
+        self.l1, self.l2, self.l3 = (tuple(float(v) for v in a) for a in (geom.l1, geom.l2, geom.l3))
+        self.r, self.b = float(geom.r), float(geom.b_end)
+
+
+def wheel_centre_scalar(k: LegConstants, i: int, q, qd):
+    """Wheel centre c in B and its velocity relative to B, J_c qdot (Eq. 4.4 / 4.6 with r = 0), leg i.
+
+    The scalar form of `wheel_center` and `jacobian(r=0)` for the estimator's per-tick path (plain
+    floats: four legs are too few for numpy to pay off); a test keeps the two forms equal."""
+    q1, q2, q3 = float(q[3 * i]), float(q[3 * i + 1]), float(q[3 * i + 2])
+    qd1, qd2, qd3 = float(qd[3 * i]), float(qd[3 * i + 1]), float(qd[3 * i + 2])
+    q23, qd23 = q2 + q3, qd2 + qd3
+    s1, c1, s2, c2 = math.sin(q1), math.cos(q1), math.sin(q2), math.cos(q2)
+    s23, c23 = math.sin(q23), math.cos(q23)
+    l1, l2, l3 = k.l1[i], k.l2[i], k.l3[i]
+    hx, hy, hz = k.hip[i]
+    h = l3 * c23 + l2 * c2  # leg length in the wheel plane
+    hd = -(l3 * s23 * qd23 + l2 * s2 * qd2)
+    c = (l3 * s23 + l2 * s2 + hx, l1 * c1 + h * s1 + hy, l1 * s1 - h * c1 + hz)
+    v = (l3 * c23 * qd23 + l2 * c2 * qd2, (h * c1 - l1 * s1) * qd1 + hd * s1, (l1 * c1 + h * s1) * qd1 - hd * c1)
+    return c, v, s1, c1
