@@ -64,7 +64,8 @@ def build_controller(robot: RobotModel, cfg: ControllerConfig, *, estimators: bo
     builder.Connect(sensors["wheel_position"], hold.GetInputPort("wheel_position"))
 
     arbiter = builder.AddNamedSystem("arbiter", CommandArbiter(
-        robot, {"state_estimator": ESTIMATOR_FAULTS}, cfg.rates.wbic_hz, 3 * d, cfg.hold.stand_up_duration))
+        robot, {"state_estimator": ESTIMATOR_FAULTS}, cfg.rates.wbic_hz, 3 * d, cfg.hold.stand_up_duration,
+        cfg.hold.handover_s))
     builder.Connect(modifier.GetOutputPort("modified_command"), arbiter.GetInputPort("modified_command"))
     for port in ("joint_desired_state", "joint_feedforward_torque", "contact_schedule"):
         builder.Connect(hold.GetOutputPort(port), arbiter.GetInputPort(f"hold_{port}"))

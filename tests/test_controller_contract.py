@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
-from pydrake.systems.primitives import ConstantVectorSource
+from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 
 from hybrid_drake.app.metrics import check_expect
 from hybrid_drake.config.controller_config import load_controller_config
@@ -151,11 +151,15 @@ class ArbiterTest(unittest.TestCase):
         q = desired[:N_JOINTS]
         self.assertTrue(np.all(q >= self.q_lo) and np.all(q <= self.q_hi))
 
-    def run_arbiter(self, hold_q: np.ndarray, t_bad: float, until: float):
-        arbiter = CommandArbiter(ROBOT, {"state_estimator": ("samples_rejected",)}, 500.0, 3e-4, stand_up_s=0.01)
+    def run_arbiter(self, hold_q: np.ndarray, t_bad: float, until: float, handover_s: float = 0.0,
+                    loco_q: np.ndarray | None = None):
+        arbiter = CommandArbiter(ROBOT, {"state_estimator": ("samples_rejected",)}, 500.0, 3e-4, stand_up_s=0.01,
+                                 handover_s=handover_s)
         builder = DiagramBuilder()
         arb = builder.AddSystem(arbiter)
-        loco = builder.AddSystem(LocomotionSource(self.q_ok + 0.01 * (np.arange(N_JOINTS) % 4 == 3), t_bad))
+        if loco_q is None:
+            loco_q = self.q_ok + 0.01 * (np.arange(N_JOINTS) % 4 == 3)
+        loco = builder.AddSystem(LocomotionSource(loco_q, t_bad))
         consts = {"modified_command": np.zeros(MODIFIED_COMMAND_SIZE),
                   "hold_joint_desired_state": np.concatenate([hold_q, np.zeros(N_JOINTS)]),
                   "hold_joint_feedforward_torque": np.zeros(N_JOINTS),
@@ -166,12 +170,27 @@ class ArbiterTest(unittest.TestCase):
             builder.Connect(builder.AddSystem(ConstantVectorSource(value)).get_output_port(), arb.GetInputPort(name))
         for port in ("joint_desired_state", "joint_feedforward_torque", "contact_schedule"):
             builder.Connect(loco.GetOutputPort(port), arb.GetInputPort(f"locomotion_{port}"))
+        log = LogVectorOutput(arb.GetOutputPort("joint_desired_state"), builder, 0.002)
         diagram = builder.Build()
         sim = Simulator(diagram)
         sim.AdvanceTo(until)
         ctx = arbiter.GetMyContextFromRoot(sim.get_context())
-        return {p: arbiter.GetOutputPort(p).Eval(ctx) for p in
-                ("joint_desired_state", "controller_mode", "faults", "contact_schedule")}, arbiter
+        out = {p: arbiter.GetOutputPort(p).Eval(ctx) for p in
+               ("joint_desired_state", "controller_mode", "faults", "contact_schedule")}
+        out["log"] = log.FindLog(sim.get_context()).data().T
+        return out, arbiter
+
+    def test_handover_to_locomotion_without_a_jump(self):
+        """Stand/hold -> locomotion 0.1 rad apart on every leg joint: blended over handover_s, every
+        500 Hz step stays small; without the blend the whole 0.1 rad arrives in one step."""
+        loco_q = self.q_ok + 0.1 * (np.arange(N_JOINTS) % 4 != 3)
+        steps = {}
+        for handover in (0.25, 0.0):
+            out, _ = self.run_arbiter(self.q_ok, t_bad=10.0, until=0.4, handover_s=handover, loco_q=loco_q)
+            steps[handover] = np.abs(np.diff(out["log"][:, :N_JOINTS], axis=0)).max()
+            np.testing.assert_allclose(out["joint_desired_state"][:N_JOINTS], loco_q)
+        self.assertLess(steps[0.25], 0.1 * 1.5 * 0.002 / 0.25 * 1.01)  # the smoothstep's steepest slope
+        self.assertGreater(steps[0.0], 0.099)
 
     def test_locomotion_used_then_nan_falls_back_to_hold(self):
         out, _ = self.run_arbiter(self.q_ok, t_bad=1.0, until=0.05)

@@ -69,11 +69,16 @@ class StandHoldConfig:
 
     stand_up_duration: float = 1.0  # s, rest pose -> default pose along a smooth ramp
     gravity_feedforward: bool = True  # add -J^T f with f = m g / 4 per wheel
+    # s, the arbiter blends the hold command into the locomotion command over this time after the
+    # stand-up, so no joint command jumps (chosen: a quarter second, a few WBIC settling times).
+    handover_s: float = 0.25
 
     def check(self) -> list[tuple[str, str]]:
         out = []
         if not 0.05 <= self.stand_up_duration <= 60.0:
             out.append(("stand_up_duration", "must be in [0.05, 60] s"))
+        if not 0.0 <= self.handover_s <= 5.0:
+            out.append(("handover_s", "must be in [0, 5] s"))
         return out
 
 

@@ -8,7 +8,8 @@ the arbiter latches the first fault of each block with its time, and also checks
 command itself: a non-finite entry or one outside the URDF limits is a fault of the block that
 sent it. Policy, per tick:
   * locomotion is used when it is connected, the stand-up has finished, and neither it nor the
-    estimator it depends on has a latched fault;
+    estimator it depends on has a latched fault; entering it, the command blends from hold to
+    locomotion over `handover_s` so that no joint command jumps (leaving it on a fault is at once);
   * otherwise stand/hold;
   * if the hold command itself is bad, damping: hold the measured joint angles, zero velocity
     and torque. The published command is always finite and within limits.
@@ -70,6 +71,14 @@ def choose_mode(locomotion_available: bool, stood_up: bool, latched: dict[str, i
     return 0 if hold_ok else 2
 
 
+def blend(hold: tuple[np.ndarray, np.ndarray], loco: tuple[np.ndarray, np.ndarray], s: float
+          ) -> tuple[np.ndarray, np.ndarray]:
+    """Smooth hand-over hold -> locomotion: weight w = 3 s^2 - 2 s^3 of the locomotion command, s in [0, 1]."""
+    s = min(max(s, 0.0), 1.0)
+    w = s * s * (3.0 - 2.0 * s)
+    return (1.0 - w) * hold[0] + w * loco[0], (1.0 - w) * hold[1] + w * loco[1]
+
+
 def damping_command(q_measured_legs: np.ndarray, wheel_position: np.ndarray, q_lo: np.ndarray,
                     q_hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Hold where the joints are, at rest, without torque; non-finite readings become the limit midpoint."""
@@ -98,13 +107,13 @@ class CommandArbiter(LeafSystem):
     """
 
     def __init__(self, robot: RobotModel, fault_sources: dict[str, tuple[str, ...]], rate_hz: float,
-                 offset_s: float, stand_up_s: float):
+                 offset_s: float, stand_up_s: float, handover_s: float = 0.25):
         super().__init__()
         lo, hi = robot.leg_position_limits
         self._q_lo = np.concatenate([lo, np.full((4, 1), -np.inf)], axis=1).ravel()
         self._q_hi = np.concatenate([hi, np.full((4, 1), np.inf)], axis=1).ravel()
         self._v_max, self._tau_max = robot.velocity_limits, robot.effort_limits
-        self._stand_up_s = stand_up_s
+        self._stand_up_s, self._handover_s = stand_up_s, handover_s
         blocks = tuple(fault_sources) + tuple(b for b in COMMAND_SOURCES if b not in fault_sources)
         causes = tuple(tuple(fault_sources.get(b, ())) + (COMMAND_CAUSES if b in COMMAND_SOURCES else ())
                        for b in blocks)
@@ -126,6 +135,7 @@ class CommandArbiter(LeafSystem):
         all_contact = np.array([1.0] * 4 + [-1.0] * 4)
         self._schedule = self.DeclareDiscreteState(all_contact)
         self._mode = self.DeclareDiscreteState(1)
+        self._entered = self.DeclareDiscreteState([np.inf])  # when locomotion was last entered, s
         self._faults = self.DeclareDiscreteState(2 * len(blocks))
         self.DeclarePeriodicDiscreteUpdateEvent(1.0 / rate_hz, offset_s, self._update)
         self.DeclareStateOutputPort("joint_desired_state", self._desired)
@@ -163,8 +173,13 @@ class CommandArbiter(LeafSystem):
             self._latch(faults, "locomotion", code and self._n_own["locomotion"] + code, t)
             latched["locomotion"] = int(faults[2 * self.fault_table.blocks.index("locomotion")])
         mode = choose_mode(loco is not None, t >= self._stand_up_s, latched, hold_code == 0)
+        entered = context.get_discrete_state(self._entered).GetAtIndex(0)
+        if mode == 1 and context.get_discrete_state(self._mode).GetAtIndex(0) != 1:
+            entered = t
         if mode == 1:
             desired, tau, schedule = loco
+            if self._handover_s > 0.0 and t - entered < self._handover_s and hold_code == 0:
+                desired, tau = blend(hold[:2], loco[:2], (t - entered) / self._handover_s)
         elif mode == 0:
             desired, tau, schedule = hold
         else:
@@ -175,4 +190,5 @@ class CommandArbiter(LeafSystem):
         state.set_value(self._ff, tau)
         state.set_value(self._schedule, schedule)
         state.set_value(self._mode, [float(mode)])
+        state.set_value(self._entered, [entered])
         state.set_value(self._faults, faults)
