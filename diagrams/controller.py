@@ -3,7 +3,8 @@
 Inputs: `user_command` (planning.command_source.UserCommand) and every robot sensor port of
 model.robot_interface.ROBOT_OUTPUTS. Outputs: the robot command ports of ROBOT_INPUTS, plus
 `modified_command`, `estimated_state[_shadow]`, `estimator_diagnostics[_shadow]`,
-`contact_schedule`, `controller_mode` and `faults` for logging.
+`joint_gains` (kp 16, kd 16 the drives should use; the simulated drives apply them, the
+hardware does not yet), `contact_schedule`, `controller_mode` and `faults` for logging.
 Each sensor input enters through a PassThrough ("sensor bus"), so blocks that are not
 built yet leave the port in place and the wiring of simulation and hardware never changes.
 
@@ -58,7 +59,7 @@ def build_controller(robot: RobotModel, cfg: ControllerConfig, *, estimators: bo
     builder.ExportOutput(modifier.GetOutputPort("modified_command"), "modified_command")
 
     hold = builder.AddNamedSystem("stand_hold", StandHold(robot, cfg.hold, cfg.rates.wbic_hz, cfg.wheel,
-                                                          offset_s=2 * d))
+                                                          offset_s=2 * d, gains=cfg.gains))
     builder.Connect(modifier.GetOutputPort("modified_command"), hold.GetInputPort("modified_command"))
     builder.Connect(sensors["leg_joint_position"], hold.GetInputPort("leg_joint_position"))
     builder.Connect(sensors["wheel_position"], hold.GetInputPort("wheel_position"))
@@ -67,11 +68,12 @@ def build_controller(robot: RobotModel, cfg: ControllerConfig, *, estimators: bo
         robot, {"state_estimator": ESTIMATOR_FAULTS}, cfg.rates.wbic_hz, 3 * d, cfg.hold.stand_up_duration,
         cfg.hold.handover_s))
     builder.Connect(modifier.GetOutputPort("modified_command"), arbiter.GetInputPort("modified_command"))
-    for port in ("joint_desired_state", "joint_feedforward_torque", "contact_schedule"):
+    for port in ("joint_desired_state", "joint_feedforward_torque", "contact_schedule", "joint_gains"):
         builder.Connect(hold.GetOutputPort(port), arbiter.GetInputPort(f"hold_{port}"))
     for port in ("leg_joint_position", "wheel_position"):
         builder.Connect(sensors[port], arbiter.GetInputPort(port))
-    for port in ("joint_desired_state", "joint_feedforward_torque", "contact_schedule", "controller_mode", "faults"):
+    for port in ("joint_desired_state", "joint_feedforward_torque", "joint_gains", "contact_schedule",
+                 "controller_mode", "faults"):
         builder.ExportOutput(arbiter.GetOutputPort(port), port)
 
     # State estimator (4.3): the selected variant and the other beside it, on the same sensors, with

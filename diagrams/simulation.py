@@ -30,11 +30,13 @@ from hybrid_drake.model.robot_model import RobotModel
 from hybrid_drake.planning.command_source import add_command_timeline
 from hybrid_drake.sim.contact_monitor import ContactMonitor
 from hybrid_drake.sim.disturbances import Pushes
+from hybrid_drake.sim.drive_gains import DriveGains
 from hybrid_drake.sim.plant import (
     add_obstacles,
     add_plant,
     add_sensors,
     check_actuator_order,
+    joint_state_indices,
     set_friction,
     set_joint_gains,
 )
@@ -76,7 +78,7 @@ def build_simulation(scenario: Scenario, robot: RobotModel, cfg: ControllerConfi
     builder = DiagramBuilder()
     plant, scene_graph, instance = add_plant(builder, scenario.plant, robot)
     add_obstacles(plant, scenario.terrain, scenario.plant.friction)
-    set_joint_gains(plant, robot, cfg)
+    plant_kp, plant_kd = set_joint_gains(plant, robot, cfg)
     plant.Finalize()
     set_friction(plant, scene_graph, scenario.plant.friction)
     check_actuator_order(plant, instance, robot)
@@ -97,8 +99,15 @@ def build_simulation(scenario: Scenario, robot: RobotModel, cfg: ControllerConfi
     else:
         user_command = command_source(builder)
     builder.Connect(user_command, controller.diagram.GetInputPort("user_command"))
+    # The drives apply the controller's per-frame gains through the plant's fixed actuator PD.
+    q_index, v_index = joint_state_indices(plant, robot)
+    drives = builder.AddNamedSystem("drive_gains", DriveGains(plant_kp, plant_kd, q_index, v_index,
+                                                              plant.num_multibody_states()))
     builder.Connect(controller.diagram.GetOutputPort("joint_desired_state"),
-                    plant.get_desired_state_input_port(instance))
+                    drives.GetInputPort("joint_desired_state"))
+    builder.Connect(controller.diagram.GetOutputPort("joint_gains"), drives.GetInputPort("joint_gains"))
+    builder.Connect(plant.get_state_output_port(), drives.GetInputPort("plant_state"))
+    builder.Connect(drives.GetOutputPort("plant_desired_state"), plant.get_desired_state_input_port(instance))
     builder.Connect(controller.diagram.GetOutputPort("joint_feedforward_torque"),
                     plant.get_actuation_input_port(instance))
 

@@ -110,6 +110,8 @@ class LocomotionSource(LeafSystem):
             np.zeros(N_JOINTS)))
         self.DeclareVectorOutputPort("contact_schedule", 8, lambda c, o: o.SetFromVector(
             [1.0, 0.0, 0.0, 1.0, 0.5, 0.5, 0.5, 0.5]))  # a trot's diagonal pair
+        self.DeclareVectorOutputPort("joint_gains", 2 * N_JOINTS, lambda c, o: o.SetFromVector(
+            np.concatenate([np.full(N_JOINTS, 3.0), np.full(N_JOINTS, 0.5)])))  # WBIC-like low gains
 
     def _desired(self, context, output: BasicVector) -> None:
         bad = context.get_time() >= self._t_bad
@@ -164,11 +166,12 @@ class ArbiterTest(unittest.TestCase):
                   "hold_joint_desired_state": np.concatenate([hold_q, np.zeros(N_JOINTS)]),
                   "hold_joint_feedforward_torque": np.zeros(N_JOINTS),
                   "hold_contact_schedule": np.array([1.0] * 4 + [-1.0] * 4),
+                  "hold_joint_gains": np.concatenate([np.full(N_JOINTS, 60.0), np.full(N_JOINTS, 1.5)]),
                   "leg_joint_position": np.tile(ROBOT.params.rest_pose, 4), "wheel_position": np.zeros(4),
                   "fault_state_estimator": np.zeros(1)}
         for name, value in consts.items():
             builder.Connect(builder.AddSystem(ConstantVectorSource(value)).get_output_port(), arb.GetInputPort(name))
-        for port in ("joint_desired_state", "joint_feedforward_torque", "contact_schedule"):
+        for port in ("joint_desired_state", "joint_feedforward_torque", "contact_schedule", "joint_gains"):
             builder.Connect(loco.GetOutputPort(port), arb.GetInputPort(f"locomotion_{port}"))
         log = LogVectorOutput(arb.GetOutputPort("joint_desired_state"), builder, 0.002)
         diagram = builder.Build()
@@ -176,7 +179,7 @@ class ArbiterTest(unittest.TestCase):
         sim.AdvanceTo(until)
         ctx = arbiter.GetMyContextFromRoot(sim.get_context())
         out = {p: arbiter.GetOutputPort(p).Eval(ctx) for p in
-               ("joint_desired_state", "controller_mode", "faults", "contact_schedule")}
+               ("joint_desired_state", "controller_mode", "faults", "contact_schedule", "joint_gains")}
         out["log"] = log.FindLog(sim.get_context()).data().T
         return out, arbiter
 
@@ -196,6 +199,7 @@ class ArbiterTest(unittest.TestCase):
         out, _ = self.run_arbiter(self.q_ok, t_bad=1.0, until=0.05)
         self.assertEqual(MODES[int(out["controller_mode"][0])], "locomotion")
         np.testing.assert_array_equal(out["contact_schedule"][:4], [1, 0, 0, 1])  # the estimator gets its plan
+        np.testing.assert_array_equal(out["joint_gains"][:N_JOINTS], 3.0)  # and the drives its gains
         out, arbiter = self.run_arbiter(self.q_ok, t_bad=0.05, until=0.06)
         self.assertEqual(MODES[int(out["controller_mode"][0])], "hold")
         np.testing.assert_array_equal(out["joint_desired_state"][:N_JOINTS], self.q_ok)
@@ -209,6 +213,7 @@ class ArbiterTest(unittest.TestCase):
         out, arbiter = self.run_arbiter(q, t_bad=0.0, until=0.02)
         self.assertEqual(MODES[int(out["controller_mode"][0])], "damping")
         self.assertTrue(np.all(np.isfinite(out["joint_desired_state"])))
+        np.testing.assert_array_equal(out["joint_gains"], np.concatenate([np.zeros(N_JOINTS), np.full(N_JOINTS, 1.5)]))
         blocks = {f["block"] for f in arbiter.fault_table.decode(out["faults"])}
         self.assertEqual(blocks, {"stand_hold", "locomotion"})
 

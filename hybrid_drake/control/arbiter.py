@@ -32,6 +32,7 @@ COMMAND_CAUSES = ("non_finite_command", "command_out_of_limits")
 # Blocks whose command the arbiter checks, and the blocks each mode depends on.
 COMMAND_SOURCES = ("stand_hold", "locomotion")
 LOCOMOTION_NEEDS = ("state_estimator", "locomotion")
+GAIN_MAX = (500.0, 50.0)  # kp N m/rad, kd N m s/rad: the ranges the joint-gain config allows
 
 
 @dataclass(frozen=True)
@@ -52,10 +53,16 @@ class FaultTable:
 
 
 def check_command(desired: np.ndarray, tau: np.ndarray, q_lo: np.ndarray, q_hi: np.ndarray,
-                  v_max: np.ndarray, tau_max: np.ndarray) -> int:
-    """0 if the command is finite and within limits, else the 1-based index into COMMAND_CAUSES."""
+                  v_max: np.ndarray, tau_max: np.ndarray, gains: np.ndarray | None = None) -> int:
+    """0 if the command is finite and within limits, else the 1-based index into COMMAND_CAUSES.
+    Gains (kp 16, kd 16) must be finite and in [0, GAIN_MAX]."""
     if not (np.all(np.isfinite(desired)) and np.all(np.isfinite(tau))):
         return 1
+    if gains is not None:
+        if not np.all(np.isfinite(gains)):
+            return 1
+        if np.any(gains < 0.0) or np.any(gains[:N_JOINTS] > GAIN_MAX[0]) or np.any(gains[N_JOINTS:] > GAIN_MAX[1]):
+            return 2
     q, v = desired[:N_JOINTS], desired[N_JOINTS:]
     tol = 1e-9
     if np.any(q < q_lo - tol) or np.any(q > q_hi + tol) or np.any(np.abs(v) > v_max + tol) \
@@ -71,12 +78,11 @@ def choose_mode(locomotion_available: bool, stood_up: bool, latched: dict[str, i
     return 0 if hold_ok else 2
 
 
-def blend(hold: tuple[np.ndarray, np.ndarray], loco: tuple[np.ndarray, np.ndarray], s: float
-          ) -> tuple[np.ndarray, np.ndarray]:
-    """Smooth hand-over hold -> locomotion: weight w = 3 s^2 - 2 s^3 of the locomotion command, s in [0, 1]."""
+def blend(hold: tuple[np.ndarray, ...], loco: tuple[np.ndarray, ...], s: float) -> tuple[np.ndarray, ...]:
+    """Smooth hand-over hold -> locomotion of each array: weight w = 3 s^2 - 2 s^3 of the locomotion one."""
     s = min(max(s, 0.0), 1.0)
     w = s * s * (3.0 - 2.0 * s)
-    return (1.0 - w) * hold[0] + w * loco[0], (1.0 - w) * hold[1] + w * loco[1]
+    return tuple((1.0 - w) * h + w * c for h, c in zip(hold, loco, strict=True))
 
 
 def damping_command(q_measured_legs: np.ndarray, wheel_position: np.ndarray, q_lo: np.ndarray,
@@ -94,13 +100,16 @@ class CommandArbiter(LeafSystem):
 
     Input ports:
       modified_command (ModifiedCommand layout): the user's behaviour, filtered.
-      hold_joint_desired_state (32), hold_joint_feedforward_torque (16), hold_contact_schedule (8)
+      hold_joint_desired_state (32), hold_joint_feedforward_torque (16), hold_contact_schedule (8),
+        hold_joint_gains (32: kp 16, kd 16)
       locomotion_joint_desired_state (32), locomotion_joint_feedforward_torque (16),
-        locomotion_contact_schedule (8): optional; unconnected means no locomotion controller.
+        locomotion_contact_schedule (8), locomotion_joint_gains (32): optional; unconnected means
+        no locomotion controller.
       leg_joint_position (12), wheel_position (4): measured, for damping.
       fault_<block> (1) for every block given in `fault_sources` (unconnected: that block is not built).
     Output ports (from discrete state, updated at `rate_hz`, `offset_s` after the period start):
-      joint_desired_state (32), joint_feedforward_torque (16): the chosen command, finite, in limits.
+      joint_desired_state (32), joint_feedforward_torque (16), joint_gains (32): the chosen command,
+        finite, in limits (damping: kp 0, the hold behaviour's kd).
       contact_schedule (8): the chosen controller's planned contacts (for the estimator, Eq. 4.8/4.9).
       controller_mode (1): index into MODES.
       faults (2 per block of `fault_table`): latched cause code (0 none) and the time it was latched.
@@ -125,13 +134,15 @@ class CommandArbiter(LeafSystem):
             self._cand[source] = (
                 self.DeclareVectorInputPort(f"{source}_joint_desired_state", 2 * N_JOINTS),
                 self.DeclareVectorInputPort(f"{source}_joint_feedforward_torque", N_JOINTS),
-                self.DeclareVectorInputPort(f"{source}_contact_schedule", CONTACT_SCHEDULE_SIZE))
+                self.DeclareVectorInputPort(f"{source}_contact_schedule", CONTACT_SCHEDULE_SIZE),
+                self.DeclareVectorInputPort(f"{source}_joint_gains", 2 * N_JOINTS))
         self._q_legs = self.DeclareVectorInputPort("leg_joint_position", 12)
         self._q_wheels = self.DeclareVectorInputPort("wheel_position", 4)
         self._fault_in = {b: self.DeclareVectorInputPort(f"fault_{b}", 1) for b in fault_sources}
         rest = np.concatenate([np.tile(robot.params.rest_pose, (4, 1)), np.zeros((4, 1))], axis=1).ravel()
         self._desired = self.DeclareDiscreteState(np.concatenate([rest, np.zeros(N_JOINTS)]))
         self._ff = self.DeclareDiscreteState(N_JOINTS)
+        self._gains = self.DeclareDiscreteState(2 * N_JOINTS)
         all_contact = np.array([1.0] * 4 + [-1.0] * 4)
         self._schedule = self.DeclareDiscreteState(all_contact)
         self._mode = self.DeclareDiscreteState(1)
@@ -140,6 +151,7 @@ class CommandArbiter(LeafSystem):
         self.DeclarePeriodicDiscreteUpdateEvent(1.0 / rate_hz, offset_s, self._update)
         self.DeclareStateOutputPort("joint_desired_state", self._desired)
         self.DeclareStateOutputPort("joint_feedforward_torque", self._ff)
+        self.DeclareStateOutputPort("joint_gains", self._gains)
         self.DeclareStateOutputPort("contact_schedule", self._schedule)
         self.DeclareStateOutputPort("controller_mode", self._mode)
         self.DeclareStateOutputPort("faults", self._faults)
@@ -153,7 +165,7 @@ class CommandArbiter(LeafSystem):
         ports = self._cand[source]
         if not ports[0].HasValue(context):
             return None
-        return ports[0].Eval(context), ports[1].Eval(context), ports[2].Eval(context)
+        return tuple(port.Eval(context) for port in ports)
 
     def _update(self, context: Context, state: DiscreteValues) -> None:
         t = context.get_time()
@@ -165,11 +177,11 @@ class CommandArbiter(LeafSystem):
             self._latch(faults, block, int(code) if np.isfinite(code) and code >= 0 else 1, t)
         latched = {b: int(faults[2 * i]) for i, b in enumerate(self.fault_table.blocks)}
         hold = self._candidate(context, "hold")
-        hold_code = check_command(hold[0], hold[1], self._q_lo, self._q_hi, self._v_max, self._tau_max)
+        hold_code = check_command(hold[0], hold[1], self._q_lo, self._q_hi, self._v_max, self._tau_max, hold[3])
         self._latch(faults, "stand_hold", hold_code and self._n_own["stand_hold"] + hold_code, t)
         loco = self._candidate(context, "locomotion")
         if loco is not None:
-            code = check_command(loco[0], loco[1], self._q_lo, self._q_hi, self._v_max, self._tau_max)
+            code = check_command(loco[0], loco[1], self._q_lo, self._q_hi, self._v_max, self._tau_max, loco[3])
             self._latch(faults, "locomotion", code and self._n_own["locomotion"] + code, t)
             latched["locomotion"] = int(faults[2 * self.fault_table.blocks.index("locomotion")])
         mode = choose_mode(loco is not None, t >= self._stand_up_s, latched, hold_code == 0)
@@ -177,17 +189,21 @@ class CommandArbiter(LeafSystem):
         if mode == 1 and context.get_discrete_state(self._mode).GetAtIndex(0) != 1:
             entered = t
         if mode == 1:
-            desired, tau, schedule = loco
+            desired, tau, schedule, gains = loco
             if self._handover_s > 0.0 and t - entered < self._handover_s and hold_code == 0:
-                desired, tau = blend(hold[:2], loco[:2], (t - entered) / self._handover_s)
+                desired, tau, gains = blend((hold[0], hold[1], hold[3]), (loco[0], loco[1], loco[3]),
+                                            (t - entered) / self._handover_s)
         elif mode == 0:
-            desired, tau, schedule = hold
+            desired, tau, schedule, gains = hold
         else:
             desired, tau = damping_command(self._q_legs.Eval(context), self._q_wheels.Eval(context),
                                            self._q_lo, self._q_hi)
             schedule = np.array([1.0] * 4 + [-1.0] * 4)
+            kd = hold[3][N_JOINTS:]
+            gains = np.concatenate([np.zeros(N_JOINTS), np.where(np.isfinite(kd), np.clip(kd, 0.0, GAIN_MAX[1]), 0.0)])
         state.set_value(self._desired, desired)
         state.set_value(self._ff, tau)
+        state.set_value(self._gains, gains)
         state.set_value(self._schedule, schedule)
         state.set_value(self._mode, [float(mode)])
         state.set_value(self._entered, [entered])

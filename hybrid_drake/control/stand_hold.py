@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
 
-from hybrid_drake.config.controller_config import StandHoldConfig, WheelConfig
+from hybrid_drake.config.controller_config import JointGains, StandHoldConfig, WheelConfig
 from hybrid_drake.model import kinematics
 from hybrid_drake.model.contact_velocity import rolling_radius
 from hybrid_drake.model.robot_interface import N_JOINTS
@@ -83,11 +83,13 @@ class StandHold(LeafSystem):
       joint_desired_state (32): desired positions (16) then velocities (16), leg-major.
       joint_feedforward_torque (16)
       contact_schedule (8): all wheels planned in contact, no phase (the estimator's Eq. 4.9 input).
+      joint_gains (32): the drives' kp (16) then kd (16) this behaviour wants: gains.kp_leg/kd_leg,
+        wheels kp = wheel.ki (the velocity integrator) and kd = gains.kd_wheel.
     Every output is finite and within the URDF's position, velocity and effort limits.
     """
 
     def __init__(self, robot: RobotModel, cfg: StandHoldConfig, rate_hz: float, wheel: WheelConfig | None = None,
-                 offset_s: float = 0.0):
+                 offset_s: float = 0.0, gains: JointGains | None = None):
         super().__init__()
         self._geom = robot.leg_geometry
         self._cfg = cfg
@@ -122,6 +124,9 @@ class StandHold(LeafSystem):
         self.DeclareStateOutputPort("joint_feedforward_torque", ff)
         all_contact = self.DeclareDiscreteState(np.array([1.0] * 4 + [-1.0] * 4))  # never updated
         self.DeclareStateOutputPort("contact_schedule", all_contact)
+        kp, kd = (gains or JointGains()).per_joint(len(robot.legs))
+        kp = [self._wheel.ki if i % 4 == 3 else g for i, g in enumerate(kp)]
+        self.DeclareStateOutputPort("joint_gains", self.DeclareDiscreteState(np.array(kp + kd, dtype=float)))
 
     def start_ramp(self, t: float, q_measured: np.ndarray, cmd: np.ndarray) -> np.ndarray:
         """The ramp state for a stand-up starting at t from the measured leg angles."""

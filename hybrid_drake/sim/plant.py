@@ -63,13 +63,23 @@ def add_obstacles(plant: MultibodyPlant, terrain: Terrain, mu: float) -> None:
                                      np.array([0.8, 0.45, 0.2, 1.0]))
 
 
-def set_joint_gains(plant: MultibodyPlant, robot: RobotModel, cfg: ControllerConfig) -> None:
-    """Joint PD of the motor drivers as Drake actuator PD gains. Wheels: the ODrive velocity loop,
-    D = kd_wheel and its integrator as the position gain on the integrated desired angle."""
+def set_joint_gains(plant: MultibodyPlant, robot: RobotModel,
+                    cfg: ControllerConfig) -> tuple[np.ndarray, np.ndarray]:
+    """Joint PD of the motor drivers as Drake actuator PD gains; returns (Kp, Kd) per joint. Wheels:
+    the ODrive velocity loop, D = kd_wheel and its integrator as the position gain on the integrated
+    desired angle. Commanded gains other than these are applied through sim/drive_gains.py."""
     kp, kd = cfg.gains.per_joint(len(robot.legs))
-    for i, name in enumerate(robot.joint_names):
-        p = cfg.wheel.ki if i % 4 == 3 else kp[i]
-        plant.GetJointActuatorByName(f"{name}_motor").set_controller_gains(PdControllerGains(p=p, d=kd[i]))
+    kp = [cfg.wheel.ki if i % 4 == 3 else g for i, g in enumerate(kp)]
+    for name, p, d in zip(robot.joint_names, kp, kd, strict=True):
+        plant.GetJointActuatorByName(f"{name}_motor").set_controller_gains(PdControllerGains(p=p, d=d))
+    return np.array(kp), np.array(kd)
+
+
+def joint_state_indices(plant: MultibodyPlant, robot: RobotModel) -> tuple[np.ndarray, np.ndarray]:
+    """Indices of each joint's position and velocity (RobotModel.joint_names order) in the plant's state."""
+    joints = [plant.GetJointByName(n) for n in robot.joint_names]
+    nq = plant.num_positions()
+    return np.array([j.position_start() for j in joints]), np.array([nq + j.velocity_start() for j in joints])
 
 
 def check_actuator_order(plant: MultibodyPlant, instance: ModelInstanceIndex, robot: RobotModel) -> None:
