@@ -4,7 +4,7 @@ its unit and why its value; check() returns (key, problem) with `not lo <= v <= 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 
 def _ranges(obj, bounds: dict[str, tuple[float, float]]) -> list[tuple[str, str]]:
@@ -22,11 +22,36 @@ def _ranges(obj, bounds: dict[str, tuple[float, float]]) -> list[tuple[str, str]
 class PlannerConfig:
     """Trajectory and contact planner (5.1.2, 5.1.3)."""
 
-    track_distance: float = 0.15  # m, p^dist of Eq. 5.9 (thesis: 15 cm)
-    track_angle: float = 0.10472  # rad, theta^dist of Eq. 5.9 (thesis: 6 degrees)
+    track_distance: float = 0.15  # m, p^dist of Eq. 5.9 (thesis: 15 cm), xy distance track <-> estimate
+    track_angle: float = 0.10472  # rad, theta^dist of Eq. 5.9 (thesis: 6 degrees), heading track <-> estimate
+    # Horizontal compensation (Eq. 5.10): leaky integral of the roll/pitch error, I_k = leak I_{k-1} + k_i e dt.
+    comp_time_constant: float = 1.0  # s, leak = exp(-dt / tau): forgets errors older than ~1 s (a few gait cycles)
+    comp_gain: float = 1.0  # 1/s, k_i: the integral settles at k_i tau e = e for a constant error e
+    # alpha = |v_d + v_g| / comp_speed (Eq. 5.10, "alpha ~ |v|" made dimensionless): full compensation
+    # of a steady error at this speed, none at rest where the MPC alone holds roll and pitch.
+    comp_speed: float = 2.0  # m/s
+    comp_max: float = 0.1  # rad, |theta^comp| bound: compensation corrects model error, not a fall
+    # Gait changes (5.1.3): offsets and stance fractions move towards the new gait at these rates, in
+    # cycles per cycle. Offset rate < 1 keeps every leg's phase moving forward; stance rate <= 1 -
+    # offset rate keeps every sub-phase monotone (contact_planner.advance_gait proves it).
+    offset_rate: float = 0.5  # -, a half-cycle offset change (trot -> pace) takes one cycle
+    stance_rate: float = 0.25  # -, trot (0.5) -> stand (1.0) takes two cycles
+    # Dynamic character (Figure 5.5): stance fraction = table value - d_g * character_stretch, d_g in [-1, 1].
+    character_stretch: float = 0.15  # cycle fraction: trot 0.35..0.65 (trot-run .. trot-walk)
+    stance_min: float = 0.25  # -, shortest stance fraction any d_g may give (some contact every cycle)
+    stance_max: float = 0.85  # -, longest (a swing still lasts 15 % of the cycle, 60 ms at 0.4 s)
 
     def check(self) -> list[tuple[str, str]]:
-        return _ranges(self, {"track_distance": (0.0, 1.0), "track_angle": (0.0, 1.0)})
+        out = _ranges(self, {"track_distance": (0.0, 1.0), "track_angle": (0.0, 1.0),
+                             "comp_time_constant": (0.01, 100.0), "comp_gain": (0.0, 100.0),
+                             "comp_speed": (0.1, 20.0), "comp_max": (0.0, 0.5), "offset_rate": (0.01, 0.9),
+                             "stance_rate": (0.01, 1.0), "character_stretch": (0.0, 0.5),
+                             "stance_min": (0.05, 1.0), "stance_max": (0.05, 0.99)})
+        if self.stance_rate > 1.0 - self.offset_rate:
+            out.append(("stance_rate", "must be <= 1 - offset_rate (sub-phases would run backwards)"))
+        if self.stance_min > self.stance_max:
+            out.append(("stance_min", "must be <= stance_max"))
+        return out
 
 
 @dataclass
@@ -35,9 +60,31 @@ class FootstepConfig:
 
     swing_height: float = 0.06  # m, z_apex^gait until the driving assistant sets it (Cheetah-Software: 0.06)
     phi_apex: float = 0.38  # -, swing phase of the apex (thesis 5.2.3)
+    k1: float = 0.03  # s, velocity feedback gain of Eq. 5.24 (Cheetah-Software's 0.03 on v - v_des)
+    k2: float = 0.03  # s, shoulder-velocity gain of Eq. 5.24 (no published value: same as k1)
+    max_offset: float = 0.3  # m, |p_off| per xy axis (Eq. 5.23 clamped as Cheetah-Software does): leg reach
+    # Swing-leg retraction: xy splines end at this swing phase, z lands at 1 (thesis 5.2.3 gives no value).
+    xy_finish: float = 0.8  # -
+    # Free parameter c of the z quartics u(s) = (3 + c) s^2 - (2 + 2c) s^3 + c s^4 (swing_trajectory.py):
+    # c = 0 is the cubic, c in [-3, 3] keeps u monotone. Lift-off: u"(0) = 2 (3 + c), the foot leaves fast;
+    # landing, apex -> ground: |u"(1)| = 6 - 2c at touch-down, the foot arrives softly.
+    lift_shape: float = 2.0  # -, u''(0) = 10 instead of the cubic's 6
+    land_shape: float = 2.0  # -, touch-down deceleration 2 instead of the cubic's 6 (x swing height)
+    # p_planner of Eq. 5.34, R frame: a small +z stops the z-swing just above the ground (softer impact).
+    landing_offset: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])  # m
+    # A stance wheel's planned point is re-anchored at the measured contact point when the two differ
+    # by more than this: at start-up (the hold behaviour moves the wheels) or after a slide. Larger than
+    # the errors the driving assistant corrects by rolling (5.3), so it does not hide them.
+    reanchor_distance: float = 0.15  # m
 
     def check(self) -> list[tuple[str, str]]:
-        return _ranges(self, {"swing_height": (0.0, 0.3), "phi_apex": (0.05, 0.95)})
+        out = _ranges(self, {"swing_height": (0.0, 0.3), "phi_apex": (0.05, 0.95), "k1": (0.0, 1.0),
+                             "k2": (0.0, 1.0), "max_offset": (0.0, 0.5), "xy_finish": (0.1, 1.0),
+                             "lift_shape": (-3.0, 3.0), "land_shape": (-3.0, 3.0),
+                             "landing_offset": (-0.1, 0.1), "reanchor_distance": (0.01, 1.0)})
+        if len(self.landing_offset) != 3:
+            out.append(("landing_offset", "needs 3 numbers (x, y, z), m"))
+        return out
 
 
 @dataclass

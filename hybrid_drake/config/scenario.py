@@ -118,7 +118,9 @@ class CommandEntry:
     t: float  # s
     behavior: Literal["drive_step", "jump"] | None = None
     gait: str | None = None
-    gait_character: float | None = None  # 0 = driving assistant free, 1 = pure gait (5.3)
+    # Dynamic character of the gait (Figure 5.5), d_g = 2 gait_character - 1: 0 longest contact (static),
+    # 0.5 the gait table as it is (the default), 1 longest swing (dynamic); see planning/contact_planner.py.
+    gait_character: float | None = None
     drive_velocity: list[float] | None = None  # m/s, v_d^user, yaw frame (x, y)
     step_velocity: list[float] | None = None  # m/s, v_g^user, yaw frame (x, y)
     yaw_rate: float | None = None  # rad/s

@@ -40,6 +40,7 @@ USER_COMMAND_SIZE = len(UserCommand.get_fields())
 def default_command() -> np.ndarray:
     cmd = UserCommand(np.zeros(USER_COMMAND_SIZE))
     cmd.gait = GAIT_NAMES.index("stand")
+    cmd.gait_character = 0.5  # d_g = 0: the gait table as it is (contact_planner.dynamic_character)
     cmd.jump_time = -1.0
     return cmd[:]
 

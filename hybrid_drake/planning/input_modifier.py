@@ -21,6 +21,10 @@ ModifiedCommand = namedview(
         "v_drive_x", "v_drive_y", "v_step_x", "v_step_y", "v_yaw",  # filtered velocities (Eq. 5.2)
         "roll_off", "pitch_off", "yaw_off", "height_off",  # pose offsets (Eq. 5.4, 5.5)
         "roll_rate", "pitch_rate", "yaw_off_rate", "height_rate",  # pose offset rates
+        # Passed through from the user command for the trajectory and contact planner (5.1.3):
+        "gait",  # index into command_source.GAIT_NAMES
+        "gait_character",  # scenario's gait_character in [0, 1] (contact_planner.dynamic_character maps it)
+        "behavior",  # index into scenario.BEHAVIORS
     ],
 )
 MODIFIED_COMMAND_SIZE = len(ModifiedCommand.get_fields())
@@ -80,6 +84,7 @@ def modify(cfg: InputModifierConfig, state: np.ndarray, user: np.ndarray, dt: fl
     h_target = np.clip(u.height_off, *cfg.height_range)
     h, h_rate = step_offset(np.array([s.height_off]), np.array([h_target]), cfg.pose_rate_height, dt)
     out.height_off, out.height_rate = h[0], h_rate[0]
+    out.gait, out.gait_character, out.behavior = u.gait, u.gait_character, u.behavior
     return out[:]
 
 

@@ -40,6 +40,8 @@ class BodyPlan:
     phase (4): phase through the current contact or swing sub-phase, 0..1 (Eq. 4.8).
     stance_s, swing_s (4 each): durations of each leg's contact and swing sub-phases, s.
     behavior: 0 driving-stepping, 1 driving-jumping.
+    t_plan: the time (s) the plan was made at: contact and phase hold then, x_ref[k] is at t_plan + (k + 1) dt.
+      Blocks faster than the planner (footstep planner at the WBIC rate) advance the phase from it.
     """
 
     x_ref: np.ndarray
@@ -55,15 +57,16 @@ class BodyPlan:
     stance_s: np.ndarray
     swing_s: np.ndarray
     behavior: float = 0.0
+    t_plan: float = 0.0
 
     @staticmethod
     def size(n: int) -> int:
-        return n * STATE_SIZE + n * 4 + 1 + COMMAND_SIZE + 4 * 3 + 4 * 4 + 1
+        return n * STATE_SIZE + n * 4 + 1 + COMMAND_SIZE + 4 * 3 + 4 * 4 + 2
 
     def pack(self) -> np.ndarray:
         return np.concatenate([self.x_ref.ravel(), self.s_ref.ravel(), [self.dt], self.x_cmd, self.v_drive,
                                self.a_drive, self.v_step, self.a_step, self.contact, self.phase, self.stance_s,
-                               self.swing_s, [self.behavior]])
+                               self.swing_s, [self.behavior, self.t_plan]])
 
     @classmethod
     def unpack(cls, v: np.ndarray, n: int) -> BodyPlan:
@@ -72,11 +75,11 @@ class BodyPlan:
         dt, at = _take(v, at, 1)
         x_cmd, at = _take(v, at, COMMAND_SIZE)
         parts = []
-        for size in (3, 3, 3, 3, 4, 4, 4, 4, 1):
+        for size in (3, 3, 3, 3, 4, 4, 4, 4, 1, 1):
             part, at = _take(v, at, size)
             parts.append(part)
         return cls(x_ref.reshape(n, STATE_SIZE), s_ref.reshape(n, 4), float(dt[0]), x_cmd, *parts[:8],
-                   float(parts[8][0]))
+                   float(parts[8][0]), float(parts[9][0]))
 
     def contact_schedule(self) -> np.ndarray:
         """The estimator's contact_schedule input (8): s_phi then phase (Eq. 4.8/4.9)."""
