@@ -1,0 +1,132 @@
+"""Trajectory and contact planner of the driving-stepping behaviour (thesis 5.1.2, 5.1.3) as one
+planner tick (`planner_tick`, numpy in / numpy out) and its LeafSystem `TrajectoryContactPlanner`.
+
+Planner state (PLANNER_STATE_SIZE numbers, in the Context): started flag, tracked xy position and
+heading (Eq. 5.9), the roll/pitch leaky integrals (Eq. 5.10), the ground height under the wheels
+planned in contact, then the gait state of contact_planner.py.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
+
+from hybrid_drake.config.locomotion_config import PlannerConfig
+from hybrid_drake.model.estimated_state import ESTIMATE_SIZE, EstimatedState, initial_estimate
+from hybrid_drake.planning.contact_planner import (
+    GAIT_STATE_SIZE,
+    advance_gait,
+    contact_trajectory,
+    gait_target,
+    initial_gait_state,
+    leg_phases,
+    schedule_phase,
+)
+from hybrid_drake.planning.input_modifier import MODIFIED_COMMAND_SIZE, ModifiedCommand
+from hybrid_drake.planning.plan_ports import BodyPlan
+from hybrid_drake.planning.trajectory_planner import (
+    compensation,
+    state_command,
+    state_trajectory,
+    update_compensation,
+    update_track,
+    yaw_to_global,
+)
+
+_STARTED, _TRACK, _HEADING, _INTEGRAL, _GROUND, _GAIT = 0, slice(1, 3), 3, slice(4, 6), 6, slice(7, 17)
+PLANNER_STATE_SIZE = 7 + GAIT_STATE_SIZE
+CONTACT_SCHEDULE_SIZE = 8
+
+
+def planner_tick(cfg: PlannerConfig, n: int, default_height: float, state: np.ndarray, command: np.ndarray,
+                 estimate: np.ndarray, dt_tick: float, t: float) -> tuple[np.ndarray, BodyPlan]:
+    """One tick at time t: (new planner state, BodyPlan) from the previous state, the modified
+    command (yaw frame) and the estimate. The first tick starts the track at the estimate.
+
+    Non-finite command entries count as zero (the arbiter handles the fault); nothing non-finite
+    is produced from finite state and estimate.
+    """
+    c = ModifiedCommand(np.nan_to_num(command))
+    est = EstimatedState(estimate)
+    target = gait_target(cfg, c.gait, c.gait_character)
+    p_est, yaw_est = np.array([est.x, est.y]), float(est.yaw)
+    rpy_off = np.array([c.roll_off, c.pitch_off, c.yaw_off])
+    rpy_rate = np.array([c.roll_rate, c.pitch_rate, c.yaw_off_rate])
+    new = state.copy()
+    if state[_STARTED] < 0.5:
+        new[_STARTED], new[_TRACK], new[_HEADING] = 1.0, p_est, yaw_est - c.yaw_off
+        new[_INTEGRAL], new[_GAIT] = 0.0, initial_gait_state(target)
+        new[_GROUND] = float(np.mean(estimate[19:31].reshape(4, 3)[:, 2]))
+    else:
+        new[_GAIT] = advance_gait(cfg, state[_GAIT], target, dt_tick)
+    v_step_y, v_drive_y = np.array([c.v_step_x, c.v_step_y]), np.array([c.v_drive_x, c.v_drive_y])
+    heading = float(new[_HEADING])
+    if state[_STARTED] >= 0.5:
+        v_g = yaw_to_global(v_step_y, heading) + yaw_to_global(v_drive_y, heading)
+        new[_TRACK], new[_HEADING] = update_track(cfg, state[_TRACK], heading, v_g[:2], c.v_yaw, p_est, yaw_est,
+                                                  c.yaw_off, dt_tick)
+        heading = float(new[_HEADING])
+        new[_INTEGRAL] = update_compensation(cfg, state[_INTEGRAL], rpy_off[:2], np.array([est.roll, est.pitch]),
+                                             dt_tick)
+    contact, sub, stance_s, swing_s = leg_phases(new[_GAIT])
+    cps = estimate[19:31].reshape(4, 3)
+    if contact.any() and state[_STARTED] >= 0.5:
+        new[_GROUND] = float(np.mean(cps[contact > 0.5, 2]))  # flat ground under the rolling wheels
+
+    s_ref, dt = contact_trajectory(cfg, new[_GAIT], target, n)
+    v_step, v_drive = yaw_to_global(v_step_y, heading), yaw_to_global(v_drive_y, heading)
+    a_step = yaw_to_global(np.array([c.a_step_x, c.a_step_y]), heading)
+    a_drive = yaw_to_global(np.array([c.a_drive_x, c.a_drive_y]), heading)
+    theta_pose = rpy_off + np.array([0.0, 0.0, heading])  # Eq. 5.3 with theta_def = 0, on the track heading
+    p_pose = np.array([*new[_TRACK], new[_GROUND] + default_height + c.height_off])  # Eq. 5.3, p_def = (0, 0, h)
+    p_dot_pose = np.array([0.0, 0.0, c.height_rate])
+    comp = compensation(cfg, new[_INTEGRAL], v_step + v_drive)
+    x_ref = state_trajectory(theta_pose + comp, p_pose, rpy_rate, p_dot_pose, v_step_y + v_drive_y, heading,
+                             c.v_yaw, n, dt)
+    theta_dot = rpy_rate + np.array([0.0, 0.0, c.v_yaw])  # Eq. 5.11
+    p_dot = p_dot_pose + v_step + v_drive  # Eq. 5.12
+    x_cmd = state_command(theta_pose, p_pose, theta_dot, p_dot, c.a_yaw, a_step + a_drive, dt)
+    plan = BodyPlan(x_ref, s_ref, dt, x_cmd, v_drive, a_drive, v_step, a_step, contact, sub, stance_s, swing_s,
+                    float(c.behavior), float(t))
+    return new, plan
+
+
+class TrajectoryContactPlanner(LeafSystem):
+    """Thesis 5.1.2-5.1.3 (driving-stepping) at the planner rate.
+
+    Input ports:
+      modified_command (ModifiedCommand layout, yaw frame; gait, gait_character and behaviour passed through)
+      estimated_state (EstimatedState layout, model/estimated_state.py)
+    Output ports (state outputs, written by the periodic update; no direct feedthrough):
+      body_plan (BodyPlan.size(N)): X_ref, S_ref, dt, x_cmd, the commands in G, contact and phase now,
+        sub-phase durations, behaviour and the plan's time (planning/plan_ports.py).
+      contact_schedule (8): s_phi per leg then the sub-phase (-1 for legs that never swing), the
+        estimator's input (Eq. 4.8/4.9).
+    State (Context only): the planner state (planner_tick), the published body_plan and contact_schedule.
+    """
+
+    def __init__(self, cfg: PlannerConfig, horizon_steps: int, default_height: float, rate_hz: float,
+                 offset_s: float = 0.0):
+        super().__init__()
+        self._cfg, self._n, self._h, self._dt = cfg, int(horizon_steps), float(default_height), 1.0 / rate_hz
+        self._cmd = self.DeclareVectorInputPort("modified_command", MODIFIED_COMMAND_SIZE)
+        self._est = self.DeclareVectorInputPort("estimated_state", ESTIMATE_SIZE)
+        self._state = self.DeclareDiscreteState(PLANNER_STATE_SIZE)
+        # Until the first tick: a stand plan at the origin (finite, dt > 0), so readers need no special case.
+        _, plan = planner_tick(cfg, self._n, self._h, np.zeros(PLANNER_STATE_SIZE), np.zeros(MODIFIED_COMMAND_SIZE),
+                               initial_estimate(), self._dt, 0.0)
+        self._plan = self.DeclareDiscreteState(plan.pack())
+        self._schedule = self.DeclareDiscreteState(np.concatenate([np.ones(4), -np.ones(4)]))
+        self.DeclarePeriodicDiscreteUpdateEvent(self._dt, offset_s, self._update)
+        self.DeclareStateOutputPort("body_plan", self._plan)
+        self.DeclareStateOutputPort("contact_schedule", self._schedule)
+
+    def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
+        prev = context.get_discrete_state(self._state).get_value()
+        new, plan = planner_tick(self._cfg, self._n, self._h, prev, self._cmd.Eval(context),
+                                 self._est.Eval(context), self._dt, context.get_time())
+        discrete_state.set_value(self._state, new)
+        discrete_state.set_value(self._plan, plan.pack())
+        discrete_state.set_value(self._schedule,
+                                 np.concatenate([plan.contact, schedule_phase(plan.contact, plan.phase,
+                                                                              plan.swing_s)]))
