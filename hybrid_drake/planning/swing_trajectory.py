@@ -1,0 +1,69 @@
+"""Swing trajectory f_swing (thesis 5.2.3, Figure 5.6) of the driving-stepping behaviour.
+
+All four legs at once: phase phi (4,) in [0, 1], start p1 (4, 3), end p2 (4, 3) (the landing
+target before Eq. 5.34's p_planner), swing height z_apex (4,). Returns position, and the first
+and second derivatives with respect to the phase (divide by T_swing, T_swing^2 for time).
+
+- xy: cubic splines with zero velocity at both ends that finish at phi = xy_finish < 1 (swing-leg
+  retraction): the foot has stopped in xy before it touches down, so an early touch-down does not
+  push the wheel along the direction of travel.
+- z: two quartics meeting at (phi_apex, z_top) with zero velocity at lift-off, apex and touch-down,
+  z_top = max(z_start, z_target) + z_apex. Each is z_from + (z_to - z_from) u_c(s) with
+  u_c(s) = (3 + c) s^2 - (2 + 2c) s^3 + c s^4: u(0) = 0, u(1) = 1, u'(0) = u'(1) = 0 leave one free
+  parameter c (c = 0 is the cubic); u' = s (1 - s) (6 + 2c - 4 c s) >= 0 for c in [-3, 3].
+  u''(0) = 2 (3 + c), u''(1) = 2c - 6: with c > 0 the foot leaves the ground fast (lift_shape)
+  and arrives at it slowly (land_shape), as the thesis configures them.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from hybrid_drake.config.locomotion_config import FootstepConfig
+
+
+def quartic(s: np.ndarray, c: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """u_c(s) and its first two derivatives (module docstring)."""
+    u = (3.0 + c) * s**2 - (2.0 + 2.0 * c) * s**3 + c * s**4
+    du = 2.0 * (3.0 + c) * s - 3.0 * (2.0 + 2.0 * c) * s**2 + 4.0 * c * s**3
+    ddu = 2.0 * (3.0 + c) - 6.0 * (2.0 + 2.0 * c) * s + 12.0 * c * s**2
+    return u, du, ddu
+
+
+def _cubic(phi: np.ndarray, end: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """3 s^2 - 2 s^3 with s = phi / end, held at 1 after end; derivatives in phi."""
+    s = np.clip(phi / end, 0.0, 1.0)
+    moving = (phi < end).astype(float)
+    return 3.0 * s**2 - 2.0 * s**3, moving * (6.0 * s - 6.0 * s**2) / end, moving * (6.0 - 12.0 * s) / end**2
+
+
+def swing_target(p2: np.ndarray, cfg: FootstepConfig) -> np.ndarray:
+    """Eq. 5.34: p_target = p2 + p_planner."""
+    return p2 + np.asarray(cfg.landing_offset)
+
+
+def f_swing(cfg: FootstepConfig, phi: np.ndarray, p1: np.ndarray, p2: np.ndarray,
+            z_apex: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """f_swing, f' and f'' (each (4, 3)) at swing phase phi (5.2.3, Eq. 5.34); module docstring."""
+    phi = np.clip(np.asarray(phi, dtype=float), 0.0, 1.0)
+    target = swing_target(p2, cfg)
+    pos, vel, acc = np.empty_like(p1), np.empty_like(p1), np.empty_like(p1)
+    u, du, ddu = _cubic(phi, cfg.xy_finish)
+    d_xy = target[:, :2] - p1[:, :2]
+    pos[:, :2] = p1[:, :2] + d_xy * u[:, None]
+    vel[:, :2] = d_xy * du[:, None]
+    acc[:, :2] = d_xy * ddu[:, None]
+
+    z0, zt = p1[:, 2], target[:, 2]
+    z_top = np.maximum(z0, zt) + z_apex
+    pa = cfg.phi_apex
+    rising = phi < pa
+    s = np.where(rising, phi / pa, (phi - pa) / (1.0 - pa))
+    u1, du1, ddu1 = quartic(s, cfg.lift_shape)
+    u2, du2, ddu2 = quartic(s, cfg.land_shape)
+    h = np.where(rising, z_top - z0, zt - z_top)
+    span = np.where(rising, pa, 1.0 - pa)
+    pos[:, 2] = np.where(rising, z0 + h * u1, z_top + h * u2)
+    vel[:, 2] = h * np.where(rising, du1, du2) / span
+    acc[:, 2] = h * np.where(rising, ddu1, ddu2) / span**2
+    return pos, vel, acc
