@@ -8,9 +8,9 @@ hardware does not yet), `contact_schedule`, `controller_mode` and `faults` for l
 Each sensor input enters through a PassThrough ("sensor bus"), so blocks that are not
 built yet leave the port in place and the wiring of simulation and hardware never changes.
 
-Event offsets (Rates.event_stagger_s = d): sensors sample at 0, the estimators update at d,
-stand/hold (and the WBIC, #7) at 2 d, the arbiter at 3 d, all with the 500 Hz period, so a
-sample reaches the joint command within one control period.
+Event offsets (Rates.event_stagger_s = d): sensors sample at 0, then every block at its stage of
+diagrams/locomotion.py STAGES times d (estimator 1, planner 2, footstep 3, MPC 4, stand/hold and
+WBIC 5, wheel controller 6, arbiter 7), so a sample reaches the joint command within one period.
 """
 
 from __future__ import annotations
@@ -23,6 +23,7 @@ from pydrake.systems.primitives import PassThrough
 from hybrid_drake.config.controller_config import ControllerConfig
 from hybrid_drake.control.arbiter import CommandArbiter
 from hybrid_drake.control.stand_hold import StandHold
+from hybrid_drake.diagrams.locomotion import STAGES, LocomotionParts, add_locomotion, locomotion_faults
 from hybrid_drake.estimation.state_estimator import FAULT_CAUSES as ESTIMATOR_FAULTS
 from hybrid_drake.estimation.state_estimator import Estimators, add_estimators
 from hybrid_drake.model.robot_interface import ROBOT_OUTPUTS
@@ -38,12 +39,14 @@ class ControllerParts:
     stand_hold: StandHold
     arbiter: CommandArbiter
     estimators: Estimators | None = None  # StateEstimator (4.3): selected variant + shadow
+    locomotion: LocomotionParts | None = None  # planners, MPC, WBIC, wheel controller (5.1-5.6)
 
 
-def build_controller(robot: RobotModel, cfg: ControllerConfig, *, estimators: bool = True) -> ControllerParts:
-    """Assembles the blocks of Figure 5.1 that exist so far behind the fixed port set.
-    `estimators=False` leaves the state estimator out (for `hybrid-drake bench`): nothing
-    feeds back from it yet, so the robot's behaviour is the same without it."""
+def build_controller(robot: RobotModel, cfg: ControllerConfig, *, estimators: bool = True,
+                     locomotion: bool = True) -> ControllerParts:
+    """Assembles the blocks of Figure 5.1 behind the fixed port set. `estimators=False` (benchmarks)
+    leaves out the state estimator and with it the locomotion controller, which reads it;
+    `locomotion=False` leaves the robot on stand/hold."""
     builder = DiagramBuilder()
     d = cfg.rates.event_stagger_s
     sensors = {}
@@ -59,14 +62,16 @@ def build_controller(robot: RobotModel, cfg: ControllerConfig, *, estimators: bo
     builder.ExportOutput(modifier.GetOutputPort("modified_command"), "modified_command")
 
     hold = builder.AddNamedSystem("stand_hold", StandHold(robot, cfg.hold, cfg.rates.wbic_hz, cfg.wheel,
-                                                          offset_s=2 * d, gains=cfg.gains))
+                                                          offset_s=STAGES["hold"] * d,
+                                                          gains=cfg.gains))
     builder.Connect(modifier.GetOutputPort("modified_command"), hold.GetInputPort("modified_command"))
     builder.Connect(sensors["leg_joint_position"], hold.GetInputPort("leg_joint_position"))
     builder.Connect(sensors["wheel_position"], hold.GetInputPort("wheel_position"))
 
+    locomotion = locomotion and estimators
+    faults = {"state_estimator": ESTIMATOR_FAULTS, **(locomotion_faults() if locomotion else {})}
     arbiter = builder.AddNamedSystem("arbiter", CommandArbiter(
-        robot, {"state_estimator": ESTIMATOR_FAULTS}, cfg.rates.wbic_hz, 3 * d, cfg.hold.stand_up_duration,
-        cfg.hold.handover_s))
+        robot, faults, cfg.rates.wbic_hz, STAGES["arbiter"] * d, cfg.hold.stand_up_duration, cfg.hold.handover_s))
     builder.Connect(modifier.GetOutputPort("modified_command"), arbiter.GetInputPort("modified_command"))
     for port in ("joint_desired_state", "joint_feedforward_torque", "contact_schedule", "joint_gains"):
         builder.Connect(hold.GetOutputPort(port), arbiter.GetInputPort(f"hold_{port}"))
@@ -82,11 +87,18 @@ def build_controller(robot: RobotModel, cfg: ControllerConfig, *, estimators: bo
     parts = None
     if estimators:
         parts = add_estimators(builder, robot, cfg.estimator, sensors, arbiter.GetOutputPort("contact_schedule"),
-                               rate_hz=cfg.rates.estimator_hz, offset_s=d)
+                               rate_hz=cfg.rates.estimator_hz, offset_s=STAGES["estimator"] * d)
         builder.Connect(parts.selected.GetOutputPort("fault"), arbiter.GetInputPort("fault_state_estimator"))
         for suffix, system in (("", parts.selected), ("_shadow", parts.shadow)):
             builder.ExportOutput(system.GetOutputPort("estimated_state"), f"estimated_state{suffix}")
             builder.ExportOutput(system.GetOutputPort("estimator_diagnostics"), f"estimator_diagnostics{suffix}")
+    loco = None
+    if locomotion:
+        loco = add_locomotion(builder, robot, cfg, sensors, modifier.GetOutputPort("modified_command"),
+                              parts.selected.GetOutputPort("estimated_state"), arbiter)
+        builder.ExportOutput(loco.planner.GetOutputPort("body_plan"), "body_plan")
+        builder.ExportOutput(loco.footstep.GetOutputPort("feet_plan"), "feet_plan")
+        builder.ExportOutput(loco.mpc.GetOutputPort("mpc_forces"), "mpc_forces")
     diagram = builder.Build()
     diagram.set_name("controller")
-    return ControllerParts(diagram, modifier, hold, arbiter, parts)
+    return ControllerParts(diagram, modifier, hold, arbiter, parts, loco)

@@ -25,15 +25,15 @@ class Rates:
     # Offset between the periodic events of sensors -> estimator -> hold/WBIC -> arbiter, so a
     # sensor sample reaches the joint command within one control period instead of one period
     # per block (Drake updates simultaneous events from the same pre-update state). Chosen 0.1 ms:
-    # all four stages fit well inside the plant's 0.5-1 ms step.
+    # the seven stages of diagrams/locomotion.py STAGES fit inside the plant's 1 ms step.
     event_stagger_s: float = 1e-4
 
     def check(self) -> list[tuple[str, str]]:
         # A plant at 1-2 kHz bounds every controller rate; below 1 Hz nothing is controlled.
         out = [(k, "must be in [1, 2000] Hz") for k, v in vars(self).items()
                if k.endswith("_hz") and not 1.0 <= v <= 2000.0]
-        if not 0.0 <= self.event_stagger_s <= 2e-4:
-            out.append(("event_stagger_s", "must be in [0, 0.0002] s"))
+        if not 0.0 <= self.event_stagger_s <= 1.25e-4:
+            out.append(("event_stagger_s", "must be in [0, 0.000125] s (8 stages within 1 ms)"))
         return out
 
 

@@ -7,8 +7,8 @@ fallback. Every block that can fail publishes a `fault` code (0 = fine, k = its 
 the arbiter latches the first fault of each block with its time, and also checks the chosen
 command itself: a non-finite entry or one outside the URDF limits is a fault of the block that
 sent it. Policy, per tick:
-  * locomotion is used when it is connected, the stand-up has finished, and neither it nor the
-    estimator it depends on has a latched fault; entering it, the command blends from hold to
+  * locomotion is used when it is connected, the stand-up has finished, and no block but
+    stand/hold has a latched fault; entering it, the command blends from hold to
     locomotion over `handover_s` so that no joint command jumps (leaving it on a fault is at once);
   * otherwise stand/hold;
   * if the hold command itself is bad, damping: hold the measured joint angles, zero velocity
@@ -29,9 +29,10 @@ from hybrid_drake.planning.input_modifier import MODIFIED_COMMAND_SIZE
 CONTACT_SCHEDULE_SIZE = 8
 MODES = ("hold", "locomotion", "damping")
 COMMAND_CAUSES = ("non_finite_command", "command_out_of_limits")
-# Blocks whose command the arbiter checks, and the blocks each mode depends on.
+# Blocks whose command the arbiter checks. Locomotion depends on every block but stand/hold: a
+# latched fault of any other block (estimator, MPC, WBIC, ...) hands the robot to stand/hold.
 COMMAND_SOURCES = ("stand_hold", "locomotion")
-LOCOMOTION_NEEDS = ("state_estimator", "locomotion")
+HOLD_NEEDS = ("stand_hold",)
 GAIN_MAX = (500.0, 50.0)  # kp N m/rad, kd N m s/rad: the ranges the joint-gain config allows
 
 
@@ -73,7 +74,7 @@ def check_command(desired: np.ndarray, tau: np.ndarray, q_lo: np.ndarray, q_hi: 
 
 def choose_mode(locomotion_available: bool, stood_up: bool, latched: dict[str, int], hold_ok: bool) -> int:
     """Index into MODES from the policy of the module docstring."""
-    if locomotion_available and stood_up and not any(latched.get(b, 0) for b in LOCOMOTION_NEEDS):
+    if locomotion_available and stood_up and not any(code for b, code in latched.items() if b not in HOLD_NEEDS):
         return 1
     return 0 if hold_ok else 2
 

@@ -1,0 +1,90 @@
+"""The locomotion controller of Figure 5.1 inside the controller diagram: trajectory and contact
+planner -> footstep planner -> MPC -> WBIC -> wheel controller, reading `estimated_state` and the
+sensors, writing the arbiter's `locomotion_*` inputs.
+
+Event stages (multiples of Rates.event_stagger_s after each period's start), in data-flow order,
+so a sample reaches the joint command within one 500 Hz period: STAGES below.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from pydrake.systems.framework import DiagramBuilder, LeafSystem, OutputPort
+
+from hybrid_drake.config.controller_config import ControllerConfig
+from hybrid_drake.control.mpc import FAULT_CAUSES as MPC_FAULTS
+from hybrid_drake.control.mpc_system import Mpc
+from hybrid_drake.model.robot_model import RobotModel
+from hybrid_drake.planning.footstep_system import FootstepPlanner
+from hybrid_drake.planning.trajectory_contact_system import TrajectoryContactPlanner
+
+STAGES = {"estimator": 1, "planner": 2, "footstep": 3, "mpc": 4, "hold": 5, "wbic": 5, "wheel": 6, "arbiter": 7}
+
+
+@dataclass
+class LocomotionParts:
+    planner: TrajectoryContactPlanner
+    footstep: FootstepPlanner
+    mpc: Mpc
+    wbic: LeafSystem | None = None
+    wheel: LeafSystem | None = None
+
+
+def locomotion_faults() -> dict[str, tuple[str, ...]]:
+    """The blocks of the locomotion controller that report faults, with their causes (for the arbiter)."""
+    out = {"mpc": tuple(MPC_FAULTS)}
+    try:
+        from hybrid_drake.control.wbic_system import FAULT_CAUSES as WBIC_FAULTS
+    except ImportError:
+        return out
+    out["wbic"] = tuple(WBIC_FAULTS)
+    return out
+
+
+def add_locomotion(builder: DiagramBuilder, robot: RobotModel, cfg: ControllerConfig, sensors: dict[str, OutputPort],
+                   modified_command: OutputPort, estimated_state: OutputPort, arbiter: LeafSystem) -> LocomotionParts:
+    """Adds and wires the locomotion blocks; connects their command and faults to the arbiter."""
+    d = cfg.rates.event_stagger_s
+    n = cfg.mpc.horizon_steps
+    planner = builder.AddNamedSystem("trajectory_contact_planner", TrajectoryContactPlanner(
+        cfg.planner, n, robot.params.default_height, cfg.rates.planner_hz, offset_s=STAGES["planner"] * d))
+    builder.Connect(modified_command, planner.GetInputPort("modified_command"))
+    builder.Connect(estimated_state, planner.GetInputPort("estimated_state"))
+
+    footstep = builder.AddNamedSystem("footstep_planner", FootstepPlanner(
+        cfg.footstep, robot.leg_geometry, n, cfg.rates.wbic_hz, offset_s=STAGES["footstep"] * d))
+    builder.Connect(planner.GetOutputPort("body_plan"), footstep.GetInputPort("body_plan"))
+    builder.Connect(estimated_state, footstep.GetInputPort("estimated_state"))
+
+    mpc = builder.AddNamedSystem("mpc", Mpc(robot, cfg.mpc, cfg.rates.mpc_hz, offset_s=STAGES["mpc"] * d))
+    builder.Connect(planner.GetOutputPort("body_plan"), mpc.GetInputPort("body_plan"))
+    builder.Connect(footstep.GetOutputPort("feet_plan"), mpc.GetInputPort("feet_plan"))
+    builder.Connect(estimated_state, mpc.GetInputPort("estimated_state"))
+    builder.Connect(mpc.GetOutputPort("fault"), arbiter.GetInputPort("fault_mpc"))
+    parts = LocomotionParts(planner, footstep, mpc)
+    try:
+        from hybrid_drake.control.wbic_system import Wbic, WheelController
+    except ImportError:  # not landed yet: the arbiter keeps stand/hold
+        return parts
+    wbic = builder.AddNamedSystem("wbic", Wbic(robot, cfg.wbic, cfg.rates.wbic_hz, offset_s=STAGES["wbic"] * d))
+    for port, source in (("body_plan", planner.GetOutputPort("body_plan")),
+                         ("feet_plan", footstep.GetOutputPort("feet_plan")),
+                         ("mpc_forces", mpc.GetOutputPort("mpc_forces")), ("estimated_state", estimated_state),
+                         ("leg_joint_position", sensors["leg_joint_position"]),
+                         ("leg_joint_velocity", sensors["leg_joint_velocity"]),
+                         ("wheel_velocity", sensors["wheel_velocity"])):
+        builder.Connect(source, wbic.GetInputPort(port))
+    builder.Connect(wbic.GetOutputPort("fault"), arbiter.GetInputPort("fault_wbic"))
+    wheel = builder.AddNamedSystem("wheel_controller", WheelController(
+        robot, cfg.wbic, cfg.rates.wbic_hz, offset_s=STAGES["wheel"] * d))
+    for port, source in (("wbic_command", wbic.GetOutputPort("wbic_command")),
+                         ("feet_plan", footstep.GetOutputPort("feet_plan")), ("estimated_state", estimated_state),
+                         ("leg_joint_position", sensors["leg_joint_position"]),
+                         ("wheel_position", sensors["wheel_position"])):
+        builder.Connect(source, wheel.GetInputPort(port))
+    for port in ("joint_desired_state", "joint_feedforward_torque", "joint_gains"):
+        builder.Connect(wheel.GetOutputPort(port), arbiter.GetInputPort(f"locomotion_{port}"))
+    builder.Connect(planner.GetOutputPort("contact_schedule"), arbiter.GetInputPort("locomotion_contact_schedule"))
+    parts.wbic, parts.wheel = wbic, wheel
+    return parts
