@@ -1,4 +1,4 @@
-"""Whole-body impulse control (thesis 3.2.1, 5.5) as plain numpy: `Wbic.solve` maps the robot
+"""Whole-body impulse control (thesis 3.2.1, 5.5) as plain numpy: `WbicSolver.solve` maps the robot
 state, the state command (Eq. 5.8), the feet command (Eq. 5.31-5.33) and the MPC's forces to leg
 joint q, qdot, tau and the refined reaction forces. No Context; the LeafSystem is wbic_system.py.
 
@@ -80,7 +80,7 @@ class Task:
     acc: np.ndarray
 
 
-class Wbic:
+class WbicSolver:
     """Eq. 3.11-3.20 for one robot. Holds only constants and scratch (pinocchio data, the OSQP
     problems per number of contacts, built here once); no state survives a `solve`."""
 

@@ -1,0 +1,110 @@
+"""The `Wbic` LeafSystem (thesis 5.5): a thin adapter around control/wbic.py's `WbicSolver.solve`.
+
+Input ports:
+  body_plan (BodyPlan.size(N)): x_cmd (Eq. 5.8), the planned contact now, the behaviour.
+  feet_plan (FeetPlan.size(N)): feet command p, p_dot, p_ddot (Eq. 5.31-5.33) in G.
+  mpc_forces (MPC_FORCES_SIZE = 13): first-step reaction forces (4, 3) in G, then the MPC's status.
+  estimated_state (31): the estimator's contract (model/estimated_state.py).
+  leg_joint_position, leg_joint_velocity (12 each), wheel_velocity (4): the encoders.
+Output ports (from state, updated at `rate_hz` with `offset_s`):
+  wbic_command (WBIC_COMMAND_SIZE = 48): leg q, qdot, tau (12 each), refined forces (4, 3) in G.
+  fault (1): 0 ok, else 1 + index into FAULT_CAUSES of this tick's problem.
+State: discrete (command, fault) and one abstract value, the histogram of the update's own time
+(`timing_ms(context)`), as the StateEstimator keeps it.
+
+Failures: a QP that does not solve keeps the MPC's forces unrefined (torques from Eq. 3.20 with
+them) and reports "qp_failed"; a non-finite input or result keeps the previous command and reports
+"non_finite". Nothing non-finite leaves the block.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import Context, LeafSystem, State
+
+from hybrid_drake.config.locomotion_config import WbicConfig
+from hybrid_drake.control.wbic import WbicSolver
+from hybrid_drake.estimation.state_estimator import TIMING_BIN_US, TIMING_BINS, timing_percentiles_ms
+from hybrid_drake.model.estimated_state import ESTIMATE_SIZE
+from hybrid_drake.model.robot_model import RobotModel
+from hybrid_drake.planning.plan_ports import (
+    COMMAND_SIZE,
+    MPC_FORCES_SIZE,
+    STATE_SIZE,
+    WBIC_COMMAND_SIZE,
+    BodyPlan,
+    FeetPlan,
+)
+
+FAULT_CAUSES = ("qp_failed", "non_finite")
+
+
+class Wbic(LeafSystem):
+    """See the module docstring for ports and state."""
+
+    def __init__(self, robot: RobotModel, cfg: WbicConfig, horizon_steps: int, rate_hz: float = 500.0,
+                 offset_s: float = 0.0):
+        super().__init__()
+        self.solver = WbicSolver(robot, cfg)
+        n = horizon_steps
+        # Offsets into the packed plans (plan_ports.py), fixed once: no unpacking per tick.
+        self._x_at = n * STATE_SIZE + n * 4 + 1
+        self._contact_at = self._x_at + COMMAND_SIZE + 12
+        self._feet_at = n * 12
+        self._body = self.DeclareVectorInputPort("body_plan", BodyPlan.size(n))
+        self._feet = self.DeclareVectorInputPort("feet_plan", FeetPlan.size(n))
+        self._mpc = self.DeclareVectorInputPort("mpc_forces", MPC_FORCES_SIZE)
+        self._est = self.DeclareVectorInputPort("estimated_state", ESTIMATE_SIZE)
+        self._q = self.DeclareVectorInputPort("leg_joint_position", 12)
+        self._qd = self.DeclareVectorInputPort("leg_joint_velocity", 12)
+        self._wd = self.DeclareVectorInputPort("wheel_velocity", 4)
+        initial = np.zeros(WBIC_COMMAND_SIZE)
+        initial[0:12] = np.tile(robot.params.rest_pose, 4)  # the resting pose, as StandHold starts
+        self._command = self.DeclareDiscreteState(initial)
+        self._fault = self.DeclareDiscreteState(1)
+        self._timing = self.DeclareAbstractState(AbstractValue.Make(np.zeros(TIMING_BINS)))
+        self.DeclarePeriodicUnrestrictedUpdateEvent(1.0 / rate_hz, offset_s, self._update)
+        self.DeclareStateOutputPort("wbic_command", self._command)
+        self.DeclareStateOutputPort("fault", self._fault)
+
+    def compute(self, body_plan: np.ndarray, feet_plan: np.ndarray, mpc_forces: np.ndarray, est: np.ndarray,
+                q_leg: np.ndarray, qd_leg: np.ndarray, wheel_rate: np.ndarray) -> tuple[np.ndarray | None, int]:
+        """(wbic_command (48) or None, fault code) from the port values; no Context."""
+        inputs = (body_plan, feet_plan, mpc_forces, est, q_leg, qd_leg, wheel_rate)
+        if not all(np.all(np.isfinite(x)) for x in inputs):
+            return None, 1 + FAULT_CAUSES.index("non_finite")
+        s = self.solver
+        q, v = s.wb.configuration(est, q_leg, qd_leg, wheel_rate)
+        fa = self._feet_at
+        feet = feet_plan[fa:fa + 36].reshape(3, 4, 3)
+        x_cmd = body_plan[self._x_at:self._x_at + COMMAND_SIZE]
+        contact = body_plan[self._contact_at:self._contact_at + 4] > 0.5
+        behavior = int(round(body_plan[-1])) == 1
+        f_cmd = mpc_forces[:12].reshape(4, 3)
+        try:
+            r = s.solve(q, v, contact, x_cmd, feet[0], feet[1], feet[2], f_cmd, int(behavior))
+        except np.linalg.LinAlgError:
+            return None, 1 + FAULT_CAUSES.index("non_finite")
+        out = np.concatenate([r.q_leg, r.qd_leg, r.tau_leg, r.forces.ravel()])
+        if not np.all(np.isfinite(out)):
+            return None, 1 + FAULT_CAUSES.index("non_finite")
+        return out, 0 if r.qp_ok else 1 + FAULT_CAUSES.index("qp_failed")
+
+    def _update(self, context: Context, state: State) -> None:
+        start = time.perf_counter()
+        out, code = self.compute(self._body.Eval(context), self._feet.Eval(context), self._mpc.Eval(context),
+                                 self._est.Eval(context), self._q.Eval(context), self._qd.Eval(context),
+                                 self._wd.Eval(context))
+        if out is not None:
+            state.get_mutable_discrete_state(self._command).SetFromVector(out)
+        state.get_mutable_discrete_state(self._fault).SetAtIndex(0, float(code))
+        hist = context.get_abstract_state(self._timing).get_value().copy()
+        hist[min(TIMING_BINS - 1, int((time.perf_counter() - start) * 1e6 / TIMING_BIN_US))] += 1
+        state.get_mutable_abstract_state(self._timing).set_value(hist)
+
+    def timing_ms(self, context: Context) -> list[float | None]:
+        """(p50, p99) of this block's update time in a context, ms (the LeafSystem update, all in)."""
+        return timing_percentiles_ms(context.get_abstract_state(self._timing).get_value())

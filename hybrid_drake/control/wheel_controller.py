@@ -1,0 +1,139 @@
+"""Wheel controller (thesis 5.6, Eq. 5.53, 5.54) as plain numpy, and the `WheelController`
+LeafSystem that assembles the locomotion joint command: legs from the WBIC, wheels from here.
+
+Signs (checked against pinocchio in tests/test_wbic.py). The wheel joint turns about the leg's -y
+axis (URDF axis 0 -1 0); a positive joint rate moves the tire's bottom towards +x relative to the
+axle, so rolling forward is a negative joint rate (as stand_hold.wheel_speeds). The torque the
+motor must apply for a ground reaction force f (on the robot) at the contact is the negative of
+the generalised force f produces on the wheel joint: tau = -r_eff (R^T f)_x (Eq. 5.53 in our
+axes), and the rate that rolls the contact point at the commanded foot velocity is
+qdot = -(R^T p_dot)_x / r_eff (Eq. 5.54). R = G_R_B; r_eff = contact_velocity.rolling_radius.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
+
+from hybrid_drake.control.stand_hold import limit_command
+from hybrid_drake.model.contact_velocity import rolling_radius
+from hybrid_drake.model.estimated_state import ESTIMATE_SIZE, QUATERNION, RPY
+from hybrid_drake.model.kinematics import LegGeometry
+from hybrid_drake.model.robot_interface import N_JOINTS
+from hybrid_drake.model.robot_model import RobotModel
+from hybrid_drake.planning.plan_ports import WBIC_COMMAND_SIZE, FeetPlan
+
+
+def quaternion_to_rotation(qwxyz: np.ndarray) -> np.ndarray:
+    """G_R_B of a (w, x, y, z) quaternion (normalised here)."""
+    w, x, y, z = np.asarray(qwxyz, dtype=float) / np.linalg.norm(qwxyz)
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                     [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                     [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+
+
+def wheel_torques(geom: LegGeometry, R_WB: np.ndarray, forces_G: np.ndarray, q_abad: np.ndarray,
+                  roll: float) -> np.ndarray:
+    """Eq. 5.53: wheel joint torques (4,) N m from the refined reaction forces (4, 3) in G:
+    tau = -r_eff (R^T f)_x, r_eff = r + b_end cos(q1 + roll)."""
+    f_B = forces_G @ R_WB  # rows R^T f
+    return -rolling_radius(geom, q_abad, roll) * f_B[:, 0]
+
+
+def wheel_rates(geom: LegGeometry, R_WB: np.ndarray, v_feet_G: np.ndarray, q_abad: np.ndarray,
+                roll: float) -> np.ndarray:
+    """Eq. 5.54: wheel joint rates (4,) rad/s that roll each contact point at the commanded foot
+    velocity (4, 3) in G: qdot = -(R^T p_dot)_x / r_eff."""
+    v_B = v_feet_G @ R_WB
+    return -v_B[:, 0] / rolling_radius(geom, q_abad, roll)
+
+
+def integrate_wheel_angle(q_prev: np.ndarray, v_des: np.ndarray, q_meas: np.ndarray, dt: float,
+                          limit: float) -> np.ndarray:
+    """Desired wheel angles, the integral of the desired rates (the ODrive's velocity integrator
+    needs a position), pulled to within `limit` rad of the measured angle (anti-windup: a blocked
+    or slipping wheel). A non-finite measurement skips the pull for that tick. Same rule as the
+    hold behaviour's wheel integrator, so a hand-over keeps the wheels' command continuous."""
+    q = q_prev + v_des * dt
+    ref = np.where(np.isfinite(q_meas), q_meas, q)
+    return np.clip(q, ref - limit, ref + limit)
+
+
+class WheelController(LeafSystem):
+    """Joint command of the locomotion controller: legs from the WBIC, wheels from Eq. 5.53/5.54.
+
+    Input ports:
+      wbic_command (WBIC_COMMAND_SIZE = 48): leg q, qdot, tau (12 each) and refined forces (4, 3) in G.
+      feet_plan (FeetPlan.size(N)): the commanded foot velocities (Eq. 5.32) drive the wheel rates.
+      estimated_state (31): orientation (G_R_B and roll for r_eff).
+      leg_joint_position (12): measured abad angles for r_eff.
+      wheel_position (4): measured (Hall), the anti-windup reference of the wheel angle integrator.
+    Output ports (discrete state, updated at `rate_hz` with `offset_s`; put it just after the WBIC's):
+      joint_desired_state (32): q (16) then qdot (16), leg-major FR, FL, HR, HL x (abad, hip, knee, wheel).
+      joint_feedforward_torque (16)
+    Every output is finite and within the URDF's limits (stand_hold.limit_command); until the first
+    tick they hold the resting pose with zero rates and torques, as StandHold does.
+    """
+
+    def __init__(self, robot: RobotModel, horizon_steps: int, rate_hz: float, offset_s: float = 0.0,
+                 integrator_limit: float = 0.5, damping_feedforward: bool = True):
+        super().__init__()
+        self._geom = robot.leg_geometry
+        self._dt = 1.0 / rate_hz
+        self._limit = integrator_limit
+        m = robot.pin_model
+        wheel_v = [m.joints[m.getJointId(n)].idx_v for n in robot.wheel_joint_names]
+        # Feed-forward against the wheel joints' viscous damping, as the plant applies it (URDF).
+        self._damping = np.array([m.damping[i] for i in wheel_v]) if damping_feedforward else np.zeros(4)
+        lower, upper = robot.leg_position_limits
+        rest = np.tile(robot.params.rest_pose, (4, 1))
+        self._q_lo = np.concatenate([lower, np.full((4, 1), -np.inf)], axis=1).ravel()
+        self._q_hi = np.concatenate([upper, np.full((4, 1), np.inf)], axis=1).ravel()
+        self._q_safe = np.concatenate([rest, np.zeros((4, 1))], axis=1).ravel()
+        self._v_max, self._tau_max = robot.velocity_limits, robot.effort_limits
+        self._v_at = horizon_steps * 12 + 12  # FeetPlan: p_ref (N x 12), p_cmd (12), then v_cmd (12)
+        self._cmd = self.DeclareVectorInputPort("wbic_command", WBIC_COMMAND_SIZE)
+        self._feet = self.DeclareVectorInputPort("feet_plan", FeetPlan.size(horizon_steps))
+        self._est = self.DeclareVectorInputPort("estimated_state", ESTIMATE_SIZE)
+        self._q_meas = self.DeclareVectorInputPort("leg_joint_position", 12)
+        self._wheel_meas = self.DeclareVectorInputPort("wheel_position", 4)
+        self._desired = self.DeclareDiscreteState(np.concatenate([self._q_safe, np.zeros(N_JOINTS)]))
+        self._tau = self.DeclareDiscreteState(N_JOINTS)
+        self._wheel_q = self.DeclareDiscreteState(4)  # desired wheel angles (integral of the rates)
+        self._started = self.DeclareDiscreteState(1)  # 0 until the first tick seeds wheel_q from the encoders
+        self.DeclarePeriodicDiscreteUpdateEvent(self._dt, offset_s, self._update)
+        self.DeclareStateOutputPort("joint_desired_state", self._desired)
+        self.DeclareStateOutputPort("joint_feedforward_torque", self._tau)
+
+    def command(self, wbic_command: np.ndarray, v_feet_G: np.ndarray, est: np.ndarray, q_leg: np.ndarray,
+                wheel_q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(joint_desired_state (32), joint_feedforward_torque (16), wheel rates (4)) before the
+        wheel angle integration; wheel_q (4) is the integrated desired wheel angle. No Context."""
+        R = quaternion_to_rotation(est[QUATERNION]) if np.all(np.isfinite(est[QUATERNION])) else np.eye(3)
+        roll = float(np.nan_to_num(est[RPY][0]))
+        q1 = np.where(np.isfinite(q_leg[0::3]), q_leg[0::3], 0.0)
+        forces = wbic_command[36:48].reshape(4, 3)
+        tau_w = wheel_torques(self._geom, R, forces, q1, roll)
+        rate_w = wheel_rates(self._geom, R, np.asarray(v_feet_G).reshape(4, 3), q1, roll)
+        q_all = np.concatenate([wbic_command[0:12].reshape(4, 3), wheel_q[:, None]], axis=1).ravel()
+        v_all = np.concatenate([wbic_command[12:24].reshape(4, 3), rate_w[:, None]], axis=1).ravel()
+        t_all = np.concatenate([wbic_command[24:36].reshape(4, 3), (tau_w + self._damping * rate_w)[:, None]],
+                               axis=1).ravel()
+        desired, tau, _ = limit_command(np.concatenate([q_all, v_all]), t_all, self._q_lo, self._q_hi,
+                                        self._v_max, self._tau_max, self._q_safe)
+        return desired, tau, desired[16 + 3::4]
+
+    def _update(self, context: Context, state: DiscreteValues) -> None:
+        wheel_meas = self._wheel_meas.Eval(context)
+        wheel_q = context.get_discrete_state(self._wheel_q).get_value()
+        if context.get_discrete_state(self._started).GetAtIndex(0) == 0.0:
+            wheel_q = np.where(np.isfinite(wheel_meas), wheel_meas, 0.0)  # start where the wheels are
+            state.get_mutable_vector(self._started).SetAtIndex(0, 1.0)
+        v_feet = self._feet.Eval(context)[self._v_at:self._v_at + 12]
+        desired, tau, rates = self.command(self._cmd.Eval(context), v_feet, self._est.Eval(context),
+                                           self._q_meas.Eval(context), wheel_q)
+        new_q = integrate_wheel_angle(wheel_q, rates, wheel_meas, self._dt, self._limit)
+        desired[3:16:4] = new_q
+        state.set_value(self._desired, desired)
+        state.set_value(self._tau, tau)
+        state.set_value(self._wheel_q, new_q)
