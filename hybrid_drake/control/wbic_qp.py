@@ -92,7 +92,7 @@ class ReactionForceQp:
                              **self._settings)
         else:
             self._prob.update(Ax=self._Ax, l=self.l, u=self.u)
-        res = self._prob.solve()
+        res = self._prob.solve(raise_error=False)
         x = res.x
         ok = res.info.status_val == 1 and x is not None and bool(np.all(np.isfinite(x)))
         if not ok:
