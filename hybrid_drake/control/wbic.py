@@ -29,6 +29,8 @@ from hybrid_drake.control.wbic_qp import N_BASE, ReactionForceQp
 from hybrid_drake.control.wbic_tasks import WholeBodyModel, euler_to_angular, rotation_from_rpy
 from hybrid_drake.model.robot_model import RobotModel
 
+_LOWER: dict[int, tuple[np.ndarray, np.ndarray]] = {}  # strict lower-triangle indices per size
+
 
 def spd_inverse(A: np.ndarray) -> np.ndarray:
     """A^-1 of a symmetric positive definite matrix from its Cholesky factor (LAPACK potrf/potri).
@@ -39,7 +41,10 @@ def spd_inverse(A: np.ndarray) -> np.ndarray:
     inv, info = lapack.dpotri(c, overwrite_c=1)
     if info != 0:
         raise np.linalg.LinAlgError(f"potri info {info}")
-    return np.triu(inv) + np.triu(inv, 1).T
+    n = inv.shape[0]
+    lower = _LOWER.get(n) or _LOWER.setdefault(n, np.tril_indices(n, -1))
+    inv[lower] = inv.T[lower]
+    return inv
 
 
 def weighted_pinv(J: np.ndarray, Winv: np.ndarray | None, threshold: float) -> np.ndarray:

@@ -18,6 +18,8 @@ import osqp
 import scipy.sparse as sp
 
 N_BASE = 6
+INFINITY = 1e30  # OSQP_INFTY: the bound OSQP treats as none
+SOLVED = int(osqp.SolverStatus.OSQP_SOLVED)
 
 
 def friction_rows(mu: float) -> np.ndarray:
@@ -40,7 +42,7 @@ class ReactionForceQp:
         n = N_BASE + 3 * n_contacts
         m = N_BASE + 5 * n_contacts
         self.W = np.kron(np.eye(n_contacts), friction_rows(mu))  # (5 n_c, 3 n_c)
-        self.w_lo = np.tile([-np.inf] * 4 + [0.0], n_contacts)
+        self.w_lo = np.tile([-INFINITY] * 4 + [0.0], n_contacts)
         self.w_hi = np.tile([0.0] * 4 + [f_max], n_contacts)
         dense = np.zeros((m, n))
         dense[:N_BASE, :] = 1.0  # pattern placeholders, overwritten by every update
@@ -73,7 +75,7 @@ class ReactionForceQp:
         self._weights = (q_base, q_force)
         self._px = np.concatenate([np.full(N_BASE, 2.0 * q_base), np.full(3 * self.nc, 2.0 * q_force)])
         if self._prob is not None:
-            self._prob.update(Px=self._px)
+            self._solver.update_data_mat(P_x=self._px, P_i=None, A_x=None, A_i=None)
 
     def solve(self, A_ff: np.ndarray, Jcf_T: np.ndarray, rhs: np.ndarray,
               f_cmd: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool]:
@@ -90,11 +92,15 @@ class ReactionForceQp:
             self._prob = osqp.OSQP()
             self._prob.setup(sp.diags(self._px, format="csc"), np.zeros(self._n), self._A, self.l, self.u,
                              **self._settings)
+            # The extension's solver object directly: the Python wrapper's update/solve add ~50 us of
+            # argument handling and result copying per tick (osqp 1.x; setup and settings stay public).
+            self._solver = self._prob._solver
         else:
-            self._prob.update(Ax=self._Ax, l=self.l, u=self.u)
-        res = self._prob.solve(raise_error=False)
-        x = res.x
-        ok = res.info.status_val == 1 and x is not None and bool(np.all(np.isfinite(x)))
+            self._solver.update_data_vec(q=None, l=self.l, u=self.u)
+            self._solver.update_data_mat(P_x=None, P_i=None, A_x=self._Ax, A_i=None)
+        self._solver.solve()
+        x = self._solver.solution.x
+        ok = self._solver.info.status_val == SOLVED and x is not None and bool(np.all(np.isfinite(x)))
         if not ok:
             return np.zeros(N_BASE), np.zeros(3 * self.nc), False
         return x[:N_BASE], x[N_BASE:], True

@@ -96,6 +96,8 @@ class WholeBodyModel:
         self.v_wheel = self.v_joint[3::4]
         self.v_abad = self.v_joint[0::4]
         self._leg_rows = np.arange(4)
+        self._zeros43 = np.zeros((4, 3))
+        self._lower = np.tril_indices(m.nv, -1)
         self.q_wheel = self.q_joint[3::4]  # cos index; sin follows
         legs, (abad, _, _, wheel) = robot.legs, robot.params.joint_suffixes
         self.f_wheel = [m.getFrameId(f"{leg}_{wheel}_link") for leg in legs]
@@ -137,8 +139,9 @@ class WholeBodyModel:
         self.v_G = self.R @ v[0:3]
         self._legs_batch(v)
         # CRBA fills the upper triangle; the solves below want the full matrix (rotor armature included).
-        M = pin.crba(m, d, q)
-        self.M = np.triu(M) + np.triu(M, 1).T
+        M = pin.crba(m, d, q).copy()
+        M[self._lower] = M.T[self._lower]
+        self.M = M
         self.h = pin.nonLinearEffects(m, d, q, v).copy()  # b + g of Eq. 3.11
 
     def _legs_batch(self, v: np.ndarray) -> None:
@@ -152,16 +155,16 @@ class WholeBodyModel:
         R_a = np.array([d.oMf[f].rotation for f in self.f_abad])
         x_a = R_a[:, :, 0]  # abad axes in G
         d_r = R_a[:, :, 2] * -self.r  # r R_abad (0, 0, -1): Eq. 4.4's r term in G
-        d_b = np.tile(R[:, 2] * -self.b, (4, 1))  # -b_end z_B
+        d_b = self._zeros43 + R[:, 2] * -self.b  # -b_end z_B
         off = d_r + d_b
         w_w = Jw[:, 3:] @ v
         qd1 = v[self.v_abad][:, None]
-        wB = np.tile(w_B, (4, 1))
+        wB = self._zeros43 + w_B
         w_a = wB + qd1 * x_a  # the abad link turns with the body and about its axis
         # All cross products in two batched calls (each call costs the same for 4 or 20 rows).
-        c1 = batch_cross(np.vstack([a_ang, w_a, wB, d_r, wB]), np.vstack([off, d_r, d_b, x_a, qd1 * x_a]))
+        c1 = batch_cross(np.concatenate((a_ang, w_a, wB, d_r, wB)), np.concatenate((off, d_r, d_b, x_a, qd1 * x_a)))
         ang_off, wa_dr, wb_db, dr_xa, alpha_a = c1[0:4], c1[4:8], c1[8:12], c1[12:16], c1[16:20]
-        c2 = batch_cross(np.vstack([w_w, alpha_a, w_a, wB]), np.vstack([wa_dr + wb_db, d_r, wa_dr, wb_db]))
+        c2 = batch_cross(np.concatenate((w_w, alpha_a, w_a, wB)), np.concatenate((wa_dr + wb_db, d_r, wa_dr, wb_db)))
         S = batch_skew(off)
         # Contact (tire material point at p_cp): v = v_c + w_wheel x off; drift with off's own rate.
         self._Jc = Jw[:, :3] - S @ Jw[:, 3:]

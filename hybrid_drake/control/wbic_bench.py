@@ -1,0 +1,70 @@
+"""WBIC tick benchmark (issue targets: p50 <= 0.4 ms, p99 <= 1 ms on one core).
+
+`bench_wbic()` times `WbicSolver.solve` plus building pinocchio's q, v (what the LeafSystem does per
+tick) for a trot schedule (two legs in contact, two swinging) and for all four legs in contact,
+around a standing pose with small perturbations so every tick solves a fresh problem.
+BLAS is pinned to one thread: set OPENBLAS_NUM_THREADS=1 before numpy loads (this module sets it
+when run as a script, `python -m hybrid_drake.control.wbic_bench`); threaded small products stall
+for milliseconds on a loaded 2-core machine.
+"""
+
+from __future__ import annotations
+
+import os
+
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")  # effective only if numpy is not loaded yet
+
+import time  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+from hybrid_drake.config.locomotion_config import WbicConfig  # noqa: E402
+from hybrid_drake.control.wbic import WbicSolver  # noqa: E402
+from hybrid_drake.model import kinematics  # noqa: E402
+from hybrid_drake.model.estimated_state import initial_estimate  # noqa: E402
+from hybrid_drake.model.robot_model import RobotModel  # noqa: E402
+
+SCHEDULES = {"trot": np.array([1, 0, 0, 1]), "stand": np.array([1, 1, 1, 1])}
+
+
+def bench_wbic(n: int = 2000, robot_name: str = "wheeled_mini_cheetah", seed: int = 0) -> dict[str, dict[str, float]]:
+    """{schedule: {p50_ms, p99_ms, qp_failures}} over n ticks each (after 50 warm-up ticks)."""
+    robot = RobotModel.load(robot_name)
+    solver = WbicSolver(robot, WbicConfig())
+    h = robot.params.default_height
+    q_leg0 = kinematics.inverse_kinematics(robot.leg_geometry, robot.default_stance(h))[0].ravel()
+    rng = np.random.default_rng(seed)
+    mg = robot.total_mass * 9.81
+    out = {}
+    for name, contact in SCHEDULES.items():
+        f_cmd = np.outer(contact, [0.0, 0.0, mg / contact.sum()])
+        times, failures = [], 0
+        for k in range(n + 50):
+            est = initial_estimate()
+            est[2] = h + rng.normal(0, 0.005)
+            est[3:6] = rng.normal(0, 0.1, 3)
+            est[16:19] = rng.normal(0, 0.2, 3)
+            q_leg = q_leg0 + rng.normal(0, 0.02, 12)
+            qd_leg = rng.normal(0, 0.5, 12)
+            wheel = rng.normal(0, 5.0, 4)
+            x_cmd = np.zeros(18)
+            x_cmd[5], x_cmd[9] = h, 0.5
+            solver.wb.update(*solver.wb.configuration(est, q_leg0, np.zeros(12), np.zeros(4)))
+            feet = np.array([solver.wb.contact_point(i) for i in range(4)]) + [0.0, 0.0, 0.03]
+            z = np.zeros((4, 3))
+            start = time.perf_counter()
+            q, v = solver.wb.configuration(est, q_leg, qd_leg, wheel)
+            r = solver.solve(q, v, contact, x_cmd, feet, z, z, f_cmd)
+            if k >= 50:
+                times.append(time.perf_counter() - start)
+                failures += not r.qp_ok
+        t = np.array(times) * 1e3
+        out[name] = {"p50_ms": float(np.percentile(t, 50)), "p99_ms": float(np.percentile(t, 99)),
+                     "qp_failures": failures}
+    return out
+
+
+if __name__ == "__main__":
+    for schedule, row in bench_wbic().items():
+        print(f"{schedule:6s} p50 {row['p50_ms']:.3f} ms  p99 {row['p99_ms']:.3f} ms  qp failures {row['qp_failures']}")
