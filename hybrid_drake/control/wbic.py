@@ -94,7 +94,7 @@ class WbicSolver:
         self.wb = WholeBodyModel(robot)
         nv = self.wb.nv
         self._eye = np.eye(nv)
-        # Kinematic-pass column scale (wbic_motion_scale): wheels roll instead of the legs sweeping.
+        # Kinematic-pass column scale (wheel_motion_scale): wheels roll instead of the legs sweeping.
         self._scale = np.ones(nv)
         self._scale[self.wb.v_wheel] = cfg.wheel_motion_scale
         self._qps = {n: ReactionForceQp(n, cfg.mu, cfg.f_max, cfg.qp_eps, cfg.qp_max_iter) for n in range(1, 5)}

@@ -32,7 +32,7 @@ class ReactionForceQp:
 
     `solve` returns (delta_f (6), delta_fr (3 n_c), ok). The sparsity pattern is fixed at set-up:
     the dynamics rows are dense (every entry stored, zero or not) and the pyramid rows constant,
-    so each tick updates only q-free data: the dynamics block of A and the bounds.
+    so each tick updates only the dynamics block of A and the bounds.
     """
 
     def __init__(self, n_contacts: int, mu: float, f_max: float, eps: float, max_iter: int):
