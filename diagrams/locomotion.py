@@ -10,11 +10,15 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
 from pydrake.systems.framework import DiagramBuilder, LeafSystem, OutputPort
 
 from hybrid_drake.config.controller_config import ControllerConfig
 from hybrid_drake.control.mpc import FAULT_CAUSES as MPC_FAULTS
 from hybrid_drake.control.mpc_system import Mpc
+from hybrid_drake.control.wbic_system import FAULT_CAUSES as WBIC_FAULTS
+from hybrid_drake.control.wbic_system import Wbic
+from hybrid_drake.control.wheel_controller import WheelController
 from hybrid_drake.model.robot_model import RobotModel
 from hybrid_drake.planning.footstep_system import FootstepPlanner
 from hybrid_drake.planning.trajectory_contact_system import TrajectoryContactPlanner
@@ -27,19 +31,22 @@ class LocomotionParts:
     planner: TrajectoryContactPlanner
     footstep: FootstepPlanner
     mpc: Mpc
-    wbic: LeafSystem | None = None
-    wheel: LeafSystem | None = None
+    wbic: Wbic
+    wheel: WheelController
 
 
 def locomotion_faults() -> dict[str, tuple[str, ...]]:
     """The blocks of the locomotion controller that report faults, with their causes (for the arbiter)."""
-    out = {"mpc": tuple(MPC_FAULTS)}
-    try:
-        from hybrid_drake.control.wbic_system import FAULT_CAUSES as WBIC_FAULTS
-    except ImportError:
-        return out
-    out["wbic"] = tuple(WBIC_FAULTS)
-    return out
+    return {"mpc": tuple(MPC_FAULTS), "wbic": tuple(WBIC_FAULTS)}
+
+
+def locomotion_gains(cfg: ControllerConfig) -> np.ndarray:
+    """kp (16) then kd (16) for the drives while the locomotion controller runs: the WBIC's low leg
+    gains (Cheetah-Software's), the wheels' velocity loop as in stand/hold."""
+    legs = len(cfg.gains.per_joint()[0]) // 4
+    kp = [*cfg.wbic.joint_kp, cfg.wheel.ki] * legs
+    kd = [*cfg.wbic.joint_kd, cfg.gains.kd_wheel] * legs
+    return np.array(kp + kd, dtype=float)
 
 
 def add_locomotion(builder: DiagramBuilder, robot: RobotModel, cfg: ControllerConfig, sensors: dict[str, OutputPort],
@@ -62,12 +69,7 @@ def add_locomotion(builder: DiagramBuilder, robot: RobotModel, cfg: ControllerCo
     builder.Connect(footstep.GetOutputPort("feet_plan"), mpc.GetInputPort("feet_plan"))
     builder.Connect(estimated_state, mpc.GetInputPort("estimated_state"))
     builder.Connect(mpc.GetOutputPort("fault"), arbiter.GetInputPort("fault_mpc"))
-    parts = LocomotionParts(planner, footstep, mpc)
-    try:
-        from hybrid_drake.control.wbic_system import Wbic, WheelController
-    except ImportError:  # not landed yet: the arbiter keeps stand/hold
-        return parts
-    wbic = builder.AddNamedSystem("wbic", Wbic(robot, cfg.wbic, cfg.rates.wbic_hz, offset_s=STAGES["wbic"] * d))
+    wbic = builder.AddNamedSystem("wbic", Wbic(robot, cfg.wbic, n, cfg.rates.wbic_hz, offset_s=STAGES["wbic"] * d))
     for port, source in (("body_plan", planner.GetOutputPort("body_plan")),
                          ("feet_plan", footstep.GetOutputPort("feet_plan")),
                          ("mpc_forces", mpc.GetOutputPort("mpc_forces")), ("estimated_state", estimated_state),
@@ -77,7 +79,8 @@ def add_locomotion(builder: DiagramBuilder, robot: RobotModel, cfg: ControllerCo
         builder.Connect(source, wbic.GetInputPort(port))
     builder.Connect(wbic.GetOutputPort("fault"), arbiter.GetInputPort("fault_wbic"))
     wheel = builder.AddNamedSystem("wheel_controller", WheelController(
-        robot, cfg.wbic, cfg.rates.wbic_hz, offset_s=STAGES["wheel"] * d))
+        robot, n, cfg.rates.wbic_hz, offset_s=STAGES["wheel"] * d, integrator_limit=cfg.wheel.integrator_limit,
+        damping_feedforward=cfg.wheel.feedforward, joint_gains=locomotion_gains(cfg)))
     for port, source in (("wbic_command", wbic.GetOutputPort("wbic_command")),
                          ("feet_plan", footstep.GetOutputPort("feet_plan")), ("estimated_state", estimated_state),
                          ("leg_joint_position", sensors["leg_joint_position"]),
@@ -86,5 +89,4 @@ def add_locomotion(builder: DiagramBuilder, robot: RobotModel, cfg: ControllerCo
     for port in ("joint_desired_state", "joint_feedforward_torque", "joint_gains"):
         builder.Connect(wheel.GetOutputPort(port), arbiter.GetInputPort(f"locomotion_{port}"))
     builder.Connect(planner.GetOutputPort("contact_schedule"), arbiter.GetInputPort("locomotion_contact_schedule"))
-    parts.wbic, parts.wheel = wbic, wheel
-    return parts
+    return LocomotionParts(planner, footstep, mpc, wbic, wheel)

@@ -8,7 +8,6 @@ the traceback goes to error.log in the output folder, or to a temporary file).
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 import tempfile
 import traceback
@@ -83,10 +82,7 @@ def _cmd_hardware(args: argparse.Namespace) -> int:
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
-    # One BLAS thread, set before numpy is first imported (it reads these once, at load).
-    for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
-        os.environ[var] = "1"
-    from hybrid_drake.app.bench import run_benchmarks
+    from hybrid_drake.app.bench import run_benchmarks  # BLAS is pinned by importing hybrid_drake
 
     return run_benchmarks(quick=args.quick, out=args.out)
 

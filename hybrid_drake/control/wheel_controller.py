@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
 
-from hybrid_drake.control.stand_hold import limit_command
+from hybrid_drake.control.stand_hold import integrate_wheel, limit_command
 from hybrid_drake.model.contact_velocity import rolling_radius
 from hybrid_drake.model.estimated_state import ESTIMATE_SIZE, QUATERNION, RPY
 from hybrid_drake.model.kinematics import LegGeometry
@@ -48,17 +48,6 @@ def wheel_rates(geom: LegGeometry, R_WB: np.ndarray, v_feet_G: np.ndarray, q_aba
     return -v_B[:, 0] / rolling_radius(geom, q_abad, roll)
 
 
-def integrate_wheel_angle(q_prev: np.ndarray, v_des: np.ndarray, q_meas: np.ndarray, dt: float,
-                          limit: float) -> np.ndarray:
-    """Desired wheel angles, the integral of the desired rates (the ODrive's velocity integrator
-    needs a position), pulled to within `limit` rad of the measured angle (anti-windup: a blocked
-    or slipping wheel). A non-finite measurement skips the pull for that tick. Same rule as the
-    hold behaviour's wheel integrator, so a hand-over keeps the wheels' command continuous."""
-    q = q_prev + v_des * dt
-    ref = np.where(np.isfinite(q_meas), q_meas, q)
-    return np.clip(q, ref - limit, ref + limit)
-
-
 class WheelController(LeafSystem):
     """Joint command of the locomotion controller: legs from the WBIC, wheels from Eq. 5.53/5.54.
 
@@ -71,12 +60,14 @@ class WheelController(LeafSystem):
     Output ports (discrete state, updated at `rate_hz` with `offset_s`; put it just after the WBIC's):
       joint_desired_state (32): q (16) then qdot (16), leg-major FR, FL, HR, HL x (abad, hip, knee, wheel).
       joint_feedforward_torque (16)
+      joint_gains (32): the drives' kp (16) then kd (16) while the locomotion controller runs (constant).
     Every output is finite and within the URDF's limits (stand_hold.limit_command); until the first
     tick they hold the resting pose with zero rates and torques, as StandHold does.
     """
 
     def __init__(self, robot: RobotModel, horizon_steps: int, rate_hz: float, offset_s: float = 0.0,
-                 integrator_limit: float = 0.5, damping_feedforward: bool = True):
+                 integrator_limit: float = 0.5, damping_feedforward: bool = True,
+                 joint_gains: np.ndarray | None = None):
         super().__init__()
         self._geom = robot.leg_geometry
         self._dt = 1.0 / rate_hz
@@ -104,6 +95,8 @@ class WheelController(LeafSystem):
         self.DeclarePeriodicDiscreteUpdateEvent(self._dt, offset_s, self._update)
         self.DeclareStateOutputPort("joint_desired_state", self._desired)
         self.DeclareStateOutputPort("joint_feedforward_torque", self._tau)
+        gains = np.zeros(2 * N_JOINTS) if joint_gains is None else np.asarray(joint_gains, dtype=float)
+        self.DeclareStateOutputPort("joint_gains", self.DeclareDiscreteState(gains))  # constant
 
     def command(self, wbic_command: np.ndarray, v_feet_G: np.ndarray, est: np.ndarray, q_leg: np.ndarray,
                 wheel_q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -132,7 +125,7 @@ class WheelController(LeafSystem):
         v_feet = self._feet.Eval(context)[self._v_at:self._v_at + 12]
         desired, tau, rates = self.command(self._cmd.Eval(context), v_feet, self._est.Eval(context),
                                            self._q_meas.Eval(context), wheel_q)
-        new_q = integrate_wheel_angle(wheel_q, rates, wheel_meas, self._dt, self._limit)
+        new_q = integrate_wheel(wheel_q, rates, wheel_meas, self._dt, self._limit)
         desired[3:16:4] = new_q
         state.set_value(self._desired, desired)
         state.set_value(self._tau, tau)
