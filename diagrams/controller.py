@@ -99,6 +99,7 @@ def build_controller(robot: RobotModel, cfg: ControllerConfig, *, estimators: bo
         builder.ExportOutput(loco.planner.GetOutputPort("body_plan"), "body_plan")
         builder.ExportOutput(loco.footstep.GetOutputPort("feet_plan"), "feet_plan")
         builder.ExportOutput(loco.mpc.GetOutputPort("mpc_forces"), "mpc_forces")
+        builder.ExportOutput(loco.wbic.GetOutputPort("wbic_command"), "wbic_command")
     diagram = builder.Build()
     diagram.set_name("controller")
     return ControllerParts(diagram, modifier, hold, arbiter, parts, loco)

@@ -126,6 +126,9 @@ def build_simulation(scenario: Scenario, robot: RobotModel, cfg: ControllerConfi
         loggers[name] = LogVectorOutput(port, builder, log_period)
     for name in ("controller_mode", "faults", "contact_schedule"):
         loggers[name] = LogVectorOutput(controller.diagram.GetOutputPort(name), builder, log_period)
+    if controller.locomotion is not None:
+        for name in ("body_plan", "feet_plan", "mpc_forces", "wbic_command"):
+            loggers[name] = LogVectorOutput(controller.diagram.GetOutputPort(name), builder, log_period)
     names = ("estimated_state", "estimated_state_shadow", "estimator_diagnostics", "estimator_diagnostics_shadow")
     for name in names if estimators else ():
         loggers[name] = LogVectorOutput(controller.diagram.GetOutputPort(name), builder, log_period)
