@@ -76,7 +76,9 @@ def build_hardware_diagram(cfg: HardwareConfig, robot: RobotModel, limits: Joint
         raise ValueError("limits carry other joint gains than the controller config's `gains`")
     builder = DiagramBuilder()
     hw = builder.AddNamedSystem("robot_hardware", RobotHardware(cfg, limits, buses, imu, clock or time.perf_counter))
-    controller = build_controller(robot, ctrl)
+    # Stand/hold only on the robot's clock for now: the locomotion controller (~2 ms a tick in
+    # Python) cannot hold the 500 Hz deadline in this process (issue #13 moves the MPC out).
+    controller = build_controller(robot, ctrl, locomotion=False)
     builder.AddSystem(controller.diagram)
     for name in ROBOT_OUTPUTS:
         builder.Connect(hw.GetOutputPort(name), controller.diagram.GetInputPort(name))

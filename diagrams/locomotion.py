@@ -63,6 +63,7 @@ def add_locomotion(builder: DiagramBuilder, robot: RobotModel, cfg: ControllerCo
         cfg.footstep, robot.leg_geometry, n, cfg.rates.wbic_hz, offset_s=STAGES["footstep"] * d))
     builder.Connect(planner.GetOutputPort("body_plan"), footstep.GetInputPort("body_plan"))
     builder.Connect(estimated_state, footstep.GetInputPort("estimated_state"))
+    builder.Connect(sensors["leg_joint_position"], footstep.GetInputPort("leg_joint_position"))
 
     mpc = builder.AddNamedSystem("mpc", Mpc(robot, cfg.mpc, cfg.rates.mpc_hz, offset_s=STAGES["mpc"] * d))
     builder.Connect(planner.GetOutputPort("body_plan"), mpc.GetInputPort("body_plan"))

@@ -7,8 +7,11 @@ rate, is recomputed only when a new body_plan arrives (its t_plan changes) and h
 Context in between; the feet command is evaluated every tick at the time since the plan.
 One block instead of two keeps the lift-off/touch-down bookkeeping in one place.
 
-Lift-off and touch-down positions come from the estimate's contact points (the wheel-aware
-kinematics of Eq. 4.4 mapped to G by the estimator), so the block needs no joint input.
+Measured feet: with `leg_joint_position` connected, the wheels' touch-down points are the
+wheel-aware kinematics of Eq. 4.4 on the encoders, placed in G by the estimated body pose
+(`measured_feet`); unconnected, the estimate's contact points. The kinematic form is exact at
+touch-down, where the estimator's contact states still carry their large swing-phase variance,
+and it is what the stance anchors (the MPC's moment arms) follow every tick.
 """
 
 from __future__ import annotations
@@ -25,7 +28,7 @@ from hybrid_drake.model.estimated_state import (
     RPY,
     VELOCITY,
 )
-from hybrid_drake.model.kinematics import LegGeometry
+from hybrid_drake.model.kinematics import LegGeometry, touchdown_point
 from hybrid_drake.planning.footstep_planner import (
     feet_command,
     feet_trajectory,
@@ -48,10 +51,18 @@ def footstep_state_size(n: int) -> int:
     return _P_REF + 12 * n
 
 
+def measured_feet(geom: LegGeometry, estimate: np.ndarray, q_legs: np.ndarray) -> np.ndarray:
+    """Touch-down points (4, 3) in G: Eq. 4.4 on the measured joint angles, hip offsets, rotated and
+    moved by the estimated body pose (Eq. 4.1)."""
+    p_b = touchdown_point(geom, np.asarray(q_legs, dtype=float).reshape(4, 3)) + geom.hip_offsets
+    return estimate[POSITION] + p_b @ rotation_rpy(estimate[RPY]).T
+
+
 def footstep_tick(cfg: FootstepConfig, p_sh: np.ndarray, state: np.ndarray, plan_vec: np.ndarray,
                   estimate: np.ndarray, assistant: np.ndarray, n: int, t: float,
-                  dt_tick: float) -> tuple[np.ndarray, np.ndarray]:
-    """One tick at time t: (new footstep state, FeetPlan vector)."""
+                  dt_tick: float, feet: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """One tick at time t: (new footstep state, FeetPlan vector). feet (4, 3): measured touch-down
+    points in G (`measured_feet`); None uses the estimate's contact points."""
     plan = BodyPlan.unpack(plan_vec, n)
     z_apex, v_assist = assistant[:4], assistant[4:].reshape(4, 3)
     tau = max(0.0, t - plan.t_plan)
@@ -59,7 +70,7 @@ def footstep_tick(cfg: FootstepConfig, p_sh: np.ndarray, state: np.ndarray, plan
     s = state.copy()
     anchor, lift_off = s[_ANCHOR].reshape(4, 3), s[_LIFT].reshape(4, 3)
     landing, ground = s[_LAND].reshape(4, 3), s[_GROUND]
-    cp = estimate[CONTACT_POINTS].reshape(4, 3)
+    cp = estimate[CONTACT_POINTS].reshape(4, 3) if feet is None else feet
     p_est, rpy_est = estimate[POSITION], estimate[RPY]
     measured_rel = cp - p_est - p_sh @ rotation_rpy(rpy_est).T  # p_hat of the wheels now (R, from the shoulder)
     theta0, p0, theta_dot, p_dot = plan_origin(plan)
@@ -74,10 +85,12 @@ def footstep_tick(cfg: FootstepConfig, p_sh: np.ndarray, state: np.ndarray, plan
     touch = ~prev_c & now_c
     ground = np.where(lift | touch, cp[:, 2], ground)
     lift_off = np.where(lift[:, None], measured_rel, lift_off)
-    # Stance: moves with v_d in G (Eq. 5.30 read in G); re-anchored on touch-down or a large slip.
+    # Stance: moves with v_d in G (Eq. 5.30 read in G); re-anchored on touch-down or a large slip,
+    # and held on the measured wheel every tick when the kinematics are available.
     anchor = anchor + np.where(prev_c[:, None] & now_c[:, None], plan.v_drive * dt_tick, 0.0)
     slip = np.linalg.norm(anchor[:, :2] - cp[:, :2], axis=1) > cfg.reanchor_distance
-    anchor = np.where((touch | slip)[:, None], cp, anchor)
+    follow = now_c if feet is not None else np.zeros(4, dtype=bool)
+    anchor = np.where((touch | slip | follow)[:, None], cp, anchor)
     anchor[:, 2] = np.where(now_c, ground, anchor[:, 2])
 
     # Landing target of the swinging legs (Eq. 5.23 from the estimate), frozen once xy has arrived.
@@ -108,6 +121,7 @@ class FootstepPlanner(LeafSystem):
     Input ports:
       body_plan (BodyPlan.size(N)), from TrajectoryContactPlanner
       estimated_state (EstimatedState layout)
+      leg_joint_position (12, optional): the encoders, for the measured feet (module docstring).
       assistant_command (16, optional): z_apex per leg, then the corrective foot velocity p_dot_assistant
         (4, 3) in G of Eq. 5.37. Unconnected: swing_height from the config and zero correction.
     Output ports (state output, written by the periodic update):
@@ -120,11 +134,12 @@ class FootstepPlanner(LeafSystem):
                  offset_s: float = 0.0):
         super().__init__()
         self._cfg, self._n, self._dt = cfg, int(horizon_steps), 1.0 / rate_hz
-        self._p_sh = shoulders(geom)
+        self._p_sh, self._geom = shoulders(geom), geom
         self._default_assist = np.concatenate([np.full(4, cfg.swing_height), np.zeros(12)])
         self._plan = self.DeclareVectorInputPort("body_plan", BodyPlan.size(self._n))
         self._est = self.DeclareVectorInputPort("estimated_state", ESTIMATE_SIZE)
         self._assist = self.DeclareVectorInputPort("assistant_command", ASSISTANT_SIZE)
+        self._q_legs = self.DeclareVectorInputPort("leg_joint_position", 12)
         self._state = self.DeclareDiscreteState(footstep_state_size(self._n))
         self._out = self.DeclareDiscreteState(FeetPlan.size(self._n))
         self.DeclarePeriodicDiscreteUpdateEvent(self._dt, offset_s, self._update)
@@ -132,8 +147,12 @@ class FootstepPlanner(LeafSystem):
 
     def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
         assist = self._assist.Eval(context) if self._assist.HasValue(context) else self._default_assist
+        est = self._est.Eval(context)
+        feet = None
+        if self._q_legs.HasValue(context):
+            q = self._q_legs.Eval(context)
+            feet = measured_feet(self._geom, est, q) if np.all(np.isfinite(q)) else None
         new, out = footstep_tick(self._cfg, self._p_sh, context.get_discrete_state(self._state).get_value(),
-                                 self._plan.Eval(context), self._est.Eval(context), assist, self._n,
-                                 context.get_time(), self._dt)
+                                 self._plan.Eval(context), est, assist, self._n, context.get_time(), self._dt, feet)
         discrete_state.set_value(self._state, new)
         discrete_state.set_value(self._out, out)
