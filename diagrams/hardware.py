@@ -26,18 +26,21 @@ from hybrid_drake.config.controller_config import ControllerConfig, load_control
 from hybrid_drake.config.typed_yaml import ConfigError
 from hybrid_drake.diagrams.controller import ControllerParts, build_controller
 from hybrid_drake.hardware.config import HardwareConfig, load_hardware_config
+from hybrid_drake.hardware.fault_injection import CONTROLLER_FAULTS, CommandFaults, apply_robot_faults
 from hybrid_drake.hardware.imu import ImuDriver, make_imu
-from hybrid_drake.hardware.robot_hardware import RobotHardware, loop_timing, send_frames
+from hybrid_drake.hardware.robot_hardware import RobotHardware, loop_timing
 from hybrid_drake.hardware.safety import JointLimits, Mode
 from hybrid_drake.hardware.session import (
     LoopClock,
     close_buses,
     new_virtual_prefix,
     open_buses,
+    send_each,
     shut_down,
     sleep_pump,
     start_up,
 )
+from hybrid_drake.hardware.stop import EXIT_FAULT, EXIT_SIGNAL_BASE, StopReason, StopSignals, exception_reason
 from hybrid_drake.model.robot_interface import ROBOT_INPUTS, ROBOT_OUTPUTS
 from hybrid_drake.model.robot_model import RobotModel
 from hybrid_drake.planning.command_source import add_command_timeline
@@ -80,8 +83,14 @@ def build_hardware_diagram(cfg: HardwareConfig, robot: RobotModel, limits: Joint
     builder.AddSystem(controller.diagram)
     for name in ROBOT_OUTPUTS:
         builder.Connect(hw.GetOutputPort(name), controller.diagram.GetInputPort(name))
+    command_source = controller.diagram
+    if any(f.kind in CONTROLLER_FAULTS for f in cfg.faults):  # test runs only (virtual bus)
+        command_source = builder.AddNamedSystem("command_faults", CommandFaults(
+            cfg.faults, list(robot.joint_names), 1.0 / cfg.loop_rate_hz))
+        for name in ROBOT_INPUTS:
+            builder.Connect(controller.diagram.GetOutputPort(name), command_source.GetInputPort(name))
     for name in ROBOT_INPUTS:
-        builder.Connect(controller.diagram.GetOutputPort(name), hw.GetInputPort(name))
+        builder.Connect(command_source.GetOutputPort(name), hw.GetInputPort(name))
     user = add_command_timeline(builder, cfg.commands, duration)
     builder.Connect(user, controller.diagram.GetInputPort("user_command"))
     estop = builder.AddNamedSystem("estop_button", ConstantVectorSource([0.0]))
@@ -97,119 +106,168 @@ OnTick = Callable[[float, RunHandle], None]
 def run_session(cfg: HardwareConfig, virtual: bool, duration: float | None, *, prefix: str | None = None,
                 on_tick: OnTick | None = None, realtime_rate: float | None = None,
                 before_start: Callable[[object], None] | None = None) -> dict:
-    """One run; returns the summary (frames, faults, loop timing, ...). `realtime_rate`
-    overrides the config's (0: as fast as possible, no deadline watchdog; for tests)."""
+    """One run; returns the summary (frames, faults, loop timing, why it stopped, ...).
+    `realtime_rate` overrides the config's (0: as fast as possible, no deadline watchdog; for
+    tests). SIGINT and SIGTERM stop the loop within a tick and go through the shutdown."""
     if realtime_rate is not None:
         cfg = dataclasses.replace(cfg, realtime_rate=realtime_rate)
     robot = RobotModel.load(cfg.robot)
     ctrl = load_controller_config(robot.name)
     limits = JointLimits.from_config(cfg, robot, gains=ctrl.gains)
-    vrobot = None
-    if virtual:
-        from hybrid_drake.hardware.virtual_robot import VirtualRobot
+    stop = StopSignals()
+    with stop.install():
+        vrobot = None
+        if virtual:
+            from hybrid_drake.hardware.virtual_robot import VirtualRobot
 
-        prefix = prefix or new_virtual_prefix()
-        vrobot = VirtualRobot(cfg, robot, prefix)
-        if before_start is not None:
-            before_start(vrobot)
-        clock = LoopClock()
+            prefix = prefix or new_virtual_prefix()
+            vrobot = VirtualRobot(cfg, robot, prefix)
+            if before_start is not None:
+                before_start(vrobot)
+            clock = LoopClock()
 
-        def pump(dt: float) -> None:
-            clock.run_excluded(vrobot.advance_by, dt)
-    else:
-        pump, clock = sleep_pump, None
-    imu = make_imu(cfg.imu, vrobot.imu if vrobot is not None else None)
-    buses: dict = {}
-    try:
-        buses = open_buses(cfg, prefix if virtual else None)
-        return _run(cfg, robot, ctrl, limits, buses, imu, vrobot, pump, clock, duration, on_tick)
-    finally:
-        close_buses(buses)
-        imu.close()
-        if vrobot is not None:
-            vrobot.close()
+            def pump(dt: float) -> None:
+                clock.run_excluded(vrobot.advance_by, dt)
+        else:
+            pump, clock = sleep_pump, None
+        imu = make_imu(cfg.imu, vrobot.imu if vrobot is not None else None)
+        buses: dict = {}
+        try:
+            buses = open_buses(cfg, prefix if virtual else None)
+            return _run(cfg, robot, ctrl, limits, buses, imu, vrobot, pump, clock, duration, on_tick, stop)
+        finally:
+            close_buses(buses)
+            imu.close()
+            if vrobot is not None:
+                vrobot.close()
 
 
-def _run(cfg, robot, ctrl, limits, buses, imu, vrobot, pump, clock, duration, on_tick) -> dict:
+def _run(cfg, robot, ctrl, limits, buses, imu, vrobot, pump, clock, duration, on_tick, stop: StopSignals) -> dict:
     wall0 = time.perf_counter()
     station = build_hardware_diagram(cfg, robot, limits, buses, imu, duration if duration else 3600.0, clock, ctrl)
     hw = station.hardware
+    summary: dict = {}
+    faults: list[dict] = []
     try:
         start = start_up(hw.drives, buses, imu, limits, cfg, pump)
-    except KeyboardInterrupt:
-        send_frames(buses, hw.drives.exit_frames())
-        raise
-    summary = {"startup": {"ok": start.ok, "frames_sent": start.frames_sent,
-                           "frames_received": start.frames_received}}
-    faults = [f.as_dict() for f in start.faults]
-    frames_sent, frames_received, malformed = start.frames_sent, start.frames_received, start.malformed
-    q_last = np.zeros(16)
-    loop_mode = Mode.OFF
-    if start.ok:
-        simulator = Simulator(station.diagram)
-        context = simulator.get_mutable_context()
-        hw_context = hw.GetMyMutableContextFromRoot(context)
-        hw.set_initial_state(hw_context, start.readings, start.imu, 0.0)
-        offset = vrobot.time if vrobot is not None else 0.0
-        handle = RunHandle(station, context, vrobot)
+    except BaseException as err:  # noqa: BLE001 (some drives may be in motor mode already)
+        stop.in_shutdown = True
+        send_each(buses, hw.drives.exit_frames())
+        reason = exception_reason(err, 0.0)
+        summary["startup"] = {"ok": False, "frames_sent": 0, "frames_received": 0}
+        summary["frames"] = {"sent": 0, "received": 0, "malformed": 0}
+        return _finish(summary, faults + [reason.fault()], reason, wall0, vrobot)
+    summary["startup"] = {"ok": start.ok, "frames_sent": start.frames_sent, "frames_received": start.frames_received}
+    faults += [f.as_dict() for f in start.faults]
+    frames = [start.frames_sent, start.frames_received, start.malformed]
+    if not start.ok:
+        reason = StopReason("fault", f"start-up: {start.faults[0].cause}", EXIT_FAULT)
+    else:
+        loop = _loop(cfg, station, start, vrobot, clock, duration, on_tick, stop)
+        summary["loop"], summary["timing"] = loop.summary, loop.timing
+        faults += loop.faults
+        frames = [a + b for a, b in zip(frames, loop.frames, strict=True)]
+        reason = loop.reason
+        stop.in_shutdown = True
+        end = shut_down(hw.drives, buses, limits, cfg, pump, loop.q_last, damp=loop.mode is not Mode.OFF,
+                        stop=stop, estop=loop.estop, t0=loop.summary["duration_s"])
+        faults += [f.as_dict() for f in end.faults]
+        frames = [a + b for a, b in zip(frames, (end.frames_sent, end.frames_received, end.malformed), strict=True)]
+    summary["frames"] = dict(zip(("sent", "received", "malformed"), frames, strict=True))
+    return _finish(summary, faults, reason, wall0, vrobot)
 
-        def monitor(ctx):
-            t = ctx.get_time()
-            if vrobot is not None:
-                clock.run_excluded(vrobot.advance_to, t + offset)
-                st = hw.status(hw_context)
-                if st.wall_start is not None and cfg.realtime_rate > 0.0:  # the loop's own schedule
-                    clock.pace_until(st.wall_start + (t - st.t_start) / cfg.realtime_rate)
-            if on_tick is not None:
-                on_tick(t, handle)
-            return EventStatus.Succeeded()
 
-        simulator.set_monitor(monitor)
-        # On the robot Drake paces the loop; on the virtual bus the monitor does, on the loop
-        # clock that leaves out the simulated robot's own computation (LoopClock).
-        simulator.set_target_realtime_rate(cfg.realtime_rate if vrobot is None else 0.0)
-        interrupted = False
-        # Everything built so far is long-lived: keep the cyclic GC from walking it every few
-        # ticks (those walks were the loop's worst stalls, up to 5 ms).
-        gc.collect()
-        gc.freeze()
-        try:
-            simulator.Initialize()
-            simulator.ResetStatistics()  # Drake's real-time pacing starts here
-            end = math.inf if duration is None else duration
-            while context.get_time() < end:
-                simulator.AdvanceTo(min(end, context.get_time() + 1.0))
-        except KeyboardInterrupt:
-            interrupted = True
-            faults.append({"t": round(context.get_time(), 6), "block": "RobotHardware", "cause": "Ctrl-C"})
-        finally:
-            gc.unfreeze()
-        st = hw.status(hw_context)
-        faults += [f.as_dict() for f in st.faults]
-        c = hw.counters(hw_context)
-        frames_sent += int(c["frames_sent"])
-        frames_received += int(c["frames_received"])
-        malformed += int(c["malformed"])
-        loop_mode = st.mode
-        q_last = np.zeros(16)
-        q_last[~hw.drives.is_wheel] = hw.measured_leg_positions(hw_context)
-        summary["loop"] = {"duration_s": context.get_time(), "ticks": int(c["ticks"]),
-                           "limit_clamps": int(c["limit_clamps"]), "protocol_clamps": int(c["protocol_clamps"]),
-                           "send_errors": int(c["send_errors"]), "imu_samples": int(c["imu_samples"]),
-                           "final_mode": st.mode.name, "interrupted": interrupted}
-        summary["timing"] = loop_timing(hw, hw_context)
-        stop = shut_down(hw.drives, buses, limits, cfg, pump, q_last, damp=loop_mode is not Mode.OFF)
-        frames_sent += stop.frames_sent
-        frames_received += stop.frames_received
-        malformed += stop.malformed
-    summary.update({"frames": {"sent": frames_sent, "received": frames_received, "malformed": malformed},
-                    "faults": faults, "wall_time_s": time.perf_counter() - wall0})
+def _finish(summary: dict, faults: list[dict], reason: StopReason, wall0: float, vrobot) -> dict:
+    summary.update({"faults": faults, "stop": reason.as_dict(), "wall_time_s": time.perf_counter() - wall0})
     if vrobot is not None:
         s = vrobot.drive_states()
         summary["virtual"] = {"replies": s.replies, "dropped": s.dropped, "received": s.received,
                               "malformed": s.malformed, "base_xyz": vrobot.base_position().round(4).tolist(),
                               "active_drives": [n for n, a in vrobot.active().items() if a]}
     return summary
+
+
+@dataclass
+class LoopResult:
+    summary: dict
+    timing: dict
+    faults: list[dict]
+    frames: list[int]  # sent, received, malformed
+    reason: StopReason
+    mode: Mode
+    estop: bool
+    q_last: np.ndarray
+
+
+def _loop(cfg, station: HardwareStation, start, vrobot, clock, duration, on_tick, stop: StopSignals) -> LoopResult:
+    """The real-time loop, from a successful start-up until the first way out: the end of the
+    run, a fault's damping done (mode OFF), a signal, or an exception in any block."""
+    hw = station.hardware
+    simulator = Simulator(station.diagram)
+    context = simulator.get_mutable_context()
+    hw_context = hw.GetMyMutableContextFromRoot(context)
+    hw.set_initial_state(hw_context, start.readings, start.imu, 0.0)
+    offset = vrobot.time if vrobot is not None else 0.0
+    handle = RunHandle(station, context, vrobot)
+    injected = np.zeros(len(cfg.faults), bool)
+
+    def monitor(ctx):
+        t = ctx.get_time()
+        if vrobot is not None:
+            apply_robot_faults(cfg.faults, injected, t, vrobot, vrobot.prefix)
+            clock.run_excluded(vrobot.advance_to, t + offset)
+            st = hw.status(hw_context)
+            if st.wall_start is not None and cfg.realtime_rate > 0.0:  # the loop's own schedule
+                clock.pace_until(st.wall_start + (t - st.t_start) / cfg.realtime_rate)
+        if on_tick is not None:
+            on_tick(t, handle)
+        if stop.requested is not None or hw.status(hw_context).mode is Mode.OFF:
+            return EventStatus.ReachedTermination(hw, "stop")
+        return EventStatus.Succeeded()
+
+    simulator.set_monitor(monitor)
+    # On the robot Drake paces the loop; on the virtual bus the monitor does, on the loop
+    # clock that leaves out the simulated robot's own computation (LoopClock).
+    simulator.set_target_realtime_rate(cfg.realtime_rate if vrobot is None else 0.0)
+    error: StopReason | None = None
+    # Everything built so far is long-lived: keep the cyclic GC from walking it every few
+    # ticks (those walks were the loop's worst stalls, up to 5 ms).
+    gc.collect()
+    gc.freeze()
+    try:
+        simulator.Initialize()
+        simulator.ResetStatistics()  # Drake's real-time pacing starts here
+        end = math.inf if duration is None else duration
+        while context.get_time() < end and stop.requested is None and hw.status(hw_context).mode is not Mode.OFF:
+            simulator.AdvanceTo(min(end, context.get_time() + 1.0))
+    except BaseException as err:  # noqa: BLE001 (every way out goes through the shutdown)
+        error = exception_reason(err, context.get_time())
+    finally:
+        gc.unfreeze()
+    t = context.get_time()
+    st = hw.status(hw_context)
+    faults = [f.as_dict() for f in st.faults]
+    if error is not None:
+        reason = error
+        faults.append(error.fault())
+    elif st.faults:
+        first = st.faults[0]
+        reason = StopReason("fault", f"{first.block} at t={first.t:.3f} s: {first.cause}", EXIT_FAULT)
+    elif stop.requested is not None:
+        reason = StopReason("signal", f"{stop.requested} at t={t:.3f} s", EXIT_SIGNAL_BASE + stop.signum,
+                            "RobotHardware", stop.requested, t)
+        faults.append(reason.fault())
+    else:
+        reason = StopReason("end", f"end of the run at t={t:.3f} s", 0)
+    c = hw.counters(hw_context)
+    q_last = np.zeros(16)
+    q_last[~hw.drives.is_wheel] = hw.measured_leg_positions(hw_context)
+    summary = {"duration_s": t, "ticks": int(c["ticks"]),
+               "limit_clamps": int(c["limit_clamps"]), "protocol_clamps": int(c["protocol_clamps"]),
+               "send_errors": int(c["send_errors"]), "imu_samples": int(c["imu_samples"]),
+               "final_mode": st.mode.name, "interrupted": reason.kind in ("signal", "exception", "bus")}
+    frames = [int(c["frames_sent"]), int(c["frames_received"]), int(c["malformed"])]
+    return LoopResult(summary, loop_timing(hw, hw_context), faults, frames, reason, st.mode, st.estop, q_last)
 
 
 def format_summary(s: dict) -> str:
@@ -232,6 +290,7 @@ def format_summary(s: dict) -> str:
                      f"drives still active: {', '.join(v['active_drives']) or 'none'}")
     lines.append(f"faults: {len(s['faults'])}")
     lines += [f"  t={x['t']:.3f} s  {x['block']}: {x['cause']}" for x in s["faults"]]
+    lines.append(f"stopped: {s['stop']['text']}")
     return "\n".join(lines)
 
 
@@ -246,6 +305,8 @@ def run_hardware(config_path: str, bus: str | None, duration: float | None) -> i
         if bus is None and cfg.imu.driver == "simulated":
             raise ConfigError(config_path, "imu.driver",
                               "'simulated' needs --bus virtual; on the robot: microstrain_mip")
+        if bus is None and cfg.faults:
+            raise ConfigError(config_path, "faults", "injected faults need --bus virtual; on the robot: none")
     except ConfigError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
@@ -258,4 +319,5 @@ def run_hardware(config_path: str, bus: str | None, duration: float | None) -> i
         print(f"error: cannot open the robot's CAN buses or IMU ({config_path}): {err}", file=sys.stderr)
         return 1
     print(format_summary(summary))
-    return 0 if not summary["faults"] and summary["startup"]["ok"] else 1
+    code = summary["stop"]["exit_code"]
+    return code if code or (not summary["faults"] and summary["startup"]["ok"]) else EXIT_FAULT

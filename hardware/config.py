@@ -18,6 +18,7 @@ models/<robot>/controller.yaml, the same the simulated plant uses), which JointL
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
@@ -156,6 +157,26 @@ class VirtualConfig:
 
 
 @dataclass
+class InjectedFault:
+    """One fault injected on purpose (hardware/fault_injection.py); `--bus virtual` only."""
+
+    kind: Literal["nan_command", "inf_command", "block_exception", "silent", "garbage"]
+    t: float  # s, loop time at which it starts
+    joint: str = ""  # nan_command / inf_command / silent: which joint ("imu" for silent)
+    bus: str = ""  # garbage: which bus
+
+    def check(self) -> list[tuple[str, str]]:
+        out = []
+        if not (math.isfinite(self.t) and self.t >= 0.0):
+            out.append(("t", "must be a finite time >= 0 s"))
+        if self.kind in ("nan_command", "inf_command", "silent") and not self.joint:
+            out.append(("joint", f"{self.kind} needs the joint it hits"))
+        if self.kind == "garbage" and not self.bus:
+            out.append(("bus", "garbage needs the bus it is sent on"))
+        return out
+
+
+@dataclass
 class HardwareConfig:
     robot: str  # folder under models/
     buses: dict[str, BusConfig]
@@ -169,6 +190,8 @@ class HardwareConfig:
     virtual: VirtualConfig = field(default_factory=VirtualConfig)
     # User commands of a bounded run (scenario timeline format); none: stand up and hold.
     commands: list[CommandEntry] = field(default_factory=list)
+    # Faults injected on purpose (virtual bus only), e.g. [{kind: nan_command, t: 1.0, joint: FR_knee}].
+    faults: list[InjectedFault] = field(default_factory=list)
 
     def check(self) -> list[tuple[str, str]]:
         out = []
@@ -176,6 +199,12 @@ class HardwareConfig:
             out.append(("loop_rate_hz", "must be > 0"))
         if self.realtime_rate < 0.0:
             out.append(("realtime_rate", "must be >= 0"))
+        names = {j.joint for j in self.joints}
+        for k, f in enumerate(self.faults):
+            if f.joint and f.joint not in names | ({"imu"} if f.kind == "silent" else set()):
+                out.append((f"faults[{k}].joint", f"{f.joint!r} is not a joint of `joints`"))
+            if f.bus and f.bus not in self.buses:
+                out.append((f"faults[{k}].bus", f"{f.bus!r} is not a bus; buses: {', '.join(self.buses)}"))
         used: dict[str, dict[int, str]] = {name: {} for name in self.buses}
         for i, j in enumerate(self.joints):
             key = f"joints[{i}]"

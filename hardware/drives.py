@@ -106,6 +106,10 @@ class Drives:
         vel_gain = kd / j.gear_ratio**2 * TWO_PI  # N m / (turn/s) at the motor
         return [(j.bus, *odrive.set_vel_gains(j.id, vel_gain, 0.0))]
 
+    def estop_frames(self) -> list[Frame]:
+        """The ODrives' own stop (axis to idle with ESTOP_REQUESTED, latched until Clear_Errors)."""
+        return [(j.bus, *odrive.estop(j.id)) for j in self.joints if j.driver == "odrive"]
+
     def exit_frames(self, estop: bool = False) -> list[Frame]:
         out: list[Frame] = []
         for j in self.joints:

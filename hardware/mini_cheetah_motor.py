@@ -13,11 +13,13 @@ Special frames: seven 0xFF then 0xFC (enter motor mode), 0xFD (exit), 0xFE (set 
 The controller replies to every frame it receives, special frames included.
 
 Out-of-range values are clamped to the range and the number of clamped fields is
-returned, so the caller can count them; malformed frames raise `MalformedFrame`.
+returned, so the caller can count them; a non-finite value raises ValueError (no frame
+carries it); malformed frames raise `MalformedFrame`.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from enum import Enum
 
@@ -80,8 +82,8 @@ class MotorReply:
 
 
 def _clamp(x: float, lo: float, hi: float) -> tuple[float, int]:
-    if x != x:  # NaN: the safest value a command can carry is the bottom of the range
-        return lo, 1
+    if not math.isfinite(x):  # NaN has no safe value (its clamp would be a range edge)
+        raise ValueError(f"non-finite field {x}")
     if x < lo:
         return lo, 1
     if x > hi:

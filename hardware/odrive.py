@@ -5,8 +5,9 @@ message for node 0; a frame of node n has id `n << 5 | cmd_id`. Units are the OD
 own: turns, turns/s and N m at the motor; the conversion to the wheel joint (radians,
 direction, gear ratio) is the caller's (see `config.JointConfig`).
 
-Out-of-range velocities and torques are clamped to the axis limits and counted;
-malformed frames (unknown command, wrong length, garbage) raise `MalformedFrame`.
+Out-of-range velocities and torques are clamped to the axis limits and counted; a
+non-finite one raises ValueError (no frame carries it); malformed frames (unknown
+command, wrong length, garbage) raise `MalformedFrame`.
 """
 
 from __future__ import annotations
@@ -125,8 +126,8 @@ def decode(arb_id: int, data: bytes, remote: bool = False) -> OdriveFrame:
 
 
 def _clamp(x: float, limit: float) -> tuple[float, int]:
-    if x != x:
-        return 0.0, 1
+    if not math.isfinite(x):  # no safe value for NaN: the caller damps instead
+        raise ValueError(f"non-finite set-point {x}")
     if x > limit:
         return limit, 1
     if x < -limit:
@@ -158,6 +159,8 @@ def set_controller_mode(node_id: int, control: ControlMode, inp: InputMode) -> t
 
 def set_vel_gains(node_id: int, vel_gain: float, vel_integrator_gain: float) -> tuple[int, bytes]:
     """Velocity loop gains, N m / (turn/s) and N m / turn."""
+    if not (math.isfinite(vel_gain) and math.isfinite(vel_integrator_gain)):
+        raise ValueError(f"non-finite velocity gains {vel_gain}, {vel_integrator_gain}")
     return encode(node_id, Cmd.SET_VEL_GAINS, Vel_Gain=vel_gain, Vel_Integrator_Gain=vel_integrator_gain)
 
 

@@ -30,6 +30,7 @@ from hybrid_drake.hardware.safety import (
     deadline_step,
     limit_command,
     measured_limit_faults,
+    nonfinite_fields,
     watchdog,
 )
 from hybrid_drake.model.robot_interface import ROBOT_INPUTS, ROBOT_OUTPUTS
@@ -60,6 +61,8 @@ class Status:
     t_start: float = 0.0
     last_wall: float | None = None
     wheel_gains_damped: bool = False
+    estop: bool = False  # latched by the e-stop input; only a restart clears it
+    estop_sent: bool = False  # the ODrives' own Estop went out
 
     def __deepcopy__(self, memo) -> Status:
         return dataclasses.replace(self, faults=list(self.faults))  # Faults are immutable
@@ -92,8 +95,10 @@ class RobotHardware(LeafSystem):
       leg_joint_position (12), leg_joint_velocity (12), wheel_position (4), wheel_velocity (4).
 
     Every tick: read every bus and the IMU, run the watchdog (drives, IMU, loop deadline,
-    measured limits), then send one limited command frame per drive (or damping frames once
-    a fault has latched). Mode RUN -> DAMPING on a fault; SHUTDOWN -> OFF after the damping time.
+    measured limits, a non-finite command), then send one limited command frame per drive (or
+    damping frames once a fault has latched). Mode RUN -> DAMPING on a fault, RUN -> SHUTDOWN on
+    a request (e-stop); both -> OFF (every drive out of motor mode) after the damping time.
+    The e-stop latches: the ODrives get their own Estop at once and no set-point after it.
     """
 
     def __init__(self, cfg: HardwareConfig, limits: JointLimits, buses: dict[str, can.BusABC], imu: ImuDriver,
@@ -181,8 +186,12 @@ class RobotHardware(LeafSystem):
         sensors[SLICES["imu_angular_velocity"]] = s.angular_velocity
         sensors[SLICES["imu_linear_acceleration"]] = s.linear_acceleration
 
-    def _begin_shutdown(self, st: Status, t: float, cause: str) -> None:
-        if st.mode in (Mode.OFF, Mode.SHUTDOWN):
+    def _begin_shutdown(self, st: Status, t: float, cause: str, estop: bool = False) -> None:
+        if estop and not st.estop:
+            st.estop = True
+            if st.mode is Mode.DAMPING:  # already damping after a fault: still latch and name it
+                st.fault(t, "RobotHardware", cause)
+        if st.mode in (Mode.OFF, Mode.SHUTDOWN, Mode.DAMPING):
             return
         st.fault(t, "RobotHardware", cause)
         st.mode = Mode.SHUTDOWN
@@ -207,7 +216,7 @@ class RobotHardware(LeafSystem):
 
         s = self.cfg.safety
         if self._estop.HasValue(context) and self._estop.Eval(context)[0] > 0.5:
-            self._begin_shutdown(st, t, "e-stop")
+            self._begin_shutdown(st, t, "e-stop", estop=True)
         if st.mode is Mode.RUN:
             silent = watchdog(t, heard[:-1], self._names[:-1], s.motor_timeout)
             silent += ["imu"] if t - heard[-1] > s.imu_timeout else []
@@ -227,8 +236,10 @@ class RobotHardware(LeafSystem):
         cnt[C["send_errors"]] += failed
 
     def _damp(self, st: Status, t: float, cause: str) -> None:
+        """Latches a fault: damping from this tick on, out of motor mode after the damping time."""
         st.fault(t, "RobotHardware", cause)
         st.mode = Mode.DAMPING
+        st.shutdown_at = t + self.cfg.safety.shutdown_damping
 
     def _timing(self, st: Status, t: float, wall: float, cnt: np.ndarray, hist: np.ndarray) -> None:
         if st.last_wall is not None:
@@ -292,32 +303,48 @@ class RobotHardware(LeafSystem):
     def _frames(self, context: Context, st: Status, t: float, sensors: np.ndarray, cnt: np.ndarray) -> list[Frame]:
         if st.mode is Mode.OFF:
             return []
-        if st.mode is Mode.SHUTDOWN and t >= st.shutdown_at:
+        if st.mode is not Mode.RUN and t >= st.shutdown_at - 1e-9:
             st.mode = Mode.OFF
-            return self.drives.exit_frames()
+            return self.drives.exit_frames(estop=st.estop)
+        q_meas = self._measured(sensors)[0]
+        # At the first tick the controller (publishing from its state) has not run yet: damping.
+        if st.mode is Mode.RUN and t >= st.t_start + 0.5 * self._period:
+            cmd = self._limited_command(context, st, t, q_meas, cnt)
+            if cmd is not None:
+                out, clamped = self.drives.command_frames(*cmd)
+                cnt[C["protocol_clamps"]] += clamped
+                return out
         frames: list[Frame] = []
-        first = t < st.t_start + 0.5 * self._period
-        if st.mode is Mode.RUN and not first:
-            desired = self._desired.Eval(context)
-            q_meas = self._measured(sensors)[0]
-            e = self.cfg.safety.max_position_error
-            q_d = np.where(self.drives.is_wheel, desired[:16], np.clip(desired[:16], q_meas - e, q_meas + e))
-            n = int(np.count_nonzero(q_d != desired[:16]))
-            cmd, m = limit_command(self.limits, q_d, desired[16:], self._ff.Eval(context),
-                                   self.limits.kp, self.limits.kd)
-            cnt[C["limit_clamps"]] += n + m
-        elif st.mode is Mode.RUN:
-            # The controller publishes from its state: at the first tick it has not run yet.
-            cmd = damping_command(self.limits, self._measured(sensors)[0])
-        else:
-            cmd = damping_command(self.limits, self._measured(sensors)[0])
-            if not st.wheel_gains_damped:
+        if st.mode is not Mode.RUN:
+            if st.estop and not st.estop_sent:
+                st.estop_sent = True
+                frames += self.drives.estop_frames()
+            if not st.wheel_gains_damped and not st.estop:
                 st.wheel_gains_damped = True
                 for i in self._wheel:
                     frames += self.drives.wheel_gain_frames(int(i), float(self.limits.damping_kd[i]))
-        out, clamped = self.drives.command_frames(*cmd)
+        out, clamped = self.drives.command_frames(*damping_command(self.limits, q_meas))
         cnt[C["protocol_clamps"]] += clamped
+        if st.estop:  # the wheels are in their own stop: no more set-points for them
+            out = [f for i, f in enumerate(out) if not self.drives.is_wheel[i]]
         return frames + out
+
+    def _limited_command(self, context: Context, st: Status, t: float, q_meas: np.ndarray,
+                         cnt: np.ndarray) -> tuple[np.ndarray, ...] | None:
+        """The controller's command, limited; None (and a latched fault) if any value is not finite."""
+        desired = self._desired.Eval(context)
+        ff = self._ff.Eval(context)
+        bad = nonfinite_fields(self._names, desired, ff)
+        if bad:
+            more = f" (+{len(bad) - 3} more)" if len(bad) > 3 else ""
+            self._damp(st, t, f"non-finite command: {', '.join(bad[:3])}{more}")
+            return None
+        e = self.cfg.safety.max_position_error
+        q_d = np.where(self.drives.is_wheel, desired[:16], np.clip(desired[:16], q_meas - e, q_meas + e))
+        n = int(np.count_nonzero(q_d != desired[:16]))
+        cmd, m = limit_command(self.limits, q_d, desired[16:], ff, self.limits.kp, self.limits.kd)
+        cnt[C["limit_clamps"]] += n + m
+        return cmd
 
 
 def loop_timing(hw: RobotHardware, context: Context) -> dict[str, float]:

@@ -91,20 +91,30 @@ class JointLimits:
         return lim
 
 
+def nonfinite_fields(names: list[str] | tuple[str, ...], desired: np.ndarray, ff: np.ndarray) -> list[str]:
+    """'<joint> <field>=<value>' for every NaN or inf in a command (desired positions and
+    velocities, 32, then feed-forward torques, 16). Such a command has no safe reading:
+    the caller latches a fault and damps instead of limiting it."""
+    out = []
+    for x, field in ((desired[:16], "position"), (desired[16:32], "velocity"), (ff, "torque")):
+        out += [f"{names[i]} {field}={x[i]}" for i in np.flatnonzero(~np.isfinite(x))]
+    return out
+
+
 def limit_command(lim: JointLimits, q: np.ndarray, v: np.ndarray, tau: np.ndarray,
                   kp: np.ndarray, kd: np.ndarray) -> tuple[tuple[np.ndarray, ...], int]:
-    """Clamps a joint-side command (arrays of 16) into the limits; returns it and how many
-    values had to be changed. NaN becomes the safest value (hold position is unknown: the
-    lower bound of a finite range, 0 otherwise)."""
+    """Clamps a finite joint-side command (arrays of 16) into the limits; returns it and how
+    many values had to be changed. A non-finite value raises ValueError: clamping NaN would
+    turn it into a limit-edge command (check with `nonfinite_fields` first)."""
     out = []
     changed = 0
     for x, lo, hi in ((q, lim.q_lower, lim.q_upper), (v, -lim.v_max, lim.v_max), (tau, -lim.tau_max, lim.tau_max),
                       (kp, np.zeros(16), lim.kp), (kd, np.zeros(16), np.maximum(lim.kd, lim.damping_kd))):
         x = np.asarray(x, dtype=float)
-        bad = np.isnan(x)
-        fallback = np.where(np.isfinite(lo), lo, 0.0)
-        y = np.clip(np.where(bad, fallback, x), lo, hi)
-        changed += int(np.count_nonzero(bad | (y != x)))
+        if not np.all(np.isfinite(x)):
+            raise ValueError(f"non-finite command value(s) {x[~np.isfinite(x)]}: damp instead")
+        y = np.clip(x, lo, hi)
+        changed += int(np.count_nonzero(y != x))
         out.append(y)
     return tuple(out), changed
 

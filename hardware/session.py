@@ -6,7 +6,6 @@ virtual bus. Both sequences only send frames made by `Drives` and limited by `Jo
 
 from __future__ import annotations
 
-import math
 import time
 import uuid
 from collections.abc import Callable
@@ -17,11 +16,12 @@ import numpy as np
 
 from hybrid_drake.hardware import odrive
 from hybrid_drake.hardware.config import HardwareConfig
-from hybrid_drake.hardware.drives import AxisStatus, Drives, JointReading
+from hybrid_drake.hardware.drives import AxisStatus, Drives, Frame, JointReading
 from hybrid_drake.hardware.errors import MalformedFrame
 from hybrid_drake.hardware.imu import ImuDriver, ImuSample
 from hybrid_drake.hardware.robot_hardware import send_frames
 from hybrid_drake.hardware.safety import Fault, JointLimits, damping_command
+from hybrid_drake.hardware.stop import StopSignals
 
 Pump = Callable[[float], None]
 STARTUP_RETRY = 0.05  # s between repeated "enter motor mode" to drives that have not answered
@@ -121,28 +121,59 @@ def start_up(drives: Drives, buses: dict[str, can.BusABC], imu: ImuDriver, lim: 
     return res
 
 
+def send_each(buses: dict[str, can.BusABC], frames: list[Frame]) -> int:
+    """Sends every frame on its own, whatever the others do (shutdown: nothing may stop the
+    exit frames). Returns how many went out."""
+    sent = 0
+    for bus, arb, data in frames:
+        try:
+            buses[bus].send(can.Message(arbitration_id=arb, data=data, is_extended_id=False), timeout=0.0)
+            sent += 1
+        except Exception:  # noqa: BLE001 (a dead bus must not keep the other drives in motor mode)
+            pass
+    return sent
+
+
+def _careful(res: SequenceResult, t: float, what: str, fn: Callable[..., object], *args) -> None:
+    """Runs one step of the shutdown; a failure is recorded once per kind, never raised."""
+    try:
+        fn(*args)
+    except Exception as err:  # noqa: BLE001
+        cause = f"{what} failed: {type(err).__name__}: {err}"
+        if all(f.cause != cause for f in res.faults):
+            res.faults.append(Fault(t, "shutdown", cause))
+
+
 def shut_down(drives: Drives, buses: dict[str, can.BusABC], lim: JointLimits, cfg: HardwareConfig, pump: Pump,
-              q_last: np.ndarray, damp: bool = True) -> SequenceResult:
+              q_last: np.ndarray, damp: bool = True, stop: StopSignals | None = None, estop: bool = False,
+              t0: float = 0.0) -> SequenceResult:
     """Damping for `shutdown_damping` seconds (unless the loop already did it), then every
-    drive out of motor mode."""
+    drive out of motor mode (with the ODrives' own Estop when `estop`, or when a second
+    signal cut the damping short). Nothing that fails on the way stops the exit frames."""
     res = SequenceResult()
     dt = 1.0 / cfg.loop_rate_hz
-    if damp:
-        frames = []
-        for i in np.flatnonzero(drives.is_wheel):
-            frames += drives.wheel_gain_frames(int(i), float(lim.damping_kd[i]))
-        res.frames_sent += send_frames(buses, frames)[0]
-        try:
-            for _ in range(max(1, round(cfg.safety.shutdown_damping / dt))):
-                frames, _ = drives.command_frames(*damping_command(lim, q_last))
-                res.frames_sent += send_frames(buses, frames)[0]
-                pump(dt)
-                _drain(drives, buses, res)
-        except KeyboardInterrupt:  # a second Ctrl-C: straight out of motor mode
-            res.faults.append(Fault(math.nan, "shutdown", "Ctrl-C during damping"))
-    res.frames_sent += send_frames(buses, drives.exit_frames())[0]
-    pump(dt)
-    _drain(drives, buses, res)
+    hurried = False
+    try:
+        if damp:
+            frames = []
+            for i in np.flatnonzero(drives.is_wheel):
+                frames += drives.wheel_gain_frames(int(i), float(lim.damping_kd[i]))
+            res.frames_sent += send_each(buses, frames)
+            damping, _ = drives.command_frames(*damping_command(lim, q_last))
+            for k in range(max(1, round(cfg.safety.shutdown_damping / dt))):
+                res.frames_sent += send_each(buses, damping)
+                _careful(res, t0 + k * dt, "simulated robot step", pump, dt)
+                _careful(res, t0 + k * dt, "reading the buses", _drain, drives, buses, res)
+                if stop is not None and stop.hurry:  # a second Ctrl-C: the drives' own stop now
+                    hurried = True
+                    res.faults.append(Fault(t0 + k * dt, "shutdown", "second signal during damping: e-stop"))
+                    break
+    except BaseException as err:  # noqa: BLE001 (whatever it is, the exit frames below go out)
+        res.faults.append(Fault(t0, "shutdown", f"{type(err).__name__} during damping: {err}"))
+    finally:
+        res.frames_sent += send_each(buses, drives.exit_frames(estop=estop or hurried))
+        _careful(res, t0, "simulated robot step", pump, dt)
+        _careful(res, t0, "reading the buses", _drain, drives, buses, res)
     return res
 
 

@@ -254,7 +254,7 @@ class VirtualRobot:
     """The simulated robot: plant + sensors + emulated drives, on virtual channels `<prefix>-<bus>`."""
 
     def __init__(self, cfg: HardwareConfig, robot: RobotModel, prefix: str):
-        self.cfg, self.robot = cfg, robot
+        self.cfg, self.robot, self.prefix = cfg, robot, prefix
         self.buses = {name: can.Bus(interface="virtual", channel=f"{prefix}-{name}") for name in cfg.buses}
         self.imu = SimulatedImu()
         ctrl = load_controller_config(robot.name)
@@ -287,17 +287,27 @@ class VirtualRobot:
         self.context = self.simulator.get_mutable_context()
         initial_state(plant, plant.GetMyMutableContextFromRoot(self.context), robot)
         self.simulator.Initialize()
+        self._interrupted = False
 
     @property
     def time(self) -> float:
         return self.context.get_time()
 
     def advance_to(self, t: float) -> None:
+        if self._interrupted:
+            # A step cut short (an exception or a signal inside it) leaves Drake's Simulator
+            # refusing to go on until it is initialised again; the shutdown still needs it.
+            self.simulator.Initialize()
+            self._interrupted = False
         if t > self.context.get_time():
-            self.simulator.AdvanceTo(t)
+            try:
+                self.simulator.AdvanceTo(t)
+            except BaseException:
+                self._interrupted = True
+                raise
 
     def advance_by(self, dt: float) -> None:
-        self.simulator.AdvanceTo(self.context.get_time() + dt)
+        self.advance_to(self.context.get_time() + dt)
 
     def _states(self) -> DriveStates:
         return self.emulator.GetMyContextFromRoot(self.context).get_abstract_state(0).get_value()

@@ -70,7 +70,7 @@ class MiniCheetahMotorTest(unittest.TestCase):
         self.assertAlmostEqual(mc.unpack_command(data, r).torque_ff, 10.0)
 
     def test_out_of_range_clamped_and_counted(self):
-        data, c = mc.pack_command(mc.MotorCommand(20.0, -100.0, 600.0, -1.0, float("nan")), R)
+        data, c = mc.pack_command(mc.MotorCommand(20.0, -100.0, 600.0, -1.0, -30.0), R)
         self.assertEqual(c, 5)
         back = mc.unpack_command(data, R)
         self.assertAlmostEqual(back.position, 12.5)
@@ -80,6 +80,15 @@ class MiniCheetahMotorTest(unittest.TestCase):
         self.assertAlmostEqual(back.torque_ff, -18.0)
         _, c = mc.pack_reply(mc.MotorReply(1, 13.0, 0.0, 0.0), R)
         self.assertEqual(c, 1)
+
+    def test_non_finite_never_packed(self):
+        # A NaN once became the bottom of its range: -12.5 rad, or -18 N m of torque.
+        for bad in (float("nan"), float("inf"), float("-inf")):
+            for k in range(5):
+                fields = [0.0, 0.0, 10.0, 1.0, 0.0]
+                fields[k] = bad
+                with self.assertRaises(ValueError):
+                    mc.pack_command(mc.MotorCommand(*fields), R)
 
     def test_never_packs_a_special_frame(self):
         # Every field at the top would read as "enter motor mode" etc.: backed off, counted.
@@ -138,8 +147,15 @@ class OdriveTest(unittest.TestCase):
         arb, data, c = odrive.set_input_vel(4, 100.0, -5.0, lim)
         self.assertEqual(c, 2)
         self.assertEqual(struct.unpack("<2f", data), (30.0, np.float32(-2.1)))
-        _, _, c = odrive.set_input_vel(4, float("nan"), 0.0, lim)
-        self.assertEqual(c, 1)
+        for bad in (float("nan"), float("inf"), float("-inf")):
+            with self.assertRaises(ValueError):  # NaN once became a 0 set-point, inf the limit
+                odrive.set_input_vel(4, bad, 0.0, lim)
+            with self.assertRaises(ValueError):
+                odrive.set_input_vel(4, 0.0, bad, lim)
+            with self.assertRaises(ValueError):
+                odrive.set_input_torque(4, bad, lim)
+            with self.assertRaises(ValueError):
+                odrive.set_vel_gains(4, bad, 0.0)
 
     def test_malformed_rejected(self):
         with self.assertRaises(MalformedFrame):
@@ -303,7 +319,6 @@ class SafetyTest(unittest.TestCase):
         lim = self.lim
         q = np.zeros(16)
         q[2] = 5.0  # knee above its upper limit
-        q[0] = float("nan")
         v = np.zeros(16)
         v[1] = 1000.0
         tau = np.zeros(16)
@@ -312,14 +327,31 @@ class SafetyTest(unittest.TestCase):
         kp[5] = 1e4
         (q2, v2, tau2, kp2, kd2), n = safety.limit_command(lim, q, v, tau, kp, kd)
         self.assertEqual(q2[2], lim.q_upper[2])
-        self.assertEqual(q2[0], lim.q_lower[0])
+        self.assertEqual(q2[0], 0.0)
         self.assertEqual(v2[1], lim.v_max[1])
         self.assertEqual(tau2[3], -lim.tau_max[3])
         self.assertEqual(kp2[5], lim.kp[5])
-        # knee q (0 -> lower 0.45, and 5 -> upper) for 4 knees, nan abad, v, tau, kp
-        self.assertEqual(n, 4 + 1 + 1 + 1 + 1)
+        # knee q (0 -> lower 0.45, and 5 -> upper) for 4 knees, v, tau, kp
+        self.assertEqual(n, 4 + 1 + 1 + 1)
         for i in range(16):
             self.assertEqual(safety.within_limits(lim, i, q2[i], v2[i], tau2[i], kp2[i], kd2[i]), [])
+
+    def test_non_finite_command_is_refused_not_clamped(self):
+        # NaN used to become the lower limit (kp 60 toward the joint stop); now it has no
+        # limited reading at all: the loop latches a fault and damps (test_hardware_virtual).
+        lim = self.lim
+        z = np.zeros(16)
+        for bad in (float("nan"), float("inf"), float("-inf")):
+            for k in range(3):
+                args = [z.copy(), z.copy(), z.copy(), lim.kp.copy(), lim.kd.copy()]
+                args[k][5] = bad
+                with self.assertRaises(ValueError):
+                    safety.limit_command(lim, *args)
+        desired, ff = np.zeros(32), np.zeros(16)
+        self.assertEqual(safety.nonfinite_fields(lim.names, desired, ff), [])
+        desired[2], desired[16 + 3], ff[15] = np.nan, np.inf, -np.inf
+        self.assertEqual(safety.nonfinite_fields(lim.names, desired, ff),
+                         ["FR_knee position=nan", "FR_wheel velocity=inf", "HL_wheel torque=-inf"])
 
     def test_watchdog_and_deadlines(self):
         names = ["a", "b", "imu"]

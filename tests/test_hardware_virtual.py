@@ -30,6 +30,7 @@ from hybrid_drake.hardware.config import bundled_config_path, load_hardware_conf
 from hybrid_drake.hardware.errors import MalformedFrame
 from hybrid_drake.hardware.imu import SimulatedImu
 from hybrid_drake.hardware.session import new_virtual_prefix
+from hybrid_drake.hardware.virtual_robot import AXIS_ERROR_ESTOP
 from hybrid_drake.model.robot_interface import ROBOT_INPUTS, ROBOT_OUTPUTS
 from hybrid_drake.model.robot_model import RobotModel
 from hybrid_drake.planning.command_source import USER_COMMAND_SIZE
@@ -98,7 +99,9 @@ class VirtualRun:
 
         def on_tick(t: float, run) -> None:
             self.vrobot = run.vrobot
-            self.sniffer.drain(t - PERIOD)  # frames sent at the previous tick
+            # Frames sent since the last call: by the loop's latest tick, the last k * PERIOD
+            # before t (the monitor runs after a step; an update at t runs in the next one).
+            self.sniffer.drain((math.ceil(t / PERIOD - 1e-6) - 1) * PERIOD)
             for at in [a for a in actions if t >= a - 1e-9]:
                 actions.pop(at)(run, self)
             if abs(t / 0.1 - round(t / 0.1)) < 1e-6:
@@ -120,6 +123,31 @@ class VirtualRun:
                 continue
             if d is not None:
                 yield (t, *d)
+
+
+def check_every_frame(test: unittest.TestCase, run: VirtualRun) -> int:
+    """Every command frame the host sent is finite and within the joint limits (to one LSB);
+    returns how many were checked."""
+    checked = 0
+    for _, i, kind, values in run.host_frames():
+        j = CFG.joints[i]
+        if kind == "command":
+            q, v, tau, kp, kd = values
+            test.assertTrue(all(math.isfinite(x) for x in values if x is not None), f"{j.joint}: {values}")
+            if j.driver == "odrive":
+                q, kp, kd = 0.0, 0.0, 0.0
+                bad = safety.within_limits(LIM, i, LIM.q_lower[i] if np.isfinite(LIM.q_lower[i]) else 0.0,
+                                           v, tau, kp, kd, (0.0, 1e-4, 1e-5, 0.0, 0.0))
+            else:
+                lsb = mc.resolution(CFG.ranges_of(j))
+                g = j.gear_ratio
+                tol = (lsb.position / g, lsb.velocity / g, lsb.torque_ff * g, lsb.kp * g**2, lsb.kd * g**2)
+                bad = safety.within_limits(LIM, i, q, v, tau, kp, kd, tol)
+            test.assertEqual(bad, [], f"{j.joint}: {values}")
+            checked += 1
+        elif kind == "vel_gains":
+            test.assertTrue(0.0 <= values <= max(LIM.kd[i], LIM.damping_kd[i]) + 1e-6, f"{j.joint}: {values}")
+    return checked
 
 
 class HardwareVirtualBusTest(unittest.TestCase):
@@ -150,25 +178,7 @@ class HardwareVirtualBusTest(unittest.TestCase):
         self.assertEqual(self.vrun.summary["faults"], [])
 
     def test_every_frame_within_limits(self):
-        checked = 0
-        for _, i, kind, values in self.vrun.host_frames():
-            j = CFG.joints[i]
-            if kind == "command":
-                q, v, tau, kp, kd = values
-                if j.driver == "odrive":
-                    q, kp, kd = 0.0, 0.0, 0.0
-                    bad = safety.within_limits(LIM, i, LIM.q_lower[i] if np.isfinite(LIM.q_lower[i]) else 0.0,
-                                               v, tau, kp, kd, (0.0, 1e-4, 1e-5, 0.0, 0.0))
-                else:
-                    lsb = mc.resolution(CFG.ranges_of(j))
-                    g = j.gear_ratio
-                    tol = (lsb.position / g, lsb.velocity / g, lsb.torque_ff * g, lsb.kp * g**2, lsb.kd * g**2)
-                    bad = safety.within_limits(LIM, i, q, v, tau, kp, kd, tol)
-                self.assertEqual(bad, [], f"{j.joint}: {values}")
-                checked += 1
-            elif kind == "vel_gains":
-                self.assertLessEqual(values, max(LIM.kd[i], LIM.damping_kd[i]) + 1e-6)
-        self.assertGreater(checked, 16 * 1000)
+        self.assertGreater(check_every_frame(self, self.vrun), 16 * 1000)
 
     def test_commands_carry_the_controller_gains(self):
         gains = load_controller_config(ROBOT.name).gains
@@ -198,8 +208,10 @@ class HardwareVirtualBusTest(unittest.TestCase):
             self.assertEqual(last[i], want, j.joint)
 
 
-def _damping_after(test: unittest.TestCase, run: VirtualRun, t_fault: float) -> None:
-    """Every command frame sent from the fault's tick on is a damping frame (kp 0, no feed-forward)."""
+def _damping_after(test: unittest.TestCase, run: VirtualRun, t_fault: float,
+                   joints: set[int] | None = None) -> None:
+    """Every command frame sent from the fault's tick on is a damping frame (kp 0, no feed-forward),
+    and every joint in `joints` (default all 16) got one."""
     seen = set()
     for t, i, kind, values in run.host_frames():
         if kind != "command" or t < t_fault - 1e-9:
@@ -211,7 +223,7 @@ def _damping_after(test: unittest.TestCase, run: VirtualRun, t_fault: float) -> 
             test.assertLess(kp, 0.2)
             test.assertAlmostEqual(kd, LIM.damping_kd[i], delta=0.01)
         seen.add(i)
-    test.assertEqual(seen, set(range(16)))
+    test.assertEqual(seen, set(range(16)) if joints is None else joints)
 
 
 class WatchdogTest(unittest.TestCase):
@@ -239,17 +251,36 @@ class WatchdogTest(unittest.TestCase):
 
 
 class SafetySequencesTest(unittest.TestCase):
-    def test_estop_damps_then_leaves_motor_mode(self):
-        run = VirtualRun(1.8, actions={1.0: lambda r, _: r.press_estop()})
+    def test_estop_stops_the_drives_and_latches(self):
+        def release(r, _):
+            button = r.station.estop_button
+            button.get_mutable_source_value(button.GetMyMutableContextFromRoot(r.context)).SetAtIndex(0, 0.0)
+
+        run = VirtualRun(1.8, actions={1.0: lambda r, _: r.press_estop(), 1.1: release})
         faults = run.summary["faults"]
         self.assertEqual([f["cause"] for f in faults], ["e-stop"])
         t_stop = faults[0]["t"]
         self.assertLessEqual(t_stop, 1.0 + 2 * PERIOD)
         self.assertEqual(run.summary["loop"]["final_mode"], "OFF")
+        self.assertEqual(run.summary["stop"]["exit_code"], 1)
+        wheels = {i for i, j in enumerate(CFG.joints) if j.driver == "odrive"}
+        # The ODrives' own stop within a tick, then no set-point to a wheel; the legs damp.
+        estops: dict[int, float] = {}
+        for t, i, kind, _ in run.host_frames():
+            if kind == "estop":
+                estops.setdefault(i, t)
+        self.assertEqual(set(estops), wheels)
+        self.assertLessEqual(max(estops.values()), t_stop + 1e-9)
+        late = [(t, i) for t, i, kind, _ in run.host_frames() if i in wheels and kind == "command" and t >= t_stop]
+        self.assertEqual(late, [])
         exits = [t for t, i, kind, _ in run.host_frames() if kind == "exit_motor_mode"]
         self.assertGreaterEqual(min(exits), t_stop + CFG.safety.shutdown_damping - PERIOD)
-        _damping_after(self, run, t_stop + PERIOD)
+        _damping_after(self, run, t_stop + PERIOD, set(range(16)) - wheels)
         self.assertEqual(run.summary["virtual"]["active_drives"], [])
+        # Latched: releasing the button restarted nothing, and the ODrives hold their Estop error.
+        s = run.vrobot.drive_states()
+        self.assertTrue(all(s.axis_error[i] & AXIS_ERROR_ESTOP for i in wheels))
+        self.assertEqual(sorted(n for _, n, active in s.mode_changes if active), sorted(j.joint for j in CFG.joints))
 
     def test_startup_fails_when_a_motor_does_not_answer(self):
         run = VirtualRun(1.0, before_start=lambda vr: vr.silence("HL_hip"))
@@ -368,7 +399,11 @@ class CliAndBenchTest(unittest.TestCase):
         r = run_loop_benchmark(1.0)
         for key in ("period_ms_p50", "period_ms_p99", "jitter_ms_std", "deadline_misses"):
             self.assertIsNotNone(r[key], key)
-        self.assertGreater(r["ticks"], 400)
+        if r["faults"]:  # a loaded machine: the deadline watchdog ends the run (damping, then out)
+            self.assertTrue(all("deadlines" in f for f in r["faults"]), r["faults"])
+            self.assertGreater(r["ticks"], CFG.safety.max_missed_deadlines)
+        else:
+            self.assertGreater(r["ticks"], 400)
         # A sanity bound only: the numbers depend on the machine's load (see the report).
         self.assertTrue(0.5 < r["period_ms_p50"] < 10.0, r)
 
