@@ -111,11 +111,11 @@ def run_session(cfg: HardwareConfig, virtual: bool, duration: float | None, *, p
     tests). SIGINT and SIGTERM stop the loop within a tick and go through the shutdown."""
     if realtime_rate is not None:
         cfg = dataclasses.replace(cfg, realtime_rate=realtime_rate)
-    robot = RobotModel.load(cfg.robot)
-    ctrl = load_controller_config(robot.name)
-    limits = JointLimits.from_config(cfg, robot, gains=ctrl.gains)
     stop = StopSignals()
     with stop.install():
+        robot = RobotModel.load(cfg.robot)
+        ctrl = load_controller_config(robot.name)
+        limits = JointLimits.from_config(cfg, robot, gains=ctrl.gains)
         vrobot = None
         if virtual:
             from hybrid_drake.hardware.virtual_robot import VirtualRobot
@@ -148,6 +148,12 @@ def _run(cfg, robot, ctrl, limits, buses, imu, vrobot, pump, clock, duration, on
     hw = station.hardware
     summary: dict = {}
     faults: list[dict] = []
+    if stop.requested is not None:  # before any frame: nothing to undo
+        reason = StopReason("signal", f"{stop.requested} before start-up", EXIT_SIGNAL_BASE + stop.signum,
+                            "start-up", stop.requested)
+        summary["startup"] = {"ok": False, "frames_sent": 0, "frames_received": 0}
+        summary["frames"] = {"sent": 0, "received": 0, "malformed": 0}
+        return _finish(summary, [reason.fault()], reason, wall0, vrobot)
     try:
         start = start_up(hw.drives, buses, imu, limits, cfg, pump)
     except BaseException as err:  # noqa: BLE001 (some drives may be in motor mode already)
@@ -162,6 +168,15 @@ def _run(cfg, robot, ctrl, limits, buses, imu, vrobot, pump, clock, duration, on
     frames = [start.frames_sent, start.frames_received, start.malformed]
     if not start.ok:
         reason = StopReason("fault", f"start-up: {start.faults[0].cause}", EXIT_FAULT)
+    elif stop.requested is not None:  # a signal during start-up: every drive is in motor mode
+        reason = StopReason("signal", f"{stop.requested} during start-up", EXIT_SIGNAL_BASE + stop.signum,
+                            "start-up", stop.requested)
+        faults.append(reason.fault())
+        stop.in_shutdown = True
+        q = np.array([start.readings[i].position if i in start.readings else 0.0 for i in range(16)])
+        end = shut_down(hw.drives, buses, limits, cfg, pump, q, stop=stop)
+        faults += [f.as_dict() for f in end.faults]
+        frames = [a + b for a, b in zip(frames, (end.frames_sent, end.frames_received, end.malformed), strict=True)]
     else:
         loop = _loop(cfg, station, start, vrobot, clock, duration, on_tick, stop)
         summary["loop"], summary["timing"] = loop.summary, loop.timing

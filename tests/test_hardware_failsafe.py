@@ -11,13 +11,17 @@ from __future__ import annotations
 import dataclasses
 import os
 import signal
+import threading
 import unittest
 
 import can
+import numpy as np
 import test_hardware_virtual as hv
 
+from hybrid_drake.diagrams.hardware import run_session
 from hybrid_drake.hardware import odrive
 from hybrid_drake.hardware.config import InjectedFault
+from hybrid_drake.hardware.session import new_virtual_prefix
 from hybrid_drake.hardware.stop import EXIT_FAULT, EXIT_INTERNAL
 
 CFG, PERIOD = hv.CFG, hv.PERIOD
@@ -186,6 +190,38 @@ class WaysOutTest(FailsafeCase):
         hv._damping_after(self, run, t_fault)
         self.assertIn("HR_abad", s["stop"]["text"])
         self.assert_safe_end(run, "fault", EXIT_FAULT)
+
+
+class RandomSigintTest(unittest.TestCase):
+    RUNS = int(os.environ.get("HYBRID_DRAKE_SIGINT_RUNS", "100"))
+
+    def test_sigint_at_random_times_leaves_no_drive_in_motor_mode(self):
+        """SIGINT from another thread at a random wall time: while the diagram is built, during
+        start-up, in the loop, during shutdown or after the run (those land in this test's own
+        handler). Every time, every emulated drive ends out of motor mode and nothing raises."""
+        rng = np.random.default_rng(8)
+        outside = []
+        old = signal.signal(signal.SIGINT, lambda *_: outside.append(1))
+        outcomes: dict[str, int] = {}
+        try:
+            for k in range(self.RUNS):
+                robots = []
+                timer = threading.Timer(rng.uniform(0.0, 1.3), os.kill, (os.getpid(), signal.SIGINT))
+                timer.start()
+                try:
+                    s = run_session(CFG, True, 0.2, prefix=new_virtual_prefix(), realtime_rate=0.0,
+                                    before_start=robots.append)
+                finally:
+                    timer.cancel()
+                    timer.join()
+                self.assertEqual(s["virtual"]["active_drives"], [], (k, s["faults"]))
+                self.assertFalse(robots[0].drive_states().active.any(), k)
+                phase = s["stop"]["text"].split(" at ")[0] if s["stop"]["kind"] == "signal" else s["stop"]["kind"]
+                outcomes[phase] = outcomes.get(phase, 0) + 1
+        finally:
+            signal.signal(signal.SIGINT, old)
+        print(f"random SIGINT outcomes: {outcomes}, {len(outside)} outside the run")
+        self.assertEqual(sum(outcomes.values()), self.RUNS)
 
 
 if __name__ == "__main__":
