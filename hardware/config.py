@@ -120,9 +120,24 @@ class SafetyConfig:
     max_position_error: float = 0.5  # rad a leg's desired position may lead its measured one
     position_margin: float = 0.15  # rad a measured joint may pass its limit before it is a fault
     velocity_margin: float = 1.5  # measured speed above margin * limit is a fault
+    # Drive-side timeouts: the drives' own stop when the host goes quiet (process killed, kernel
+    # panic, cable). Not settable over CAN by these firmwares: program them into the drives with
+    # their own tools (as encoder_rate_ms), to these values; the virtual robot emulates them.
+    # ODrive (firmware 0.5.x): axis.config.enable_watchdog = True, axis.config.watchdog_timeout;
+    # any frame to the axis feeds it; on expiry the axis goes idle with WATCHDOG_TIMER_EXPIRED
+    # (0x800), which the heartbeat reports and start-up refuses until cleared.
+    odrive_watchdog_timeout: float = 0.1  # s
+    # Mini Cheetah (bgkatz/motorcontrol): CAN_TIMEOUT of its serial setup menu, in current-loop
+    # cycles (40 kHz: 4000 for 0.1 s; 0 disables it); a command frame resets it; on expiry the
+    # commands are zeroed (kp, kd, torque 0: limp, still in motor mode). null: a firmware without one.
+    mini_cheetah_can_timeout: float | None = 0.1  # s
 
     def check(self) -> list[tuple[str, str]]:
-        out = [(k, "must be > 0") for k, v in vars(self).items() if not isinstance(v, bool) and v <= 0]
+        out = [(k, "must be > 0") for k, v in vars(self).items() if v is not None and not v > 0]
+        for k in ("odrive_watchdog_timeout", "mini_cheetah_can_timeout"):
+            v = getattr(self, k)
+            if v is not None and not (self.motor_timeout < v <= 1.0):
+                out.append((k, "must be in (motor_timeout, 1] s: the host faults first, the drive stops soon"))
         return out
 
 

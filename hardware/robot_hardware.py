@@ -46,6 +46,7 @@ COUNTERS = ("ticks", "frames_sent", "frames_received", "malformed", "limit_clamp
             "send_errors", "deadline_misses", "consecutive_late", "imu_samples",
             "period_n", "period_sum", "period_sumsq", "period_max")
 C = {name: i for i, name in enumerate(COUNTERS)}
+AXIS_ERROR_NAMES = {0x800: "watchdog timer expired", 0x4000: "estop requested"}  # ODrive 0.5 AxisError bits
 HIST_BIN = 1e-5  # s, loop-period histogram bin
 HIST_BINS = 2000  # up to 20 ms; the last bin holds everything longer
 
@@ -288,7 +289,9 @@ class RobotHardware(LeafSystem):
         joint = self._names[a.joint]
         if a.axis_error and st.mode in (Mode.RUN, Mode.DAMPING):
             if st.mode is Mode.RUN:
-                self._damp(st, t, f"{joint}: ODrive axis error 0x{a.axis_error:X}")
+                names = [n for bit, n in AXIS_ERROR_NAMES.items() if a.axis_error & bit]
+                self._damp(st, t, f"{joint}: ODrive axis error 0x{a.axis_error:X}"
+                                  + (f" ({', '.join(names)})" if names else ""))
         elif a.axis_state != odrive.AxisState.CLOSED_LOOP_CONTROL and st.mode is Mode.RUN:
             self._damp(st, t, f"{joint}: ODrive axis left closed loop (state {a.axis_state})")
 

@@ -91,10 +91,15 @@ def start_up(drives: Drives, buses: dict[str, can.BusABC], imu: ImuDriver, lim: 
     axis: dict[int, AxisStatus] = {}
     wheels = set(np.flatnonzero(drives.is_wheel).tolist())
     elapsed, next_retry = 0.0, STARTUP_RETRY
+    # Zero-velocity set-points to the wheels every tick: their axis watchdog (up to 100 ms)
+    # must not expire while we wait for the heartbeat that says "closed loop".
+    wheel_feed = [f for i, f in enumerate(drives.command_frames(*damping_command(lim, np.zeros(16)))[0])
+                  if drives.is_wheel[i]]
     while elapsed < cfg.safety.startup_timeout:
         pump(dt)
         elapsed += dt
         _drain(drives, buses, res, axis)
+        res.frames_sent += send_frames(buses, wheel_feed)[0]
         res.imu = imu.poll() or res.imu
         ready = {i for i, a in axis.items() if a.axis_state == odrive.AxisState.CLOSED_LOOP_CONTROL
                  and a.axis_error == 0}

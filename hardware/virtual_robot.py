@@ -40,6 +40,7 @@ from hybrid_drake.sim.plant import (
 )
 
 AXIS_ERROR_ESTOP = 0x4000  # flag the emulated ODrive raises on Estop (cleared by Clear_Errors)
+AXIS_ERROR_WATCHDOG = 0x800  # WATCHDOG_TIMER_EXPIRED: no frame within the axis watchdog timeout
 
 
 @dataclasses.dataclass
@@ -56,6 +57,8 @@ class DriveStates:
     axis_error: np.ndarray  # (16,) int
     silent: np.ndarray  # (17,) bool: drive (or the IMU, last) stops answering
     queue: list  # [(due, bus, arb, data)]
+    last_rx: np.ndarray = dataclasses.field(default_factory=lambda: np.full(16, -np.inf))  # what feeds the timeouts
+    timeout_at: np.ndarray = dataclasses.field(default_factory=lambda: np.full(16, np.inf))  # its own timeout hit
     tick: int = 0
     next_encoder: float = 0.0
     next_heartbeat: float = 0.0
@@ -76,7 +79,7 @@ class DriveStates:
         return out
 
 
-_ARRAYS = ("active", "q", "v", "tau", "kp", "kd", "wheel_kd", "axis_error", "silent")
+_ARRAYS = ("active", "q", "v", "tau", "kp", "kd", "wheel_kd", "axis_error", "silent", "last_rx", "timeout_at")
 
 
 class EmulatedDrives(LeafSystem):
@@ -179,12 +182,27 @@ class EmulatedDrives(LeafSystem):
             if not s.silent[-1]:
                 quat, gyro, acc = (p.Eval(context).copy() for p in self._imu_ports)
                 self._imu.push(ImuSample(quat, gyro, acc))
+        self._timeouts(s, t)
         due = [m for m in s.queue if m[0] <= t + 1e-9]
         if due:
             s.queue = [m for m in s.queue if m[0] > t + 1e-9]
             for _, bus, arb, data in due:
                 self._buses[bus].send(can.Message(arbitration_id=arb, data=data, is_extended_id=False))
                 s.replies += 1
+
+    def _timeouts(self, s: DriveStates, t: float) -> None:
+        """The firmwares' own timeouts (SafetyConfig documents them): an ODrive axis goes idle
+        with WATCHDOG_TIMER_EXPIRED; a Mini Cheetah controller zeroes its commands (limp)."""
+        sc = self.cfg.safety
+        for i in np.flatnonzero(s.active & np.isinf(s.timeout_at)):
+            if self.drives.is_wheel[i]:
+                if t - s.last_rx[i] > sc.odrive_watchdog_timeout:
+                    self._set_active(s, t, int(i), False)
+                    s.axis_error[i] |= AXIS_ERROR_WATCHDOG
+                    s.timeout_at[i] = t
+            elif sc.mini_cheetah_can_timeout is not None and t - s.last_rx[i] > sc.mini_cheetah_can_timeout:
+                s.q[i] = s.v[i] = s.kp[i] = s.kd[i] = s.tau[i] = 0.0
+                s.timeout_at[i] = t
 
     def _reply(self, s: DriveStates, t: float, i: int, bus: str, arb: int, data: bytes, rng) -> None:
         if s.silent[i]:
@@ -207,9 +225,11 @@ class EmulatedDrives(LeafSystem):
             if kind is mc.FrameKind.ENTER_MOTOR_MODE:
                 self._set_active(s, t, i, True)
                 s.kp[i] = s.kd[i] = s.tau[i] = s.v[i] = 0.0
+                s.last_rx[i], s.timeout_at[i] = t, np.inf
             elif kind is mc.FrameKind.EXIT_MOTOR_MODE:
                 self._set_active(s, t, i, False)
             elif kind is mc.FrameKind.COMMAND and s.active[i]:
+                s.last_rx[i], s.timeout_at[i] = t, np.inf
                 c = mc.unpack_command(bytes(msg.data), self.drives.ranges[i])
                 j = self.drives.joints[i]
                 d, g = j.direction, j.gear_ratio
@@ -230,11 +250,14 @@ class EmulatedDrives(LeafSystem):
         if i is None:
             return  # a frame for someone else (our own replies are not echoed back)
         f = odrive.decode(arb, bytes(msg.data), msg.is_remote_frame)
+        s.last_rx[i] = t  # any frame to the axis feeds its watchdog
         j = self.drives.joints[i]
         d, g = j.direction, j.gear_ratio
         if f.cmd is odrive.Cmd.SET_AXIS_STATE:
             closed = f.signals["Axis_Requested_State"] == odrive.AxisState.CLOSED_LOOP_CONTROL
             self._set_active(s, t, i, closed and s.axis_error[i] == 0)
+            if s.active[i]:
+                s.timeout_at[i] = np.inf
             s.v[i] = s.tau[i] = 0.0
         elif f.cmd is odrive.Cmd.SET_VEL_GAINS:
             s.wheel_kd[i] = f.signals["Vel_Gain"] * g**2 / TWO_PI

@@ -52,6 +52,10 @@ safety:
   damping_kd: 1.0
   wheel_damping_kd: 0.2
   shutdown_damping: 0.5
+  # The drives' own timeouts (config.py says how each firmware is programmed; TO SET on every
+  # drive before the first power-up): ODrive axis watchdog, Mini Cheetah CAN_TIMEOUT 4000 cycles.
+  odrive_watchdog_timeout: 0.1
+  mini_cheetah_can_timeout: 0.1
 virtual:
   latency: 0.0003            # s, command -> reply (a 1 Mbit/s frame is ~0.13 ms on the wire)
   drop_rate: 0.0

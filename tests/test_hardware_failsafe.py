@@ -23,6 +23,7 @@ from hybrid_drake.hardware import odrive
 from hybrid_drake.hardware.config import InjectedFault
 from hybrid_drake.hardware.session import new_virtual_prefix
 from hybrid_drake.hardware.stop import EXIT_FAULT, EXIT_INTERNAL
+from hybrid_drake.hardware.virtual_robot import AXIS_ERROR_WATCHDOG
 
 CFG, PERIOD = hv.CFG, hv.PERIOD
 WHEELS = {i for i, j in enumerate(CFG.joints) if j.driver == "odrive"}
@@ -190,6 +191,55 @@ class WaysOutTest(FailsafeCase):
         hv._damping_after(self, run, t_fault)
         self.assertIn("HR_abad", s["stop"]["text"])
         self.assert_safe_end(run, "fault", EXIT_FAULT)
+
+
+class DriveTimeoutTest(unittest.TestCase):
+    def test_drives_go_safe_on_their_own_when_the_host_goes_silent(self):
+        """What a SIGKILL of the host (or a cut cable) leaves: the drives' last command and no
+        more frames. Here every host bus swallows frames from t = 1 s on, shutdown included."""
+        killed = {}
+
+        class Dead:
+            def __init__(self, bus):
+                self._bus = bus
+
+            def recv(self, timeout=None):
+                return None
+
+            def send(self, msg, timeout=None):
+                pass
+
+            def shutdown(self):
+                self._bus.shutdown()
+
+        def kill(r, _):
+            buses = r.station.hardware._buses
+            for name in list(buses):
+                buses[name] = Dead(buses[name])
+            killed["t"] = r.vrobot.time
+
+        run = hv.VirtualRun(1.5, actions={1.0: kill})
+        s = run.vrobot.drive_states()
+        sc = CFG.safety
+        dt = CFG.virtual.plant_time_step
+        for i, j in enumerate(CFG.joints):
+            timeout = sc.odrive_watchdog_timeout if i in WHEELS else sc.mini_cheetah_can_timeout
+            # The last frame reached the drive within a tick of the kill; its own stop one
+            # timeout later (to the emulator's 1 ms step).
+            self.assertGreater(s.timeout_at[i] - killed["t"], timeout - PERIOD - 1e-9, j.joint)
+            self.assertLessEqual(s.timeout_at[i] - killed["t"], timeout + 2 * dt + 1e-9, j.joint)
+            if i in WHEELS:  # ODrive: idle, with WATCHDOG_TIMER_EXPIRED
+                self.assertFalse(s.active[i], j.joint)
+                self.assertTrue(s.axis_error[i] & AXIS_ERROR_WATCHDOG, j.joint)
+            else:  # Mini Cheetah: commands zeroed, limp (its firmware stays in motor mode)
+                self.assertEqual((s.kp[i], s.kd[i], s.tau[i]), (0.0, 0.0, 0.0), j.joint)
+
+    def test_drive_timeouts_must_sit_between_the_host_watchdog_and_one_second(self):
+        for k, v in (("odrive_watchdog_timeout", 0.01), ("mini_cheetah_can_timeout", 5.0),
+                     ("odrive_watchdog_timeout", float("nan"))):
+            bad = dataclasses.replace(CFG.safety, **{k: v})
+            self.assertIn(k, [key for key, _ in bad.check()])
+        self.assertEqual(dataclasses.replace(CFG.safety, mini_cheetah_can_timeout=None).check(), [])
 
 
 class RandomSigintTest(unittest.TestCase):
