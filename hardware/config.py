@@ -30,6 +30,13 @@ from hybrid_drake.hardware import odrive
 from hybrid_drake.hardware.mini_cheetah_motor import MotorRanges
 
 
+def _within(key: str, v: float, lo: float, hi: float, unit: str, lo_open: bool = False) -> list[tuple[str, str]]:
+    """(key, problem) unless lo <= v <= hi (lo < v when `lo_open`). Written so that NaN fails:
+    a check like `v <= 0` let `.nan` switch off the watchdogs."""
+    ok = (lo < v if lo_open else lo <= v) and v <= hi
+    return [] if ok else [(key, f"must be in {'(' if lo_open else '['}{lo:g}, {hi:g}] {unit}, got {v}")]
+
+
 @dataclass
 class BusConfig:
     channel: str  # e.g. can0 (socketcan), or a virtual channel name
@@ -52,8 +59,11 @@ class RangesConfig:
     t: list[float] = field(default_factory=lambda: [-18.0, 18.0])  # N m
 
     def check(self) -> list[tuple[str, str]]:
-        return [(k, "needs [min, max] with min < max") for k, v in vars(self).items()
-                if len(v) != 2 or not v[0] < v[1]]
+        out = [(k, "needs [min, max], finite, with min < max") for k, v in vars(self).items()
+               if len(v) != 2 or not (-1e4 < v[0] < v[1] < 1e4)]
+        out += [(k, "gains cannot be negative: min must be 0") for k in ("kp", "kd")
+                if len(getattr(self, k)) == 2 and getattr(self, k)[0] != 0.0]
+        return out
 
     def ranges(self) -> MotorRanges:
         return MotorRanges(self.p[0], self.p[1], self.v[0], self.v[1], self.kp[0], self.kp[1],
@@ -78,15 +88,16 @@ class JointConfig:
         out = []
         if self.direction not in (1, -1):
             out.append(("direction", "must be 1 or -1"))
-        if self.gear_ratio <= 0.0:
-            out.append(("gear_ratio", "must be > 0"))
-        if self.position_limits is not None and (len(self.position_limits) != 2
-                                                 or not self.position_limits[0] < self.position_limits[1]):
-            out.append(("position_limits", "needs [lower, upper] with lower < upper"))
+        out += _within("gear_ratio", self.gear_ratio, 0.0, 100.0, "", lo_open=True)
+        out += _within("zero_offset", self.zero_offset, -2.0 * math.pi, 2.0 * math.pi, "rad")
+        if self.position_limits is not None and (
+                len(self.position_limits) != 2
+                or not -2.0 * math.pi <= self.position_limits[0] < self.position_limits[1] <= 2.0 * math.pi):
+            out.append(("position_limits", "needs [lower, upper], finite rad, with lower < upper"))
         for key in ("velocity_limit", "torque_limit"):
             v = getattr(self, key)
-            if v is not None and v <= 0.0:
-                out.append((key, "must be > 0"))
+            if v is not None:
+                out += _within(key, v, 0.0, 1e3, "(and no more than the URDF's)", lo_open=True)
         if self.driver == "mini_cheetah" and not 1 <= self.id <= 0x7FF:
             out.append(("id", "a motor controller id is 1..2047"))
         if self.driver == "odrive" and not 0 <= self.id <= odrive.MAX_NODE_ID:
@@ -105,6 +116,10 @@ class ImuConfig:
     driver: Literal["simulated", "microstrain_mip"] = "simulated"
     port: str = "/dev/ttyACM0"  # serial port of a MicroStrain 3DM-GX5 (microstrain_mip)
     baudrate: int = 921600
+
+    def check(self) -> list[tuple[str, str]]:
+        allowed = (115_200, 230_400, 460_800, 921_600)
+        return [] if self.baudrate in allowed else [("baudrate", f"must be one of {', '.join(map(str, allowed))}")]
 
 
 @dataclass
@@ -133,7 +148,17 @@ class SafetyConfig:
     mini_cheetah_can_timeout: float | None = 0.1  # s
 
     def check(self) -> list[tuple[str, str]]:
-        out = [(k, "must be > 0") for k, v in vars(self).items() if v is not None and not v > 0]
+        out = (_within("motor_timeout", self.motor_timeout, 0.0, 1.0, "s", lo_open=True)
+               + _within("imu_timeout", self.imu_timeout, 0.0, 1.0, "s", lo_open=True)
+               + _within("startup_timeout", self.startup_timeout, 0.0, 10.0, "s", lo_open=True)
+               + _within("max_missed_deadlines", self.max_missed_deadlines, 1, 1000, "ticks")
+               + _within("deadline_slack", self.deadline_slack, 0.0, 100.0, "periods", lo_open=True)
+               + _within("damping_kd", self.damping_kd, 0.0, 20.0, "N m s/rad", lo_open=True)
+               + _within("wheel_damping_kd", self.wheel_damping_kd, 0.0, 20.0, "N m s/rad", lo_open=True)
+               + _within("shutdown_damping", self.shutdown_damping, 0.0, 10.0, "s", lo_open=True)
+               + _within("max_position_error", self.max_position_error, 0.0, math.pi, "rad", lo_open=True)
+               + _within("position_margin", self.position_margin, 0.0, 1.0, "rad", lo_open=True)
+               + _within("velocity_margin", self.velocity_margin, 1.0, 10.0, "x the limit", lo_open=True))
         for k in ("odrive_watchdog_timeout", "mini_cheetah_can_timeout"):
             v = getattr(self, k)
             if v is not None and not (self.motor_timeout < v <= 1.0):
@@ -159,16 +184,16 @@ class VirtualConfig:
     seed: int = 0
 
     def check(self) -> list[tuple[str, str]]:
-        out = []
-        if not 0.0 <= self.drop_rate < 1.0:
-            out.append(("drop_rate", "must be in [0, 1)"))
-        for k in ("latency", "position_noise", "velocity_noise", "torque_noise"):
-            if getattr(self, k) < 0.0:
-                out.append((k, "must be >= 0"))
-        for k in ("imu_rate_hz", "encoder_rate_ms", "heartbeat_rate_ms", "plant_time_step"):
-            if getattr(self, k) <= 0:
-                out.append((k, "must be > 0"))
-        return out
+        out = [] if 0.0 <= self.drop_rate < 1.0 else [("drop_rate", f"must be in [0, 1), got {self.drop_rate}")]
+        return (out + _within("latency", self.latency, 0.0, 0.05, "s")
+                + _within("position_noise", self.position_noise, 0.0, 0.1, "rad")
+                + _within("velocity_noise", self.velocity_noise, 0.0, 10.0, "rad/s")
+                + _within("torque_noise", self.torque_noise, 0.0, 10.0, "N m")
+                + _within("imu_rate_hz", self.imu_rate_hz, 1.0, 4000.0, "Hz")
+                + _within("encoder_rate_ms", self.encoder_rate_ms, 1, 100, "ms")
+                + _within("heartbeat_rate_ms", self.heartbeat_rate_ms, 1, 1000, "ms")
+                + _within("plant_time_step", self.plant_time_step, 1e-5, 0.005, "s")
+                + _within("seed", self.seed, 0, 2**32 - 1, ""))
 
 
 @dataclass
@@ -209,11 +234,9 @@ class HardwareConfig:
     faults: list[InjectedFault] = field(default_factory=list)
 
     def check(self) -> list[tuple[str, str]]:
-        out = []
-        if self.loop_rate_hz <= 0.0:
-            out.append(("loop_rate_hz", "must be > 0"))
-        if self.realtime_rate < 0.0:
-            out.append(("realtime_rate", "must be >= 0"))
+        out = (_within("loop_rate_hz", self.loop_rate_hz, 50.0, 2000.0, "Hz")
+               + _within("realtime_rate", self.realtime_rate, 0.0, 10.0, "(0: unpaced, tests only)")
+               + _within("host_id", self.host_id, 0, 0x7FF, "(an 11-bit CAN id)"))
         names = {j.joint for j in self.joints}
         for k, f in enumerate(self.faults):
             if f.joint and f.joint not in names | ({"imu"} if f.kind == "silent" else set()):
