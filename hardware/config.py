@@ -116,10 +116,16 @@ class ImuConfig:
     driver: Literal["simulated", "microstrain_mip"] = "simulated"
     port: str = "/dev/ttyACM0"  # serial port of a MicroStrain 3DM-GX5 (microstrain_mip)
     baudrate: int = 921600
+    # rad, roll-pitch-yaw of the IMU's axes in the body frame (R_BI); the driver turns every
+    # sample into the body frame, so the estimator never sees the mounting.
+    mounting_rpy: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
 
     def check(self) -> list[tuple[str, str]]:
         allowed = (115_200, 230_400, 460_800, 921_600)
-        return [] if self.baudrate in allowed else [("baudrate", f"must be one of {', '.join(map(str, allowed))}")]
+        out = [] if self.baudrate in allowed else [("baudrate", f"must be one of {', '.join(map(str, allowed))}")]
+        if len(self.mounting_rpy) != 3 or not all(-2 * math.pi <= a <= 2 * math.pi for a in self.mounting_rpy):
+            out.append(("mounting_rpy", "needs 3 angles in [-2 pi, 2 pi] rad (roll, pitch, yaw of the IMU in B)"))
+        return out
 
 
 @dataclass

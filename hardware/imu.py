@@ -194,13 +194,64 @@ class SimulatedImu(ImuDriver):
         return newest
 
 
+def mounting_rotation(rpy: list[float]) -> np.ndarray | None:
+    """R_BI of the IMU's mounting (roll, pitch, yaw of its axes in the body frame B); None
+    for the identity, so an unrotated IMU's samples pass untouched."""
+    if not any(rpy):
+        return None
+    from pydrake.math import RollPitchYaw
+
+    return RollPitchYaw(rpy).ToRotationMatrix().matrix()
+
+
+def _rotated(s: ImuSample, R_new_old: np.ndarray) -> ImuSample:
+    """The same motion seen in a frame whose axes are R_new_old^T of the old one's."""
+    from pydrake.common.eigen_geometry import Quaternion
+    from pydrake.math import RotationMatrix
+
+    q = np.asarray(s.orientation, dtype=float)
+    R_W_old = RotationMatrix(Quaternion(q / np.linalg.norm(q))).matrix()
+    q_new = RotationMatrix(R_W_old @ R_new_old.T).ToQuaternion().wxyz()
+    return ImuSample(q_new, R_new_old @ s.angular_velocity, R_new_old @ s.linear_acceleration)
+
+
+def imu_to_body(s: ImuSample, R_BI: np.ndarray) -> ImuSample:
+    return _rotated(s, R_BI)
+
+
+def body_to_imu(s: ImuSample, R_BI: np.ndarray) -> ImuSample:
+    """What an IMU mounted with R_BI reports for the body's motion `s` (the simulated robot)."""
+    return _rotated(s, R_BI.T)
+
+
+class MountedImu(ImuDriver):
+    """An IMU mounted rotated in the body: its samples turned into the body frame B."""
+
+    def __init__(self, inner: ImuDriver, R_BI: np.ndarray):
+        self._inner, self._R_BI = inner, R_BI
+
+    def poll(self) -> ImuSample | None:
+        s = self._inner.poll()
+        return None if s is None else imu_to_body(s, self._R_BI)
+
+    @property
+    def rejected(self) -> int:
+        return self._inner.rejected
+
+    def close(self) -> None:
+        self._inner.close()
+
+
 def make_imu(cfg, simulated: SimulatedImu | None = None) -> ImuDriver:
-    """The configured driver (`cfg`: config.ImuConfig). On the virtual bus the simulated robot
-    passes its IMU, which replaces whatever the config names."""
+    """The configured driver (`cfg`: config.ImuConfig), its samples in the body frame. On the
+    virtual bus the simulated robot passes its IMU, which replaces whatever the config names."""
     if simulated is not None:
-        return simulated
-    if cfg.driver == "simulated":
+        driver: ImuDriver = simulated
+    elif cfg.driver == "simulated":
         from hybrid_drake.config.typed_yaml import ConfigError
 
         raise ConfigError(None, "imu.driver", "'simulated' needs --bus virtual; on the robot: microstrain_mip")
-    return MicrostrainMipImu.open(cfg.port, cfg.baudrate)
+    else:
+        driver = MicrostrainMipImu.open(cfg.port, cfg.baudrate)
+    R_BI = mounting_rotation(cfg.mounting_rpy)
+    return driver if R_BI is None else MountedImu(driver, R_BI)

@@ -28,7 +28,7 @@ from hybrid_drake.hardware import odrive
 from hybrid_drake.hardware.config import HardwareConfig
 from hybrid_drake.hardware.drives import TWO_PI, Drives
 from hybrid_drake.hardware.errors import MalformedFrame
-from hybrid_drake.hardware.imu import ImuSample, SimulatedImu
+from hybrid_drake.hardware.imu import ImuSample, SimulatedImu, body_to_imu, mounting_rotation
 from hybrid_drake.model.robot_model import RobotModel
 from hybrid_drake.sim.plant import (
     add_plant,
@@ -103,6 +103,7 @@ class EmulatedDrives(LeafSystem):
         self._qi, self._vi = q_index, v_index
         self._kpP, self._kdP, self._effort = kp_plant, kd_plant, effort
         self._hall = hall_pulses
+        self._R_BI = mounting_rotation(cfg.imu.mounting_rpy)
         self._dt = cfg.virtual.plant_time_step
         self._mc = {(j.bus, j.id): i for i, j in enumerate(drives.joints) if j.driver == "mini_cheetah"}
         self._od = {(j.bus, j.id): i for i, j in enumerate(drives.joints) if j.driver == "odrive"}
@@ -181,7 +182,9 @@ class EmulatedDrives(LeafSystem):
             s.next_imu = t + 1.0 / self.v_cfg.imu_rate_hz
             if not s.silent[-1]:
                 quat, gyro, acc = (p.Eval(context).copy() for p in self._imu_ports)
-                self._imu.push(ImuSample(quat, gyro, acc))
+                sample = ImuSample(quat, gyro, acc)
+                # The real IMU reports in its own, mounted, axes; the host's driver turns them back.
+                self._imu.push(sample if self._R_BI is None else body_to_imu(sample, self._R_BI))
         self._timeouts(s, t)
         due = [m for m in s.queue if m[0] <= t + 1e-9]
         if due:
