@@ -28,6 +28,7 @@ from hybrid_drake.diagrams.controller import ControllerParts, build_controller
 from hybrid_drake.hardware.config import HardwareConfig, load_hardware_config
 from hybrid_drake.hardware.fault_injection import CONTROLLER_FAULTS, CommandFaults, apply_robot_faults
 from hybrid_drake.hardware.imu import ImuDriver, make_imu
+from hybrid_drake.hardware.realtime import realtime
 from hybrid_drake.hardware.robot_hardware import RobotHardware, loop_timing
 from hybrid_drake.hardware.safety import JointLimits, Mode
 from hybrid_drake.hardware.session import (
@@ -112,7 +113,7 @@ def run_session(cfg: HardwareConfig, virtual: bool, duration: float | None, *, p
     if realtime_rate is not None:
         cfg = dataclasses.replace(cfg, realtime_rate=realtime_rate)
     stop = StopSignals()
-    with stop.install():
+    with stop.install(), realtime(cfg.realtime, apply=not virtual) as got:
         robot = RobotModel.load(cfg.robot)
         ctrl = load_controller_config(robot.name)
         limits = JointLimits.from_config(cfg, robot, gains=ctrl.gains)
@@ -134,7 +135,9 @@ def run_session(cfg: HardwareConfig, virtual: bool, duration: float | None, *, p
         buses: dict = {}
         try:
             buses = open_buses(cfg, prefix if virtual else None)
-            return _run(cfg, robot, ctrl, limits, buses, imu, vrobot, pump, clock, duration, on_tick, stop)
+            summary = _run(cfg, robot, ctrl, limits, buses, imu, vrobot, pump, clock, duration, on_tick, stop)
+            summary["realtime"] = {**got, "gc_frozen": "loop" in summary}
+            return summary
         finally:
             close_buses(buses)
             imu.close()
@@ -303,6 +306,10 @@ def format_summary(s: dict) -> str:
         lines.append(f"virtual robot: {v['replies']} replies, {v['dropped']} dropped, "
                      f"base after shutdown at {v['base_xyz']}, "
                      f"drives still active: {', '.join(v['active_drives']) or 'none'}")
+    if "realtime" in s:
+        r = s["realtime"]
+        lines.append(f"realtime: {r['scheduler']}, CPUs {r['cpus']}, gc frozen: {r['gc_frozen']}")
+        lines += [f"  warning: {w}" for w in r["warnings"]]
     lines.append(f"faults: {len(s['faults'])}")
     lines += [f"  t={x['t']:.3f} s  {x['block']}: {x['cause']}" for x in s["faults"]]
     lines.append(f"stopped: {s['stop']['text']}")

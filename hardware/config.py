@@ -28,6 +28,7 @@ from hybrid_drake.config.sensors_config import ImuNoise
 from hybrid_drake.config.typed_yaml import ConfigError, load_file
 from hybrid_drake.hardware import odrive
 from hybrid_drake.hardware.mini_cheetah_motor import MotorRanges
+from hybrid_drake.hardware.realtime import RealtimeConfig
 
 
 def _within(key: str, v: float, lo: float, hi: float, unit: str, lo_open: bool = False) -> list[tuple[str, str]]:
@@ -236,6 +237,7 @@ class HardwareConfig:
     virtual: VirtualConfig = field(default_factory=VirtualConfig)
     # User commands of a bounded run (scenario timeline format); none: stand up and hold.
     commands: list[CommandEntry] = field(default_factory=list)
+    realtime: RealtimeConfig = field(default_factory=RealtimeConfig)  # scheduling of the loop (robot only)
     # Faults injected on purpose (virtual bus only), e.g. [{kind: nan_command, t: 1.0, joint: FR_knee}].
     faults: list[InjectedFault] = field(default_factory=list)
 

@@ -56,6 +56,9 @@ safety:
   # drive before the first power-up): ODrive axis watchdog, Mini Cheetah CAN_TIMEOUT 4000 cycles.
   odrive_watchdog_timeout: 0.1
   mini_cheetah_can_timeout: 0.1
+# The loop's scheduling on the robot (not on the virtual bus): SCHED_FIFO when permitted
+# (CAP_SYS_NICE or `ulimit -r`), else a warning in the run summary; cpus: e.g. an isolcpus core.
+realtime: {fifo_priority: 80, cpus: []}
 virtual:
   latency: 0.0003            # s, command -> reply (a 1 Mbit/s frame is ~0.13 ms on the wire)
   drop_rate: 0.0

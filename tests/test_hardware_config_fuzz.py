@@ -74,9 +74,10 @@ class ConfigFuzzTest(unittest.TestCase):
                     self.fail(f"accepted {key_name(path)}: {value!r}")
         self.assertGreater(tried, 400)
         # The edge values that are legal settings: a direction of -1, no noise, no latency,
-        # gains starting at 0, seed 0, host id 0, unpaced (tests). Nothing else may pass.
+        # gains starting at 0, seed 0, host id 0, unpaced (tests), normal scheduling. Nothing else.
         legal = {f"joints[{i}].direction=-1" for i in range(16)} | {
-            "realtime_rate=0", "host_id=0", "motor_ranges.kp[0]=0", "motor_ranges.kd[0]=0"} | {
+            "realtime_rate=0", "host_id=0", "motor_ranges.kp[0]=0", "motor_ranges.kd[0]=0",
+            "realtime.fifo_priority=0"} | {
             f"virtual.{k}=0" for k in ("latency", "drop_rate", "position_noise", "velocity_noise", "torque_noise",
                                        "seed")}
         self.assertLessEqual(set(accepted_edges), legal)

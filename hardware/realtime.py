@@ -1,0 +1,60 @@
+"""What the OS gives the 500 Hz loop: SCHED_FIFO and CPU affinity when permitted.
+
+Applied on the robot only (`--bus virtual` runs the simulated robot in the same process,
+and a real-time class would hand it to the physics too); the run summary says what the loop
+got, and a refusal is a clear warning, not an error: the deadline watchdog still guards.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+
+
+@dataclass
+class RealtimeConfig:
+    fifo_priority: int = 0  # 1..98: SCHED_FIFO at this priority (needs CAP_SYS_NICE or an rtprio limit); 0: normal
+    cpus: list[int] = field(default_factory=list)  # CPUs the process may run on (isolcpus ones, say); empty: all
+
+    def check(self) -> list[tuple[str, str]]:
+        out = [] if 0 <= self.fifo_priority <= 98 else [("fifo_priority", "must be in [0, 98] (0: normal)")]
+        n = os.cpu_count() or 1
+        if any(not 0 <= c < n for c in self.cpus) or len(set(self.cpus)) != len(self.cpus):
+            out.append(("cpus", f"must be distinct CPU numbers in [0, {n - 1}]"))
+        return out
+
+
+@contextmanager
+def realtime(cfg: RealtimeConfig, apply: bool) -> Iterator[dict]:
+    """Asks for what `cfg` says (if `apply`), yields what was got, restores it afterwards."""
+    got: dict = {"scheduler": "normal", "cpus": "all", "warnings": []}
+    old_sched = os.sched_getscheduler(0)
+    old_param = os.sched_getparam(0)
+    old_cpus = os.sched_getaffinity(0)
+    try:
+        if not apply:
+            got["scheduler"] = "normal (not applied on the virtual bus)"
+        else:
+            if cfg.cpus:
+                try:
+                    os.sched_setaffinity(0, cfg.cpus)
+                    got["cpus"] = sorted(os.sched_getaffinity(0))
+                except OSError as err:
+                    got["warnings"].append(f"CPU affinity {cfg.cpus} refused ({err.strerror}): running on all CPUs")
+            if cfg.fifo_priority > 0:
+                try:
+                    os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(cfg.fifo_priority))
+                    got["scheduler"] = f"SCHED_FIFO {cfg.fifo_priority}"
+                except OSError as err:
+                    got["warnings"].append(f"SCHED_FIFO {cfg.fifo_priority} refused ({err.strerror}; needs "
+                                           "CAP_SYS_NICE or an rtprio limit): normal scheduling, expect jitter")
+        yield got
+    finally:
+        if apply:
+            try:
+                os.sched_setscheduler(0, old_sched, old_param)
+                os.sched_setaffinity(0, old_cpus)
+            except OSError:
+                pass  # a process that may not drop back ends soon anyway
