@@ -232,7 +232,7 @@ def _loop(cfg, station: HardwareStation, start, vrobot, clock, duration, on_tick
     def monitor(ctx):
         t = ctx.get_time()
         if vrobot is not None:
-            apply_robot_faults(cfg.faults, injected, t, vrobot, vrobot.prefix)
+            apply_robot_faults(cfg.faults, injected, t, vrobot, vrobot.prefix, hw.buses)
             clock.run_excluded(vrobot.advance_to, t + offset)
             st = hw.status(hw_context)
             if st.wall_start is not None and cfg.realtime_rate > 0.0:  # the loop's own schedule

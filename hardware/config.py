@@ -207,10 +207,10 @@ class VirtualConfig:
 class InjectedFault:
     """One fault injected on purpose (hardware/fault_injection.py); `--bus virtual` only."""
 
-    kind: Literal["nan_command", "inf_command", "block_exception", "silent", "garbage"]
+    kind: Literal["nan_command", "inf_command", "block_exception", "silent", "garbage", "bus_off", "host_gone"]
     t: float  # s, loop time at which it starts
     joint: str = ""  # nan_command / inf_command / silent: which joint ("imu" for silent)
-    bus: str = ""  # garbage: which bus
+    bus: str = ""  # garbage / bus_off: which bus
 
     def check(self) -> list[tuple[str, str]]:
         out = []
@@ -218,8 +218,8 @@ class InjectedFault:
             out.append(("t", "must be a finite time >= 0 s"))
         if self.kind in ("nan_command", "inf_command", "silent") and not self.joint:
             out.append(("joint", f"{self.kind} needs the joint it hits"))
-        if self.kind == "garbage" and not self.bus:
-            out.append(("bus", "garbage needs the bus it is sent on"))
+        if self.kind in ("garbage", "bus_off") and not self.bus:
+            out.append(("bus", f"{self.kind} needs the bus it hits"))
         return out
 
 

@@ -4,7 +4,8 @@ Each entry is one fault at one loop time, so each fault of the failsafe tests is
 run. Controller-side faults (a non-finite command, an exception in a 500 Hz block) come from
 `CommandFaults`, a pass-through block between the controller and RobotHardware that exists
 only when such a fault is listed; robot-side faults (a silent drive or IMU, garbage frames)
-act on the virtual robot (`apply_robot_faults`, called by the run's monitor every tick).
+act on the virtual robot, bus faults (a bus-off controller, a host gone as after SIGKILL)
+on the host's buses (`apply_robot_faults`, called by the run's monitor every tick).
 """
 
 from __future__ import annotations
@@ -68,13 +69,46 @@ class CommandFaults(LeafSystem):
         return EventStatus.Succeeded()
 
 
-def apply_robot_faults(faults: list[InjectedFault], done: np.ndarray, t: float, vrobot, prefix: str) -> None:
-    """Robot-side faults due by loop time `t` (each once; `done` marks those applied)."""
+class BusOff:
+    """A host bus whose controller went bus-off: every read raises, sends still go out."""
+
+    def __init__(self, bus: can.BusABC):
+        self._bus = bus
+
+    def recv(self, timeout: float | None = None) -> can.Message | None:
+        raise can.CanOperationError("bus-off (injected)")
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        self._bus.send(msg, timeout)
+
+    def shutdown(self) -> None:
+        self._bus.shutdown()
+
+
+class HostGone(BusOff):
+    """What the drives see of a host killed with SIGKILL (or a cut cable): nothing, ever again."""
+
+    def recv(self, timeout: float | None = None) -> can.Message | None:
+        return None
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        pass
+
+
+def apply_robot_faults(faults: list[InjectedFault], done: np.ndarray, t: float, vrobot, prefix: str,
+                       host_buses: dict) -> None:
+    """Robot-side and bus faults due by loop time `t` (each once; `done` marks those applied).
+    `host_buses` is the host's own dict of buses: bus_off and host_gone replace entries in it."""
     for k, f in enumerate(faults):
         if done[k] or f.kind in CONTROLLER_FAULTS or t < f.t - 1e-9:
             continue
         done[k] = True
-        if f.kind == "silent":
+        if f.kind == "bus_off":
+            host_buses[f.bus] = BusOff(host_buses[f.bus])
+        elif f.kind == "host_gone":
+            for name in list(host_buses):
+                host_buses[name] = HostGone(host_buses[name])
+        elif f.kind == "silent":
             vrobot.silence(f.joint)
         elif f.kind == "garbage":
             bus = can.Bus(interface="virtual", channel=f"{prefix}-{f.bus}")

@@ -149,6 +149,11 @@ class RobotHardware(LeafSystem):
         status = Status(mode=Mode.RUN, t_start=t0)
         context.get_mutable_abstract_state(self._status).set_value(status)
 
+    @property
+    def buses(self) -> dict[str, can.BusABC]:
+        """The buses this system reads and writes (the same dict the shutdown uses)."""
+        return self._buses
+
     def status(self, context: Context) -> Status:
         return context.get_abstract_state(self._status).get_value()
 

@@ -14,7 +14,6 @@ import signal
 import threading
 import unittest
 
-import can
 import numpy as np
 import test_hardware_virtual as hv
 
@@ -112,26 +111,8 @@ class WaysOutTest(FailsafeCase):
         self.assert_safe_end(run, "exception", EXIT_INTERNAL)
 
     def test_bus_error_damps_and_leaves_motor_mode(self):
-        class BusOff:
-            """can1 reads fail from now on (a bus-off controller); sends still go out."""
-
-            def __init__(self, bus):
-                self._bus = bus
-
-            def recv(self, timeout=None):
-                raise can.CanOperationError("bus-off")
-
-            def send(self, msg, timeout=None):
-                self._bus.send(msg, timeout)
-
-            def shutdown(self):
-                self._bus.shutdown()
-
-        def bus_off(r, _):
-            buses = r.station.hardware._buses
-            buses["can1"] = BusOff(buses["can1"])
-
-        run = hv.VirtualRun(1.5, actions={1.0: bus_off})
+        # can1's reads fail from t = 1 s on (bus-off), in the loop and in the shutdown.
+        run = hv.VirtualRun(1.5, cfg=with_faults(InjectedFault("bus_off", 1.0, bus="can1")))
         self.assertIn("bus error", run.summary["stop"]["text"])
         self.assert_damped_then_out(run, 1.0)
         self.assert_safe_end(run, "bus", EXIT_FAULT)
@@ -198,27 +179,8 @@ class DriveTimeoutTest(unittest.TestCase):
         """What a SIGKILL of the host (or a cut cable) leaves: the drives' last command and no
         more frames. Here every host bus swallows frames from t = 1 s on, shutdown included."""
         killed = {}
-
-        class Dead:
-            def __init__(self, bus):
-                self._bus = bus
-
-            def recv(self, timeout=None):
-                return None
-
-            def send(self, msg, timeout=None):
-                pass
-
-            def shutdown(self):
-                self._bus.shutdown()
-
-        def kill(r, _):
-            buses = r.station.hardware._buses
-            for name in list(buses):
-                buses[name] = Dead(buses[name])
-            killed["t"] = r.vrobot.time
-
-        run = hv.VirtualRun(1.5, actions={1.0: kill})
+        run = hv.VirtualRun(1.5, cfg=with_faults(InjectedFault("host_gone", 1.0)),
+                            actions={1.0: lambda r, _: killed.setdefault("t", r.vrobot.time)})
         s = run.vrobot.drive_states()
         sc = CFG.safety
         dt = CFG.virtual.plant_time_step
