@@ -317,7 +317,10 @@ def format_summary(s: dict) -> str:
 
 
 def run_hardware(config_path: str, bus: str | None, duration: float | None) -> int:
-    """`hybrid-drake hardware CONFIG.yaml [--bus virtual] [--duration S]`: 0 clean, 1 faults, 2 bad input."""
+    """`hybrid-drake hardware CONFIG.yaml [--bus virtual] [--duration S]`. Exit code: 0 clean,
+    1 a fault (watchdog, non-finite command, deadlines, e-stop, bus error), 2 bad input,
+    3 an exception in a block, 128 + n stopped by signal n (130 SIGINT, 143 SIGTERM). Every
+    way out went through damping and out of motor mode; the summary's last line says why."""
     try:
         if bus not in (None, "virtual"):
             raise ConfigError(None, "--bus", f"{bus!r} is not allowed; allowed: virtual (or omit for the robot)")

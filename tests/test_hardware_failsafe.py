@@ -218,7 +218,14 @@ class RandomSigintTest(unittest.TestCase):
         try:
             for k in range(self.RUNS):
                 robots = []
-                timer = threading.Timer(rng.uniform(0.0, 1.3), os.kill, (os.getpid(), signal.SIGINT))
+                # A short run takes about a second of wall time here (more on a slower machine).
+                fired = threading.Event()
+
+                def fire(fired=fired):
+                    fired.set()
+                    os.kill(os.getpid(), signal.SIGINT)
+
+                timer = threading.Timer(rng.uniform(0.0, 0.9), fire)
                 timer.start()
                 try:
                     s = run_session(CFG, True, 0.2, prefix=new_virtual_prefix(), realtime_rate=0.0,
@@ -228,7 +235,10 @@ class RandomSigintTest(unittest.TestCase):
                     timer.join()
                 self.assertEqual(s["virtual"]["active_drives"], [], (k, s["faults"]))
                 self.assertFalse(robots[0].drive_states().active.any(), k)
-                phase = s["stop"]["text"].split(" at ")[0] if s["stop"]["kind"] == "signal" else s["stop"]["kind"]
+                if s["stop"]["kind"] == "signal":
+                    phase = s["stop"]["text"].split(" at ")[0]
+                else:  # not yet sent when the run ended, or landed in the shutdown (which goes on)
+                    phase = "during shutdown" if fired.is_set() else "not sent (the run was over)"
                 outcomes[phase] = outcomes.get(phase, 0) + 1
         finally:
             signal.signal(signal.SIGINT, old)
