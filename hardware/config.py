@@ -18,6 +18,7 @@ models/<robot>/controller.yaml, the same the simulated plant uses), which JointL
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
@@ -27,6 +28,14 @@ from hybrid_drake.config.sensors_config import ImuNoise
 from hybrid_drake.config.typed_yaml import ConfigError, load_file
 from hybrid_drake.hardware import odrive
 from hybrid_drake.hardware.mini_cheetah_motor import MotorRanges
+from hybrid_drake.hardware.realtime import RealtimeConfig
+
+
+def _within(key: str, v: float, lo: float, hi: float, unit: str, lo_open: bool = False) -> list[tuple[str, str]]:
+    """(key, problem) unless lo <= v <= hi (lo < v when `lo_open`). Written so that NaN fails:
+    a check like `v <= 0` let `.nan` switch off the watchdogs."""
+    ok = (lo < v if lo_open else lo <= v) and v <= hi
+    return [] if ok else [(key, f"must be in {'(' if lo_open else '['}{lo:g}, {hi:g}] {unit}, got {v}")]
 
 
 @dataclass
@@ -51,8 +60,11 @@ class RangesConfig:
     t: list[float] = field(default_factory=lambda: [-18.0, 18.0])  # N m
 
     def check(self) -> list[tuple[str, str]]:
-        return [(k, "needs [min, max] with min < max") for k, v in vars(self).items()
-                if len(v) != 2 or not v[0] < v[1]]
+        out = [(k, "needs [min, max], finite, with min < max") for k, v in vars(self).items()
+               if len(v) != 2 or not (-1e4 < v[0] < v[1] < 1e4)]
+        out += [(k, "gains cannot be negative: min must be 0") for k in ("kp", "kd")
+                if len(getattr(self, k)) == 2 and getattr(self, k)[0] != 0.0]
+        return out
 
     def ranges(self) -> MotorRanges:
         return MotorRanges(self.p[0], self.p[1], self.v[0], self.v[1], self.kp[0], self.kp[1],
@@ -77,15 +89,16 @@ class JointConfig:
         out = []
         if self.direction not in (1, -1):
             out.append(("direction", "must be 1 or -1"))
-        if self.gear_ratio <= 0.0:
-            out.append(("gear_ratio", "must be > 0"))
-        if self.position_limits is not None and (len(self.position_limits) != 2
-                                                 or not self.position_limits[0] < self.position_limits[1]):
-            out.append(("position_limits", "needs [lower, upper] with lower < upper"))
+        out += _within("gear_ratio", self.gear_ratio, 0.0, 100.0, "", lo_open=True)
+        out += _within("zero_offset", self.zero_offset, -2.0 * math.pi, 2.0 * math.pi, "rad")
+        if self.position_limits is not None and (
+                len(self.position_limits) != 2
+                or not -2.0 * math.pi <= self.position_limits[0] < self.position_limits[1] <= 2.0 * math.pi):
+            out.append(("position_limits", "needs [lower, upper], finite rad, with lower < upper"))
         for key in ("velocity_limit", "torque_limit"):
             v = getattr(self, key)
-            if v is not None and v <= 0.0:
-                out.append((key, "must be > 0"))
+            if v is not None:
+                out += _within(key, v, 0.0, 1e3, "(and no more than the URDF's)", lo_open=True)
         if self.driver == "mini_cheetah" and not 1 <= self.id <= 0x7FF:
             out.append(("id", "a motor controller id is 1..2047"))
         if self.driver == "odrive" and not 0 <= self.id <= odrive.MAX_NODE_ID:
@@ -104,6 +117,16 @@ class ImuConfig:
     driver: Literal["simulated", "microstrain_mip"] = "simulated"
     port: str = "/dev/ttyACM0"  # serial port of a MicroStrain 3DM-GX5 (microstrain_mip)
     baudrate: int = 921600
+    # rad, roll-pitch-yaw of the IMU's axes in the body frame (R_BI); the driver turns every
+    # sample into the body frame, so the estimator never sees the mounting.
+    mounting_rpy: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+
+    def check(self) -> list[tuple[str, str]]:
+        allowed = (115_200, 230_400, 460_800, 921_600)
+        out = [] if self.baudrate in allowed else [("baudrate", f"must be one of {', '.join(map(str, allowed))}")]
+        if len(self.mounting_rpy) != 3 or not all(-2 * math.pi <= a <= 2 * math.pi for a in self.mounting_rpy):
+            out.append(("mounting_rpy", "needs 3 angles in [-2 pi, 2 pi] rad (roll, pitch, yaw of the IMU in B)"))
+        return out
 
 
 @dataclass
@@ -119,9 +142,34 @@ class SafetyConfig:
     max_position_error: float = 0.5  # rad a leg's desired position may lead its measured one
     position_margin: float = 0.15  # rad a measured joint may pass its limit before it is a fault
     velocity_margin: float = 1.5  # measured speed above margin * limit is a fault
+    # Drive-side timeouts: the drives' own stop when the host goes quiet (process killed, kernel
+    # panic, cable). Not settable over CAN by these firmwares: program them into the drives with
+    # their own tools (as encoder_rate_ms), to these values; the virtual robot emulates them.
+    # ODrive (firmware 0.5.x): axis.config.enable_watchdog = True, axis.config.watchdog_timeout;
+    # any frame to the axis feeds it; on expiry the axis goes idle with WATCHDOG_TIMER_EXPIRED
+    # (0x800), which the heartbeat reports and start-up refuses until cleared.
+    odrive_watchdog_timeout: float = 0.1  # s
+    # Mini Cheetah (bgkatz/motorcontrol): CAN_TIMEOUT of its serial setup menu, in current-loop
+    # cycles (40 kHz: 4000 for 0.1 s; 0 disables it); a command frame resets it; on expiry the
+    # commands are zeroed (kp, kd, torque 0: limp, still in motor mode). null: a firmware without one.
+    mini_cheetah_can_timeout: float | None = 0.1  # s
 
     def check(self) -> list[tuple[str, str]]:
-        out = [(k, "must be > 0") for k, v in vars(self).items() if not isinstance(v, bool) and v <= 0]
+        out = (_within("motor_timeout", self.motor_timeout, 0.0, 1.0, "s", lo_open=True)
+               + _within("imu_timeout", self.imu_timeout, 0.0, 1.0, "s", lo_open=True)
+               + _within("startup_timeout", self.startup_timeout, 0.0, 10.0, "s", lo_open=True)
+               + _within("max_missed_deadlines", self.max_missed_deadlines, 1, 1000, "ticks")
+               + _within("deadline_slack", self.deadline_slack, 0.0, 100.0, "periods", lo_open=True)
+               + _within("damping_kd", self.damping_kd, 0.0, 20.0, "N m s/rad", lo_open=True)
+               + _within("wheel_damping_kd", self.wheel_damping_kd, 0.0, 20.0, "N m s/rad", lo_open=True)
+               + _within("shutdown_damping", self.shutdown_damping, 0.0, 10.0, "s", lo_open=True)
+               + _within("max_position_error", self.max_position_error, 0.0, math.pi, "rad", lo_open=True)
+               + _within("position_margin", self.position_margin, 0.0, 1.0, "rad", lo_open=True)
+               + _within("velocity_margin", self.velocity_margin, 1.0, 10.0, "x the limit", lo_open=True))
+        for k in ("odrive_watchdog_timeout", "mini_cheetah_can_timeout"):
+            v = getattr(self, k)
+            if v is not None and not (self.motor_timeout < v <= 1.0):
+                out.append((k, "must be in (motor_timeout, 1] s: the host faults first, the drive stops soon"))
         return out
 
 
@@ -143,15 +191,35 @@ class VirtualConfig:
     seed: int = 0
 
     def check(self) -> list[tuple[str, str]]:
+        out = [] if 0.0 <= self.drop_rate < 1.0 else [("drop_rate", f"must be in [0, 1), got {self.drop_rate}")]
+        return (out + _within("latency", self.latency, 0.0, 0.05, "s")
+                + _within("position_noise", self.position_noise, 0.0, 0.1, "rad")
+                + _within("velocity_noise", self.velocity_noise, 0.0, 10.0, "rad/s")
+                + _within("torque_noise", self.torque_noise, 0.0, 10.0, "N m")
+                + _within("imu_rate_hz", self.imu_rate_hz, 1.0, 4000.0, "Hz")
+                + _within("encoder_rate_ms", self.encoder_rate_ms, 1, 100, "ms")
+                + _within("heartbeat_rate_ms", self.heartbeat_rate_ms, 1, 1000, "ms")
+                + _within("plant_time_step", self.plant_time_step, 1e-5, 0.005, "s")
+                + _within("seed", self.seed, 0, 2**32 - 1, ""))
+
+
+@dataclass
+class InjectedFault:
+    """One fault injected on purpose (hardware/fault_injection.py); `--bus virtual` only."""
+
+    kind: Literal["nan_command", "inf_command", "block_exception", "silent", "garbage", "bus_off", "host_gone"]
+    t: float  # s, loop time at which it starts
+    joint: str = ""  # nan_command / inf_command / silent: which joint ("imu" for silent)
+    bus: str = ""  # garbage / bus_off: which bus
+
+    def check(self) -> list[tuple[str, str]]:
         out = []
-        if not 0.0 <= self.drop_rate < 1.0:
-            out.append(("drop_rate", "must be in [0, 1)"))
-        for k in ("latency", "position_noise", "velocity_noise", "torque_noise"):
-            if getattr(self, k) < 0.0:
-                out.append((k, "must be >= 0"))
-        for k in ("imu_rate_hz", "encoder_rate_ms", "heartbeat_rate_ms", "plant_time_step"):
-            if getattr(self, k) <= 0:
-                out.append((k, "must be > 0"))
+        if not (math.isfinite(self.t) and self.t >= 0.0):
+            out.append(("t", "must be a finite time >= 0 s"))
+        if self.kind in ("nan_command", "inf_command", "silent") and not self.joint:
+            out.append(("joint", f"{self.kind} needs the joint it hits"))
+        if self.kind in ("garbage", "bus_off") and not self.bus:
+            out.append(("bus", f"{self.kind} needs the bus it hits"))
         return out
 
 
@@ -169,13 +237,20 @@ class HardwareConfig:
     virtual: VirtualConfig = field(default_factory=VirtualConfig)
     # User commands of a bounded run (scenario timeline format); none: stand up and hold.
     commands: list[CommandEntry] = field(default_factory=list)
+    realtime: RealtimeConfig = field(default_factory=RealtimeConfig)  # scheduling of the loop (robot only)
+    # Faults injected on purpose (virtual bus only), e.g. [{kind: nan_command, t: 1.0, joint: FR_knee}].
+    faults: list[InjectedFault] = field(default_factory=list)
 
     def check(self) -> list[tuple[str, str]]:
-        out = []
-        if self.loop_rate_hz <= 0.0:
-            out.append(("loop_rate_hz", "must be > 0"))
-        if self.realtime_rate < 0.0:
-            out.append(("realtime_rate", "must be >= 0"))
+        out = (_within("loop_rate_hz", self.loop_rate_hz, 50.0, 2000.0, "Hz")
+               + _within("realtime_rate", self.realtime_rate, 0.0, 10.0, "(0: unpaced, tests only)")
+               + _within("host_id", self.host_id, 0, 0x7FF, "(an 11-bit CAN id)"))
+        names = {j.joint for j in self.joints}
+        for k, f in enumerate(self.faults):
+            if f.joint and f.joint not in names | ({"imu"} if f.kind == "silent" else set()):
+                out.append((f"faults[{k}].joint", f"{f.joint!r} is not a joint of `joints`"))
+            if f.bus and f.bus not in self.buses:
+                out.append((f"faults[{k}].bus", f"{f.bus!r} is not a bus; buses: {', '.join(self.buses)}"))
         used: dict[str, dict[int, str]] = {name: {} for name in self.buses}
         for i, j in enumerate(self.joints):
             key = f"joints[{i}]"
