@@ -58,6 +58,36 @@ def velocity_tracking_rmse(t: np.ndarray, q: np.ndarray, v: np.ndarray, v_cmd_ya
     return float(np.sqrt(np.mean(np.sum(err**2, axis=1))))
 
 
+def yaw_rate_tracking_rmse(t: np.ndarray, v: np.ndarray, yaw_rate_cmd: np.ndarray, t_settled: float) -> float | None:
+    """RMSE between the commanded (filtered) yaw rate and the body's true one (w_z in G), after stand-up."""
+    after = t >= t_settled
+    if not np.any(after):
+        return None
+    return float(np.sqrt(np.mean((v[after, 2] - yaw_rate_cmd[after]) ** 2)))
+
+
+def pose_errors(t: np.ndarray, q: np.ndarray, x_cmd: np.ndarray, pose_rates: np.ndarray, t_settled: float,
+                settle_s: float = 1.0) -> dict[str, float | None]:
+    """Pose tracking (thesis 4, Figure 4.2): over every stretch where the pose offsets have stood still
+    (their rates zero) for `settle_s`, the mean |error| of roll, pitch, yaw and height against the
+    state command x_cmd (Eq. 5.15: track + pose); the worst stretch and axis. x_cmd (N, 18)."""
+    rpy = quat_to_rpy(q[:, :4])
+    still = np.all(pose_rates == 0.0, axis=1) & (t >= t_settled)
+    last_move = np.maximum.accumulate(np.where(~still, t, -np.inf))
+    ok = still & (t - last_move >= settle_s) & (t - t_settled >= settle_s)
+    if not np.any(ok):
+        return {"max_angle_error_deg": None, "max_height_error_m": None}
+    ang = np.angle(np.exp(1j * (rpy - x_cmd[:, 0:3])))
+    dz = q[:, 6] - x_cmd[:, 5]
+    # Stretches: runs of consecutive ok samples.
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], ok.astype(int), [0]])))
+    worst_a, worst_h = 0.0, 0.0
+    for a, b in zip(edges[0::2], edges[1::2], strict=True):
+        worst_a = max(worst_a, float(np.degrees(np.max(np.abs(np.mean(ang[a:b], axis=0))))))
+        worst_h = max(worst_h, float(abs(np.mean(dz[a:b]))))
+    return {"max_angle_error_deg": worst_a, "max_height_error_m": worst_h}
+
+
 def speed_error_pct(t: np.ndarray, q: np.ndarray, v: np.ndarray, user_vx: np.ndarray,
                     filtered_vx: np.ndarray) -> float | None:
     """Signed error (%) of the mean forward speed (yaw frame) against the user's forward speed
@@ -124,6 +154,13 @@ _CHECKS = {
     "max_estimator_position_rmse_m": (("estimator", "position_rmse_m"), "le"),
     "max_final_base_height_m": (("final_base_xyz", 2), "le"),
     "min_final_base_height_m": (("final_base_xyz", 2), "ge"),
+    "max_yaw_rate_rmse_radps": (("yaw_rate_tracking_rmse_radps",), "le"),
+    "max_pose_angle_error_deg": (("pose_tracking", "max_angle_error_deg"), "le"),
+    "max_pose_height_error_m": (("pose_tracking", "max_height_error_m"), "le"),
+    "min_final_yaw_rad": (("final_yaw_rad",), "ge"),
+    "max_final_yaw_rad": (("final_yaw_rad",), "le"),
+    "max_final_abs_y_m": (("final_base_xyz", 1, abs), "le"),
+    "max_estimator_to_shadow_rmse_ratio": (("estimator_rmse_ratio",), "le"),
     "max_faults": (("faults", len), "le"),
     "min_faults": (("faults", len), "ge"),
     "min_obstacle_contact_s": (("obstacle_contact_s",), "ge"),

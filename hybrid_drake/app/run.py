@@ -22,6 +22,7 @@ from hybrid_drake.diagrams.simulation import Simulation, build_simulation
 from hybrid_drake.model.robot_model import RobotModel
 from hybrid_drake.planning.command_source import UserCommand
 from hybrid_drake.planning.input_modifier import ModifiedCommand
+from hybrid_drake.planning.plan_ports import BodyPlan
 from hybrid_drake.sim.plant import initial_state
 
 PROGRESS_CHUNK_S = 0.05
@@ -99,6 +100,8 @@ def compute_metrics(p: Prepared, logs: dict[str, np.ndarray], wall_s: float, fau
         "realtime_factor": sc.duration / wall_s if wall_s > 0 else None,
         **m.base_metrics(t, q, v, settled),
         "velocity_tracking_rmse_mps": m.velocity_tracking_rmse(t, q, v, v_cmd, settled),
+        "yaw_rate_tracking_rmse_radps": m.yaw_rate_tracking_rmse(t, v, cmd.v_yaw, settled),
+        "pose_tracking": pose_tracking(logs, q, cmd, settled, cfg.mpc.horizon_steps),
         "speed_error_pct": m.speed_error_pct(t, q, v, UserCommand(logs["user_command"].T).drive_vx, cmd.v_drive_x),
         **estimator_entries(logs, nq, sc.estimator.variant),
         "swings": m.swing_counts(logs["contacts"][:, :4], dt),
@@ -111,6 +114,30 @@ def compute_metrics(p: Prepared, logs: dict[str, np.ndarray], wall_s: float, fau
         "rates_hz": {"mpc": cfg.rates.mpc_hz, "wbic": cfg.rates.wbic_hz, "estimator": cfg.rates.estimator_hz},
         "faults": faults_entries(fault_table, logs),
     }
+    return out
+
+
+def pose_tracking(logs: dict[str, np.ndarray], q: np.ndarray, cmd: ModifiedCommand, settled: float,
+                  horizon: int) -> dict | None:
+    """metrics.json `pose_tracking`: the body against the state command of the locomotion
+    controller (null without it); the hold behaviour keeps no commanded orientation."""
+    if "body_plan" not in logs:
+        return None
+    x_cmd = logs["body_plan"][:, BodyPlan.x_cmd_slice(horizon)]
+    rates = np.stack([cmd.roll_rate, cmd.pitch_rate, cmd.yaw_off_rate, cmd.height_rate], axis=1)
+    mode = logs["controller_mode"][:, 0]
+    out = m.pose_errors(logs["t"], q, x_cmd, np.where((mode == 1)[:, None], rates, np.nan), settled)
+    return out
+
+
+def locomotion_timing(parts, root_context) -> dict:
+    """timing.mpc_ms_* / wbic_ms_* of the run: each LeafSystem's own update time, all in."""
+    if parts is None or parts.locomotion is None:
+        return {}
+    out = {}
+    for key, system in (("mpc", parts.locomotion.mpc), ("wbic", parts.locomotion.wbic)):
+        p50, p99 = system.timing_ms(system.GetMyContextFromRoot(root_context))
+        out[f"{key}_ms_p50"], out[f"{key}_ms_p99"] = p50, p99
     return out
 
 
@@ -155,6 +182,10 @@ def _simulate_into(stage: Path, p: Prepared, overrides: list[str], progress: boo
     logs = collect_logs(sim, context)
     metrics = compute_metrics(p, logs, wall, sim.controller.arbiter.fault_table)
     metrics["timing"].update(estimator_timing(sim.controller.estimators, context))
+    metrics["timing"].update(locomotion_timing(sim.controller, context))
+    est, shadow = (metrics.get(k) or {} for k in ("estimator", "estimator_shadow"))
+    if est.get("position_rmse_m") is not None and shadow.get("position_rmse_m"):
+        metrics["estimator_rmse_ratio"] = est["position_rmse_m"] / shadow["position_rmse_m"]
     metrics.update(seed=p.scenario.seed, overrides=overrides, version=package_version())
     failures = m.check_expect(p.scenario.expect, metrics)
     metrics["expect_failures"] = failures

@@ -188,6 +188,14 @@ class Expect:
     max_estimator_position_rmse_m: float | None = None
     max_final_base_height_m: float | None = None
     min_final_base_height_m: float | None = None
+    max_yaw_rate_rmse_radps: float | None = None  # commanded vs true yaw rate, after stand-up
+    max_pose_angle_error_deg: float | None = None  # pose offsets held still: worst mean angle error
+    max_pose_height_error_m: float | None = None  # ... and height error (metrics pose_tracking)
+    min_final_yaw_rad: float | None = None
+    max_final_yaw_rad: float | None = None
+    max_final_abs_y_m: float | None = None  # |final y| of the base: walked the commanded direction
+    # selected estimator's position RMSE over the shadow's (the wheel-aware against the baseline)
+    max_estimator_to_shadow_rmse_ratio: float | None = None
     max_faults: int | None = None  # latched faults in metrics.json `faults`
     min_faults: int | None = None  # a scenario that injects a fault expects it to be caught
     min_obstacle_contact_s: float | None = None  # the robot touched an obstacle this long
@@ -196,8 +204,11 @@ class Expect:
         ranges = {"min_distance_m": 1e5, "max_distance_m": 1e5, "max_tilt_deg": 180.0,
                   "max_velocity_tracking_rmse_mps": 1e3, "max_estimator_position_rmse_m": 1e3,
                   "max_faults": 1e6, "min_faults": 1e6, "min_obstacle_contact_s": MAX_TIME_S,
-                  "max_speed_error_pct": 1e3}
+                  "max_speed_error_pct": 1e3, "max_yaw_rate_rmse_radps": 1e3, "max_pose_angle_error_deg": 180.0,
+                  "max_pose_height_error_m": 10.0, "max_final_abs_y_m": 1e5, "max_estimator_to_shadow_rmse_ratio": 1e6}
         out = [p for k, hi in ranges.items() for p in _within(getattr(self, k), 0.0, hi, k)]
+        out += (_within(self.min_final_yaw_rad, -10.0, 10.0, "min_final_yaw_rad", " rad")
+                + _within(self.max_final_yaw_rad, -10.0, 10.0, "max_final_yaw_rad", " rad"))
         return (out + _within(self.max_final_base_height_m, -10.0, 10.0, "max_final_base_height_m", " m")
                 + _within(self.min_final_base_height_m, -10.0, 10.0, "min_final_base_height_m", " m"))
 

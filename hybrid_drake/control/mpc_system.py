@@ -31,7 +31,7 @@ from hybrid_drake.config.locomotion_config import MpcConfig
 from hybrid_drake.control.mpc import FAULT_CAUSES, MpcSolver, initial_state, select_output, stance_forces
 from hybrid_drake.model import estimated_state as es
 from hybrid_drake.model.robot_model import RobotModel
-from hybrid_drake.planning.plan_ports import COMMAND_SIZE, MPC_FORCES_SIZE, STATE_SIZE, BodyPlan, FeetPlan
+from hybrid_drake.planning.plan_ports import MPC_FORCES_SIZE, STATE_SIZE, BodyPlan, FeetPlan
 
 TIMING_BIN_US = 10.0  # update-time histogram: 10 us bins up to 20 ms, the last bin catches the rest
 TIMING_BINS = 2000
@@ -79,7 +79,7 @@ class Mpc(LeafSystem):
         # P_ref is relative to the planned body (the global track, up to planner.track_distance from
         # the estimate); the moment arms of Eq. 5.43 need the feet relative to the body as it is, so
         # shift by (planned - estimated) body position at the plan's time, keeping the plan's motion.
-        x_cmd = plan[n * (STATE_SIZE + 4) + 1:n * (STATE_SIZE + 4) + 1 + COMMAND_SIZE]
+        x_cmd = plan[BodyPlan.x_cmd_slice(n)]
         p_ref = p_ref + (x_cmd[3:6] - x_cmd[9:12] * dt - est[es.POSITION])[None, None, :]
         contact_now = s_ref[0]
         memory = context.get_discrete_state(self._memory_index).get_value()

@@ -60,6 +60,12 @@ class BodyPlan:
     t_plan: float = 0.0
 
     @staticmethod
+    def x_cmd_slice(n: int) -> slice:
+        """Where x_cmd sits in the packed vector (for logged arrays)."""
+        start = n * (STATE_SIZE + 4) + 1
+        return slice(start, start + COMMAND_SIZE)
+
+    @staticmethod
     def size(n: int) -> int:
         return n * STATE_SIZE + n * 4 + 1 + COMMAND_SIZE + 4 * 3 + 4 * 4 + 2
 
