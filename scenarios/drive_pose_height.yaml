@@ -1,5 +1,5 @@
 # Drive straight at 1.5 m/s while the pose height goes down 8 cm, up to +4 cm and back
-# (hold behaviour, all legs in contact): the estimator with moving legs (issue 3, part 6).
+# (locomotion controller, all legs in contact): the estimator with moving legs (issue 3, part 6).
 name: drive_pose_height
 duration: 7.0
 seed: 0

@@ -1,4 +1,5 @@
-# Stand up, then drive straight at 1 m/s for 5 s on the wheels (hold behaviour).
+# Stand up, then drive straight at 1 m/s for 5 s on the wheels (locomotion controller, all legs
+# in contact).
 name: drive_straight
 duration: 6.5
 seed: 0
@@ -10,4 +11,6 @@ commands:
 estimator: {variant: wheel_aware}
 expect:
   fell: false
+  max_velocity_tracking_rmse_mps: 0.1  # issue 7: after the first second on the straight runs
+  max_faults: 0
   min_distance_m: 4.0

@@ -1,5 +1,5 @@
 # Drive over a low box lying across the path: the wheels must hit it (collision works) and
-# roll over it on the hold behaviour.
+# roll over it on the locomotion controller, all legs in contact.
 name: obstacle_bump
 duration: 5.5
 seed: 0

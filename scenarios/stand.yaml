@@ -1,6 +1,7 @@
-# Stand up from the folded rest pose and hold the default pose (0.32 m) in place.
+# Stand up from the folded rest pose, hand over to the locomotion controller (MPC + WBIC) and
+# stand still at the default pose (0.32 m) for 5 s.
 name: stand
-duration: 3.0
+duration: 6.0
 seed: 0
 commands:
   - {t: 0.0, behavior: drive_step, gait: stand}

@@ -43,6 +43,11 @@ class ScenarioSetTest(unittest.TestCase):
     def test_foundation_scenarios_exist(self):
         names = {p.stem for p in scenarios_dir().glob("*.yaml")}
         self.assertLessEqual({"stand", "drive_straight", "obstacle_bump"}, names)
+        # Issue #7 (driving-stepping): the thesis's experiments, each with its expect.
+        driving_stepping = {"drive_straight_3mps", "trot_in_place", "trot_while_driving", "walk_and_turn",
+                            "pose_offsets", "yaw_offset_stepping", "push_while_trotting"}
+        gaits = {f"gait_{g}" for g in ("walk", "trot", "pace", "bound", "pronk", "amble")}
+        self.assertLessEqual(driving_stepping | gaits, names)
 
 
 if __name__ == "__main__":

@@ -13,6 +13,7 @@ from tqdm import tqdm
 
 from hybrid_drake.app import metrics as m
 from hybrid_drake.app.estimator_metrics import estimator_entries, estimator_panels, estimator_timing
+from hybrid_drake.app.locomotion_plots import PANELS as LOCOMOTION_PANELS
 from hybrid_drake.app.outputs import package_version, staged_output, write_json
 from hybrid_drake.app.plots import save_plots
 from hybrid_drake.config.controller_config import ControllerConfig
@@ -191,7 +192,7 @@ def _simulate_into(stage: Path, p: Prepared, overrides: list[str], progress: boo
     metrics["expect_failures"] = failures
     write_json(stage / "metrics.json", metrics)
     np.savez_compressed(stage / "log.npz", **logs)
-    save_plots(logs, metrics, p, stage / "plots.png", extra=estimator_panels())
+    save_plots(logs, metrics, p, stage / "plots.png", extra=estimator_panels() + LOCOMOTION_PANELS)
     if sim.visualizer is not None:
         sim.visualizer.StopRecording()
         sim.visualizer.PublishRecording()
