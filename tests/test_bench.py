@@ -42,6 +42,15 @@ class BenchCommandTest(unittest.TestCase):
         # 2 s at 500 Hz, both ends included), less the 10 % warm-up.
         n = 501
         self.assertEqual(figures["blocks"]["estimator_wheel_aware_trot"]["ticks"], n - n // 10)
+        # MPC (N = 5 and 10 in --quick) and WBIC (trot and all-in-contact) ticks, none failed.
+        for key in ("N5", "N10"):
+            row = figures["mpc"][key]
+            self.assertTrue(0.0 < row["tick_p50_ms"] <= row["tick_p99_ms"], key)
+            self.assertEqual(row["failed"], 0, key)
+            self.assertIn(f"mpc {key}", proc.stdout)
+        for schedule, row in figures["wbic"].items():
+            self.assertTrue(0.0 < row["p50_ms"] <= row["p99_ms"], schedule)
+            self.assertEqual(row["qp_failures"], 0, schedule)
 
 
 if __name__ == "__main__":

@@ -98,7 +98,7 @@ def bench_blocks(p: Prepared, n: int) -> dict[str, dict[str, float]]:
 
 def _print_rtf(label: str, fig: dict[str, float], target: float | None = None) -> None:
     aim = f"  (target >= {target}x)" if target else ""
-    print(f"realtime factor, {label:<34}: {fig['realtime_factor']:6.2f}x{aim}")
+    print(f"realtime factor, {label:<52}: {fig['realtime_factor']:6.2f}x{aim}")
 
 
 def run_benchmarks(quick: bool = False, out: str | Path = "out/bench.json") -> int:
@@ -108,11 +108,11 @@ def run_benchmarks(quick: bool = False, out: str | Path = "out/bench.json") -> i
                                   "blas_threads": os.environ.get("OPENBLAS_NUM_THREADS")}
     rt: dict[str, dict[str, float]] = {}
     rt["estimators_and_replay"], _ = bench_drive(p, estimators=True, replay=True)
-    _print_rtf(f"{SCENARIO}, estimators + replay", rt["estimators_and_replay"])
+    _print_rtf(f"{SCENARIO}, full controller + replay", rt["estimators_and_replay"])
     rt["estimators"], logs = bench_drive(p, estimators=True, replay=False)
-    _print_rtf(f"{SCENARIO}, estimators, no replay", rt["estimators"])
+    _print_rtf(f"{SCENARIO}, full controller (estimators, MPC, WBIC)", rt["estimators"])
     rt["no_estimators"], _ = bench_drive(p, estimators=False, replay=False)
-    _print_rtf(f"{SCENARIO}, no estimators", rt["no_estimators"], RTF_TARGET)
+    _print_rtf(f"{SCENARIO}, stand/hold only (no estimators)", rt["no_estimators"], RTF_TARGET)
     rt["plant_only"] = bench_plant_only(p)
     _print_rtf("plant + sensors only", rt["plant_only"])
     results["realtime"] = rt
@@ -126,6 +126,21 @@ def run_benchmarks(quick: bool = False, out: str | Path = "out/bench.json") -> i
     results["estimator_target_p50_ms"] = est["target_p50_ms"]
     for name, fig in blocks.items():
         print(f"{name:>32}: p50 {fig['p50_ms']:.3f} ms, p99 {fig['p99_ms']:.3f} ms per tick")
+    from hybrid_drake.control.mpc_bench import bench_mpc
+    from hybrid_drake.control.wbic_bench import bench_wbic
+
+    # The MPC tick (whole-body model + discretisation + condensing + solve) for N = 5..40, trot.
+    results["mpc"] = bench_mpc(horizons=(5, 10) if quick else (5, 10, 20, 40), duration_s=1.0 if quick else 5.0,
+                               robot=p.robot)
+    for key, row in results["mpc"].items():
+        if key.startswith("N"):
+            print(f"{'mpc ' + key:>32}: p50 {row['tick_p50_ms']:.3f} ms, p99 {row['tick_p99_ms']:.3f} ms per tick "
+                  f"(model {row['model_p50_ms']:.2f}, condense {row['condense_p50_ms']:.2f}, "
+                  f"solve {row['solve_p50_ms']:.2f})  (target N10: p50 <= 1.0, p99 <= 3.0)")
+    results["wbic"] = bench_wbic(300 if quick else 2000)
+    for key, row in results["wbic"].items():
+        print(f"{'wbic ' + key:>32}: p50 {row['p50_ms']:.3f} ms, p99 {row['p99_ms']:.3f} ms per tick "
+              "(target p50 <= 0.4, p99 <= 1.0)")
     from hybrid_drake.app.hardware_bench import run_loop_benchmark
 
     results["hardware_loop"] = run_loop_benchmark(1.0) if quick else run_loop_benchmark()
