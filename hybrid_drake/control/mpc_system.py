@@ -31,21 +31,12 @@ from hybrid_drake.config.locomotion_config import MpcConfig
 from hybrid_drake.control.mpc import FAULT_CAUSES, MpcSolver, initial_state, select_output, stance_forces
 from hybrid_drake.model import estimated_state as es
 from hybrid_drake.model.robot_model import RobotModel
+from hybrid_drake.model.tick_timing import TickHistogram
 from hybrid_drake.planning.plan_ports import MPC_FORCES_SIZE, STATE_SIZE, BodyPlan, FeetPlan
 
-TIMING_BIN_US = 10.0  # update-time histogram: 10 us bins up to 20 ms, the last bin catches the rest
-TIMING_BINS = 2000
+TIMING = TickHistogram(bin_us=10.0)  # update-time histogram: 10 us bins up to 20 ms
 MEMORY_SIZE = 14
 LOG = logging.getLogger(__name__)
-
-
-def timing_percentiles_ms(hist: np.ndarray, percentiles=(50.0, 99.0)) -> list[float | None]:
-    """Percentiles of the update time from the histogram (bin centres), ms."""
-    total = hist.sum()
-    if total == 0:
-        return [None for _ in percentiles]
-    cdf = np.cumsum(hist) / total
-    return [float((np.searchsorted(cdf, p / 100.0) + 0.5) * TIMING_BIN_US * 1e-3) for p in percentiles]
 
 
 class Mpc(LeafSystem):
@@ -61,7 +52,7 @@ class Mpc(LeafSystem):
         self._forces_index = self.DeclareDiscreteState(MPC_FORCES_SIZE)
         self._fault_index = self.DeclareDiscreteState(1)
         self._memory_index = self.DeclareDiscreteState(MEMORY_SIZE)
-        self._timing_index = self.DeclareAbstractState(AbstractValue.Make(np.zeros(TIMING_BINS)))
+        self._timing_index = self.DeclareAbstractState(AbstractValue.Make(TIMING.empty()))
         self.DeclarePeriodicUnrestrictedUpdateEvent(1.0 / rate_hz, offset_s, self._update)
         self.DeclareStateOutputPort("mpc_forces", self._forces_index)
         self.DeclareStateOutputPort("fault", self._fault_index)
@@ -97,8 +88,7 @@ class Mpc(LeafSystem):
         state.get_mutable_discrete_state(self._forces_index).SetFromVector(forces)
         state.get_mutable_discrete_state(self._fault_index).SetFromVector([float(code)])
         state.get_mutable_discrete_state(self._memory_index).SetFromVector(memory)
-        hist = context.get_abstract_state(self._timing_index).get_value().copy()
-        hist[min(TIMING_BINS - 1, int((time.perf_counter() - start) * 1e6 / TIMING_BIN_US))] += 1
+        hist = TIMING.add(context.get_abstract_state(self._timing_index).get_value(), time.perf_counter() - start)
         state.get_mutable_abstract_state(self._timing_index).set_value(hist)
 
     def _mass(self, contact: np.ndarray) -> float:
@@ -109,4 +99,4 @@ class Mpc(LeafSystem):
 
     def timing_ms(self, context: Context) -> list[float | None]:
         """(p50, p99) of this block's update time in a context, ms (the LeafSystem update, all in)."""
-        return timing_percentiles_ms(context.get_abstract_state(self._timing_index).get_value())
+        return TIMING.percentiles_ms(context.get_abstract_state(self._timing_index).get_value())

@@ -27,9 +27,9 @@ from pydrake.systems.framework import Context, LeafSystem, State
 
 from hybrid_drake.config.locomotion_config import WbicConfig
 from hybrid_drake.control.wbic import WbicSolver
-from hybrid_drake.estimation.state_estimator import TIMING_BIN_US, TIMING_BINS, timing_percentiles_ms
 from hybrid_drake.model.estimated_state import ESTIMATE_SIZE
 from hybrid_drake.model.robot_model import RobotModel
+from hybrid_drake.model.tick_timing import TickHistogram
 from hybrid_drake.planning.plan_ports import (
     COMMAND_SIZE,
     MPC_FORCES_SIZE,
@@ -40,6 +40,9 @@ from hybrid_drake.planning.plan_ports import (
 )
 
 FAULT_CAUSES = ("qp_failed", "non_finite")
+
+
+TIMING = TickHistogram(bin_us=2.0)  # update-time histogram: 2 us bins up to 4 ms
 
 
 class Wbic(LeafSystem):
@@ -65,7 +68,7 @@ class Wbic(LeafSystem):
         initial[0:12] = np.tile(robot.params.rest_pose, 4)  # the resting pose, as StandHold starts
         self._command = self.DeclareDiscreteState(initial)
         self._fault = self.DeclareDiscreteState(1)
-        self._timing = self.DeclareAbstractState(AbstractValue.Make(np.zeros(TIMING_BINS)))
+        self._timing = self.DeclareAbstractState(AbstractValue.Make(TIMING.empty()))
         self.DeclarePeriodicUnrestrictedUpdateEvent(1.0 / rate_hz, offset_s, self._update)
         self.DeclareStateOutputPort("wbic_command", self._command)
         self.DeclareStateOutputPort("fault", self._fault)
@@ -101,10 +104,9 @@ class Wbic(LeafSystem):
         if out is not None:
             state.get_mutable_discrete_state(self._command).SetFromVector(out)
         state.get_mutable_discrete_state(self._fault).SetAtIndex(0, float(code))
-        hist = context.get_abstract_state(self._timing).get_value().copy()
-        hist[min(TIMING_BINS - 1, int((time.perf_counter() - start) * 1e6 / TIMING_BIN_US))] += 1
+        hist = TIMING.add(context.get_abstract_state(self._timing).get_value(), time.perf_counter() - start)
         state.get_mutable_abstract_state(self._timing).set_value(hist)
 
     def timing_ms(self, context: Context) -> list[float | None]:
         """(p50, p99) of this block's update time in a context, ms (the LeafSystem update, all in)."""
-        return timing_percentiles_ms(context.get_abstract_state(self._timing).get_value())
+        return TIMING.percentiles_ms(context.get_abstract_state(self._timing).get_value())

@@ -38,11 +38,11 @@ from hybrid_drake.estimation.kalman import (
 from hybrid_drake.model.estimated_state import ESTIMATED_STATE_FIELDS, EstimatedState  # noqa: F401 (re-export)
 from hybrid_drake.model.robot_interface import ROBOT_OUTPUTS
 from hybrid_drake.model.robot_model import RobotModel
+from hybrid_drake.model.tick_timing import TickHistogram
 
 CONTACT_SCHEDULE_SIZE = 8
 DEFAULT_SCHEDULE = np.array([1.0] * 4 + [-1.0] * 4)
-TIMING_BIN_US = 2.0  # update-time histogram: 2 us bins up to 4 ms, the last bin catches the rest
-TIMING_BINS = 2000
+TIMING = TickHistogram(bin_us=2.0)  # update-time histogram: 2 us bins up to 4 ms
 SENSOR_PORTS = tuple(ROBOT_OUTPUTS)
 FAULT_CAUSES = ("samples_rejected",)
 
@@ -52,19 +52,10 @@ class EstimatorContextState:
     """The abstract state: the filter state and the histogram of its update times."""
 
     filter: FilterState
-    timing_hist: np.ndarray  # (TIMING_BINS,) counts
+    timing_hist: np.ndarray  # TIMING's counts
 
     def __deepcopy__(self, memo) -> EstimatorContextState:
         return self  # a value (see FilterState.__deepcopy__); the histogram is replaced, never written
-
-
-def timing_percentiles_ms(hist: np.ndarray, percentiles=(50.0, 99.0)) -> list[float | None]:
-    """Percentiles of the update time from the histogram (bin centres), ms."""
-    total = hist.sum()
-    if total == 0:
-        return [None for _ in percentiles]
-    cdf = np.cumsum(hist) / total
-    return [float((np.searchsorted(cdf, p / 100.0) + 0.5) * TIMING_BIN_US * 1e-3) for p in percentiles]
 
 
 class StateEstimator(LeafSystem):
@@ -77,7 +68,7 @@ class StateEstimator(LeafSystem):
         self.variant = config.variant
         self._inputs = {name: self.DeclareVectorInputPort(name, size) for name, size in ROBOT_OUTPUTS.items()}
         self._schedule = self.DeclareVectorInputPort("contact_schedule", CONTACT_SCHEDULE_SIZE)
-        initial = EstimatorContextState(self._kf.initial_state(), np.zeros(TIMING_BINS))
+        initial = EstimatorContextState(self._kf.initial_state(), TIMING.empty())
         self._state_index = self.DeclareAbstractState(AbstractValue.Make(initial))
         # The published vectors are copies of what the filter state implies, written by the same
         # update, so the output ports are plain state outputs (no Python call per evaluation).
@@ -104,8 +95,7 @@ class StateEstimator(LeafSystem):
                               get["wheel_velocity"], schedule)
         old = self._read(context)
         new_filter = self._kf.step(old.filter, sample)
-        hist = old.timing_hist.copy()
-        hist[min(TIMING_BINS - 1, int((time.perf_counter() - start) * 1e6 / TIMING_BIN_US))] += 1
+        hist = TIMING.add(old.timing_hist, time.perf_counter() - start)
         state.get_mutable_abstract_state(self._state_index).set_value(EstimatorContextState(new_filter, hist))
         state.get_mutable_discrete_state(self._estimate_index).SetFromVector(self._kf.estimate(new_filter))
         diagnostics = self._kf.diagnostics(new_filter)
@@ -121,7 +111,7 @@ class StateEstimator(LeafSystem):
 
     def timing_ms(self, context: Context) -> list[float | None]:
         """(p50, p99) of this estimator's update time in a context, ms (the LeafSystem update, all in)."""
-        return timing_percentiles_ms(self._read(context).timing_hist)
+        return TIMING.percentiles_ms(self._read(context).timing_hist)
 
 
 @dataclass
