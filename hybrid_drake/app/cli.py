@@ -87,6 +87,14 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     return run_benchmarks(quick=args.quick, out=args.out)
 
 
+def _cmd_plot_model(args: argparse.Namespace) -> int:
+    from hybrid_drake.app.model_plot import plot_model
+
+    folder = plot_model(args.scenario, args.out, args.set)
+    print(f"time-varying model (Figure 6.6) in {folder}/ (model.png, model.json)")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="hybrid-drake", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
@@ -117,6 +125,14 @@ def build_parser() -> argparse.ArgumentParser:
     diagram.add_argument("--out")
     diagram.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     diagram.set_defaults(func=_cmd_diagram)
+
+    model = sub.add_parser("plot-model", help="plot the MPC's time-varying model over one gait cycle "
+                                              "for trot, bound, pronk and pace (thesis Figure 6.6)")
+    model.add_argument("scenario", help="scenario YAML file (or the name of a bundled scenario): robot and controller")
+    model.add_argument("--out", help="output folder (default out/<scenario name>/)")
+    model.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                       help="override a scenario field, e.g. --set controller.mpc.horizon_steps=16")
+    model.set_defaults(func=_cmd_plot_model)
 
     bench = sub.add_parser("bench", help="benchmarks: realtime factor, per-block tick times")
     bench.add_argument("--quick", action="store_true", help="shorter runs")

@@ -26,7 +26,7 @@ from hybrid_drake.config.typed_yaml import ConfigError
 # What a run (or `hybrid-drake diagram`) puts in its folder; a folder holding anything else is
 # not replaced, so a mistyped `--out ~` never deletes a user's files.
 KNOWN_OUTPUTS = frozenset({"metrics.json", "log.npz", "plots.png", "replay.html", "error.log",
-                           "diagram.svg", "diagram.dot"})
+                           "diagram.svg", "diagram.dot", "model.png", "model.json"})
 ERROR_LOG = "error.log"
 
 
