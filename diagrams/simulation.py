@@ -42,6 +42,8 @@ from hybrid_drake.sim.plant import (
 )
 from hybrid_drake.sim.sensor_faults import SensorFaultInjector
 
+# add_extras(builder, controller diagram, plant, robot instance): observers added before the build
+AddExtras = Callable[[DiagramBuilder, Diagram, MultibodyPlant, ModelInstanceIndex], None]
 CONTACT_PERIOD = 0.005  # s; 200 Hz resolves lift-offs for the swing count
 
 
@@ -71,10 +73,15 @@ def add_sensor_faults(builder: DiagramBuilder, sensors: dict, faults: list[Senso
 def build_simulation(scenario: Scenario, robot: RobotModel, cfg: ControllerConfig, *,
                      meshcat: Meshcat | None = None, log_period: float = 0.002,
                      command_source: Callable[[DiagramBuilder], OutputPort] | None = None,
-                     estimators: bool = True) -> Simulation:
+                     estimators: bool = True,
+                     push_source: Callable[[DiagramBuilder, MultibodyPlant], OutputPort] | None = None,
+                     add_extras: AddExtras | None = None,
+                     ) -> Simulation:
     """The whole simulation. `command_source(builder)` adds the user input and returns its
-    `user_command` port; by default the scenario's timeline. `estimators=False` builds the
-    controller without its state estimator (and logs none)."""
+    `user_command` port; by default the scenario's timeline. `push_source(builder, plant)` returns
+    a wrench port (torque, force in G, 6) added to the scenario's pushes on the body (logged as
+    `push_wrench`). `add_extras(builder, controller, plant, instance)` adds observers (markers) before the
+    build. `estimators=False` builds the controller without its state estimator (and logs none)."""
     builder = DiagramBuilder()
     plant, scene_graph, instance = add_plant(builder, scenario.plant, robot)
     add_obstacles(plant, scenario.terrain, scenario.plant.friction)
@@ -84,10 +91,13 @@ def build_simulation(scenario: Scenario, robot: RobotModel, cfg: ControllerConfi
     check_actuator_order(plant, instance, robot)
 
     sensors = add_sensors(builder, plant, robot, 1.0 / cfg.rates.estimator_hz, scenario.seed, scenario.sensors)
-    if scenario.disturbances:  # a Python system evaluated every plant step: only when needed
+    extra_push = push_source(builder, plant) if push_source is not None else None
+    if scenario.disturbances or extra_push is not None:  # a Python system evaluated every plant step
         pushes = builder.AddNamedSystem("pushes", Pushes(plant.GetBodyByName(robot.params.base_link).index(),
-                                                         scenario.disturbances))
+                                                         scenario.disturbances, extra_input=extra_push is not None))
         builder.Connect(pushes.get_output_port(), plant.get_applied_spatial_force_input_port())
+        if extra_push is not None:
+            builder.Connect(extra_push, pushes.GetInputPort("extra_wrench"))
 
     sensors = add_sensor_faults(builder, sensors, scenario.sensor_faults)
     controller = build_controller(robot, cfg, estimators=estimators)
@@ -132,6 +142,11 @@ def build_simulation(scenario: Scenario, robot: RobotModel, cfg: ControllerConfi
     names = ("estimated_state", "estimated_state_shadow", "estimator_diagnostics", "estimator_diagnostics_shadow")
     for name in names if estimators else ():
         loggers[name] = LogVectorOutput(controller.diagram.GetOutputPort(name), builder, log_period)
+
+    if extra_push is not None:
+        loggers["push_wrench"] = LogVectorOutput(extra_push, builder, log_period)
+    if add_extras is not None:
+        add_extras(builder, controller.diagram, plant, instance)
 
     visualizer = None
     if meshcat is not None:

@@ -48,7 +48,7 @@ def _num(value: float | None) -> str:
 def _cmd_view(args: argparse.Namespace) -> int:
     from hybrid_drake.app.view import view_scenario
 
-    return view_scenario(args.scenario, args.set, duration=args.duration)
+    return view_scenario(args.scenario, args.set, duration=args.duration, record=args.record)
 
 
 def _cmd_diagram(args: argparse.Namespace) -> int:
@@ -108,10 +108,13 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--quiet", action="store_true", help="no progress bar")
     run.set_defaults(func=_cmd_run)
 
-    view = sub.add_parser("view", help="run a scenario live in Meshcat with browser controls")
-    view.add_argument("scenario")
+    view = sub.add_parser("view", help="a live session in Meshcat: the scenario's timeline, then browser "
+                                       "controls until Ctrl-C or --duration")
+    view.add_argument("scenario", help="scenario YAML file (or the name of a bundled scenario)")
     view.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     view.add_argument("--duration", type=float, default=None, help="stop after S simulated seconds")
+    view.add_argument("--record", metavar="DIR", default=None,
+                      help="afterwards write what `run` writes, plus session.yaml that `hybrid-drake run` replays")
     view.set_defaults(func=_cmd_view)
 
     hw = sub.add_parser("hardware", help="run the controller on the robot over CAN")

@@ -13,6 +13,7 @@ from tqdm import tqdm
 
 from hybrid_drake.app import metrics as m
 from hybrid_drake.app.estimator_metrics import estimator_entries, estimator_panels, estimator_timing
+from hybrid_drake.app.live_markers import frame_replay
 from hybrid_drake.app.locomotion_plots import PANELS as LOCOMOTION_PANELS
 from hybrid_drake.app.outputs import package_version, staged_output, write_json
 from hybrid_drake.app.plots import save_plots
@@ -149,14 +150,6 @@ def faults_entries(table, logs: dict[str, np.ndarray]) -> list[dict]:
     return table.decode(logs["faults"][-1])
 
 
-def aim_camera(meshcat: Meshcat, path_xyz: np.ndarray) -> None:
-    """Looks at the middle of the base's path from the side, far enough to see all of it."""
-    lo, hi = path_xyz.min(axis=0), path_xyz.max(axis=0)
-    target = 0.5 * (lo + hi) * np.array([1.0, 1.0, 0.0]) + [0.0, 0.0, 0.2]
-    span = max(1.0, float(np.max(hi[:2] - lo[:2])))
-    meshcat.SetCameraPose(target + np.array([-0.3 * span, -1.1 * span - 0.8, 0.5 * span + 0.4]), target)
-
-
 def run_scenario(scenario: str | Path, out_dir: str | Path | None = None, overrides=(), *,
                  progress: bool = True, meshcat: Meshcat | None = None, replay: bool = True) -> RunResult:
     """Simulates a scenario and writes DESIGN.md's outputs into out_dir, atomically (outputs.py).
@@ -179,7 +172,12 @@ def _simulate_into(stage: Path, p: Prepared, overrides: list[str], progress: boo
     if sim.visualizer is not None:
         sim.visualizer.StartRecording(set_transforms_while_recording=False)
     wall = advance(simulator, p.scenario.duration, progress, p.scenario.name)
-    context = simulator.get_context()
+    return write_outputs(stage, p, sim, simulator.get_context(), wall, overrides)
+
+
+def write_outputs(stage: Path, p: Prepared, sim: Simulation, context, wall: float,
+                  overrides: list[str]) -> tuple[dict, list[str]]:
+    """metrics.json, log.npz, plots.png and (when the visualizer recorded) replay.html of a finished run."""
     logs = collect_logs(sim, context)
     metrics = compute_metrics(p, logs, wall, sim.controller.arbiter.fault_table)
     metrics["timing"].update(estimator_timing(sim.controller.estimators, context))
@@ -195,7 +193,7 @@ def _simulate_into(stage: Path, p: Prepared, overrides: list[str], progress: boo
     save_plots(logs, metrics, p, stage / "plots.png", extra=estimator_panels() + LOCOMOTION_PANELS)
     if sim.visualizer is not None:
         sim.visualizer.StopRecording()
+        frame_replay(sim.meshcat, logs["state"][:, 4:7])
         sim.visualizer.PublishRecording()
-        aim_camera(meshcat, logs["state"][:, 4:7])
-        (stage / "replay.html").write_text(meshcat.StaticHtml())
+        (stage / "replay.html").write_text(sim.meshcat.StaticHtml())
     return metrics, failures
