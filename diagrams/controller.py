@@ -100,6 +100,8 @@ def build_controller(robot: RobotModel, cfg: ControllerConfig, *, estimators: bo
         builder.ExportOutput(loco.footstep.GetOutputPort("feet_plan"), "feet_plan")
         builder.ExportOutput(loco.mpc.GetOutputPort("mpc_forces"), "mpc_forces")
         builder.ExportOutput(loco.wbic.GetOutputPort("wbic_command"), "wbic_command")
+        if loco.assistant is not None:
+            builder.ExportOutput(loco.assistant.GetOutputPort("assistant_log"), "assistant")
     diagram = builder.Build()
     diagram.set_name("controller")
     return ControllerParts(diagram, modifier, hold, arbiter, parts, loco)

@@ -20,10 +20,13 @@ from hybrid_drake.control.wbic_system import FAULT_CAUSES as WBIC_FAULTS
 from hybrid_drake.control.wbic_system import Wbic
 from hybrid_drake.control.wheel_controller import WheelController
 from hybrid_drake.model.robot_model import RobotModel
+from hybrid_drake.planning.driving_assistant import DrivingAssistant
 from hybrid_drake.planning.footstep_system import FootstepPlanner
 from hybrid_drake.planning.trajectory_contact_system import TrajectoryContactPlanner
 
-STAGES = {"estimator": 1, "planner": 2, "footstep": 3, "mpc": 4, "hold": 5, "wbic": 5, "wheel": 6, "arbiter": 7}
+# The assistant sits between the estimator and the planner: both planners read its newest output.
+STAGES = {"estimator": 1, "assistant": 1.5, "planner": 2, "footstep": 3, "mpc": 4, "hold": 5, "wbic": 5, "wheel": 6,
+          "arbiter": 7}
 
 
 @dataclass
@@ -33,6 +36,7 @@ class LocomotionParts:
     mpc: Mpc
     wbic: Wbic
     wheel: WheelController
+    assistant: DrivingAssistant | None = None  # 5.3; None with controller.assistant.enabled false
 
 
 def locomotion_faults() -> dict[str, tuple[str, ...]]:
@@ -64,6 +68,7 @@ def add_locomotion(builder: DiagramBuilder, robot: RobotModel, cfg: ControllerCo
     builder.Connect(planner.GetOutputPort("body_plan"), footstep.GetInputPort("body_plan"))
     builder.Connect(estimated_state, footstep.GetInputPort("estimated_state"))
     builder.Connect(sensors["leg_joint_position"], footstep.GetInputPort("leg_joint_position"))
+    assistant = add_assistant(builder, robot, cfg, sensors, modified_command, estimated_state, planner, footstep)
 
     mpc = builder.AddNamedSystem("mpc", Mpc(robot, cfg.mpc, cfg.rates.mpc_hz, offset_s=STAGES["mpc"] * d))
     builder.Connect(planner.GetOutputPort("body_plan"), mpc.GetInputPort("body_plan"))
@@ -90,4 +95,22 @@ def add_locomotion(builder: DiagramBuilder, robot: RobotModel, cfg: ControllerCo
     for port in ("joint_desired_state", "joint_feedforward_torque", "joint_gains"):
         builder.Connect(wheel.GetOutputPort(port), arbiter.GetInputPort(f"locomotion_{port}"))
     builder.Connect(planner.GetOutputPort("contact_schedule"), arbiter.GetInputPort("locomotion_contact_schedule"))
-    return LocomotionParts(planner, footstep, mpc, wbic, wheel)
+    return LocomotionParts(planner, footstep, mpc, wbic, wheel, assistant)
+
+
+def add_assistant(builder: DiagramBuilder, robot: RobotModel, cfg: ControllerConfig, sensors: dict[str, OutputPort],
+                  modified_command: OutputPort, estimated_state: OutputPort, planner: LeafSystem,
+                  footstep: LeafSystem) -> DrivingAssistant | None:
+    """The driving assistant (5.3) into both planners' optional inputs; none when it is off, so
+    the planners run the plain gait (swing_height of the footstep config, no correction)."""
+    if not cfg.assistant.enabled:
+        return None
+    assistant = builder.AddNamedSystem("driving_assistant", DrivingAssistant(
+        cfg.assistant, cfg.planner, robot.leg_geometry, cfg.mpc.horizon_steps, cfg.rates.planner_hz,
+        offset_s=STAGES["assistant"] * cfg.rates.event_stagger_s))
+    for port, source in (("estimated_state", estimated_state), ("leg_joint_position", sensors["leg_joint_position"]),
+                         ("body_plan", planner.GetOutputPort("body_plan")), ("modified_command", modified_command)):
+        builder.Connect(source, assistant.GetInputPort(port))
+    builder.Connect(assistant.GetOutputPort("assistant_gait"), planner.GetInputPort("assistant_gait"))
+    builder.Connect(assistant.GetOutputPort("assistant_command"), footstep.GetInputPort("assistant_command"))
+    return assistant

@@ -129,6 +129,8 @@ def build_simulation(scenario: Scenario, robot: RobotModel, cfg: ControllerConfi
     if controller.locomotion is not None:
         for name in ("body_plan", "feet_plan", "mpc_forces", "wbic_command"):
             loggers[name] = LogVectorOutput(controller.diagram.GetOutputPort(name), builder, log_period)
+        if controller.locomotion.assistant is not None:
+            loggers["assistant"] = LogVectorOutput(controller.diagram.GetOutputPort("assistant"), builder, log_period)
     names = ("estimated_state", "estimated_state_shadow", "estimator_diagnostics", "estimator_diagnostics_shadow")
     for name in names if estimators else ():
         loggers[name] = LogVectorOutput(controller.diagram.GetOutputPort(name), builder, log_period)

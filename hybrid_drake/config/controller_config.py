@@ -2,8 +2,8 @@
 with the scenario's `controller:` overrides layered on top, loaded strictly.
 
 Sections: rates, gains (the drives' joint PD, in simulation and on the robot), hold,
-input_modifier, estimator, planner, footstep, mpc, wbic (config/locomotion_config.py);
-assistant and jump are reserved for the blocks of issues #9 and #10 and accept no keys until those land.
+input_modifier, estimator, planner, footstep, mpc, wbic, assistant (config/locomotion_config.py);
+jump is reserved for the block of issue #10 and accepts no keys until it lands.
 """
 
 from __future__ import annotations
@@ -11,7 +11,13 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from hybrid_drake.config.estimator_config import EstimatorConfig
-from hybrid_drake.config.locomotion_config import FootstepConfig, MpcConfig, PlannerConfig, WbicConfig
+from hybrid_drake.config.locomotion_config import (
+    AssistantConfig,
+    FootstepConfig,
+    MpcConfig,
+    PlannerConfig,
+    WbicConfig,
+)
 from hybrid_drake.config.resources import robot_dir
 from hybrid_drake.config.typed_yaml import load_typed, merge, read_yaml
 
@@ -155,7 +161,7 @@ class ControllerConfig:
     footstep: FootstepConfig = field(default_factory=FootstepConfig)  # 5.2
     mpc: MpcConfig = field(default_factory=MpcConfig)  # 5.4
     wbic: WbicConfig = field(default_factory=WbicConfig)  # 5.5, 5.6
-    assistant: Reserved = field(default_factory=Reserved)  # 5.3, issue #9
+    assistant: AssistantConfig = field(default_factory=AssistantConfig)  # 5.3, issue #11
     jump: Reserved = field(default_factory=Reserved)  # 5.1.2, issue #10
 
 

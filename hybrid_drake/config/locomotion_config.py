@@ -1,5 +1,5 @@
 """Typed configuration of the locomotion controller's blocks (thesis 5.1, 5.2, 5.4-5.6):
-`controller.planner`, `controller.footstep`, `controller.mpc`, `controller.wbic`. Each field has
+`controller.planner`, `controller.footstep`, `controller.mpc`, `controller.wbic`, `controller.assistant`. Each field has
 its unit and why its value; check() returns (key, problem) with `not lo <= v <= hi` so NaN fails."""
 
 from __future__ import annotations
@@ -189,4 +189,46 @@ class WbicConfig:
                               "mu": (0.05, 2.0), "f_max": (1.0, 1000.0), "pinv_threshold": (1e-9, 0.1),
                               "wheel_motion_scale": (1.0, 1000.0), "qp_eps": (1e-9, 1e-2),
                               "qp_max_iter": (10, 100000)})
+        return out
+
+
+@dataclass
+class AssistantConfig:
+    """Driving assistant (5.3): leg utility, stance-leg correction and the dynamic gait variables."""
+
+    # On by default for driving-stepping; off gives the plain gait (the comparison of issue #11).
+    enabled: bool = True
+    # m, sigma of Eq. 5.36 along the rolling direction: the wheel can roll an x error away (Eq. 5.37),
+    # so 4 cm of it costs only 0.73 of the utility.
+    sigma_x: float = 0.05
+    # m, sigma across it: the wheel cannot roll sideways, so 2 cm already costs 0.61 (Figure 5.7).
+    sigma_y: float = 0.02
+    # s, time constant of the low-pass f of Eq. 5.35: a few WBIC settling times (~20 ms), so the
+    # 80 Hz foot error's chatter at touch-down does not reach the gait, a push still does in ~0.1 s.
+    filter_time_constant: float = 0.05
+    # 1/s, k_p of Eq. 5.37: a 1 cm error along the wheel asks 1.5 cm/s extra rolling, closed in ~0.7 s,
+    # well below the wheel loop's ~10 rad/s bandwidth (controller.wheel), so it never fights it.
+    k_p: float = 1.5
+    # s: the stance target is re-measured at each touch-down (Eq. 5.30); while only driving there is
+    # none, so the target relaxes towards the measured wheel with this time constant. A heading error
+    # of 0.5 deg at 1.5 m/s (1.3 cm/s sideways) then settles at 1.3 cm, not a growing error; a stuck
+    # wheel (0.5 m/s) or a push (~0.5 m/s) is far faster than this and still counts in full.
+    anchor_time_constant: float = 1.0
+    # m, z_apex^gait of Eq. 5.38 (the gait's swing height at utility 0): above the 6 cm step of
+    # Figure 6.5 with margin for the wheel's round front; at utility 0.5 it is the footstep planner's 6 cm.
+    swing_height: float = 0.12
+    # s, T_minimum of Eq. 5.40: the cycle never gets shorter (with trot's half cycle of swing a 0.125 s
+    # swing at utility 0, as long as Cheetah-Software's fastest trot swing).
+    period_min: float = 0.25
+    # s: a leg whose swing of Eq. 5.39 would last less than this stays in contact (no swing at all):
+    # a wheel cannot be lifted and placed in less (a 60 ms swing of 6 mm is chatter, not a step).
+    min_swing_s: float = 0.06
+
+    def check(self) -> list[tuple[str, str]]:
+        out = _ranges(self, {"sigma_x": (0.001, 1.0), "sigma_y": (0.001, 1.0),
+                             "filter_time_constant": (0.001, 10.0), "k_p": (0.0, 50.0),
+                             "anchor_time_constant": (0.01, 1000.0), "swing_height": (0.0, 0.3),
+                             "period_min": (0.05, 2.0), "min_swing_s": (0.0, 1.0)})
+        if not self.sigma_x > self.sigma_y:
+            out.append(("sigma_x", "must be > sigma_y (a wheel rolls along x, it cannot slide along y: Figure 5.7)"))
         return out

@@ -39,9 +39,12 @@ CONTACT_SCHEDULE_SIZE = 8
 
 
 def planner_tick(cfg: PlannerConfig, n: int, default_height: float, state: np.ndarray, command: np.ndarray,
-                 estimate: np.ndarray, dt_tick: float, t: float) -> tuple[np.ndarray, BodyPlan]:
+                 estimate: np.ndarray, dt_tick: float, t: float,
+                 assistant_gait: np.ndarray | None = None) -> tuple[np.ndarray, BodyPlan]:
     """One tick at time t: (new planner state, BodyPlan) from the previous state, the modified
     command (yaw frame) and the estimate. The first tick starts the track at the estimate.
+    assistant_gait (5, optional): the driving assistant's period T and stance fractions (Eq. 5.39, 5.40),
+    which replace the gait's own; the phase stays continuous (advance_gait changes its rate only).
 
     Non-finite command entries count as zero (the arbiter handles the fault); nothing non-finite
     is produced from finite state and estimate.
@@ -49,6 +52,8 @@ def planner_tick(cfg: PlannerConfig, n: int, default_height: float, state: np.nd
     c = ModifiedCommand(np.nan_to_num(command))
     est = EstimatedState(estimate)
     target = gait_target(cfg, c.gait, c.gait_character)
+    if assistant_gait is not None and np.all(np.isfinite(assistant_gait)) and assistant_gait[0] > 0.0:
+        target[8], target[4:8] = assistant_gait[0], np.clip(assistant_gait[1:5], 0.0, 1.0)
     p_est, yaw_est = np.array([est.x, est.y]), float(est.yaw)
     rpy_off = np.array([c.roll_off, c.pitch_off, c.yaw_off])
     rpy_rate = np.array([c.roll_rate, c.pitch_rate, c.yaw_off_rate])
@@ -97,6 +102,8 @@ class TrajectoryContactPlanner(LeafSystem):
     Input ports:
       modified_command (ModifiedCommand layout, yaw frame; gait, gait_character and behaviour passed through)
       estimated_state (EstimatedState layout, model/estimated_state.py)
+      assistant_gait (5, optional): gait period T then stance fraction per leg from the DrivingAssistant
+        (Eq. 5.39, 5.40); unconnected, the gait table's (with the dynamic character).
     Output ports (state outputs, written by the periodic update; no direct feedthrough):
       body_plan (BodyPlan.size(N)): X_ref, S_ref, dt, x_cmd, the commands in G, contact and phase now,
         sub-phase durations, behaviour and the plan's time (planning/plan_ports.py).
@@ -111,6 +118,7 @@ class TrajectoryContactPlanner(LeafSystem):
         self._cfg, self._n, self._h, self._dt = cfg, int(horizon_steps), float(default_height), 1.0 / rate_hz
         self._cmd = self.DeclareVectorInputPort("modified_command", MODIFIED_COMMAND_SIZE)
         self._est = self.DeclareVectorInputPort("estimated_state", ESTIMATE_SIZE)
+        self._assist = self.DeclareVectorInputPort("assistant_gait", 5)
         self._state = self.DeclareDiscreteState(PLANNER_STATE_SIZE)
         # Until the first tick: a stand plan at the origin (finite, dt > 0), so readers need no special case.
         _, plan = planner_tick(cfg, self._n, self._h, np.zeros(PLANNER_STATE_SIZE), np.zeros(MODIFIED_COMMAND_SIZE),
@@ -123,8 +131,9 @@ class TrajectoryContactPlanner(LeafSystem):
 
     def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
         prev = context.get_discrete_state(self._state).get_value()
+        assist = self._assist.Eval(context) if self._assist.HasValue(context) else None
         new, plan = planner_tick(self._cfg, self._n, self._h, prev, self._cmd.Eval(context),
-                                 self._est.Eval(context), self._dt, context.get_time())
+                                 self._est.Eval(context), self._dt, context.get_time(), assist)
         discrete_state.set_value(self._state, new)
         discrete_state.set_value(self._plan, plan.pack())
         discrete_state.set_value(self._schedule,

@@ -1,0 +1,14 @@
+# Thesis 5.3, Figure 6.3: driving at 1 m/s in trot (no stepping velocity), a lateral push of
+# 60 N for 0.1 s. The leg utilities drop, the assistant lets the legs make corrective side steps
+# (Eq. 5.23) and the base comes back to its track.
+name: push_while_driving
+duration: 8.0
+seed: 0
+disturbances:
+  - {start: 4.0, duration: 0.1, force: [0.0, 60.0, 0.0]}
+commands:
+  - {t: 0.0, behavior: drive_step, gait: stand}
+  - {t: 1.5, gait: trot, drive_velocity: [1.0, 0.0]}
+expect:
+  fell: false
+  max_faults: 0
