@@ -136,6 +136,39 @@ def work(tau: np.ndarray, qdot: np.ndarray, dt: float, wheel_mask: np.ndarray) -
     return {"legs": float(np.sum(p[:, ~wheel_mask])), "wheels": float(np.sum(p[:, wheel_mask]))}
 
 
+def track_error(t: np.ndarray, q: np.ndarray, v_cmd_yaw: np.ndarray, yaw_rate_cmd: np.ndarray, t_settled: float,
+                t_recovered: float | None) -> dict[str, float | None]:
+    """Cross-track error (m) of the base against the commanded path: the filtered command (yaw frame
+    velocity v_cmd_yaw (N, 2), yaw rate (N,)) integrated from the true pose at t_settled. `max_m` over
+    the run after t_settled; `recovered_m` from t_recovered on (null without one or past the end).
+    Along-track lag is left out: a slower speed is speed error, not a lost track."""
+    after = np.flatnonzero(t >= t_settled)
+    if len(after) < 2:
+        return {"max_m": None, "recovered_m": None}
+    i0 = int(after[0])
+    ts, xy = t[i0:], q[i0:, 4:6]
+    dt = np.diff(ts, prepend=ts[0])
+    yaw_ref = float(quat_to_rpy(q[i0:i0 + 1, :4])[0, 2]) + np.cumsum(yaw_rate_cmd[i0:] * dt)
+    c, s = np.cos(yaw_ref), np.sin(yaw_ref)
+    v = v_cmd_yaw[i0:]
+    ref = xy[0] + np.cumsum(np.stack([c * v[:, 0] - s * v[:, 1], s * v[:, 0] + c * v[:, 1]], axis=1) * dt[:, None],
+                            axis=0)
+    err = np.abs(-s * (xy[:, 0] - ref[:, 0]) + c * (xy[:, 1] - ref[:, 1]))
+    late = ts >= t_recovered if t_recovered is not None else np.zeros(len(ts), dtype=bool)
+    return {"max_m": float(np.max(err)), "recovered_m": float(np.max(err[late])) if np.any(late) else None}
+
+
+def assistant_metrics(t: np.ndarray, log: np.ndarray | None, t_settled: float) -> dict[str, float] | None:
+    """metrics.json `assistant` from its logged output (planning/driving_assistant.py ASSISTANT_LOG_SIZE):
+    the smallest leg utility, the mean gait period and the highest swing height after t_settled; null
+    when the assistant is off."""
+    if log is None or not np.any(t >= t_settled):
+        return None
+    a = log[t >= t_settled]
+    return {"min_utility": float(np.min(a[:, 0:4])), "min_utility_per_leg": np.min(a[:, 0:4], axis=0).tolist(),
+            "mean_gait_period_s": float(np.mean(a[:, 16])), "max_swing_height_m": float(np.max(a[:, 4:8]))}
+
+
 def percentiles_ms(samples_s: list[float]) -> tuple[float | None, float | None]:
     if not samples_s:
         return None, None
@@ -164,6 +197,15 @@ _CHECKS = {
     "max_faults": (("faults", len), "le"),
     "min_faults": (("faults", len), "ge"),
     "min_obstacle_contact_s": (("obstacle_contact_s",), "ge"),
+    "max_swings": (("swings", "total"), "le"),
+    "min_swings": (("swings", "total"), "ge"),
+    "max_leg_work_j": (("work_j", "legs"), "le"),
+    "max_track_error_m": (("track_error_m", "max_m"), "le"),
+    "max_recovered_track_error_m": (("track_error_m", "recovered_m"), "le"),
+    "max_min_utility": (("assistant", "min_utility"), "le"),
+    "min_min_utility": (("assistant", "min_utility"), "ge"),
+    "max_swing_height_m": (("assistant", "max_swing_height_m"), "le"),
+    "min_swing_height_m": (("assistant", "max_swing_height_m"), "ge"),
 }
 
 

@@ -12,6 +12,7 @@ from pydrake.systems.analysis import Simulator
 from tqdm import tqdm
 
 from hybrid_drake.app import metrics as m
+from hybrid_drake.app.assistant_plots import PANELS as ASSISTANT_PANELS
 from hybrid_drake.app.estimator_metrics import estimator_entries, estimator_panels, estimator_timing
 from hybrid_drake.app.locomotion_plots import PANELS as LOCOMOTION_PANELS
 from hybrid_drake.app.outputs import package_version, staged_output, write_json
@@ -110,12 +111,20 @@ def compute_metrics(p: Prepared, logs: dict[str, np.ndarray], wall_s: float, fau
         "max_base_height_m": float(np.max(q[:, 6])),
         "work_j": m.work(logs["net_actuation"], v[:, 6:], dt, wheel_mask),
         "jump": None,
+        "track_error_m": m.track_error(t, q, v_cmd, cmd.v_yaw, settled, recovered_after(sc)),
+        "assistant": m.assistant_metrics(t, logs.get("assistant"), settled),
         "timing": {"mpc_ms_p50": None, "mpc_ms_p99": None, "wbic_ms_p50": None, "wbic_ms_p99": None,
                    "estimator_ms_p50": None},
         "rates_hz": {"mpc": cfg.rates.mpc_hz, "wbic": cfg.rates.wbic_hz, "estimator": cfg.rates.estimator_hz},
         "faults": faults_entries(fault_table, logs),
     }
     return out
+
+
+def recovered_after(sc: Scenario, settle_s: float = 2.0) -> float | None:
+    """Time from which the base must be back on its track: settle_s after the last disturbance (issue #11)."""
+    ends = [d.start + d.duration for d in sc.disturbances]
+    return max(ends) + settle_s if ends else None
 
 
 def pose_tracking(logs: dict[str, np.ndarray], q: np.ndarray, cmd: ModifiedCommand, settled: float,
@@ -192,7 +201,7 @@ def _simulate_into(stage: Path, p: Prepared, overrides: list[str], progress: boo
     metrics["expect_failures"] = failures
     write_json(stage / "metrics.json", metrics)
     np.savez_compressed(stage / "log.npz", **logs)
-    save_plots(logs, metrics, p, stage / "plots.png", extra=estimator_panels() + LOCOMOTION_PANELS)
+    save_plots(logs, metrics, p, stage / "plots.png", extra=estimator_panels() + LOCOMOTION_PANELS + ASSISTANT_PANELS)
     if sim.visualizer is not None:
         sim.visualizer.StopRecording()
         sim.visualizer.PublishRecording()

@@ -199,13 +199,26 @@ class Expect:
     max_faults: int | None = None  # latched faults in metrics.json `faults`
     min_faults: int | None = None  # a scenario that injects a fault expects it to be caught
     min_obstacle_contact_s: float | None = None  # the robot touched an obstacle this long
+    max_swings: int | None = None  # wheel lift-offs, all legs (metrics swings.total)
+    min_swings: int | None = None
+    max_leg_work_j: float | None = None  # J, sum of |tau qdot| dt over the leg joints (metrics work_j.legs)
+    max_track_error_m: float | None = None  # m, cross-track error against the commanded path, whole run
+    # m, the same from 2 s after the last disturbance ended: back on the track
+    max_recovered_track_error_m: float | None = None
+    max_min_utility: float | None = None  # the driving assistant's smallest leg utility (metrics assistant)
+    min_min_utility: float | None = None
+    max_swing_height_m: float | None = None  # m, the assistant's highest swing height z_apex (Eq. 5.38)
+    min_swing_height_m: float | None = None  # m, ... at least this high
 
     def check(self) -> list[tuple[str, str]]:
         ranges = {"min_distance_m": 1e5, "max_distance_m": 1e5, "max_tilt_deg": 180.0,
                   "max_velocity_tracking_rmse_mps": 1e3, "max_estimator_position_rmse_m": 1e3,
                   "max_faults": 1e6, "min_faults": 1e6, "min_obstacle_contact_s": MAX_TIME_S,
                   "max_speed_error_pct": 1e3, "max_yaw_rate_rmse_radps": 1e3, "max_pose_angle_error_deg": 180.0,
-                  "max_pose_height_error_m": 10.0, "max_final_abs_y_m": 1e5, "max_estimator_to_shadow_rmse_ratio": 1e6}
+                  "max_pose_height_error_m": 10.0, "max_final_abs_y_m": 1e5, "max_estimator_to_shadow_rmse_ratio": 1e6,
+                  "max_swings": 1e6, "min_swings": 1e6, "max_leg_work_j": 1e7, "max_track_error_m": 1e5,
+                  "max_recovered_track_error_m": 1e5, "max_min_utility": 1.0, "min_min_utility": 1.0,
+                  "max_swing_height_m": 1.0, "min_swing_height_m": 1.0}
         out = [p for k, hi in ranges.items() for p in _within(getattr(self, k), 0.0, hi, k)]
         out += (_within(self.min_final_yaw_rad, -10.0, 10.0, "min_final_yaw_rad", " rad")
                 + _within(self.max_final_yaw_rad, -10.0, 10.0, "max_final_yaw_rad", " rad"))

@@ -1,0 +1,164 @@
+"""Driving assistant (thesis 5.3): the utility against Figure 5.7's shape, Eq. 5.37-5.40 at utility 0
+and 1, the filter, the config's checks and the LeafSystem in a small diagram (state in the Context)."""
+
+from __future__ import annotations
+
+import unittest
+
+import numpy as np
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource
+
+from hybrid_drake.config.locomotion_config import AssistantConfig, PlannerConfig
+from hybrid_drake.config.scenario import GAIT_NAMES
+from hybrid_drake.model.estimated_state import POSITION, RPY, initial_estimate
+from hybrid_drake.model.robot_model import RobotModel
+from hybrid_drake.planning.contact_planner import gait_target
+from hybrid_drake.planning.driving_assistant import (
+    DrivingAssistant,
+    dynamic_gait,
+    foot_error,
+    gait_period,
+    leg_utility,
+    low_pass,
+    phase_fractions,
+    stance_correction,
+    swing_heights,
+)
+from hybrid_drake.planning.input_modifier import MODIFIED_COMMAND_SIZE, ModifiedCommand
+from hybrid_drake.planning.trajectory_contact_system import PLANNER_STATE_SIZE, planner_tick
+
+CFG = AssistantConfig()
+TROT = float(GAIT_NAMES.index("trot"))
+
+
+def _trot_command() -> np.ndarray:
+    cmd = ModifiedCommand(np.zeros(MODIFIED_COMMAND_SIZE))
+    cmd.gait, cmd.gait_character = TROT, 0.5
+    return cmd[:].copy()
+
+
+class UtilityTest(unittest.TestCase):
+    def test_one_at_zero_error(self):
+        self.assertEqual(float(leg_utility(0.0, 0.0, CFG.sigma_x, CFG.sigma_y)), 1.0)
+
+    def test_figure_5_7_shape(self):
+        # Errors across the rolling direction cost more than the same error along it ...
+        sx, sy = CFG.sigma_x, CFG.sigma_y
+        for e in (0.005, 0.02, 0.05):
+            self.assertLess(leg_utility(0.0, e, sx, sy), leg_utility(e, 0.0, sx, sy))
+        # ... the utility falls monotonically with either error, symmetric in sign, and stays in (0, 1].
+        e = np.linspace(0.0, 0.3, 50)
+        for ux in (leg_utility(e, 0.0, CFG.sigma_x, CFG.sigma_y), leg_utility(0.0, e, CFG.sigma_x, CFG.sigma_y)):
+            self.assertTrue(np.all(np.diff(ux) <= 0.0) and np.all(ux > 0.0) and np.all(ux <= 1.0))
+        self.assertAlmostEqual(float(leg_utility(-0.03, 0.01, 0.05, 0.02)), float(leg_utility(0.03, -0.01, 0.05, 0.02)))
+        # Eq. 5.36 at one sigma along each axis: exp(-1/2).
+        self.assertAlmostEqual(float(leg_utility(CFG.sigma_x, 0.0, CFG.sigma_x, CFG.sigma_y)), np.exp(-0.5))
+
+    def test_config_sigma_x_larger_than_sigma_y(self):
+        self.assertEqual(CFG.check(), [])
+        self.assertIn("sigma_x", [k for k, _ in AssistantConfig(sigma_x=0.01, sigma_y=0.02).check()])
+        self.assertIn("k_p", [k for k, _ in AssistantConfig(k_p=float("nan")).check()])
+
+
+class DynamicVariablesTest(unittest.TestCase):
+    stance_gait = np.array([0.5, 0.5, 0.4, 0.6])
+
+    def test_eq_5_38_to_5_40_at_utility_one(self):
+        u = np.ones(4)
+        np.testing.assert_allclose(swing_heights(u, 0.12), 0.0)
+        phi_c, phi_s = phase_fractions(u, self.stance_gait)
+        np.testing.assert_allclose(phi_c, 1.0)
+        np.testing.assert_allclose(phi_s, 0.0)
+        self.assertAlmostEqual(gait_period(u, 0.4, 0.25), 0.4)
+
+    def test_eq_5_38_to_5_40_at_utility_zero(self):
+        u = np.zeros(4)
+        np.testing.assert_allclose(swing_heights(u, 0.12), 0.12)
+        phi_c, phi_s = phase_fractions(u, self.stance_gait)
+        np.testing.assert_allclose(phi_c, self.stance_gait)
+        np.testing.assert_allclose(phi_s, 1.0 - self.stance_gait)
+        self.assertAlmostEqual(gait_period(u, 0.4, 0.25), 0.25)  # clamped at T_minimum
+
+    def test_period_never_below_minimum(self):
+        for u in np.random.default_rng(0).uniform(0.0, 1.0, (200, 4)):
+            self.assertGreaterEqual(gait_period(u, 0.4, CFG.period_min), CFG.period_min)
+            phi_c, phi_s, period = dynamic_gait(CFG, u, self.stance_gait, 0.4)
+            self.assertGreaterEqual(period, CFG.period_min)
+            np.testing.assert_allclose(phi_c + phi_s, 1.0)
+            self.assertTrue(np.all((phi_s == 0.0) | (phi_s * period >= CFG.min_swing_s)))
+
+    def test_stance_correction_along_rolling_direction_only(self):
+        err = np.array([[0.02, 0.03, 0.01]] * 4)
+        rpy = np.array([0.0, 0.0, np.pi / 2])  # body x along G's y
+        v = stance_correction(err, rpy, 2.0)
+        np.testing.assert_allclose(v, np.tile([0.0, 0.04, 0.0], (4, 1)), atol=1e-12)
+
+    def test_foot_error_in_body_frame(self):
+        rpy = np.array([0.0, 0.0, np.pi / 2])
+        target, feet = np.zeros((4, 3)), np.tile([0.0, -0.01, 0.0], (4, 1))  # foot 1 cm behind along body x
+        np.testing.assert_allclose(foot_error(rpy, target, feet), np.tile([0.01, 0.0, 0.0], (4, 1)), atol=1e-12)
+
+
+class FilterTest(unittest.TestCase):
+    def test_step_response(self):
+        tau, dt = 0.05, 1.0 / 80.0
+        y, k = np.zeros(1), 16
+        for _ in range(k):
+            y = low_pass(y, np.ones(1), dt, tau)
+        self.assertAlmostEqual(float(y[0]), 1.0 - np.exp(-k * dt / tau), places=12)  # exact first-order step
+        self.assertEqual(float(low_pass(np.ones(1), np.ones(1), dt, tau)[0]), 1.0)
+
+
+class PlannerInputTest(unittest.TestCase):
+    def test_period_changes_rate_not_phase(self):
+        cfg, est = PlannerConfig(), initial_estimate()
+        cmd = _trot_command()
+        state, _ = planner_tick(cfg, 10, 0.32, np.zeros(PLANNER_STATE_SIZE), cmd, est, 1 / 80, 0.0)
+        fast = np.array([0.25, 0.5, 0.5, 0.5, 0.5])
+        a, _ = planner_tick(cfg, 10, 0.32, state, cmd, est, 1 / 80, 0.0125, fast)
+        b, plan = planner_tick(cfg, 10, 0.32, a, cmd, est, 1 / 80, 0.025, np.array([0.4, 0.5, 0.5, 0.5, 0.5]))
+        self.assertAlmostEqual(a[7] - state[7], 0.0125 / 0.25)  # phase rate 1 / T of the assistant's T
+        self.assertAlmostEqual(b[7] - a[7], 0.0125 / 0.4)
+        self.assertAlmostEqual(plan.dt, 0.04)
+
+
+class DrivingAssistantSystemTest(unittest.TestCase):
+    def _run(self, robot: RobotModel, t_end: float) -> np.ndarray:
+        n = 10
+        builder = DiagramBuilder()
+        system = builder.AddSystem(DrivingAssistant(CFG, PlannerConfig(), robot.leg_geometry, n, 80.0))
+        est = initial_estimate()
+        est[POSITION], est[RPY] = [0.0, 0.0, 0.32], [0.0, 0.0, 0.0]
+        _, plan = planner_tick(PlannerConfig(), n, 0.32, np.zeros(PLANNER_STATE_SIZE), np.zeros(MODIFIED_COMMAND_SIZE),
+                               est, 1 / 80, 0.0)
+        plan.v_drive = np.array([0.5, 0.0, 0.0])  # the plan drives on, the wheels stay put: a stuck robot
+        cmd = _trot_command()
+        q = np.tile([0.0, -0.8, 1.6], 4)
+        for port, value in (("estimated_state", est), ("leg_joint_position", q), ("body_plan", plan.pack()),
+                            ("modified_command", cmd)):
+            src = builder.AddSystem(ConstantVectorSource(value))
+            builder.Connect(src.get_output_port(), system.GetInputPort(port))
+        builder.ExportOutput(system.GetOutputPort("assistant_log"), "log")
+        diagram = builder.Build()
+        sim = Simulator(diagram)
+        sim.AdvanceTo(t_end)
+        return diagram.GetOutputPort("log").Eval(sim.get_context()).copy()
+
+    def test_state_in_context(self):
+        robot = RobotModel.load("wheeled_mini_cheetah")
+        a, b = self._run(robot, 0.3), self._run(robot, 0.3)
+        np.testing.assert_array_equal(a, b)
+        self.assertEqual(a.shape, (17,))
+        # The stance target runs away from the wheels at 0.5 m/s: utilities drop, swing heights rise.
+        self.assertTrue(np.all(a[:4] < 0.5))
+        self.assertTrue(np.all(a[4:8] > 0.06))
+        self.assertGreaterEqual(a[16], CFG.period_min)
+        np.testing.assert_allclose(a[8:12] + a[12:16], 1.0)
+        self.assertTrue(np.all(a[8:12] < 1.0))
+        self.assertEqual(gait_target(PlannerConfig(), TROT, 0.5)[8], 0.4)
+
+
+if __name__ == "__main__":
+    unittest.main()
