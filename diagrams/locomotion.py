@@ -107,7 +107,7 @@ def add_assistant(builder: DiagramBuilder, robot: RobotModel, cfg: ControllerCon
         return None
     assistant = builder.AddNamedSystem("driving_assistant", DrivingAssistant(
         cfg.assistant, cfg.planner, robot.leg_geometry, cfg.mpc.horizon_steps, cfg.rates.planner_hz,
-        offset_s=STAGES["assistant"] * cfg.rates.event_stagger_s))
+        offset_s=STAGES["assistant"] * cfg.rates.event_stagger_s, plain_swing_height=cfg.footstep.swing_height))
     for port, source in (("estimated_state", estimated_state), ("leg_joint_position", sensors["leg_joint_position"]),
                          ("body_plan", planner.GetOutputPort("body_plan")), ("modified_command", modified_command)):
         builder.Connect(source, assistant.GetInputPort(port))

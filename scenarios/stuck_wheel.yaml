@@ -12,4 +12,10 @@ commands:
   - {t: 1.5, gait: trot, drive_velocity: [0.5, 0.0]}
 expect:
   fell: false
+  min_distance_m: 3.3           # the step ends at x = 1.2 m: the robot carries on well past it
+  min_obstacle_contact_s: 0.1   # the wheels really met the step
+  max_min_utility: 0.5          # the stuck leg's utility drops (Eq. 5.36) ...
+  min_swing_height_m: 0.07      # ... and it swings higher than the 6 cm step (Eq. 5.38)
+  min_swings: 2                 # the right wheels step onto it; the left ones never need to
+  max_tilt_deg: 20.0
   max_faults: 0

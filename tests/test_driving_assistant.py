@@ -17,6 +17,7 @@ from hybrid_drake.model.robot_model import RobotModel
 from hybrid_drake.planning.contact_planner import gait_target
 from hybrid_drake.planning.driving_assistant import (
     DrivingAssistant,
+    assistant_tick,
     dynamic_gait,
     foot_error,
     gait_period,
@@ -122,6 +123,21 @@ class PlannerInputTest(unittest.TestCase):
         self.assertAlmostEqual(a[7] - state[7], 0.0125 / 0.25)  # phase rate 1 / T of the assistant's T
         self.assertAlmostEqual(b[7] - a[7], 0.0125 / 0.4)
         self.assertAlmostEqual(plan.dt, 0.04)
+
+
+class SteppingHandoverTest(unittest.TestCase):
+    def test_stepping_command_runs_the_plain_gait(self):
+        robot, pcfg = RobotModel.load("wheeled_mini_cheetah"), PlannerConfig()
+        est = initial_estimate()
+        _, plan = planner_tick(pcfg, 10, 0.32, np.zeros(PLANNER_STATE_SIZE), np.zeros(MODIFIED_COMMAND_SIZE), est,
+                               1 / 80, 0.0)
+        cmd = ModifiedCommand(_trot_command())
+        cmd.v_step_x = 0.3
+        _, command, gait, _ = assistant_tick(CFG, pcfg, robot.leg_geometry, np.zeros(33), est,
+                                             np.tile([0.0, -0.8, 1.6], 4), plan.pack(), cmd[:], 10, 1 / 80, 0.06)
+        target = gait_target(pcfg, TROT, 0.5)
+        np.testing.assert_allclose(gait, np.concatenate([[target[8]], target[4:8]]))
+        np.testing.assert_allclose(command, np.concatenate([np.full(4, 0.06), np.zeros(12)]))
 
 
 class DrivingAssistantSystemTest(unittest.TestCase):

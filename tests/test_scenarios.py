@@ -48,6 +48,8 @@ class ScenarioSetTest(unittest.TestCase):
                             "pose_offsets", "yaw_offset_stepping", "push_while_trotting"}
         gaits = {f"gait_{g}" for g in ("walk", "trot", "pace", "bound", "pronk", "amble")}
         self.assertLessEqual(driving_stepping | gaits, names)
+        # Issue #11 (driving assistant, 5.3).
+        self.assertLessEqual({"drive_only", "push_while_driving", "push_yaw_while_driving", "stuck_wheel"}, names)
 
 
 if __name__ == "__main__":

@@ -223,12 +223,16 @@ class AssistantConfig:
     # s: a leg whose swing of Eq. 5.39 would last less than this stays in contact (no swing at all):
     # a wheel cannot be lifted and placed in less (a 60 ms swing of 6 mm is chatter, not a step).
     min_swing_s: float = 0.06
+    # m/s: above this commanded stepping speed the plain gait runs (walking needs its swings); below
+    # it the command is driving, the input modifier's filter tail of a stopped step command included.
+    step_threshold: float = 0.05
 
     def check(self) -> list[tuple[str, str]]:
         out = _ranges(self, {"sigma_x": (0.001, 1.0), "sigma_y": (0.001, 1.0),
                              "filter_time_constant": (0.001, 10.0), "k_p": (0.0, 50.0),
                              "anchor_time_constant": (0.01, 1000.0), "swing_height": (0.0, 0.3),
-                             "period_min": (0.05, 2.0), "min_swing_s": (0.0, 1.0)})
+                             "period_min": (0.05, 2.0), "min_swing_s": (0.0, 1.0),
+                             "step_threshold": (0.0, 10.0)})
         if not self.sigma_x > self.sigma_y:
             out.append(("sigma_x", "must be > sigma_y (a wheel rolls along x, it cannot slide along y: Figure 5.7)"))
         return out

@@ -13,6 +13,10 @@ Swinging legs: their utility is held from lift-off to touch-down (the swing's he
 were chosen at lift-off; lowering the apex halfway over an obstacle would defeat the swing), and
 their filter input is zero, so the error a swing fixed fades while it flies.
 
+While a stepping velocity is commanded (above step_threshold) the assistant hands the plain gait
+through (the table's phases and period, the footstep planner's swing height, no correction): walking
+needs its swings whatever the utility (thesis 5.3: stepping commands "force the robot to step").
+
 Eq. 5.40 as printed, T = mean(u) T^gait (>= T_minimum), is used. The thesis's prose reads the
 other way ("lower utility, lower gait frequency"); at utility 1 no leg swings (Eq. 5.39), so the
 period then only sets the MPC's horizon step.
@@ -91,8 +95,9 @@ def dynamic_gait(cfg: AssistantConfig, u: np.ndarray, stance_gait: np.ndarray,
 
 def assistant_tick(cfg: AssistantConfig, planner_cfg: PlannerConfig, geom: LegGeometry, state: np.ndarray,
                    estimate: np.ndarray, q_legs: np.ndarray, plan_vec: np.ndarray, command: np.ndarray, n: int,
-                   dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """One tick: (new state, assistant_command (16), assistant_gait (5), log (17)) from the previous state."""
+                   dt: float, plain_swing_height: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """One tick: (new state, assistant_command (16), assistant_gait (5), log (17)) from the previous state.
+    plain_swing_height (m): the footstep planner's own z_apex, handed through while stepping."""
     plan = BodyPlan.unpack(plan_vec, n)
     c = ModifiedCommand(np.nan_to_num(command))
     rpy = estimate[RPY]
@@ -116,6 +121,9 @@ def assistant_tick(cfg: AssistantConfig, planner_cfg: PlannerConfig, geom: LegGe
     phi_c, phi_s, period = dynamic_gait(cfg, u, target[4:8], float(target[8]))
     z_apex = swing_heights(u, cfg.swing_height)
     v_assist = np.where(now_c[:, None], stance_correction(err, rpy, cfg.k_p), 0.0)
+    if np.hypot(c.v_step_x, c.v_step_y) > cfg.step_threshold:  # stepping: the plain gait (module docstring)
+        phi_c, phi_s, period = target[4:8], 1.0 - target[4:8], float(target[8])
+        z_apex, v_assist = np.full(4, plain_swing_height), np.zeros((4, 3))
     s[_ANCHOR], s[_ERR], s[_U], s[_CONTACT] = anchor.ravel(), err.ravel(), u, now_c
     command_out = np.concatenate([z_apex, v_assist.ravel()])
     return s, command_out, np.concatenate([[period], phi_c]), np.concatenate([u, z_apex, phi_c, phi_s, [period]])
@@ -139,9 +147,9 @@ class DrivingAssistant(LeafSystem):
     """
 
     def __init__(self, cfg: AssistantConfig, planner_cfg: PlannerConfig, geom: LegGeometry, horizon_steps: int,
-                 rate_hz: float, offset_s: float = 0.0):
+                 rate_hz: float, offset_s: float = 0.0, plain_swing_height: float = 0.06):
         super().__init__()
-        self._cfg, self._pcfg, self._geom = cfg, planner_cfg, geom
+        self._cfg, self._pcfg, self._geom, self._plain_z = cfg, planner_cfg, geom, float(plain_swing_height)
         self._n, self._dt = int(horizon_steps), 1.0 / rate_hz
         self._est = self.DeclareVectorInputPort("estimated_state", ESTIMATE_SIZE)
         self._q_legs = self.DeclareVectorInputPort("leg_joint_position", 12)
@@ -165,7 +173,8 @@ class DrivingAssistant(LeafSystem):
             return  # a sensor fault: hold the last outputs (the arbiter handles the fault)
         new, command, gait, log = assistant_tick(self._cfg, self._pcfg, self._geom,
                                                  context.get_discrete_state(self._state).get_value(), est, q,
-                                                 self._plan.Eval(context), self._cmd.Eval(context), self._n, self._dt)
+                                                 self._plan.Eval(context), self._cmd.Eval(context), self._n, self._dt,
+                                                 self._plain_z)
         discrete_state.set_value(self._state, new)
         discrete_state.set_value(self._command, command)
         discrete_state.set_value(self._gait, gait)
