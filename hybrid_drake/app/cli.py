@@ -95,6 +95,13 @@ def _cmd_plot_model(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from hybrid_drake.app.sweep import cli_sweep
+
+    return cli_sweep(args.sweep, args.out, args.scheduler, args.workers, args.samples, args.retry_failed,
+                     progress=not args.quiet)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="hybrid-drake", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
@@ -133,6 +140,19 @@ def build_parser() -> argparse.ArgumentParser:
     model.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                        help="override a scenario field, e.g. --set controller.mpc.horizon_steps=16")
     model.set_defaults(func=_cmd_plot_model)
+
+    sweep = sub.add_parser("sweep", help="run a sweep (many scenario runs over parameters) on Dask; "
+                                         "resumable; writes table.parquet, summary.json and plots")
+    sweep.add_argument("sweep", help="sweep YAML file (or the name of a bundled sweep)")
+    sweep.add_argument("--out", help="output folder (default out/sweeps/<sweep name>/); an earlier one resumes")
+    sweep.add_argument("--scheduler", metavar="ADDRESS", help="an existing Dask scheduler, e.g. tcp://10.0.0.5:8786 "
+                                                              "(default: a LocalCluster on this machine)")
+    sweep.add_argument("--workers", type=int, help="LocalCluster workers (default: one per core)")
+    sweep.add_argument("--samples", type=int, help="replace the sweep's `samples`")
+    sweep.add_argument("--retry-failed", action="store_true", help="run again the runs that crashed, "
+                                                                   "timed out or raised")
+    sweep.add_argument("--quiet", action="store_true", help="no progress bar")
+    sweep.set_defaults(func=_cmd_sweep)
 
     bench = sub.add_parser("bench", help="benchmarks: realtime factor, per-block tick times")
     bench.add_argument("--quick", action="store_true", help="shorter runs")

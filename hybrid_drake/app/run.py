@@ -158,7 +158,8 @@ def aim_camera(meshcat: Meshcat, path_xyz: np.ndarray) -> None:
 
 
 def run_scenario(scenario: str | Path, out_dir: str | Path | None = None, overrides=(), *,
-                 progress: bool = True, meshcat: Meshcat | None = None, replay: bool = True) -> RunResult:
+                 progress: bool = True, meshcat: Meshcat | None = None, replay: bool = True,
+                 plots: bool = True) -> RunResult:
     """Simulates a scenario and writes DESIGN.md's outputs into out_dir, atomically (outputs.py).
 
     Bad input, including an `--out` that cannot be written, is a ConfigError raised before the
@@ -166,12 +167,12 @@ def run_scenario(scenario: str | Path, out_dir: str | Path | None = None, overri
     p = prepare(scenario, overrides)
     out = Path(out_dir) if out_dir else Path("out") / p.scenario.name
     with staged_output(out) as stage:
-        metrics, failures = _simulate_into(stage, p, list(overrides), progress, meshcat, replay)
+        metrics, failures = _simulate_into(stage, p, list(overrides), progress, meshcat, replay, plots)
     return RunResult(out, metrics, failures)
 
 
 def _simulate_into(stage: Path, p: Prepared, overrides: list[str], progress: bool, meshcat: Meshcat | None,
-                   replay: bool) -> tuple[dict, list[str]]:
+                   replay: bool, plots: bool) -> tuple[dict, list[str]]:
     if meshcat is None and replay:
         meshcat = Meshcat()
     sim = build_simulation(p.scenario, p.robot, p.config, meshcat=meshcat)
@@ -192,7 +193,8 @@ def _simulate_into(stage: Path, p: Prepared, overrides: list[str], progress: boo
     metrics["expect_failures"] = failures
     write_json(stage / "metrics.json", metrics)
     np.savez_compressed(stage / "log.npz", **logs)
-    save_plots(logs, metrics, p, stage / "plots.png", extra=estimator_panels() + LOCOMOTION_PANELS)
+    if plots:
+        save_plots(logs, metrics, p, stage / "plots.png", extra=estimator_panels() + LOCOMOTION_PANELS)
     if sim.visualizer is not None:
         sim.visualizer.StopRecording()
         sim.visualizer.PublishRecording()

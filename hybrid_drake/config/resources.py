@@ -1,6 +1,6 @@
-"""Finds models/ and scenarios/ from a checkout or from an installed wheel.
+"""Finds models/, scenarios/ and sweeps/ from a checkout or from an installed wheel.
 
-Both folders install as packages (`hybrid_drake.models`, `hybrid_drake.scenarios`, see
+The folders install as packages (`hybrid_drake.models`, `hybrid_drake.scenarios`, ..., see
 pyproject's package-dir), so importlib.resources finds them either way.
 """
 
@@ -18,6 +18,10 @@ def models_dir() -> Path:
 
 def scenarios_dir() -> Path:
     return Path(str(resources.files("hybrid_drake.scenarios")))
+
+
+def sweeps_dir() -> Path:
+    return Path(str(resources.files("hybrid_drake.sweeps")))
 
 
 def robot_dir(robot: str) -> Path:

@@ -152,8 +152,8 @@ def _load(cls: type[T], data: Any, prefix: str, file: str | None) -> T:
     obj = cls(**kwargs)
     check = getattr(obj, "check", None)
     if check is not None:
-        for key, problem in check():
-            raise ConfigError(file, f"{prefix}.{key}" if prefix else key, problem)
+        for key, problem in check():  # key "" is a problem of the mapping as a whole
+            raise ConfigError(file, f"{prefix}.{key}" if prefix and key else key or prefix, problem)
     return obj
 
 
