@@ -25,7 +25,8 @@ class WheelContentsTest(unittest.TestCase):
                        "hybrid_drake/models/wheeled_mini_cheetah/wheel.obj",
                        "hybrid_drake/models/wheeled_mini_cheetah/params.yaml",
                        "hybrid_drake/models/wheeled_mini_cheetah/scene.dmd.yaml",
-                       "hybrid_drake/scenarios/drive_straight.yaml"):
+                       "hybrid_drake/scenarios/drive_straight.yaml",
+                       "hybrid_drake/sweeps/push_recovery.yaml"):
             self.assertIn(needed, names)
 
     def test_resources_found_from_the_installed_package(self):
@@ -33,6 +34,9 @@ class WheelContentsTest(unittest.TestCase):
 
         self.assertTrue((robot_dir("wheeled_mini_cheetah") / "wheeled_mini_cheetah.urdf").is_file())
         self.assertEqual(find_scenario("stand").name, "stand.yaml")
+        from hybrid_drake.config.sweep_config import find_sweep
+
+        self.assertEqual(find_sweep("push_recovery").name, "push_recovery.yaml")
 
 
 if __name__ == "__main__":

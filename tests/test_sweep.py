@@ -164,5 +164,26 @@ class SweepRunTest(unittest.TestCase):
             self.assertEqual(again.executed, 0)  # failed runs are finished runs, unless --retry-failed
 
 
+    def test_a_dead_worker_is_replaced_and_its_run_retried(self):
+        from hybrid_drake.app.sweep import run_sweep
+        from hybrid_drake.config.sweep_config import load_sweep
+
+        with tempfile.TemporaryDirectory() as d:
+            path, died = Path(d) / "tiny.yaml", Path(d) / "died"
+            path.write_text(TINY.format(samples=1))
+
+            def dies_once(task: dict) -> dict:  # no simulation: the worker process itself goes away
+                import os
+
+                if not died.exists():
+                    died.touch()
+                    os._exit(1)
+                return {"run_id": task["run_id"], "status": "ok", "reason": "", "metrics": {"fell": False},
+                        "run_wall_s": 0.0}
+
+            result = run_sweep(load_sweep(path), Path(d) / "out", workers=1, progress=False, execute=dies_once)
+            self.assertTrue(died.exists())
+            self.assertEqual(result.summary["status"], {"ok": 1})
+
 if __name__ == "__main__":
     unittest.main()

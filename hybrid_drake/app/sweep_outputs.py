@@ -181,8 +181,8 @@ def _custom_plot(rows: list[dict], plot, path: Path, plt, title: str) -> Path:
         ax.set_xlabel(plot.x)
         ax.set_ylabel(plot.y)
         ax.grid(alpha=0.3)
-    ax.set_title(f"{title}: {plot.metric} over {plot.y} and {plot.x}" + (" (radius, angle)" if polar else ""),
-                 fontsize=9)
+    axes = f"radius {plot.y}, angle {plot.x}" if polar else f"{plot.y} over {plot.x}"
+    ax.set_title(f"{title}: {plot.metric}\n({axes})", fontsize=9)
     fig.tight_layout()
     return _save(fig, path, plt)
 
