@@ -15,6 +15,7 @@ import json
 import logging
 import os
 import sys
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -91,8 +92,10 @@ def _client(scheduler: str | None, workers: int | None):
             return Client(scheduler, timeout="20s")
         except (OSError, TimeoutError) as err:
             raise ConfigError(None, "--scheduler", f"cannot reach {scheduler}: {err}") from None
-    cluster = LocalCluster(n_workers=workers or default_workers(), threads_per_worker=1, processes=True,
-                           host="127.0.0.1", dashboard_address="127.0.0.1:8787", silence_logs=logging.ERROR)
+    with warnings.catch_warnings():  # 8787 taken: Dask picks another port, and we print the one it took
+        warnings.filterwarnings("ignore", message="Port .* is already in use")
+        cluster = LocalCluster(n_workers=workers or default_workers(), threads_per_worker=1, processes=True,
+                               host="127.0.0.1", dashboard_address="127.0.0.1:8787", silence_logs=logging.ERROR)
     return Client(cluster)
 
 
