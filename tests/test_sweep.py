@@ -1,7 +1,8 @@
 """`hybrid-drake sweep` (issue 14): strict sweep files, a tiny sweep on a LocalCluster through the
-CLI, resume, failed and hanging runs recorded, same seed same runs, the Wilson interval.
+CLI (the same metrics as that run on its own), resume, failed, hanging and worker-killing runs
+recorded, same seed same runs, the Wilson interval.
 
-Runs are the `stand` scenario cut to 1.5 s; the whole file simulates two of them."""
+Runs are the `stand` scenario cut to 1.5 s; the whole file simulates three of them."""
 
 from __future__ import annotations
 
@@ -125,6 +126,7 @@ class SweepRunTest(unittest.TestCase):
             self.assertTrue(0.6 <= first["friction"] <= 1.0)
             for name in ("summary.json", "success.png", "runs.jsonl"):
                 self.assertTrue((out / name).is_file(), name)
+            self.assert_same_as_a_run_on_its_own(sweep, first, Path(d) / "alone")
 
             proc = cli("sweep", str(sweep), "--workers", "2", "--out", str(out), "--samples", "2", "--quiet")
             self.assertEqual(proc.returncode, 0, proc.stderr)
@@ -135,6 +137,18 @@ class SweepRunTest(unittest.TestCase):
             self.assertEqual(len((out / "runs.jsonl").read_text().splitlines()), 2)
             summary = json.loads((out / "summary.json").read_text())
             self.assertEqual(summary["success"]["n"], 2)
+
+    def assert_same_as_a_run_on_its_own(self, sweep_file: Path, row: dict, out: Path) -> None:
+        from hybrid_drake.app.run import run_scenario
+        from hybrid_drake.app.sweep_plan import plan_runs
+        from hybrid_drake.config.sweep_config import load_sweep
+
+        sweep = load_sweep(sweep_file)
+        (spec,) = plan_runs(sweep)
+        alone = run_scenario(sweep.scenario_path, out, spec.overrides, progress=False, replay=False, plots=False)
+        for key in ("distance_m", "max_tilt_deg", "final_yaw_rad", "velocity_tracking_rmse_mps"):
+            self.assertEqual(row[key], alone.metrics[key], key)  # bit for bit: runs are deterministic
+        self.assertEqual(row["estimator.position_rmse_m"], alone.metrics["estimator"]["position_rmse_m"])
 
     def test_raising_and_hanging_runs_are_recorded_not_fatal(self):
         from hybrid_drake.app.sweep import run_sweep
