@@ -23,6 +23,7 @@ from pathlib import Path
 from tqdm import tqdm
 
 from hybrid_drake.app import sweep_outputs as so
+from hybrid_drake.app.outputs import json_safe, write_json
 from hybrid_drake.app.sweep_plan import RunSpec, plan_runs, validate_runs
 from hybrid_drake.app.sweep_task import REASON_CHARS, execute_run
 from hybrid_drake.config.sweep_config import Sweep, load_sweep
@@ -72,8 +73,6 @@ def read_ledger(path: Path) -> dict[str, dict]:
 
 
 def _append(path: Path, record: dict) -> None:
-    from hybrid_drake.app.outputs import json_safe
-
     with path.open("a") as f:
         f.write(json.dumps(json_safe(record), allow_nan=False) + "\n")
         f.flush()
@@ -120,8 +119,6 @@ def run_sweep(sweep: Sweep, out_dir: Path | str | None = None, *, scheduler: str
     rows = so.build_rows(runs, records, cfg, base_expect)
     so.write_table(rows, out / "table.parquet")
     summary = so.summarize(rows, cfg)
-    from hybrid_drake.app.outputs import write_json
-
     write_json(out / "summary.json", summary)
     so.save_plots(rows, cfg, summary, out)
     return SweepResult(out, out / "table.parquet", summary, len(todo))
