@@ -160,7 +160,8 @@ def faults_entries(table, logs: dict[str, np.ndarray]) -> list[dict]:
 
 
 def run_scenario(scenario: str | Path, out_dir: str | Path | None = None, overrides=(), *,
-                 progress: bool = True, meshcat: Meshcat | None = None, replay: bool = True) -> RunResult:
+                 progress: bool = True, meshcat: Meshcat | None = None, replay: bool = True,
+                 plots: bool = True) -> RunResult:
     """Simulates a scenario and writes DESIGN.md's outputs into out_dir, atomically (outputs.py).
 
     Bad input, including an `--out` that cannot be written, is a ConfigError raised before the
@@ -168,12 +169,12 @@ def run_scenario(scenario: str | Path, out_dir: str | Path | None = None, overri
     p = prepare(scenario, overrides)
     out = Path(out_dir) if out_dir else Path("out") / p.scenario.name
     with staged_output(out) as stage:
-        metrics, failures = _simulate_into(stage, p, list(overrides), progress, meshcat, replay)
+        metrics, failures = _simulate_into(stage, p, list(overrides), progress, meshcat, replay, plots)
     return RunResult(out, metrics, failures)
 
 
 def _simulate_into(stage: Path, p: Prepared, overrides: list[str], progress: bool, meshcat: Meshcat | None,
-                   replay: bool) -> tuple[dict, list[str]]:
+                   replay: bool, plots: bool) -> tuple[dict, list[str]]:
     if meshcat is None and replay:
         meshcat = Meshcat()
     sim = build_simulation(p.scenario, p.robot, p.config, meshcat=meshcat)
@@ -181,11 +182,11 @@ def _simulate_into(stage: Path, p: Prepared, overrides: list[str], progress: boo
     if sim.visualizer is not None:
         sim.visualizer.StartRecording(set_transforms_while_recording=False)
     wall = advance(simulator, p.scenario.duration, progress, p.scenario.name)
-    return write_outputs(stage, p, sim, simulator.get_context(), wall, overrides)
+    return write_outputs(stage, p, sim, simulator.get_context(), wall, overrides, plots)
 
 
 def write_outputs(stage: Path, p: Prepared, sim: Simulation, context, wall: float,
-                  overrides: list[str]) -> tuple[dict, list[str]]:
+                  overrides: list[str], plots: bool = True) -> tuple[dict, list[str]]:
     """metrics.json, log.npz, plots.png and (when the visualizer recorded) replay.html of a finished run."""
     logs = collect_logs(sim, context)
     metrics = compute_metrics(p, logs, wall, sim.controller.arbiter.fault_table)
@@ -199,7 +200,9 @@ def write_outputs(stage: Path, p: Prepared, sim: Simulation, context, wall: floa
     metrics["expect_failures"] = failures
     write_json(stage / "metrics.json", metrics)
     np.savez_compressed(stage / "log.npz", **logs)
-    save_plots(logs, metrics, p, stage / "plots.png", extra=estimator_panels() + LOCOMOTION_PANELS + ASSISTANT_PANELS)
+    if plots:
+        save_plots(logs, metrics, p, stage / "plots.png",
+                   extra=estimator_panels() + LOCOMOTION_PANELS + ASSISTANT_PANELS)
     if sim.visualizer is not None:
         sim.visualizer.StopRecording()
         frame_replay(sim.meshcat, logs["state"][:, 4:7])
