@@ -18,9 +18,10 @@ import numpy as np
 
 from hybrid_drake.config.locomotion_config import FootstepConfig
 from hybrid_drake.model.kinematics import LegGeometry
+from hybrid_drake.model.whole_body import rotation_rpy as rotation_stack
 from hybrid_drake.planning.plan_ports import BodyPlan
 from hybrid_drake.planning.swing_trajectory import f_swing
-from hybrid_drake.planning.trajectory_planner import rot_z, rotation_rpy
+from hybrid_drake.planning.trajectory_planner import rotation_rpy
 
 GRAVITY = 9.81  # m/s^2
 
@@ -29,6 +30,18 @@ def shoulders(geom: LegGeometry) -> np.ndarray:
     """p_sh (4, 3) in B: abad joints plus the lateral offset l1 into each wheel plane."""
     out = np.array(geom.hip_offsets, dtype=float)
     out[:, 1] += geom.l1
+    return out
+
+
+def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a x b over the last axis (3), broadcasting: np.cross's arithmetic without its per-call axis
+    bookkeeping, which costs more than the product on (4, 3) arrays at 500 Hz."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    out[..., 0] = a1 * b2 - a2 * b1
+    out[..., 1] = a2 * b0 - a0 * b2
+    out[..., 2] = a0 * b1 - a1 * b0
     return out
 
 
@@ -41,13 +54,22 @@ def landing_offset(cfg: FootstepConfig, t_stance: np.ndarray, p_dot: np.ndarray,
     is an offset (landing height is the ground's); each axis clamped to +-max_offset, as
     Cheetah-Software clamps its footstep, so no target leaves the leg's reach.
     """
-    v_hat = p_dot - v_drive
-    v_sh = np.cross(omega, p_sh @ rotation_rpy(rpy).T)
-    sym = 0.5 * t_stance[:, None] * (v_hat + v_sh) + cfg.k1 * (v_hat - v_step) + cfg.k2 * v_sh
-    cen = height / (2.0 * GRAVITY) * np.cross(p_dot, omega)
+    return landing_offsets(cfg, t_stance, p_dot, omega, p_sh @ rotation_rpy(rpy).T, v_step, v_drive, height)
+
+
+def landing_offsets(cfg: FootstepConfig, t_stance: np.ndarray, p_dot: np.ndarray, omega: np.ndarray,
+                    rsh: np.ndarray, v_step: np.ndarray, v_drive: np.ndarray, height) -> np.ndarray:
+    """`landing_offset` for K body states at once: p_dot, omega, v_step, v_drive (..., 3), rsh = R p_sh
+    (..., 4, 3), height (...) -> (..., 4, 3); with no leading axes, that of one state."""
+    p_dot, omega = np.asarray(p_dot)[..., None, :], np.asarray(omega)[..., None, :]
+    v_hat = p_dot - np.asarray(v_drive)[..., None, :]
+    v_sh = cross(omega, rsh)
+    sym = 0.5 * t_stance[:, None] * (v_hat + v_sh) + cfg.k1 * (v_hat - np.asarray(v_step)[..., None, :]) + cfg.k2 * v_sh
+    cen = (np.asarray(height)[..., None, None] / (2.0 * GRAVITY)) * cross(p_dot, omega)
     out = sym + cen
-    out[:, :2] = np.clip(out[:, :2], -cfg.max_offset, cfg.max_offset)
-    out[:, 2] = 0.0
+    lim = cfg.max_offset
+    out[..., :2] = np.minimum(np.maximum(out[..., :2], -lim), lim)
+    out[..., 2] = 0.0
     return out
 
 
@@ -105,29 +127,33 @@ def feet_trajectory(cfg: FootstepConfig, plan: BodyPlan, p_sh: np.ndarray, ancho
     times = dt * np.arange(1, n + 1)
     c_k, phi_k = leg_timeline(contact, phase, plan.stance_s, plan.swing_s, times)
     theta0, p0, _, _ = plan_origin(plan)
-    yaw0 = theta0[2]
-    out = np.empty((n, 4, 3))
+    x_ref = plan.x_ref
+    # Everything that does not depend on the lift-off/touch-down recursion, for all N steps at once.
+    rsh_k = p_sh @ rotation_stack(x_ref[:, 0:3]).transpose(0, 2, 1)  # (N, 4, 3)
+    # Driving and stepping velocities along the planned heading (Eq. 5.2 on the turning track).
+    turn = rotation_stack(np.stack([np.zeros(n), np.zeros(n), x_ref[:, 2] - theta0[2]], axis=1))
+    v_d, v_g = turn @ plan.v_drive, turn @ plan.v_step
+    future_k = landing_offsets(cfg, plan.stance_s, x_ref[:, 9:12], x_ref[:, 6:9], rsh_k, v_g, v_d,
+                               x_ref[:, 5] - ground.mean())
+    future_k[:, :, 2] = ground - x_ref[:, 5:6] - rsh_k[:, :, 2]
+    c_all = c_k > 0.5
+    base = np.empty((n, 4, 3))  # stance: the anchor; swing: the shoulder, f_swing added below
+    lift_k, land_k = np.empty((n, 4, 3)), np.empty((n, 4, 3))
     anchor, lift_off, landing = anchor.copy(), lift_off.copy(), landing.copy()
     prev_c, prev_p, prev_rsh = contact > 0.5, p0, p_sh @ rotation_rpy(theta0).T
     for k in range(n):
-        x = plan.x_ref[k]
-        rsh = p_sh @ rotation_rpy(x[0:3]).T
-        c = c_k[k] > 0.5
-        # Driving and stepping velocities along the planned heading (Eq. 5.2 on the turning track).
-        turn = rot_z(x[2] - yaw0)
-        v_d, v_g = turn @ plan.v_drive, turn @ plan.v_step
-        future = landing_offset(cfg, plan.stance_s, x[9:12], x[6:9], x[0:3], v_g, v_d, p_sh, x[5] - ground.mean())
-        future[:, 2] = ground - x[5] - rsh[:, 2]
+        p_k, rsh, c = x_ref[k, 3:6], rsh_k[k], c_all[k]
         touch = c & ~prev_c
         lift = ~c & prev_c
         lift_off = np.where(lift[:, None], anchor - prev_p - prev_rsh, lift_off)
-        anchor = np.where(touch[:, None], x[3:6] + rsh + landing, anchor + v_d * dt)
+        anchor = np.where(touch[:, None], p_k + rsh + landing, anchor + v_d[k] * dt)
         anchor[:, 2] = ground
-        landing = np.where(lift[:, None], future, landing)
-        swing_p, _, _ = f_swing(cfg, phi_k[k], lift_off, landing, z_apex)
-        out[k] = np.where(c[:, None], anchor - x[3:6], rsh + swing_p)
-        prev_c, prev_p, prev_rsh = c, x[3:6], rsh
-    return out
+        landing = np.where(lift[:, None], future_k[k], landing)
+        lift_k[k], land_k[k] = lift_off, landing
+        base[k] = np.where(c[:, None], anchor - p_k, rsh)
+        prev_c, prev_p, prev_rsh = c, p_k, rsh
+    swing_p, _, _ = f_swing(cfg, phi_k.ravel(), lift_k.reshape(-1, 3), land_k.reshape(-1, 3), np.tile(z_apex, n))
+    return np.where(c_all[:, :, None], base, base + swing_p.reshape(n, 4, 3))
 
 
 def feet_command(cfg: FootstepConfig, plan: BodyPlan, tau: float, p_sh: np.ndarray, contact: np.ndarray,

@@ -22,7 +22,7 @@ import numpy as np
 from hybrid_drake.config.locomotion_config import FootstepConfig
 
 
-def quartic(s: np.ndarray, c: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def quartic(s: np.ndarray, c: float | np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """u_c(s) and its first two derivatives (module docstring)."""
     u = (3.0 + c) * s**2 - (2.0 + 2.0 * c) * s**3 + c * s**4
     du = 2.0 * (3.0 + c) * s - 3.0 * (2.0 + 2.0 * c) * s**2 + 4.0 * c * s**3
@@ -44,7 +44,8 @@ def swing_target(p2: np.ndarray, cfg: FootstepConfig) -> np.ndarray:
 
 def f_swing(cfg: FootstepConfig, phi: np.ndarray, p1: np.ndarray, p2: np.ndarray,
             z_apex: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """f_swing, f' and f'' (each (4, 3)) at swing phase phi (5.2.3, Eq. 5.34); module docstring."""
+    """f_swing, f' and f'' (each (L, 3), L legs: 4, or 4 per horizon step when batched) at swing
+    phase phi (L,) (5.2.3, Eq. 5.34); module docstring."""
     phi = np.clip(np.asarray(phi, dtype=float), 0.0, 1.0)
     target = swing_target(p2, cfg)
     pos, vel, acc = np.empty_like(p1), np.empty_like(p1), np.empty_like(p1)
@@ -59,11 +60,12 @@ def f_swing(cfg: FootstepConfig, phi: np.ndarray, p1: np.ndarray, p2: np.ndarray
     pa = cfg.phi_apex
     rising = phi < pa
     s = np.where(rising, phi / pa, (phi - pa) / (1.0 - pa))
-    u1, du1, ddu1 = quartic(s, cfg.lift_shape)
-    u2, du2, ddu2 = quartic(s, cfg.land_shape)
+    # One quartic with the shape of each leg's half (elementwise, so the same numbers as two
+    # quartics picked by `rising`, at half the cost).
+    u, du, ddu = quartic(s, np.where(rising, cfg.lift_shape, cfg.land_shape))
     h = np.where(rising, z_top - z0, zt - z_top)
     span = np.where(rising, pa, 1.0 - pa)
-    pos[:, 2] = np.where(rising, z0 + h * u1, z_top + h * u2)
-    vel[:, 2] = h * np.where(rising, du1, du2) / span
-    acc[:, 2] = h * np.where(rising, ddu1, ddu2) / span**2
+    pos[:, 2] = np.where(rising, z0, z_top) + h * u
+    vel[:, 2] = h * du / span
+    acc[:, 2] = h * ddu / span**2
     return pos, vel, acc
