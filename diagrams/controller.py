@@ -2,7 +2,8 @@
 
 Inputs: `user_command` (planning.command_source.UserCommand) and every robot sensor port of
 model.robot_interface.ROBOT_OUTPUTS. Outputs: the robot command ports of ROBOT_INPUTS, plus
-`modified_command`, `estimated_state[_shadow]`, `estimator_diagnostics[_shadow]`,
+`modified_command`, `estimated_state[_shadow]`, `estimator_diagnostics[_shadow]` (`_shadow`: unless
+built without the shadow estimator),
 `joint_gains` (kp 16, kd 16 the drives should use; the simulated drives apply them, the
 hardware does not yet), `contact_schedule`, `controller_mode` and `faults` for logging.
 Each sensor input enters through a PassThrough ("sensor bus"), so blocks that are not
@@ -43,10 +44,11 @@ class ControllerParts:
 
 
 def build_controller(robot: RobotModel, cfg: ControllerConfig, *, estimators: bool = True,
-                     locomotion: bool = True) -> ControllerParts:
+                     locomotion: bool = True, shadow: bool = True) -> ControllerParts:
     """Assembles the blocks of Figure 5.1 behind the fixed port set. `estimators=False` (benchmarks)
     leaves out the state estimator and with it the locomotion controller, which reads it;
-    `locomotion=False` leaves the robot on stand/hold."""
+    `locomotion=False` leaves the robot on stand/hold; `shadow=False` leaves out the second
+    estimator and its `*_shadow` ports (scenario `estimator.shadow`)."""
     builder = DiagramBuilder()
     d = cfg.rates.event_stagger_s
     sensors = {}
@@ -87,9 +89,11 @@ def build_controller(robot: RobotModel, cfg: ControllerConfig, *, estimators: bo
     parts = None
     if estimators:
         parts = add_estimators(builder, robot, cfg.estimator, sensors, arbiter.GetOutputPort("contact_schedule"),
-                               rate_hz=cfg.rates.estimator_hz, offset_s=STAGES["estimator"] * d)
+                               rate_hz=cfg.rates.estimator_hz, offset_s=STAGES["estimator"] * d, shadow=shadow)
         builder.Connect(parts.selected.GetOutputPort("fault"), arbiter.GetInputPort("fault_state_estimator"))
         for suffix, system in (("", parts.selected), ("_shadow", parts.shadow)):
+            if system is None:  # no shadow in this diagram
+                continue
             builder.ExportOutput(system.GetOutputPort("estimated_state"), f"estimated_state{suffix}")
             builder.ExportOutput(system.GetOutputPort("estimator_diagnostics"), f"estimator_diagnostics{suffix}")
     loco = None

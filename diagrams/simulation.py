@@ -90,7 +90,7 @@ def build_simulation(scenario: Scenario, robot: RobotModel, cfg: ControllerConfi
         builder.Connect(pushes.get_output_port(), plant.get_applied_spatial_force_input_port())
 
     sensors = add_sensor_faults(builder, sensors, scenario.sensor_faults)
-    controller = build_controller(robot, cfg, estimators=estimators)
+    controller = build_controller(robot, cfg, estimators=estimators, shadow=scenario.estimator.shadow)
     builder.AddSystem(controller.diagram)
     for name in ROBOT_OUTPUTS:
         builder.Connect(sensors[name], controller.diagram.GetInputPort(name))
@@ -131,6 +131,8 @@ def build_simulation(scenario: Scenario, robot: RobotModel, cfg: ControllerConfi
             loggers[name] = LogVectorOutput(controller.diagram.GetOutputPort(name), builder, log_period)
     names = ("estimated_state", "estimated_state_shadow", "estimator_diagnostics", "estimator_diagnostics_shadow")
     for name in names if estimators else ():
+        if name.endswith("_shadow") and controller.estimators.shadow is None:
+            continue
         loggers[name] = LogVectorOutput(controller.diagram.GetOutputPort(name), builder, log_period)
 
     visualizer = None

@@ -17,7 +17,10 @@ from synthetic_driving import drive_straight
 
 from hybrid_drake.app.estimator_metrics import estimator_metrics, final_position_error_m, position_rmse_m
 from hybrid_drake.config.estimator_config import EstimatorConfig
+from hybrid_drake.config.resources import find_scenario
+from hybrid_drake.config.scenario import load_scenario
 from hybrid_drake.config.typed_yaml import ConfigError, load_typed
+from hybrid_drake.diagrams.controller import build_controller
 from hybrid_drake.estimation.kalman import KalmanEstimator, SensorSample, quaternion_to_rotation
 from hybrid_drake.estimation.state_estimator import add_estimators
 from hybrid_drake.model.estimated_state import CONTACT_POINTS, ESTIMATE_SIZE, EstimatedState, rpy_from_rotation
@@ -170,7 +173,7 @@ class ConfigTest(unittest.TestCase):
 
 
 class LeafSystemTest(unittest.TestCase):
-    def build(self):
+    def build(self, shadow: bool = True):
         builder = DiagramBuilder()
         run = drive_straight(ROBOT, speed=0.0, duration=0.01)
         s = run.samples[0]
@@ -179,8 +182,18 @@ class LeafSystemTest(unittest.TestCase):
                   "leg_joint_velocity": s.leg_joint_velocity, "wheel_position": s.wheel_position,
                   "wheel_velocity": s.wheel_velocity}
         sensors = {k: builder.AddSystem(ConstantVectorSource(v)).get_output_port() for k, v in values.items()}
-        est = add_estimators(builder, ROBOT, EstimatorConfig(), sensors)
+        est = add_estimators(builder, ROBOT, EstimatorConfig(), sensors, shadow=shadow)
         return builder.Build(), est
+
+    def test_shadow_on_demand(self):
+        diagram, est = self.build(shadow=False)
+        self.assertIsNone(est.shadow)
+        self.assertEqual([s.get_name() for s in diagram.GetSystems() if "estimator" in s.get_name()],
+                         ["state_estimator"])
+        robot, cfg = ROBOT, load_scenario(find_scenario("gait_trot"), ["estimator.shadow=false"]).controller
+        controller = build_controller(robot, cfg, shadow=False)
+        self.assertFalse(controller.diagram.HasOutputPort("estimated_state_shadow"))
+        self.assertTrue(controller.diagram.HasOutputPort("estimated_state"))
 
     def test_ports_state_in_context_and_reproducible(self):
         diagram, est = self.build()

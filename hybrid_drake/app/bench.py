@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import os
+import subprocess
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -20,6 +21,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
+from hybrid_drake.app.budget import BlockTimer, print_budget, run_budget, split_cpp
 from hybrid_drake.app.estimator_bench import bench_estimator
 from hybrid_drake.app.run import Prepared, advance, collect_logs, make_simulator, prepare
 from hybrid_drake.control.stand_hold import StandHold
@@ -32,6 +34,8 @@ from hybrid_drake.sim.plant import add_plant, add_sensors, initial_state, set_fr
 RTF_TARGET = 5.0  # issue 2: point-contact plant with the hold behaviour, one core
 SCENARIO = "drive_straight"
 QUICK_S = 2.0  # simulated seconds per realtime run with --quick: stand-up and the start of the drive
+BUDGET_SCENARIOS = ("drive_straight", "gait_trot")
+BUDGET_QUICK_S = 3.0  # with --quick: the stand-up and 1.5 s of driving (trotting)
 
 
 def time_calls(fn: Callable[[], object], n: int) -> dict[str, float]:
@@ -45,8 +49,13 @@ def time_calls(fn: Callable[[], object], n: int) -> dict[str, float]:
     return {"p50_ms": float(np.percentile(samples, 50) * 1e3), "p99_ms": float(np.percentile(samples, 99) * 1e3)}
 
 
-def _figure(duration: float, wall: float) -> dict[str, float]:
-    return {"sim_s": duration, "wall_s": wall, "realtime_factor": duration / wall}
+def _figure(duration: float, wall: float, cpu: float | None = None) -> dict[str, float]:
+    """Wall-clock realtime factor and, when given, process CPU per simulated second (what a busy
+    neighbour on a shared machine moves least) with the realtime factor it implies on one core."""
+    out = {"sim_s": duration, "wall_s": wall, "realtime_factor": duration / wall}
+    if cpu is not None:
+        out.update(cpu_ms_per_sim_s=cpu / duration * 1e3, cpu_realtime_factor=duration / cpu)
+    return out
 
 
 def bench_drive(p: Prepared, *, estimators: bool, replay: bool) -> tuple[dict[str, float], dict[str, np.ndarray]]:
@@ -57,13 +66,33 @@ def bench_drive(p: Prepared, *, estimators: bool, replay: bool) -> tuple[dict[st
     simulator = make_simulator(sim, p.robot)
     if sim.visualizer is not None:
         sim.visualizer.StartRecording(set_transforms_while_recording=False)
+    cpu = time.process_time()
     wall = advance(simulator, p.scenario.duration, progress=False, label=p.scenario.name)
-    return _figure(p.scenario.duration, wall), collect_logs(sim, simulator.get_context())
+    cpu = time.process_time() - cpu
+    return _figure(p.scenario.duration, wall, cpu), collect_logs(sim, simulator.get_context())
 
 
 def bench_plant_only(p: Prepared) -> dict[str, float]:
     """Realtime factor of the plant and its sensors alone: constant joint commands (the
-    resting pose, wheels still), no controller, no logging."""
+    resting pose, wheels still), no controller, no logging. `cpp_ms_per_sim_s`: its CPU time
+    less the Python sensors', per simulated second (the plant step and Drake's IMU sensors)."""
+    timer = BlockTimer()
+    with timer.instrument():
+        diagram, plant = _plant_only_diagram(p)
+    simulator = Simulator(diagram)
+    initial_state(plant, plant.GetMyMutableContextFromRoot(simulator.get_mutable_context()), p.robot)
+    simulator.Initialize()
+    for key in timer.seconds:
+        timer.seconds[key] = 0.0
+    cpu = time.process_time()
+    wall = advance(simulator, p.scenario.duration, progress=False, label="plant")
+    cpu = time.process_time() - cpu
+    fig = _figure(p.scenario.duration, wall, cpu)
+    fig["cpp_ms_per_sim_s"] = (cpu - sum(timer.seconds.values())) / p.scenario.duration * 1e3
+    return fig
+
+
+def _plant_only_diagram(p: Prepared):
     builder = DiagramBuilder()
     plant, scene_graph, instance = add_plant(builder, p.scenario.plant, p.robot)
     set_joint_gains(plant, p.robot, p.config)
@@ -75,11 +104,7 @@ def bench_plant_only(p: Prepared) -> dict[str, float]:
     torque = builder.AddSystem(ConstantVectorSource(np.zeros(N_JOINTS)))
     builder.Connect(desired.get_output_port(), plant.get_desired_state_input_port(instance))
     builder.Connect(torque.get_output_port(), plant.get_actuation_input_port(instance))
-    diagram = builder.Build()
-    simulator = Simulator(diagram)
-    initial_state(plant, plant.GetMyMutableContextFromRoot(simulator.get_mutable_context()), p.robot)
-    simulator.Initialize()
-    return _figure(p.scenario.duration, advance(simulator, p.scenario.duration, progress=False, label="plant"))
+    return builder.Build(), plant
 
 
 def bench_blocks(p: Prepared, n: int) -> dict[str, dict[str, float]]:
@@ -96,12 +121,52 @@ def bench_blocks(p: Prepared, n: int) -> dict[str, dict[str, float]]:
     }
 
 
+def bench_budget(quick: bool, plant_ms: float) -> dict[str, dict]:
+    """CPU per simulated second of every block (app/budget.py) in BUDGET_SCENARIOS, run long enough
+    to include locomotion after the stand-up; the plant's and the loggers' C++ cost measured alone."""
+    out = {}
+    for name in BUDGET_SCENARIOS:
+        p = prepare(name)
+        sim_s = BUDGET_QUICK_S if quick else p.scenario.duration
+        table, loggers = run_budget(p.scenario, p.robot, p.config, sim_s)
+        out[name] = split_cpp(table, plant_ms, loggers["ms_per_sim_s"])
+        out[name]["sim_s"] = sim_s
+        out[name]["loggers"] = loggers
+        print_budget(f"{name}, {sim_s:g} s", {k: v for k, v in out[name].items() if k not in ("sim_s", "loggers")})
+    return out
+
+
 def _print_rtf(label: str, fig: dict[str, float], target: float | None = None) -> None:
     aim = f"  (target >= {target}x)" if target else ""
-    print(f"realtime factor, {label:<52}: {fig['realtime_factor']:6.2f}x{aim}")
+    cpu = f"; CPU {fig['cpu_ms_per_sim_s']:5.0f} ms per sim s = {fig['cpu_realtime_factor']:.2f}x" \
+        if "cpu_ms_per_sim_s" in fig else ""
+    print(f"realtime factor, {label:<52}: {fig['realtime_factor']:6.2f}x{cpu}{aim}")
 
 
-def run_benchmarks(quick: bool = False, out: str | Path = "out/bench.json") -> int:
+def append_history(results: dict, path: str | Path) -> None:
+    """One JSON line per bench run with the commit (and whether the tree had changes), so that a
+    regression shows against the runs before it."""
+    def git(*args: str) -> str | None:
+        try:
+            return subprocess.run(["git", *args], capture_output=True, text=True, timeout=10,
+                                  check=True).stdout.strip()
+        except (OSError, subprocess.SubprocessError):
+            return None
+
+    line = {"date": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "commit": git("rev-parse", "HEAD"),
+            "dirty": bool(git("status", "--porcelain", "--untracked-files=no")), "quick": results["quick"],
+            "load_avg_1min": os.getloadavg()[0], "realtime": results["realtime"],
+            "budget": {name: {row: v["ms_per_sim_s"] for row, v in table.items() if isinstance(v, dict)
+                              and "ms_per_sim_s" in v and row != "loggers"}
+                       for name, table in results["budget"].items()}}
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with path.open("a") as f:
+        f.write(json.dumps(line) + "\n")
+
+
+def run_benchmarks(quick: bool = False, out: str | Path = "out/bench.json",
+                   history: str | Path | None = "bench/history.jsonl") -> int:
     """Runs every benchmark, prints the figures and writes them to `out` (JSON)."""
     p = prepare(SCENARIO, [f"duration={QUICK_S}"] if quick else [])
     results: dict[str, object] = {"scenario": SCENARIO, "quick": quick,
@@ -116,6 +181,7 @@ def run_benchmarks(quick: bool = False, out: str | Path = "out/bench.json") -> i
     rt["plant_only"] = bench_plant_only(p)
     _print_rtf("plant + sensors only", rt["plant_only"])
     results["realtime"] = rt
+    results["budget"] = bench_budget(quick, rt["plant_only"]["cpp_ms_per_sim_s"])
 
     blocks = bench_blocks(p, 500 if quick else 3000)
     # The estimator on the run's own sensor samples, from the end of the stand-up on.
@@ -148,5 +214,8 @@ def run_benchmarks(quick: bool = False, out: str | Path = "out/bench.json") -> i
     path = Path(out)
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(results, indent=2) + "\n")
+    if history is not None:
+        append_history(results, history)
+        print(f"history line appended to {history}")
     print(f"written to {path}")
     return 0

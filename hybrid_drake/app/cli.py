@@ -84,7 +84,7 @@ def _cmd_hardware(args: argparse.Namespace) -> int:
 def _cmd_bench(args: argparse.Namespace) -> int:
     from hybrid_drake.app.bench import run_benchmarks  # BLAS is pinned by importing hybrid_drake
 
-    return run_benchmarks(quick=args.quick, out=args.out)
+    return run_benchmarks(quick=args.quick, out=args.out, history=None if args.no_history else args.history)
 
 
 def _cmd_plot_model(args: argparse.Namespace) -> int:
@@ -137,6 +137,9 @@ def build_parser() -> argparse.ArgumentParser:
     bench = sub.add_parser("bench", help="benchmarks: realtime factor, per-block tick times")
     bench.add_argument("--quick", action="store_true", help="shorter runs")
     bench.add_argument("--out", default="out/bench.json", help="where to write the figures (JSON)")
+    bench.add_argument("--history", default="bench/history.jsonl",
+                       help="JSON-lines file the run's figures are appended to, with the commit")
+    bench.add_argument("--no-history", action="store_true", help="do not append to the history")
     bench.set_defaults(func=_cmd_bench)
     return parser
 

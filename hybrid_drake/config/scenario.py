@@ -172,6 +172,9 @@ class EstimatorChoice:
     Its parameters are the `controller.estimator` section."""
 
     variant: Literal["wheel_aware", "baseline"] = "wheel_aware"
+    # Run the other variant beside it (metrics.json `estimator_shadow`). It never steers the robot;
+    # off saves its 500 Hz update, about 4 % of a closed-loop run's CPU (issue 10).
+    shadow: bool = True
 
 
 @dataclass

@@ -119,16 +119,17 @@ class Estimators:
     """The selected estimator (feeds the controller) and the shadow (the other variant, beside it)."""
 
     selected: StateEstimator
-    shadow: StateEstimator
+    shadow: StateEstimator | None
 
 
 def add_estimators(builder: DiagramBuilder, robot: RobotModel, config: EstimatorConfig,
                    sensors: dict[str, OutputPort], contact_schedule: OutputPort | None = None,
-                   rate_hz: float = 500.0, offset_s: float = 0.0) -> Estimators:
-    """Adds the selected variant and the other one, both reading the same sensor ports."""
+                   rate_hz: float = 500.0, offset_s: float = 0.0, shadow: bool = True) -> Estimators:
+    """Adds the selected variant and (with `shadow`) the other one, both reading the same sensor ports."""
     other = "baseline" if config.variant == "wheel_aware" else "wheel_aware"
     systems = []
-    for variant, name in ((config.variant, "state_estimator"), (other, "state_estimator_shadow")):
+    chosen = ((config.variant, "state_estimator"), (other, "state_estimator_shadow"))
+    for variant, name in chosen if shadow else chosen[:1]:
         cfg = EstimatorConfig(**{**vars(config), "variant": variant})
         system = builder.AddNamedSystem(name, StateEstimator(robot, cfg, rate_hz, offset_s))
         for port in SENSOR_PORTS:
@@ -136,4 +137,4 @@ def add_estimators(builder: DiagramBuilder, robot: RobotModel, config: Estimator
         if contact_schedule is not None:
             builder.Connect(contact_schedule, system.GetInputPort("contact_schedule"))
         systems.append(system)
-    return Estimators(*systems)
+    return Estimators(systems[0], systems[1] if shadow else None)
