@@ -27,6 +27,17 @@ class BenchCommandTest(unittest.TestCase):
             proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300, cwd=out)
             self.assertEqual(proc.returncode, 0, proc.stderr[-2000:])
             figures = json.loads(path.read_text())
+            history = (Path(out) / "bench" / "history.jsonl").read_text().splitlines()
+        self.assertEqual(len(history), 1)
+        self.assertIn("commit", json.loads(history[0]))
+        # The CPU budget: every block's row, and rows that add up to the total.
+        for scenario in ("drive_straight", "gait_trot"):
+            table = {k: v for k, v in figures["budget"][scenario].items() if k not in ("sim_s", "loggers")}
+            for row in ("wbic", "mpc", "footstep_planner", "state_estimator", "plant step + Drake IMU sensors (C++)"):
+                self.assertGreater(table[row]["ms_per_sim_s"], 0.0, (scenario, row))
+            parts = sum(v["ms_per_sim_s"] for k, v in table.items() if k != "total")
+            self.assertAlmostEqual(parts, table["total"]["ms_per_sim_s"], delta=1e-6)
+            self.assertIn(f"CPU budget, {scenario}", proc.stdout)
         self.assertEqual(figures["blas_threads"], "1")
         for name in REALTIME:
             fig = figures["realtime"][name]

@@ -122,15 +122,12 @@ class WbicSolver:
         e_p = x_cmd[3:6] - wb.p_base
         out.append(Task(J_p, d_p, e_p, x_cmd[9:12], x_cmd[15:18] + kp_p * e_p + kd_p * (x_cmd[9:12] - wb.v_G)))
         swing = [i for i in range(4) if not contact[i]]
-        if swing:
-            Js, ds, es, vs, acs = [], [], [], [], []
-            for i in swing:
-                J, d = wb.foot_jacobian(i)
-                e = feet_p[i] - wb.contact_point(i)
-                Js.append(J), ds.append(d), es.append(e), vs.append(feet_v[i])
-                acs.append(feet_a[i] + kp_f * e + kd_f * (feet_v[i] - J @ v))
-            out.append(Task(np.vstack(Js), np.concatenate(ds), np.concatenate(es), np.concatenate(vs),
-                            np.concatenate(acs)))
+        if swing:  # all swing feet in one task, stacked leg by leg
+            J, d = wb.foot_jacobians(swing)
+            e = feet_p[swing] - wb.contact_points(swing)
+            vel = feet_v[swing]
+            acc = feet_a[swing] + kp_f * e + kd_f * (vel - wb.foot_velocities(swing, v))
+            out.append(Task(J, d, e.ravel(), vel.ravel(), acc.ravel()))
         return out
 
     def kinematic_pass(self, Jc: np.ndarray | None, tasks: list[Task]) -> tuple[np.ndarray, np.ndarray]:
@@ -180,9 +177,7 @@ class WbicSolver:
         nc = len(stance)
         Jc = dc = None
         if nc:
-            parts = [wb.contact_jacobian(i) for i in stance]
-            Jc = np.vstack([p[0] for p in parts])
-            dc = np.concatenate([p[1] for p in parts])
+            Jc, dc = wb.contact_jacobians(stance)
         tasks = self.tasks(v, contact, x_cmd, feet_p, feet_v, feet_a, behavior)
         dq, qd_cmd = self.kinematic_pass(Jc, tasks)
         A, h = wb.M, wb.h

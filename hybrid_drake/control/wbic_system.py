@@ -77,7 +77,7 @@ class Wbic(LeafSystem):
                 q_leg: np.ndarray, qd_leg: np.ndarray, wheel_rate: np.ndarray) -> tuple[np.ndarray | None, int]:
         """(wbic_command (48) or None, fault code) from the port values; no Context."""
         inputs = (body_plan, feet_plan, mpc_forces, est, q_leg, qd_leg, wheel_rate)
-        if not all(np.all(np.isfinite(x)) for x in inputs):
+        if not np.isfinite(np.concatenate(inputs)).all():  # one check instead of seven
             return None, 1 + FAULT_CAUSES.index("non_finite")
         s = self.solver
         q, v = s.wb.configuration(est, q_leg, qd_leg, wheel_rate)

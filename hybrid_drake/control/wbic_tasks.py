@@ -181,9 +181,26 @@ class WholeBodyModel:
         """p_cp of leg i in G (Eq. 4.4 mapped to G)."""
         return self._p[i]
 
+    def contact_points(self, legs: list[int]) -> np.ndarray:
+        """p_cp of several legs in G, (n, 3)."""
+        return self._p[legs]
+
     def contact_jacobian(self, i: int) -> tuple[np.ndarray, np.ndarray]:
         """(J_c (3, nv), J_c_dot v (3,)) of the tire's material point at p_cp (Eq. 3.11, 3.16, 3.17)."""
         return self._Jc[i], self._dc[i]
+
+    def contact_jacobians(self, legs: list[int]) -> tuple[np.ndarray, np.ndarray]:
+        """`contact_jacobian` of several legs stacked: (3 n, nv), (3 n,)."""
+        return self._Jc[legs].reshape(-1, self.nv), self._dc[legs].ravel()
+
+    def foot_jacobians(self, legs: list[int]) -> tuple[np.ndarray, np.ndarray]:
+        """`foot_jacobian` of several legs stacked: (3 n, nv), (3 n,)."""
+        return self._Jf[legs].reshape(-1, self.nv), self._df[legs].ravel()
+
+    def foot_velocities(self, legs: list[int], v: np.ndarray) -> np.ndarray:
+        """J_foot v of several legs, (n, 3); one product per leg, as the per-leg task had it
+        (a stacked product may round differently)."""
+        return np.array([self._Jf[i] @ v for i in legs])
 
     def foot_jacobian(self, i: int) -> tuple[np.ndarray, np.ndarray]:
         """(J (3, nv), J_dot v (3,)) of p_cp as a point of the leg: the swing-foot task (Eq. 4.6 in G)."""
