@@ -38,8 +38,9 @@ def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     bookkeeping, which costs more than the product on (4, 3) arrays at 500 Hz."""
     a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
     b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
-    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
-    out[..., 0] = a1 * b2 - a2 * b1
+    x = a1 * b2 - a2 * b1
+    out = np.empty(x.shape + (3,))  # the broadcast shape, without np.broadcast_shapes' cost
+    out[..., 0] = x
     out[..., 1] = a2 * b0 - a0 * b2
     out[..., 2] = a0 * b1 - a1 * b0
     return out
@@ -167,9 +168,21 @@ def feet_command(cfg: FootstepConfig, plan: BodyPlan, tau: float, p_sh: np.ndarr
     theta0, p0, theta_dot, p_dot = plan_origin(plan)
     theta, p_body = theta0 + theta_dot * tau, p0 + p_dot * tau
     rsh = p_sh @ rotation_rpy(theta).T
+    return feet_command_at(cfg, plan, p_body, p_dot, rsh, contact, phase, anchor, lift_off, landing, z_apex, v_assist)
+
+
+def feet_command_at(cfg: FootstepConfig, plan: BodyPlan, p_body: np.ndarray, p_dot: np.ndarray, rsh: np.ndarray,
+                    contact: np.ndarray, phase: np.ndarray, anchor: np.ndarray, lift_off: np.ndarray,
+                    landing: np.ndarray, z_apex: np.ndarray,
+                    v_assist: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """`feet_command` from the body command at that time (p_body, p_dot, rsh = R(theta) p_sh),
+    for a caller that has them already."""
+    c = (contact > 0.5)[:, None]
+    if c.all():  # no swing leg: f_swing would be computed only to be discarded
+        return anchor.copy(), np.broadcast_to(plan.v_drive + v_assist, (4, 3)).copy(), \
+            np.broadcast_to(plan.a_drive, (4, 3)).copy()
     sw = np.maximum(plan.swing_s, 1e-9)[:, None]
     f, df, ddf = f_swing(cfg, phase, lift_off, landing, z_apex)
-    c = (contact > 0.5)[:, None]
     pos = np.where(c, anchor, p_body + rsh + f)
     vel = np.where(c, plan.v_drive + v_assist, p_dot + df / sw)
     acc = np.where(c, plan.a_drive, plan.x_cmd[15:18] + ddf / sw**2)

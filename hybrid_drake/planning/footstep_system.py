@@ -30,9 +30,9 @@ from hybrid_drake.model.estimated_state import (
 )
 from hybrid_drake.model.kinematics import LegGeometry, touchdown_point
 from hybrid_drake.planning.footstep_planner import (
-    feet_command,
+    feet_command_at,
     feet_trajectory,
-    landing_offset,
+    landing_offsets,
     phase_at,
     plan_origin,
     shoulders,
@@ -72,7 +72,8 @@ def footstep_tick(cfg: FootstepConfig, p_sh: np.ndarray, state: np.ndarray, plan
     landing, ground = s[_LAND].reshape(4, 3), s[_GROUND]
     cp = estimate[CONTACT_POINTS].reshape(4, 3) if feet is None else feet
     p_est, rpy_est = estimate[POSITION], estimate[RPY]
-    measured_rel = cp - p_est - p_sh @ rotation_rpy(rpy_est).T  # p_hat of the wheels now (R, from the shoulder)
+    rsh_est = p_sh @ rotation_rpy(rpy_est).T  # the shoulders now, R frame (also Eq. 5.27's lever arms)
+    measured_rel = cp - p_est - rsh_est  # p_hat of the wheels now (R, from the shoulder)
     theta0, p0, theta_dot, p_dot = plan_origin(plan)
     now_c = contact > 0.5
     if s[_STARTED] < 0.5:
@@ -97,8 +98,8 @@ def footstep_tick(cfg: FootstepConfig, p_sh: np.ndarray, state: np.ndarray, plan
     p_body = p0 + p_dot * tau
     rsh = p_sh @ rotation_rpy(theta0 + theta_dot * tau).T
     height = float(p_body[2] - ground.mean())
-    off = landing_offset(cfg, plan.stance_s, estimate[VELOCITY], estimate[ANGULAR_VELOCITY_G], rpy_est,
-                         plan.v_step, plan.v_drive, p_sh, height)
+    off = landing_offsets(cfg, plan.stance_s, estimate[VELOCITY], estimate[ANGULAR_VELOCITY_G], rsh_est,
+                          plan.v_step, plan.v_drive, height)
     off[:, 2] = ground - p_body[2] - rsh[:, 2]
     moving = ~now_c & (phase < cfg.xy_finish)
     landing = np.where((moving | lift)[:, None], off, landing)
@@ -109,7 +110,8 @@ def footstep_tick(cfg: FootstepConfig, p_sh: np.ndarray, state: np.ndarray, plan
         s[_P_REF:] = p_ref.ravel()
         s[_T_PLAN] = plan.t_plan
     p_ref = s[_P_REF:].reshape(n, 4, 3)
-    pos, vel, acc = feet_command(cfg, plan, tau, p_sh, contact, phase, anchor, lift_off, landing, z_apex, v_assist)
+    pos, vel, acc = feet_command_at(cfg, plan, p_body, p_dot, rsh, contact, phase, anchor, lift_off, landing, z_apex,
+                                    v_assist)
     s[_ANCHOR], s[_LIFT], s[_LAND] = anchor.ravel(), lift_off.ravel(), landing.ravel()
     s[_GROUND], s[_CONTACT] = ground, contact
     return s, FeetPlan(p_ref, pos, vel, acc, z_apex.copy()).pack()
