@@ -43,6 +43,7 @@ from hybrid_drake.sim.plant import (
 from hybrid_drake.sim.sensor_faults import SensorFaultInjector
 
 CONTACT_PERIOD = 0.005  # s; 200 Hz resolves lift-offs for the swing count
+LOG_PERIOD = 0.002  # s; every logger samples at the estimator/WBIC rate
 
 
 @dataclass
@@ -69,7 +70,7 @@ def add_sensor_faults(builder: DiagramBuilder, sensors: dict, faults: list[Senso
 
 
 def build_simulation(scenario: Scenario, robot: RobotModel, cfg: ControllerConfig, *,
-                     meshcat: Meshcat | None = None, log_period: float = 0.002,
+                     meshcat: Meshcat | None = None, log_period: float = LOG_PERIOD,
                      command_source: Callable[[DiagramBuilder], OutputPort] | None = None,
                      estimators: bool = True) -> Simulation:
     """The whole simulation. `command_source(builder)` adds the user input and returns its

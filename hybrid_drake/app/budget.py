@@ -124,11 +124,11 @@ def run_budget(scenario, robot, config, sim_s: float) -> tuple[dict[str, dict], 
     """The budget table of one closed-loop run (`simulation.build_simulation`, no Meshcat) of
     `sim_s` simulated seconds, and the loggers' cost measured alone (`logger_cost`)."""
     from hybrid_drake.app.run import make_simulator
-    from hybrid_drake.diagrams.simulation import build_simulation
+    from hybrid_drake.diagrams.simulation import LOG_PERIOD, build_simulation
 
     timer = BlockTimer()
     with timer.instrument():
-        sim = build_simulation(scenario, robot, config)
+        sim = build_simulation(scenario, robot, config, log_period=LOG_PERIOD)
     simulator = make_simulator(sim, robot)
     for key in timer.seconds:  # count the run, not the initialisation events
         timer.seconds[key], timer.calls[key] = 0.0, 0
@@ -136,8 +136,7 @@ def run_budget(scenario, robot, config, sim_s: float) -> tuple[dict[str, dict], 
     simulator.AdvanceTo(sim_s)
     table = budget_table(timer, sim_s, time.process_time() - start, GROUPS)
     sizes = [logger.get_input_port().size() for logger in sim.loggers.values()]
-    period = next(iter(sim.loggers.values())).get_publish_period() if sim.loggers else 0.0
-    return table, logger_cost(sizes, period, sim_s)
+    return table, logger_cost(sizes, LOG_PERIOD, sim_s)
 
 
 def logger_cost(sizes: list[int], period: float, sim_s: float) -> dict[str, float]:
