@@ -57,17 +57,18 @@ def check_command(desired: np.ndarray, tau: np.ndarray, q_lo: np.ndarray, q_hi: 
                   v_max: np.ndarray, tau_max: np.ndarray, gains: np.ndarray | None = None) -> int:
     """0 if the command is finite and within limits, else the 1-based index into COMMAND_CAUSES.
     Gains (kp 16, kd 16) must be finite and in [0, GAIN_MAX]."""
-    if not (np.all(np.isfinite(desired)) and np.all(np.isfinite(tau))):
+    # Array methods rather than np.all/np.any: the same answers without the dispatch (500 Hz, twice a tick).
+    if not (np.isfinite(desired).all() and np.isfinite(tau).all()):
         return 1
     if gains is not None:
-        if not np.all(np.isfinite(gains)):
+        if not np.isfinite(gains).all():
             return 1
-        if np.any(gains < 0.0) or np.any(gains[:N_JOINTS] > GAIN_MAX[0]) or np.any(gains[N_JOINTS:] > GAIN_MAX[1]):
+        if (gains < 0.0).any() or (gains[:N_JOINTS] > GAIN_MAX[0]).any() or (gains[N_JOINTS:] > GAIN_MAX[1]).any():
             return 2
     q, v = desired[:N_JOINTS], desired[N_JOINTS:]
     tol = 1e-9
-    if np.any(q < q_lo - tol) or np.any(q > q_hi + tol) or np.any(np.abs(v) > v_max + tol) \
-            or np.any(np.abs(tau) > tau_max + tol):
+    if (q < q_lo - tol).any() or (q > q_hi + tol).any() or (np.abs(v) > v_max + tol).any() \
+            or (np.abs(tau) > tau_max + tol).any():
         return 2
     return 0
 

@@ -58,11 +58,12 @@ def limit_command(desired: np.ndarray, tau: np.ndarray, q_lo: np.ndarray, q_hi: 
     entry becomes the safe value (q_safe, zero velocity, zero torque). Returns (desired, tau,
     clean) where clean is False when anything had to be replaced."""
     n = len(tau)
-    q, v = desired[:n], desired[n:]
-    clean = bool(np.all(np.isfinite(desired)) and np.all(np.isfinite(tau)))
-    q = np.clip(np.where(np.isfinite(q), q, q_safe), q_lo, q_hi)
-    v = np.clip(np.where(np.isfinite(v), v, 0.0), -v_max, v_max)
-    tau = np.clip(np.where(np.isfinite(tau), tau, 0.0), -tau_max, tau_max)
+    finite_d, finite_t = np.isfinite(desired), np.isfinite(tau)
+    clean = bool(finite_d.all() and finite_t.all())
+    # minimum(maximum()) is np.clip's result on these (NaN already replaced) without its wrapper's cost.
+    q = np.minimum(np.maximum(np.where(finite_d[:n], desired[:n], q_safe), q_lo), q_hi)
+    v = np.minimum(np.maximum(np.where(finite_d[n:], desired[n:], 0.0), -v_max), v_max)
+    tau = np.minimum(np.maximum(np.where(finite_t, tau, 0.0), -tau_max), tau_max)
     return np.concatenate([q, v]), tau, clean
 
 
