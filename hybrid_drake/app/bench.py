@@ -1,9 +1,14 @@
-"""`hybrid-drake bench`: realtime factors of drive_straight and per-block tick times.
+"""`hybrid-drake bench`: realtime factors of drive_straight, the CPU budget per block and
+per-block tick times.
 
 Targets live here and in metrics.json `timing`, not in timed tests: a noisy machine must not
 fail the suite. Each benchmark prints its figure (and its target where there is one) and
-all of them go to out/bench.json. BLAS is pinned to one thread by the CLI before numpy loads
-(the controller runs on one core; a threaded BLAS would measure the machine, not the code).
+all of them go to out/bench.json; one line with the commit is appended to bench/history.jsonl.
+Realtime factors are given in wall time and in process CPU time (the one a busy neighbour on a
+shared machine moves least). The budget (app/budget.py) is ms of CPU per simulated second of
+every block in drive_straight and gait_trot (issue 10: the full loop's target is <= 500 ms).
+BLAS is pinned to one thread by the CLI before numpy loads (the controller runs on one core; a
+threaded BLAS would measure the machine, not the code).
 """
 
 from __future__ import annotations
