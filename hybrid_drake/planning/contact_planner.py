@@ -74,8 +74,10 @@ def advance_gait(cfg: PlannerConfig, state: np.ndarray, target: np.ndarray, dt: 
     period = float(target[8])
     step = dt / period
     offsets, stance = state[1:5], state[5:9]
-    d_off = np.clip(_wrap_half(target[0:4] - offsets), -cfg.offset_rate * step, cfg.offset_rate * step)
-    d_st = np.clip(target[4:8] - stance, -cfg.stance_rate * step, cfg.stance_rate * step)
+    # minimum(maximum()): np.clip's numbers without its wrapper (this runs N + 1 times a planner tick).
+    lim_off, lim_st = cfg.offset_rate * step, cfg.stance_rate * step
+    d_off = np.minimum(np.maximum(_wrap_half(target[0:4] - offsets), -lim_off), lim_off)
+    d_st = np.minimum(np.maximum(target[4:8] - stance, -lim_st), lim_st)
     out = np.empty(GAIT_STATE_SIZE)
     out[0] = (state[0] + step) % 1.0
     out[1:5] = (offsets + d_off) % 1.0
@@ -98,17 +100,22 @@ def leg_phases(state: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, n
     The sub-phase is the progress through the current contact or swing. A leg whose stance
     fraction is 1 (stand) is always in contact; its sub-phase is the leg phase and swing_s is 0.
     """
-    phi = (state[0] - state[1:5]) % 1.0
-    phi = np.where(phi > 1.0 - 1e-9, 0.0, phi)  # phases summed from k dt land on the boundaries
-    d = state[5:9]
+    phi, d, always, contact = _contact(state)
     period = state[9]
-    always = d >= _ALWAYS
-    contact = always | (phi < d - 1e-9)
     swing_frac = np.maximum(1.0 - d, 1e-9)
     sub = np.where(always, phi, np.where(contact, phi / np.maximum(d, 1e-9), (phi - d) / swing_frac))
     stance_s = d * period
     swing_s = np.where(always, 0.0, (1.0 - d) * period)
     return contact.astype(float), np.clip(sub, 0.0, 1.0), stance_s, swing_s
+
+
+def _contact(state: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(leg phase, stance fraction, always-in-contact, contact) of `leg_phases`."""
+    phi = (state[0] - state[1:5]) % 1.0
+    phi = np.where(phi > 1.0 - 1e-9, 0.0, phi)  # phases summed from k dt land on the boundaries
+    d = state[5:9]
+    always = d >= _ALWAYS
+    return phi, d, always, always | (phi < d - 1e-9)
 
 
 def contact_trajectory(cfg: PlannerConfig, state: np.ndarray, target: np.ndarray,
@@ -123,7 +130,7 @@ def contact_trajectory(cfg: PlannerConfig, state: np.ndarray, target: np.ndarray
     s_ref = np.empty((n, 4))
     s = state
     for k in range(n):
-        s_ref[k] = leg_phases(s)[0]
+        s_ref[k] = _contact(s)[3]  # leg_phases(s)[0], without the sub-phases
         s = advance_gait(cfg, s, target, dt)
     return s_ref, dt
 
