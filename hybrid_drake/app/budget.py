@@ -5,8 +5,9 @@ little. Python blocks are timed by wrapping every callback a LeafSystem declares
 output-port calcs) while the diagram is built; the time is exclusive (a block's Eval that runs
 another Python block's calc is charged to that block). What is left of the run's total is C++:
 the plant step with its actuator PD and contact, Drake's sensors, loggers and the framework.
-The loggers are the difference to the same run with logging off; the plant and sensors stand
-alone are `bench.bench_plant_only`.
+The loggers and the plant with Drake's sensors are measured alone (`logger_cost`,
+`bench.bench_plant_only`); the rest of the C++ share is the framework row. The timing itself
+costs two clock reads a callback, about 5 % of the total, and lands in the framework row.
 """
 
 from __future__ import annotations
