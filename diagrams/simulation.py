@@ -45,6 +45,7 @@ from hybrid_drake.sim.sensor_faults import SensorFaultInjector
 # add_extras(builder, controller diagram, plant, robot instance): observers added before the build
 AddExtras = Callable[[DiagramBuilder, Diagram, MultibodyPlant, ModelInstanceIndex], None]
 CONTACT_PERIOD = 0.005  # s; 200 Hz resolves lift-offs for the swing count
+LOG_PERIOD = 0.002  # s; every logger samples at the estimator/WBIC rate
 
 
 @dataclass
@@ -71,7 +72,7 @@ def add_sensor_faults(builder: DiagramBuilder, sensors: dict, faults: list[Senso
 
 
 def build_simulation(scenario: Scenario, robot: RobotModel, cfg: ControllerConfig, *,
-                     meshcat: Meshcat | None = None, log_period: float = 0.002,
+                     meshcat: Meshcat | None = None, log_period: float = LOG_PERIOD,
                      command_source: Callable[[DiagramBuilder], OutputPort] | None = None,
                      estimators: bool = True,
                      push_source: Callable[[DiagramBuilder, MultibodyPlant], OutputPort] | None = None,
@@ -100,7 +101,7 @@ def build_simulation(scenario: Scenario, robot: RobotModel, cfg: ControllerConfi
             builder.Connect(extra_push, pushes.GetInputPort("extra_wrench"))
 
     sensors = add_sensor_faults(builder, sensors, scenario.sensor_faults)
-    controller = build_controller(robot, cfg, estimators=estimators)
+    controller = build_controller(robot, cfg, estimators=estimators, shadow=scenario.estimator.shadow)
     builder.AddSystem(controller.diagram)
     for name in ROBOT_OUTPUTS:
         builder.Connect(sensors[name], controller.diagram.GetInputPort(name))
@@ -143,6 +144,8 @@ def build_simulation(scenario: Scenario, robot: RobotModel, cfg: ControllerConfi
             loggers["assistant"] = LogVectorOutput(controller.diagram.GetOutputPort("assistant"), builder, log_period)
     names = ("estimated_state", "estimated_state_shadow", "estimator_diagnostics", "estimator_diagnostics_shadow")
     for name in names if estimators else ():
+        if name.endswith("_shadow") and controller.estimators.shadow is None:
+            continue
         loggers[name] = LogVectorOutput(controller.diagram.GetOutputPort(name), builder, log_period)
 
     if extra_push is not None:
