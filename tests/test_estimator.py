@@ -21,10 +21,11 @@ from hybrid_drake.config.resources import find_scenario
 from hybrid_drake.config.scenario import load_scenario
 from hybrid_drake.config.typed_yaml import ConfigError, load_typed
 from hybrid_drake.diagrams.controller import build_controller
-from hybrid_drake.estimation.kalman import KalmanEstimator, SensorSample, quaternion_to_rotation
+from hybrid_drake.estimation.kalman import KalmanEstimator, SensorSample
 from hybrid_drake.estimation.state_estimator import add_estimators
 from hybrid_drake.model.estimated_state import CONTACT_POINTS, ESTIMATE_SIZE, EstimatedState, rpy_from_rotation
 from hybrid_drake.model.robot_model import RobotModel
+from hybrid_drake.model.rotations import quaternion_to_rotation
 
 ROBOT = RobotModel.load("wheeled_mini_cheetah")
 WHEEL_LIMIT = float(np.min(ROBOT.velocity_limits[3::4]))

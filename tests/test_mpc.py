@@ -30,7 +30,8 @@ from hybrid_drake.control.mpc_system import Mpc
 from hybrid_drake.model import estimated_state as es
 from hybrid_drake.model import kinematics as kin
 from hybrid_drake.model.robot_model import RobotModel
-from hybrid_drake.model.whole_body import WholeBodyModel, rotation_rpy
+from hybrid_drake.model.rotations import rotation_rpy_batch as rotation_rpy
+from hybrid_drake.model.whole_body import WholeBodyModel
 from hybrid_drake.planning.plan_ports import BodyPlan, FeetPlan
 
 ROBOT = RobotModel.load("wheeled_mini_cheetah")

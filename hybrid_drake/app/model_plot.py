@@ -40,7 +40,8 @@ from hybrid_drake.model.estimated_state import (  # noqa: E402
     initial_estimate,
 )
 from hybrid_drake.model.robot_model import RobotModel  # noqa: E402
-from hybrid_drake.model.whole_body import WholeBodyModel, rotation_rpy  # noqa: E402
+from hybrid_drake.model.rotations import rotation_rpy_batch as rotation_rpy  # noqa: E402
+from hybrid_drake.model.whole_body import WholeBodyModel  # noqa: E402
 from hybrid_drake.planning.command_source import GAIT_NAMES  # noqa: E402
 from hybrid_drake.planning.footstep_planner import plan_origin, shoulders  # noqa: E402
 from hybrid_drake.planning.footstep_system import footstep_state_size, footstep_tick  # noqa: E402

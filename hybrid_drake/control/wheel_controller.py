@@ -21,15 +21,8 @@ from hybrid_drake.model.estimated_state import ESTIMATE_SIZE, QUATERNION, RPY
 from hybrid_drake.model.kinematics import LegGeometry
 from hybrid_drake.model.robot_interface import N_JOINTS
 from hybrid_drake.model.robot_model import RobotModel
+from hybrid_drake.model.rotations import quaternion_to_rotation
 from hybrid_drake.planning.plan_ports import WBIC_COMMAND_SIZE, FeetPlan
-
-
-def quaternion_to_rotation(qwxyz: np.ndarray) -> np.ndarray:
-    """G_R_B of a (w, x, y, z) quaternion (normalised here)."""
-    w, x, y, z = np.asarray(qwxyz, dtype=float) / np.linalg.norm(qwxyz)
-    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-                     [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-                     [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
 
 
 def wheel_torques(geom: LegGeometry, R_WB: np.ndarray, forces_G: np.ndarray, q_abad: np.ndarray,
@@ -102,7 +95,8 @@ class WheelController(LeafSystem):
                 wheel_q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(joint_desired_state (32), joint_feedforward_torque (16), wheel rates (4)) before the
         wheel angle integration; wheel_q (4) is the integrated desired wheel angle. No Context."""
-        R = quaternion_to_rotation(est[QUATERNION]) if np.all(np.isfinite(est[QUATERNION])) else np.eye(3)
+        quat = est[QUATERNION]
+        R = quaternion_to_rotation(quat / np.linalg.norm(quat)) if np.all(np.isfinite(quat)) else np.eye(3)
         roll = float(np.nan_to_num(est[RPY][0]))
         q1 = np.where(np.isfinite(q_leg[0::3]), q_leg[0::3], 0.0)
         forces = wbic_command[36:48].reshape(4, 3)

@@ -39,6 +39,7 @@ from hybrid_drake.model.estimated_state import (
     rpy_from_rotation,
 )
 from hybrid_drake.model.kinematics import LegConstants, LegGeometry
+from hybrid_drake.model.rotations import quaternion_to_rotation
 
 # estimator_diagnostics output: rejected sample counts by cause, then their total.
 REJECTION_CAUSES = ("non_finite", "stale_imu", "wheel_jump")
@@ -80,16 +81,6 @@ class FilterState:
         """A value: the filter never writes into a FilterState's arrays, it makes new ones. So a
         Context clone (which deep-copies abstract state every update) may share them."""
         return self
-
-
-def quaternion_to_rotation(q: np.ndarray) -> np.ndarray:
-    """R_WB from a unit quaternion (w, x, y, z)."""
-    w, x, y, z = q
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-    ])
 
 
 def _stack(H1: np.ndarray) -> np.ndarray:

@@ -36,11 +36,10 @@ from hybrid_drake.estimation.kalman import (
     SensorSample,
 )
 from hybrid_drake.model.estimated_state import ESTIMATED_STATE_FIELDS, EstimatedState  # noqa: F401 (re-export)
-from hybrid_drake.model.robot_interface import ROBOT_OUTPUTS
+from hybrid_drake.model.robot_interface import CONTACT_SCHEDULE_SIZE, ROBOT_OUTPUTS
 from hybrid_drake.model.robot_model import RobotModel
 from hybrid_drake.model.tick_timing import TickHistogram
 
-CONTACT_SCHEDULE_SIZE = 8
 DEFAULT_SCHEDULE = np.array([1.0] * 4 + [-1.0] * 4)
 TIMING = TickHistogram(bin_us=2.0)  # update-time histogram: 2 us bins up to 4 ms
 SENSOR_PORTS = tuple(ROBOT_OUTPUTS)

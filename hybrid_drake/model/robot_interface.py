@@ -25,3 +25,7 @@ ROBOT_INPUTS: dict[str, int] = {
 }
 
 N_JOINTS = 16
+
+# The planned contacts every controller publishes for the estimator (Eq. 4.8/4.9): s_phi per leg
+# (1 contact, 0 swing), then the phase through its sub-phase (negative: no phase, P(c) = s_phi).
+CONTACT_SCHEDULE_SIZE = 8

@@ -22,27 +22,9 @@ import pinocchio as pin
 
 from hybrid_drake.model.kinematics import LegGeometry, inverse_kinematics
 from hybrid_drake.model.robot_model import RobotModel
+from hybrid_drake.model.rotations import rotation_rpy_batch
 
 N_LEGS = 4
-
-
-def rotation_rpy(theta: np.ndarray) -> np.ndarray:
-    """G_R_B = Rz(yaw) Ry(pitch) Rx(roll) (Eq. 4.1) for each row of theta (..., 3) -> (..., 3, 3)."""
-    theta = np.asarray(theta, dtype=float)
-    sr, cr = np.sin(theta[..., 0]), np.cos(theta[..., 0])
-    sp, cp = np.sin(theta[..., 1]), np.cos(theta[..., 1])
-    sy, cy = np.sin(theta[..., 2]), np.cos(theta[..., 2])
-    R = np.empty(theta.shape[:-1] + (3, 3))
-    R[..., 0, 0] = cy * cp
-    R[..., 0, 1] = cy * sp * sr - sy * cr
-    R[..., 0, 2] = cy * sp * cr + sy * sr
-    R[..., 1, 0] = sy * cp
-    R[..., 1, 1] = sy * sp * sr + cy * cr
-    R[..., 1, 2] = sy * sp * cr - cy * sr
-    R[..., 2, 0] = -sp
-    R[..., 2, 1] = cp * sr
-    R[..., 2, 2] = cp * cr
-    return R
 
 
 def contact_index(s: np.ndarray) -> np.ndarray:
@@ -115,7 +97,7 @@ class WholeBodyModel:
     def compute(self, theta: np.ndarray, p_ref: np.ndarray, s_ref: np.ndarray) -> BodyModel:
         """The model of 5.4.1 at each step: theta (N, 3) planned orientations, p_ref (N, 4, 3) feet in
         R, s_ref (N, 4) contact (1) or swing (0)."""
-        R = rotation_rpy(theta)
+        R = rotation_rpy_batch(theta)
         q, ok = self.joint_angles(R, p_ref)
         codes = contact_index(s_ref)
         qv, idx, params = self._q, self._q_index, self._params

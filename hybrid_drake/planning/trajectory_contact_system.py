@@ -35,7 +35,6 @@ from hybrid_drake.planning.trajectory_planner import (
 
 _STARTED, _TRACK, _HEADING, _INTEGRAL, _GROUND, _GAIT = 0, slice(1, 3), 3, slice(4, 6), 6, slice(7, 17)
 PLANNER_STATE_SIZE = 7 + GAIT_STATE_SIZE
-CONTACT_SCHEDULE_SIZE = 8
 
 
 def planner_tick(cfg: PlannerConfig, n: int, default_height: float, state: np.ndarray, command: np.ndarray,

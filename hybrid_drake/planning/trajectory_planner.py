@@ -28,16 +28,6 @@ def rot_z(yaw: float) -> np.ndarray:
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
-def rotation_rpy(rpy: np.ndarray) -> np.ndarray:
-    """G_R_B = R_z(yaw) R_y(pitch) R_x(roll) (Eq. 4.1)."""
-    cr, sr = math.cos(rpy[0]), math.sin(rpy[0])
-    cp, sp = math.cos(rpy[1]), math.sin(rpy[1])
-    cy, sy = math.cos(rpy[2]), math.sin(rpy[2])
-    return np.array([[cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-                     [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-                     [-sp, cp * sr, cp * cr]])
-
-
 def euler_rate_matrix(rpy: np.ndarray) -> np.ndarray:
     """R' of Eq. 4.2: omega (in G) = R' (roll, pitch, yaw)_dot, with the exact -sin(pitch) entry."""
     cp, sp = math.cos(rpy[1]), math.sin(rpy[1])
