@@ -79,6 +79,19 @@ class RecordedTimelineTest(unittest.TestCase):
         self.assertEqual(push.force, [0.0, 60.0, 0.0])
 
 
+class ReplayCameraTest(unittest.TestCase):
+    """replay.html gets the follow script once, inside the page, naming the base's scene path."""
+
+    def test_script_added_before_body_end(self):
+        from pydrake.geometry import Meshcat
+
+        from hybrid_drake.app.replay_camera import replay_html
+
+        html = replay_html(Meshcat(), "/drake/visualizer/robot/body", np.array([[1.0, 2.0, 0.3]]))
+        self.assertEqual(html.count("viewer.controls.target.add"), 1)
+        self.assertLess(html.index('["drake", "visualizer", "robot", "body"]'), html.rindex("</body>"))
+
+
 def _playwright():
     try:
         from playwright.sync_api import sync_playwright
@@ -104,9 +117,6 @@ HIDE_JS = """v => { for (const p of ["/drake/visualizer", "/hybrid_drake"])
   viewer.handle_command({type: "set_property", path: p, property: "visible", value: v}); }"""
 
 
-@unittest.skipUnless(os.environ.get("HYBRID_DRAKE_BROWSER_TEST"),
-                     "opt-in (HYBRID_DRAKE_BROWSER_TEST=1): the slider edit races the page's set-up and the "
-                     "test failed in 3 of 6 runs on this machine; kept out of CI until that is fixed")
 @unittest.skipIf(_playwright() is None, "Playwright for Python is not installed (pip install playwright)")
 @unittest.skipIf(CHROMIUM is None or shutil.which(CHROMIUM) is None,
                  "Debian's chromium is not installed (scripts/setup.sh installs it with apt-get where it can)")
@@ -193,17 +203,35 @@ class BrowserTest(unittest.TestCase):
                            "the base did not react to the push")
 
     def _check_replay(self, browser, html: Path) -> None:
+        """It animates (two screenshots differ where the robot is), and at its end, metres from where
+        it started, the robot is still in the middle of the view and fills at least 2 % of it."""
         page = browser.new_page(viewport={"width": 1280, "height": 800})
         page.goto(html.as_uri())
         time.sleep(2.0)
         first = _png(page)
-        time.sleep(2.0)
+        time.sleep(1.0)
         second = _png(page)
-        page.screenshot(path=str(SHOTS / "replay.png"))
         changed = float(np.mean(np.abs(first.astype(int) - second.astype(int)).sum(axis=2) > 30))
         self.assertGreater(changed, 0.002, "replay.html does not animate")
+        deadline, last = time.monotonic() + 120, second
+        while True:  # the recording plays once and stops on its last frame
+            time.sleep(1.0)
+            shot = _png(page)
+            if np.array_equal(shot, last):
+                break
+            self.assertLess(time.monotonic(), deadline, "replay.html never reached its last frame")
+            last = shot
+        page.evaluate(HIDE_JS, False)
+        time.sleep(0.5)
+        hidden = _png(page)
+        page.evaluate(HIDE_JS, True)
+        page.screenshot(path=str(SHOTS / "replay.png"))
+        robot = np.abs(last.astype(int) - hidden.astype(int)).sum(axis=2) > 30
+        self.assertGreater(float(np.mean(robot)), 0.02, f"the replay's robot fills {100 * np.mean(robot):.1f} %")
+        rows, cols = np.nonzero(robot)
+        centre = np.array([cols.mean() / robot.shape[1], rows.mean() / robot.shape[0]])
+        self.assertTrue(np.all(np.abs(centre - 0.5) < 0.3), f"the camera lost the robot: its centre at {centre}")
         page.close()
-
 
 if __name__ == "__main__":
     unittest.main()

@@ -25,7 +25,7 @@ ARROW_RADIUS_M = {"mpc": 0.016, "wbic": 0.007}
 FORCE_COLOURS = {"mpc": Rgba(0.95, 0.1, 0.05, 0.45), "wbic": Rgba(0.1, 0.3, 0.95, 1.0)}
 CONTACT_RGBA = {True: [0.1, 0.85, 0.2, 1.0], False: [1.0, 0.6, 0.0, 1.0]}
 LEG_RGBA = (Rgba(0.9, 0.2, 0.6, 1), Rgba(0.2, 0.7, 0.9, 1), Rgba(0.6, 0.3, 0.9, 1), Rgba(0.9, 0.8, 0.1, 1))
-CAMERA_OFFSET_M = np.array([-0.55, -1.05, 0.45])  # behind and to the right: the robot fills the view
+CAMERA_OFFSET_M = np.array([-0.44, -0.84, 0.36])  # behind, right, 1 m: the robot fills much of the view
 INPUTS = ("estimated_state", "mpc_forces", "wbic_command", "contact_schedule", "feet_plan", "body_plan",
           "controller_mode", "modified_command")
 FOLLOW_SLIDER = "camera follows the robot (1 on, 0 off)"
@@ -35,16 +35,6 @@ def follow_camera(meshcat: Meshcat, base_xyz: np.ndarray) -> None:
     """The camera at a fixed offset from the base, looking at it."""
     target = np.array([base_xyz[0], base_xyz[1], max(0.15, float(base_xyz[2]) - 0.1)])
     meshcat.SetCameraPose(target + CAMERA_OFFSET_M, target)
-
-
-def frame_replay(meshcat: Meshcat, base_xyz: np.ndarray) -> None:
-    """The replay's camera: the live view's offset from the middle of the base's path, moved back
-    as far as the path is long so all of it stays in view. (Animating /Cameras/default with the
-    robot moves the camera but not its orbit target, so a replay cannot follow the robot that way.)"""
-    lo, hi = base_xyz.min(axis=0), base_xyz.max(axis=0)
-    target = np.array([0.5 * (lo[0] + hi[0]), 0.5 * (lo[1] + hi[1]), max(0.15, float(np.median(base_xyz[:, 2])) - 0.1)])
-    span = float(np.max(hi[:2] - lo[:2]))
-    meshcat.SetCameraPose(target + CAMERA_OFFSET_M * (1.0 + 0.8 * span), target)
 
 
 def cylinder_between(p0: np.ndarray, p1: np.ndarray, radius: float) -> np.ndarray:

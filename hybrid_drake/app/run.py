@@ -14,10 +14,10 @@ from tqdm import tqdm
 from hybrid_drake.app import metrics as m
 from hybrid_drake.app.assistant_plots import PANELS as ASSISTANT_PANELS
 from hybrid_drake.app.estimator_metrics import estimator_entries, estimator_panels, estimator_timing
-from hybrid_drake.app.live_markers import frame_replay
 from hybrid_drake.app.locomotion_plots import PANELS as LOCOMOTION_PANELS
 from hybrid_drake.app.outputs import package_version, staged_output, write_json
 from hybrid_drake.app.plots import save_plots
+from hybrid_drake.app.replay_camera import replay_html
 from hybrid_drake.config.controller_config import ControllerConfig
 from hybrid_drake.config.resources import find_scenario
 from hybrid_drake.config.scenario import Scenario, load_scenario
@@ -205,7 +205,8 @@ def write_outputs(stage: Path, p: Prepared, sim: Simulation, context, wall: floa
                    extra=estimator_panels() + LOCOMOTION_PANELS + ASSISTANT_PANELS)
     if sim.visualizer is not None:
         sim.visualizer.StopRecording()
-        frame_replay(sim.meshcat, logs["state"][:, 4:7])
         sim.visualizer.PublishRecording()
-        (stage / "replay.html").write_text(sim.meshcat.StaticHtml())
+        base = sim.plant.GetBodyByName(p.robot.params.base_link)
+        path = f"/drake/visualizer/{sim.plant.GetModelInstanceName(base.model_instance())}/{base.name()}"
+        (stage / "replay.html").write_text(replay_html(sim.meshcat, path, logs["state"][:, 4:7]))
     return metrics, failures

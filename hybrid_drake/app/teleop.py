@@ -120,6 +120,7 @@ class MeshcatTeleop(LeafSystem):
             for field in _VELOCITIES:
                 setattr(cmd, field, 0.0)
             self._set_sliders(cmd)
+            now = self._slider_values()  # what we wrote is seen, not a person's edit
         push = context.get_discrete_state(self._push).get_value().copy()
         side = float(presses[PUSH_LEFT]) - float(presses[PUSH_RIGHT])
         if side:
@@ -129,6 +130,7 @@ class MeshcatTeleop(LeafSystem):
                          0.0, t + PUSH_DURATION_S]
         state.set_value(self._cmd, cmd[:])
         state.set_value(self._timeline, timeline)
-        state.set_value(self._sliders, self._slider_values())
+        # `now`, not a second read: an edit arriving between two reads would count as seen and be lost.
+        state.set_value(self._sliders, now)
         state.set_value(self._clicks, self.clicks())
         state.set_value(self._push, push)
