@@ -11,7 +11,7 @@ commands:
   - {t: 2.5, pose_offset: {height: -0.08}}
   - {t: 4.0, pose_offset: {height: 0.04}}
   - {t: 5.5, pose_offset: {height: 0.0}}
-estimator: {variant: wheel_aware}
+estimator: {variant: wheel_aware, shadow: true}
 expect:
   fell: false
   min_distance_m: 6.0

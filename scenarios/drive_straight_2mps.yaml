@@ -9,7 +9,7 @@ plant: {time_step: 0.001, contact_model: point, friction: 0.8}
 commands:
   - {t: 0.0, behavior: drive_step, gait: stand, drive_velocity: [0.0, 0.0]}
   - {t: 1.5, drive_velocity: [2.0, 0.0]}
-estimator: {variant: wheel_aware}
+estimator: {variant: wheel_aware, shadow: true}
 expect:
   fell: false
   max_velocity_tracking_rmse_mps: 0.1  # issue 7: after the first second on the straight runs

@@ -6,7 +6,7 @@ seed: 0
 commands:
   - {t: 0.0, behavior: drive_step, gait: stand}
   - {t: 1.5, gait: walk, step_velocity: [0.3, 0.0], yaw_rate: 0.3}
-estimator: {variant: wheel_aware}
+estimator: {variant: wheel_aware, shadow: true}
 expect:
   fell: false
   max_yaw_rate_rmse_radps: 0.1

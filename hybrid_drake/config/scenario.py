@@ -172,9 +172,10 @@ class EstimatorChoice:
     Its parameters are the `controller.estimator` section."""
 
     variant: Literal["wheel_aware", "baseline"] = "wheel_aware"
-    # Run the other variant beside it (metrics.json `estimator_shadow`). It never steers the robot;
-    # off saves its 500 Hz update, about 4 % of a closed-loop run's CPU (issue 10).
-    shadow: bool = True
+    # Run the other variant beside it (metrics.json `estimator_shadow`, null without it). It never
+    # steers the robot, so the default is off (issue 10: its 500 Hz update is ~70 ms of CPU per
+    # simulated s); the estimator scenarios turn it on.
+    shadow: bool = False
 
 
 @dataclass
