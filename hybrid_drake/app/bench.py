@@ -39,7 +39,11 @@ from hybrid_drake.sim.plant import add_plant, add_sensors, initial_state, set_fr
 RTF_TARGET = 5.0  # issue 2: point-contact plant with the hold behaviour, one core
 SCENARIO = "drive_straight"
 QUICK_S = 2.0  # simulated seconds per realtime run with --quick: stand-up and the start of the drive
-BUDGET_SCENARIOS = ("drive_straight", "gait_trot")
+# The issue-10 full loop is trot_while_driving (trot while driving 1 m/s, one estimator): its total
+# is held against BUDGET_TARGET_MS.
+BUDGET_SCENARIOS = ("drive_straight", "gait_trot", "trot_while_driving")
+FULL_LOOP = "trot_while_driving"
+BUDGET_TARGET_MS = 500.0  # issue 10: CPU ms per simulated s of the full loop (2x real time on one core)
 BUDGET_QUICK_S = 3.0  # with --quick: the stand-up and 1.5 s of driving (trotting)
 
 
@@ -138,6 +142,8 @@ def bench_budget(quick: bool, plant_ms: float) -> dict[str, dict]:
         out[name]["sim_s"] = sim_s
         out[name]["loggers"] = loggers
         print_budget(f"{name}, {sim_s:g} s", {k: v for k, v in out[name].items() if k not in ("sim_s", "loggers")})
+    full = out[FULL_LOOP]["total"]["ms_per_sim_s"]
+    print(f"full loop ({FULL_LOOP}): {full:.0f} ms of CPU per simulated s (target <= {BUDGET_TARGET_MS:.0f})")
     return out
 
 
