@@ -10,6 +10,9 @@ integral of its desired rate, which this block keeps in its state (with anti-win
 
 from __future__ import annotations
 
+import math
+import sys
+
 import numpy as np
 from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
 
@@ -40,6 +43,15 @@ def wheel_speeds(v_forward: float, yaw_rate: float, wheel_y: np.ndarray, r_eff: 
     return -(v_forward - yaw_rate * wheel_y) / r_eff
 
 
+def nan_to_num_scalar(x: float) -> float:
+    """float(np.nan_to_num(x)) of one number (NaN 0, +-inf the largest finite float) without the
+    array wrapper, which costs ~20 us a call on the 500 Hz path."""
+    x = float(x)
+    if math.isfinite(x):
+        return x
+    return 0.0 if math.isnan(x) else math.copysign(sys.float_info.max, x)
+
+
 def integrate_wheel(q_prev: np.ndarray, v_des: np.ndarray, q_meas: np.ndarray, dt: float,
                     limit: float) -> np.ndarray:
     """Desired wheel angles: the integral of the desired rates, so the drive's position gain on
@@ -49,7 +61,7 @@ def integrate_wheel(q_prev: np.ndarray, v_des: np.ndarray, q_meas: np.ndarray, d
     for that tick rather than corrupting it."""
     q = q_prev + v_des * dt
     ref = np.where(np.isfinite(q_meas), q_meas, q)
-    return np.clip(q, ref - limit, ref + limit)
+    return np.minimum(np.maximum(q, ref - limit), ref + limit)  # np.clip's result, without its wrapper
 
 
 def limit_command(desired: np.ndarray, tau: np.ndarray, q_lo: np.ndarray, q_hi: np.ndarray, v_max: np.ndarray,
@@ -141,7 +153,7 @@ class StandHold(LeafSystem):
     def update_goal(self, ramp: np.ndarray, cmd: np.ndarray) -> np.ndarray:
         """Ramp state with the goal pose (IK of the stance at the commanded height) and its
         gravity feed-forward; unchanged when the height command has not changed."""
-        height = self._h_def + float(np.nan_to_num(ModifiedCommand(cmd).height_off))
+        height = self._h_def + nan_to_num_scalar(ModifiedCommand(cmd).height_off)
         if ramp[14] == height:
             return ramp
         stance = np.stack([np.zeros(4), self._geom.l1, np.full(4, -height)], axis=1)

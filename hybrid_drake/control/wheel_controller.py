@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
 
-from hybrid_drake.control.stand_hold import integrate_wheel, limit_command
+from hybrid_drake.control.stand_hold import integrate_wheel, limit_command, nan_to_num_scalar
 from hybrid_drake.model.contact_velocity import rolling_radius
 from hybrid_drake.model.estimated_state import ESTIMATE_SIZE, QUATERNION, RPY
 from hybrid_drake.model.kinematics import LegGeometry
@@ -97,7 +97,7 @@ class WheelController(LeafSystem):
         wheel angle integration; wheel_q (4) is the integrated desired wheel angle. No Context."""
         quat = est[QUATERNION]
         R = quaternion_to_rotation(quat / np.linalg.norm(quat)) if np.all(np.isfinite(quat)) else np.eye(3)
-        roll = float(np.nan_to_num(est[RPY][0]))
+        roll = nan_to_num_scalar(est[RPY][0])
         q1 = np.where(np.isfinite(q_leg[0::3]), q_leg[0::3], 0.0)
         forces = wbic_command[36:48].reshape(4, 3)
         tau_w = wheel_torques(self._geom, R, forces, q1, roll)

@@ -41,7 +41,7 @@ def rotation_rpy_batch(theta: np.ndarray) -> np.ndarray:
 
 def quaternion_to_rotation(q: np.ndarray) -> np.ndarray:
     """R_WB from a unit quaternion (w, x, y, z)."""
-    w, x, y, z = q
+    w, x, y, z = q.tolist() if isinstance(q, np.ndarray) else q  # Python floats: same IEEE products, 4x faster
     return np.array([
         [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
         [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
