@@ -38,14 +38,20 @@ import numpy as np
 from hybrid_drake.model.kinematics import LegConstants, LegGeometry, wheel_centre_scalar
 
 
+def _floats(a) -> list[float]:
+    """Python floats of a 1-D array (one tolist instead of a float() per indexed element)."""
+    return a.tolist() if isinstance(a, np.ndarray) else [float(v) for v in a]
+
+
 def wheel_aware_matrix(k: LegConstants, R_WB: np.ndarray, w_B, q, qd, wheel_rate) -> np.ndarray:
     """(3, 12) in G, columns [p_rel (4 legs) | v_kin (4) | v_drive (4)]: `wheel_aware_measurements`
     laid out component-major for the estimator (one row per axis). q, qd: 12 values, leg-major.
 
     Plain float arithmetic per leg: four legs are too few for numpy to pay off (4x faster).
     """
-    wx, wy, wz = (float(v) for v in w_B)
-    dx, dy, dz = (-float(v) for v in R_WB[2])  # gravity direction in B
+    wx, wy, wz = _floats(w_B)
+    dx, dy, dz = (-v for v in _floats(R_WB[2]))  # gravity direction in B
+    q, qd, wheel_rate = _floats(q), _floats(qd), _floats(wheel_rate)
     r, b = k.r, k.b
     out = [[0.0] * 12 for _ in range(3)]
     ox_, oy_, oz_ = out
@@ -79,7 +85,8 @@ def wheel_aware_matrix(k: LegConstants, R_WB: np.ndarray, w_B, q, qd, wheel_rate
 
 def wheel_centre_matrix(k: LegConstants, R_WB: np.ndarray, w_B, q, qd) -> np.ndarray:
     """(3, 8) in G, columns [p_rel (4 legs) | v_rel (4)]: `wheel_centre_measurements` component-major."""
-    wx, wy, wz = (float(v) for v in w_B)
+    wx, wy, wz = _floats(w_B)
+    q, qd = _floats(q), _floats(qd)
     out = [[0.0] * 8 for _ in range(3)]
     ox_, oy_, oz_ = out
     for i in range(4):
