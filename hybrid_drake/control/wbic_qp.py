@@ -54,7 +54,12 @@ class ReactionForceQp:
         A.sort_indices()
         assert np.array_equal(A.indices, ri), "CSC order differs from the column-major pattern"
         dyn = ri < N_BASE  # the CSC entries of the dynamics rows
-        self._dyn, self._dyn_at = dyn, (ri[dyn], ci[dyn])
+        # Every column holds its 6 dynamics rows first (they are dense), so the dynamics entries in
+        # CSC order are [A_ff, -J_cf^T] read column by column: A_ff's columns, then -J_cf's rows.
+        assert np.array_equal(ri[dyn], np.tile(np.arange(N_BASE), n))
+        assert np.array_equal(ci[dyn], np.repeat(np.arange(n), N_BASE))
+        at = np.flatnonzero(dyn)
+        self._at_A, self._at_J = at[:N_BASE * N_BASE], at[N_BASE * N_BASE:]
         self._Ax = A.data.copy()
         self._weights = (1.0, 1.0)
         self._px = np.ones(N_BASE + 3 * n_contacts)
@@ -80,8 +85,8 @@ class ReactionForceQp:
     def solve(self, A_ff: np.ndarray, Jcf_T: np.ndarray, rhs: np.ndarray,
               f_cmd: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool]:
         """A_ff (6, 6), J_cf^T (6, 3 n_c), the equality's right side (6,), f_cmd (3 n_c,) in G."""
-        block = np.hstack([A_ff, -Jcf_T])
-        self._Ax[self._dyn] = block[self._dyn_at]
+        self._Ax[self._at_A] = A_ff.T.ravel()  # column-major, as the CSC data
+        self._Ax[self._at_J] = -Jcf_T.T.ravel()
         wf = self.W @ f_cmd
         self.l[:N_BASE] = rhs
         self.u[:N_BASE] = rhs
@@ -100,7 +105,7 @@ class ReactionForceQp:
             self._solver.update_data_mat(P_x=None, P_i=None, A_x=self._Ax, A_i=None)
         self._solver.solve()
         x = self._solver.solution.x
-        ok = self._solver.info.status_val == SOLVED and x is not None and bool(np.all(np.isfinite(x)))
+        ok = self._solver.info.status_val == SOLVED and x is not None and bool(np.isfinite(x).all())
         if not ok:
             return np.zeros(N_BASE), np.zeros(3 * self.nc), False
         return x[:N_BASE], x[N_BASE:], True
