@@ -9,8 +9,9 @@ Input ports:
 Output ports (from state, updated at `rate_hz` with `offset_s`):
   wbic_command (WBIC_COMMAND_SIZE = 48): leg q, qdot, tau (12 each), refined forces (4, 3) in G.
   fault (1): 0 ok, else 1 + index into FAULT_CAUSES of this tick's problem.
-State: discrete (command, fault) and one abstract value, the histogram of the update's own time
-(`timing_ms(context)`), as the StateEstimator keeps it.
+State: discrete only (command, fault, and the histogram of the update's own time,
+`timing_ms(context)`), so the update is a discrete one: an unrestricted update would copy the
+histogram twice and make the Simulator re-query every system's witness functions after it.
 
 Failures: a QP that does not solve keeps the MPC's forces unrefined (torques from Eq. 3.20 with
 them) and reports "qp_failed"; a non-finite input or result keeps the previous command and reports
@@ -22,8 +23,7 @@ from __future__ import annotations
 import time
 
 import numpy as np
-from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import Context, LeafSystem, State
+from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
 
 from hybrid_drake.config.locomotion_config import WbicConfig
 from hybrid_drake.control.wbic import WbicSolver
@@ -68,8 +68,8 @@ class Wbic(LeafSystem):
         initial[0:12] = np.tile(robot.params.rest_pose, 4)  # the resting pose, as StandHold starts
         self._command = self.DeclareDiscreteState(initial)
         self._fault = self.DeclareDiscreteState(1)
-        self._timing = self.DeclareAbstractState(AbstractValue.Make(TIMING.empty()))
-        self.DeclarePeriodicUnrestrictedUpdateEvent(1.0 / rate_hz, offset_s, self._update)
+        self._timing = self.DeclareDiscreteState(TIMING.empty())
+        self.DeclarePeriodicDiscreteUpdateEvent(1.0 / rate_hz, offset_s, self._update)
         self.DeclareStateOutputPort("wbic_command", self._command)
         self.DeclareStateOutputPort("fault", self._fault)
 
@@ -96,17 +96,19 @@ class Wbic(LeafSystem):
             return None, 1 + FAULT_CAUSES.index("non_finite")
         return out, 0 if r.qp_ok else 1 + FAULT_CAUSES.index("qp_failed")
 
-    def _update(self, context: Context, state: State) -> None:
+    def _update(self, context: Context, state: DiscreteValues) -> None:
         start = time.perf_counter()
         out, code = self.compute(self._body.Eval(context), self._feet.Eval(context), self._mpc.Eval(context),
                                  self._est.Eval(context), self._q.Eval(context), self._qd.Eval(context),
                                  self._wd.Eval(context))
         if out is not None:
-            state.get_mutable_discrete_state(self._command).SetFromVector(out)
-        state.get_mutable_discrete_state(self._fault).SetAtIndex(0, float(code))
-        hist = TIMING.add(context.get_abstract_state(self._timing).get_value(), time.perf_counter() - start)
-        state.get_mutable_abstract_state(self._timing).set_value(hist)
+            state.set_value(self._command, out)
+        state.get_mutable_vector(self._fault).SetAtIndex(0, float(code))
+        # Drake fills `state` with the Context's values before the call: count this tick in place.
+        hist = state.get_mutable_vector(self._timing)
+        b = TIMING.bin_of(time.perf_counter() - start)
+        hist.SetAtIndex(b, hist.GetAtIndex(b) + 1.0)
 
     def timing_ms(self, context: Context) -> list[float | None]:
         """(p50, p99) of this block's update time in a context, ms (the LeafSystem update, all in)."""
-        return TIMING.percentiles_ms(context.get_abstract_state(self._timing).get_value())
+        return TIMING.percentiles_ms(context.get_discrete_state(self._timing).get_value())

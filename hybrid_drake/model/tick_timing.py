@@ -21,8 +21,12 @@ class TickHistogram:
     def add(self, hist: np.ndarray, seconds: float) -> np.ndarray:
         """A copy of `hist` with one tick of `seconds` counted (the Context's value is never written)."""
         out = hist.copy()
-        out[min(self.bins - 1, int(seconds * 1e6 / self.bin_us))] += 1
+        out[self.bin_of(seconds)] += 1
         return out
+
+    def bin_of(self, seconds: float) -> int:
+        """The bin that counts a tick of `seconds` (for histograms kept as discrete state, counted in place)."""
+        return min(self.bins - 1, int(seconds * 1e6 / self.bin_us))
 
     def percentiles_ms(self, hist: np.ndarray, percentiles=(50.0, 99.0)) -> list[float | None]:
         """Percentiles of the tick time from the histogram (bin centres), ms; None before any tick."""
