@@ -320,6 +320,13 @@ class TestLeafSystems(WbicFixture):
         self.assertTrue(np.all(np.diff(a["joint_desired_state"][3:16:4]) == 0.0))
         self.assertLess(a["joint_desired_state"][3], 0.0)  # the integrated wheel angle follows the rate
 
+    def test_tick_histogram_counts_every_tick_in_discrete_state(self):
+        diagram, wbic = self._diagram()
+        sim = Simulator(diagram)
+        sim.AdvanceTo(10 * 0.002 + 1e-3)  # ticks at 0.1 ms + 2 ms k, k = 0..10
+        hist = wbic.GetMyContextFromRoot(sim.get_context()).get_discrete_state(wbic._timing).get_value()
+        self.assertEqual(hist.sum(), 11.0)
+
     def test_non_finite_input_keeps_the_last_command_and_reports(self):
         diagram, wbic = self._diagram()
         ctx = wbic.CreateDefaultContext()
