@@ -59,12 +59,14 @@ def add_locomotion(builder: DiagramBuilder, robot: RobotModel, cfg: ControllerCo
     d = cfg.rates.event_stagger_s
     n = cfg.mpc.horizon_steps
     planner = builder.AddNamedSystem("trajectory_contact_planner", TrajectoryContactPlanner(
-        cfg.planner, n, robot.params.default_height, cfg.rates.planner_hz, offset_s=STAGES["planner"] * d))
+        cfg.planner, n, robot.params.default_height, cfg.rates.planner_hz, offset_s=STAGES["planner"] * d,
+        jump=cfg.jump))
     builder.Connect(modified_command, planner.GetInputPort("modified_command"))
     builder.Connect(estimated_state, planner.GetInputPort("estimated_state"))
 
     footstep = builder.AddNamedSystem("footstep_planner", FootstepPlanner(
-        cfg.footstep, robot.leg_geometry, n, cfg.rates.wbic_hz, offset_s=STAGES["footstep"] * d))
+        cfg.footstep, robot.leg_geometry, n, cfg.rates.wbic_hz, offset_s=STAGES["footstep"] * d,
+        jump_target=cfg.jump.swing_target))
     builder.Connect(planner.GetOutputPort("body_plan"), footstep.GetInputPort("body_plan"))
     builder.Connect(estimated_state, footstep.GetInputPort("estimated_state"))
     builder.Connect(sensors["leg_joint_position"], footstep.GetInputPort("leg_joint_position"))

@@ -3,7 +3,7 @@ with the scenario's `controller:` overrides layered on top, loaded strictly.
 
 Sections: rates, gains (the drives' joint PD, in simulation and on the robot), hold,
 input_modifier, estimator, planner, footstep, mpc, wbic, assistant (config/locomotion_config.py);
-jump is reserved for the block of issue #10 and accepts no keys until it lands.
+jump (config/jump_config.py: driving-jumping and its trigger, issue #12).
 """
 
 from __future__ import annotations
@@ -11,6 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from hybrid_drake.config.estimator_config import EstimatorConfig
+from hybrid_drake.config.jump_config import JumpConfig
 from hybrid_drake.config.locomotion_config import (
     AssistantConfig,
     FootstepConfig,
@@ -145,11 +146,6 @@ class WheelConfig:
 
 
 @dataclass
-class Reserved:
-    """A section kept for a block that has not landed yet: it accepts no keys."""
-
-
-@dataclass
 class ControllerConfig:
     rates: Rates = field(default_factory=Rates)
     gains: JointGains = field(default_factory=JointGains)
@@ -162,7 +158,7 @@ class ControllerConfig:
     mpc: MpcConfig = field(default_factory=MpcConfig)  # 5.4
     wbic: WbicConfig = field(default_factory=WbicConfig)  # 5.5, 5.6
     assistant: AssistantConfig = field(default_factory=AssistantConfig)  # 5.3, issue #11
-    jump: Reserved = field(default_factory=Reserved)  # 5.1.2, issue #10
+    jump: JumpConfig = field(default_factory=JumpConfig)  # 5.1.2, 5.1.3, 5.2.3, issue #12
 
 
 def controller_defaults(robot: str) -> dict:

@@ -163,7 +163,7 @@ class MpcSolver:
     def program(self, s_ref: np.ndarray) -> _PatternProgram:
         """The program for this contact pattern, built on first use (least recently used dropped)."""
         mask = np.asarray(s_ref) > 0.5
-        key = np.packbits(mask).tobytes()
+        key = np.packbits(mask).tobytes() + bytes([mask.shape[0]])  # the rows too: a jump's horizon shrinks
         prog = self._programs.get(key)
         if prog is None:
             prog = _PatternProgram(mask, self.config.mu, self.config.f_max)
@@ -195,10 +195,19 @@ class MpcSolver:
                 and np.isfinite(p_ref).all() and np.isfinite(s_ref).all()):
             return MpcSolution(zeros, np.zeros((n, dyn.NX)), "bad_input", None, {})
         x_ref13 = np.hstack([x_ref, np.full((n, 1), dyn.GRAVITY_STATE)])
-        model, Ad, Bd = self.dynamics(x0, x_ref, p_ref, s_ref, dt)
+        # Rows marked -1 lie past a jump's shrinking horizon (5.1.2, planning/jump_planner.py): the QP
+        # is solved over the m rows before them only; the dropped rows' forces are zero.
+        m = n if s_ref[-1, 0] > -0.5 else int(np.argmax(s_ref[:, 0] < -0.5))
+        m = max(m, 1)
+        s_in = np.maximum(s_ref, 0.0)
+        model, Ad, Bd = self.dynamics(x0, x_ref, p_ref, s_in, dt)
         t1 = time.perf_counter()
-        prog = self.program(s_ref)
+        if m < n:
+            Ad, Bd, x_ref13, s_in = Ad[:m], Bd[:m], x_ref13[:m], s_in[:m]
+        prog = self.program(s_in)
         Su, free = condense(Ad, Bd, x0, prog.columns, prog.Su)
+        if m < n:
+            return self._solve_short(prog, Su, free, x_ref13, model, n, t0, t1)
         times = {"model_ms": (t1 - t0) * 1e3}
         if prog.n_u == 0:  # in flight for the whole horizon: nothing to choose
             times.update(condense_ms=(time.perf_counter() - t1) * 1e3, solve_ms=0.0)
@@ -220,6 +229,34 @@ class MpcSolver:
         forces = np.zeros(n * 12)
         forces[prog.kept] = U
         x_pred = free + np.einsum("nij,j->ni", Su, U)
+        return MpcSolution(forces.reshape(n, 4, 3), x_pred, None, model, times)
+
+
+    def _solve_short(self, prog: _PatternProgram, Su: np.ndarray, free: np.ndarray, x_ref13: np.ndarray,
+                     model: BodyModel, n: int, t0: float, t1: float) -> MpcSolution:
+        """The QP over a shrunk horizon of m < N rows; forces and x_pred padded back to N rows (the
+        last predicted state repeated), as the callers expect."""
+        m = free.shape[0]
+        forces = np.zeros(n * 12)
+        x_pred = np.vstack([free, np.repeat(free[-1:], n - m, axis=0)])
+        times = {"model_ms": (t1 - t0) * 1e3}
+        if prog.n_u == 0:
+            times.update(condense_ms=(time.perf_counter() - t1) * 1e3, solve_ms=0.0)
+            return MpcSolution(forces.reshape(n, 4, 3), x_pred, None, model, times)
+        H, g = qp_cost(Su, free, x_ref13, self.q_weights, self.config.force_weight)
+        scale = 1.0 / float(np.max(np.diag(H)))
+        t2 = time.perf_counter()
+        prog.cost.evaluator().UpdateCoefficients(H * scale, g * scale, 0.0, True)
+        result = self._solver.Solve(prog.prog, None, self._options)
+        times.update(condense_ms=(t2 - t1) * 1e3, solve_ms=(time.perf_counter() - t2) * 1e3)
+        if not result.is_success():
+            return MpcSolution(forces.reshape(n, 4, 3), x_pred, "solve_failed", model, times)
+        U = result.GetSolution(prog.u)
+        if not np.isfinite(U).all():
+            return MpcSolution(forces.reshape(n, 4, 3), x_pred, "non_finite_solution", model, times)
+        forces[prog.kept] = U
+        pred = free + np.einsum("nij,j->ni", Su, U)
+        x_pred = np.vstack([pred, np.repeat(pred[-1:], n - m, axis=0)])
         return MpcSolution(forces.reshape(n, 4, 3), x_pred, None, model, times)
 
 

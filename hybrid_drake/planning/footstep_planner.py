@@ -21,7 +21,7 @@ from hybrid_drake.model.kinematics import LegGeometry
 from hybrid_drake.model.rotations import rotation_rpy
 from hybrid_drake.model.rotations import rotation_rpy_batch as rotation_stack
 from hybrid_drake.planning.plan_ports import BodyPlan
-from hybrid_drake.planning.swing_trajectory import f_swing
+from hybrid_drake.planning.swing_trajectory import f_swing, f_swing_jump
 
 GRAVITY = 9.81  # m/s^2
 
@@ -116,13 +116,15 @@ def leg_timeline(contact: np.ndarray, phase: np.ndarray, stance_s: np.ndarray, s
 
 def feet_trajectory(cfg: FootstepConfig, plan: BodyPlan, p_sh: np.ndarray, anchor: np.ndarray, lift_off: np.ndarray,
                     landing: np.ndarray, ground: np.ndarray, z_apex: np.ndarray, contact: np.ndarray,
-                    phase: np.ndarray) -> np.ndarray:
+                    phase: np.ndarray, jump_target: np.ndarray | None = None) -> np.ndarray:
     """P_ref (N, 4, 3) of Eq. 5.28-5.30, R frame, at the times of X_ref (t_plan + (k + 1) dt).
 
     anchor (4, 3): planned stance points in G now; lift_off (4, 3): p_hat at the lift-off of the legs
     swinging now; landing (4, 3): their landing targets (R, relative to the shoulder); ground (4,):
     ground height under each wheel, G. contact/phase: the legs' sub-phases at t_plan. Later swings
     land at Eq. 5.23's offset from X_ref's step of their lift-off (thesis 5.2.1), on the same ground.
+    While jumping (plan.behavior 1) the flight is f_swing_jump towards jump_target (Eq. 5.34's
+    p_planner), landing at the height relative to the shoulder it lifted off at.
     """
     n, dt = plan.x_ref.shape[0], plan.dt
     times = dt * np.arange(1, n + 1)
@@ -153,7 +155,13 @@ def feet_trajectory(cfg: FootstepConfig, plan: BodyPlan, p_sh: np.ndarray, ancho
         lift_k[k], land_k[k] = lift_off, landing
         base[k] = np.where(c[:, None], anchor - p_k, rsh)
         prev_c, prev_p, prev_rsh = c, p_k, rsh
-    swing_p, _, _ = f_swing(cfg, phi_k.ravel(), lift_k.reshape(-1, 3), land_k.reshape(-1, 3), np.tile(z_apex, n))
+    if plan.behavior > 0.5:
+        land_k[:, :, 2] = lift_k[:, :, 2]
+        target = np.zeros(3) if jump_target is None else jump_target
+        swing_p, _, _ = f_swing_jump(cfg, phi_k.ravel(), lift_k.reshape(-1, 3), land_k.reshape(-1, 3), target)
+    else:
+        swing_p, _, _ = f_swing(cfg, phi_k.ravel(), lift_k.reshape(-1, 3), land_k.reshape(-1, 3),
+                                np.tile(z_apex, n))
     return np.where(c_all[:, :, None], base, base + swing_p.reshape(n, 4, 3))
 
 
@@ -174,15 +182,22 @@ def feet_command(cfg: FootstepConfig, plan: BodyPlan, tau: float, p_sh: np.ndarr
 def feet_command_at(cfg: FootstepConfig, plan: BodyPlan, p_body: np.ndarray, p_dot: np.ndarray, rsh: np.ndarray,
                     contact: np.ndarray, phase: np.ndarray, anchor: np.ndarray, lift_off: np.ndarray,
                     landing: np.ndarray, z_apex: np.ndarray,
-                    v_assist: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                    v_assist: np.ndarray,
+                    jump_target: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """`feet_command` from the body command at that time (p_body, p_dot, rsh = R(theta) p_sh),
-    for a caller that has them already."""
+    for a caller that has them already; while jumping the swing is f_swing_jump to jump_target."""
     c = (contact > 0.5)[:, None]
     if c.all():  # no swing leg: f_swing would be computed only to be discarded
         return anchor.copy(), np.broadcast_to(plan.v_drive + v_assist, (4, 3)).copy(), \
             np.broadcast_to(plan.a_drive, (4, 3)).copy()
     sw = np.maximum(plan.swing_s, 1e-9)[:, None]
-    f, df, ddf = f_swing(cfg, phase, lift_off, landing, z_apex)
+    target = np.zeros(3) if jump_target is None else np.asarray(jump_target)
+    if plan.behavior > 1.5:  # landing (jump_planner.landing_plan): from the tuck back to the lift-off length
+        f, df, ddf = f_swing_jump(cfg, phase, landing + target, landing, np.zeros(3))
+    elif plan.behavior > 0.5:
+        f, df, ddf = f_swing_jump(cfg, phase, lift_off, landing, target)
+    else:
+        f, df, ddf = f_swing(cfg, phase, lift_off, landing, z_apex)
     pos = np.where(c, anchor, p_body + rsh + f)
     vel = np.where(c, plan.v_drive + v_assist, p_dot + df / sw)
     acc = np.where(c, plan.a_drive, plan.x_cmd[15:18] + ddf / sw**2)

@@ -60,9 +60,11 @@ def measured_feet(geom: LegGeometry, estimate: np.ndarray, q_legs: np.ndarray) -
 
 def footstep_tick(cfg: FootstepConfig, p_sh: np.ndarray, state: np.ndarray, plan_vec: np.ndarray,
                   estimate: np.ndarray, assistant: np.ndarray, n: int, t: float,
-                  dt_tick: float, feet: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+                  dt_tick: float, feet: np.ndarray | None = None,
+                  jump_target: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """One tick at time t: (new footstep state, FeetPlan vector). feet (4, 3): measured touch-down
-    points in G (`measured_feet`); None uses the estimate's contact points."""
+    points in G (`measured_feet`); None uses the estimate's contact points. jump_target (3): p_planner
+    of Eq. 5.34 for a jump's flight (5.2.3), zero if None."""
     plan = BodyPlan.unpack(plan_vec, n)
     z_apex, v_assist = assistant[:4], assistant[4:].reshape(4, 3)
     tau = max(0.0, t - plan.t_plan)
@@ -101,24 +103,27 @@ def footstep_tick(cfg: FootstepConfig, p_sh: np.ndarray, state: np.ndarray, plan
     off = landing_offsets(cfg, plan.stance_s, estimate[VELOCITY], estimate[ANGULAR_VELOCITY_G], rsh_est,
                           plan.v_step, plan.v_drive, height)
     off[:, 2] = ground - p_body[2] - rsh[:, 2]
+    if plan.behavior > 0.5:  # a jump lands at the leg's height below the shoulder at lift-off (5.2.3)
+        off[:, 2] = np.where(lift, measured_rel[:, 2], lift_off[:, 2])
     moving = ~now_c & (phase < cfg.xy_finish)
     landing = np.where((moving | lift)[:, None], off, landing)
 
     if state[_STARTED] < 0.5 or state[_T_PLAN] != plan.t_plan:
         c_plan, ph_plan = plan.contact, plan.phase
-        p_ref = feet_trajectory(cfg, plan, p_sh, anchor, lift_off, landing, ground, z_apex, c_plan, ph_plan)
+        p_ref = feet_trajectory(cfg, plan, p_sh, anchor, lift_off, landing, ground, z_apex, c_plan, ph_plan,
+                                jump_target)
         s[_P_REF:] = p_ref.ravel()
         s[_T_PLAN] = plan.t_plan
     p_ref = s[_P_REF:].reshape(n, 4, 3)
     pos, vel, acc = feet_command_at(cfg, plan, p_body, p_dot, rsh, contact, phase, anchor, lift_off, landing, z_apex,
-                                    v_assist)
+                                    v_assist, jump_target)
     s[_ANCHOR], s[_LIFT], s[_LAND] = anchor.ravel(), lift_off.ravel(), landing.ravel()
     s[_GROUND], s[_CONTACT] = ground, contact
     return s, FeetPlan(p_ref, pos, vel, acc, z_apex.copy()).pack()
 
 
 class FootstepPlanner(LeafSystem):
-    """Thesis 5.2 (driving-stepping) at the WBIC rate.
+    """Thesis 5.2 (driving-stepping; the jump's flight of 5.2.3 towards jump_target) at the WBIC rate.
 
     Input ports:
       body_plan (BodyPlan.size(N)), from TrajectoryContactPlanner
@@ -133,9 +138,10 @@ class FootstepPlanner(LeafSystem):
     """
 
     def __init__(self, cfg: FootstepConfig, geom: LegGeometry, horizon_steps: int, rate_hz: float,
-                 offset_s: float = 0.0):
+                 offset_s: float = 0.0, jump_target: list[float] | None = None):
         super().__init__()
         self._cfg, self._n, self._dt = cfg, int(horizon_steps), 1.0 / rate_hz
+        self._jump_target = np.zeros(3) if jump_target is None else np.array(jump_target, dtype=float)
         self._p_sh, self._geom = shoulders(geom), geom
         self._default_assist = np.concatenate([np.full(4, cfg.swing_height), np.zeros(12)])
         self._plan = self.DeclareVectorInputPort("body_plan", BodyPlan.size(self._n))
@@ -155,6 +161,7 @@ class FootstepPlanner(LeafSystem):
             q = self._q_legs.Eval(context)
             feet = measured_feet(self._geom, est, q) if np.all(np.isfinite(q)) else None
         new, out = footstep_tick(self._cfg, self._p_sh, context.get_discrete_state(self._state).get_value(),
-                                 self._plan.Eval(context), est, assist, self._n, context.get_time(), self._dt, feet)
+                                 self._plan.Eval(context), est, assist, self._n, context.get_time(), self._dt, feet,
+                                 self._jump_target)
         discrete_state.set_value(self._state, new)
         discrete_state.set_value(self._out, out)

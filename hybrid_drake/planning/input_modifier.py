@@ -25,6 +25,8 @@ ModifiedCommand = namedview(
         "gait",  # index into command_source.GAIT_NAMES
         "gait_character",  # scenario's gait_character in [0, 1] (contact_planner.dynamic_character maps it)
         "behavior",  # index into scenario.BEHAVIORS
+        "jump_height",  # m, h_J of the last jump request (5.1.2)
+        "jump_time",  # s, time of the last jump request; -1 if none
     ],
 )
 MODIFIED_COMMAND_SIZE = len(ModifiedCommand.get_fields())
@@ -106,6 +108,7 @@ def modify(cfg: InputModifierConfig, state: np.ndarray, user: np.ndarray, dt: fl
     h, h_rate = step_offset(np.array([s.height_off]), np.array([h_target]), cfg.pose_rate_height, dt)
     out.height_off, out.height_rate = h[0], h_rate[0]
     out.gait, out.gait_character, out.behavior = u.gait, u.gait_character, u.behavior
+    out.jump_height, out.jump_time = u.jump_height, u.jump_time
     return out[:]
 
 

@@ -69,3 +69,25 @@ def f_swing(cfg: FootstepConfig, phi: np.ndarray, p1: np.ndarray, p2: np.ndarray
     vel[:, 2] = h * du / span
     acc[:, 2] = h * ddu / span**2
     return pos, vel, acc
+
+
+def f_swing_jump(cfg: FootstepConfig, phi: np.ndarray, p1: np.ndarray, p2: np.ndarray,
+                 p_planner: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """f_swing of the driving-jumping behaviour (5.2.3, Figure 5.6 top right): xy as in f_swing (to
+    the Eq. 5.23 landing, finished at xy_finish), z one cubic from lift-off to the target over the
+    whole swing. Target = p2 + p_planner (Eq. 5.34), p_planner the jump's (JumpConfig.swing_target):
+    the wheel pulled up for the most ground clearance in flight."""
+    phi = np.clip(np.asarray(phi, dtype=float), 0.0, 1.0)
+    target = p2 + np.asarray(p_planner)
+    pos, vel, acc = np.empty_like(p1), np.empty_like(p1), np.empty_like(p1)
+    u, du, ddu = _cubic(phi, cfg.xy_finish)
+    d_xy = target[:, :2] - p1[:, :2]
+    pos[:, :2] = p1[:, :2] + d_xy * u[:, None]
+    vel[:, :2] = d_xy * du[:, None]
+    acc[:, :2] = d_xy * ddu[:, None]
+    u, du, ddu = _cubic(phi, 1.0)
+    d_z = target[:, 2] - p1[:, 2]
+    pos[:, 2] = p1[:, 2] + d_z * u
+    vel[:, 2] = d_z * du
+    acc[:, 2] = d_z * ddu
+    return pos, vel, acc

@@ -1,9 +1,19 @@
-"""Trajectory and contact planner of the driving-stepping behaviour (thesis 5.1.2, 5.1.3) as one
-planner tick (`planner_tick`, numpy in / numpy out) and its LeafSystem `TrajectoryContactPlanner`.
+"""Trajectory and contact planner (thesis 5.1.2, 5.1.3) of both behaviours as one planner tick
+(`planner_tick`, numpy in / numpy out) and its LeafSystem `TrajectoryContactPlanner`.
 
 Planner state (PLANNER_STATE_SIZE numbers, in the Context): started flag, tracked xy position and
 heading (Eq. 5.9), the roll/pitch leaky integrals (Eq. 5.10), the ground height under the wheels
-planned in contact, then the gait state of contact_planner.py.
+planned in contact, the gait state of contact_planner.py, then the jump's: its phase (JUMP_PHASES),
+the phase's start time, the newest request time handled, h_J, h_J^cmd (absolute) and the heading.
+
+Driving-jumping (5.1.2, planning/jump_planner.py) runs as three phases after a request (the
+command's jump_time changing with behaviour jump, or the jump_request input): `lower` (driving with
+all legs in contact while the pose is lowered by jump.lower_height, for a longer acceleration),
+`jump` (the jump plan over T_J), `land` (still in flight: the legs stretch back out of the tuck
+until a touch-down is seen, `touched_down`), `settle` (the switching delay: all legs in contact, the
+pose raised back, the jump's WBIC gains), then driving-stepping again, its track restarted at the
+estimate.
+Requests during a jump are dropped.
 """
 
 from __future__ import annotations
@@ -11,6 +21,7 @@ from __future__ import annotations
 import numpy as np
 from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
 
+from hybrid_drake.config.jump_config import JumpConfig
 from hybrid_drake.config.locomotion_config import PlannerConfig
 from hybrid_drake.model.estimated_state import ESTIMATE_SIZE, EstimatedState, initial_estimate
 from hybrid_drake.planning.contact_planner import (
@@ -23,6 +34,7 @@ from hybrid_drake.planning.contact_planner import (
     schedule_phase,
 )
 from hybrid_drake.planning.input_modifier import MODIFIED_COMMAND_SIZE, ModifiedCommand
+from hybrid_drake.planning.jump_planner import GRAVITY, acceleration_target, jump_plan, landing_plan
 from hybrid_drake.planning.plan_ports import BodyPlan
 from hybrid_drake.planning.trajectory_planner import (
     compensation,
@@ -34,37 +46,114 @@ from hybrid_drake.planning.trajectory_planner import (
 )
 
 _STARTED, _TRACK, _HEADING, _INTEGRAL, _GROUND, _GAIT = 0, slice(1, 3), 3, slice(4, 6), 6, slice(7, 17)
-PLANNER_STATE_SIZE = 7 + GAIT_STATE_SIZE
+_J_PHASE, _J_T0, _J_SEEN, _J_H, _J_HCMD, _J_YAW, _J_VZ = 17, 18, 19, 20, 21, 22, 23
+PLANNER_STATE_SIZE = 7 + GAIT_STATE_SIZE + 7
+JUMP_PHASES = ("none", "lower", "jump", "land", "settle")
+_NONE, _LOWER, _JUMP, _LAND, _SETTLE = range(5)
+_STAND = 0.0  # GAIT_NAMES index of stand: all legs in contact while lowering and settling
+
+
+def touched_down(jcfg: JumpConfig, vz_prev: float, vz: float, wheel_z: np.ndarray, ground: float,
+                 dt: float) -> bool:
+    """Touch-down after a flight: the vertical velocity rose above free fall by jcfg.touchdown_dv
+    within a tick (an impact), or a wheel is estimated on the ground the robot left."""
+    return vz - (vz_prev - GRAVITY * dt) > jcfg.touchdown_dv or float(np.min(wheel_z)) < ground + 0.005
+
+
+def jump_step(jcfg: JumpConfig, state: np.ndarray, request: tuple[float, float], est: EstimatedState,
+              t: float, dt: float = 0.0125) -> np.ndarray:
+    """The jump's phase machine (module docstring): the new state after a request (time, h_J) and
+    the phases' durations; request time <= the newest handled means none."""
+    new = state.copy()
+    if request[0] > state[_J_SEEN] + 1e-9:
+        new[_J_SEEN] = request[0]
+        if state[_J_PHASE] == _NONE:  # _J_HCMD holds the driving height until the jump starts
+            new[_J_PHASE], new[_J_T0], new[_J_H], new[_J_HCMD] = _LOWER, t, request[1], float(est.z)
+    phase, elapsed = int(new[_J_PHASE]), t - new[_J_T0]
+    if phase == _LOWER and elapsed >= jcfg.lower_height / jcfg.lower_rate:
+        new[_J_PHASE], new[_J_T0], new[_J_YAW] = _JUMP, t, float(est.yaw)
+        # h_J^cmd of Eq. 5.16: the apex h_J above the driving height (jump_planner.acceleration_target)
+        new[_J_HCMD] = float(est.z) + acceleration_target(jcfg, new[_J_HCMD] + new[_J_H] - float(est.z))
+    elif phase == _JUMP and elapsed >= jcfg.duration_s:
+        new[_J_PHASE], new[_J_T0] = _LAND, t
+    elif phase == _LAND and (elapsed >= jcfg.land_timeout_s or touched_down(
+            jcfg, float(state[_J_VZ]), float(est.vz), est[:][21:31:3], float(state[_GROUND]), dt)):
+        new[_J_PHASE], new[_J_T0] = _SETTLE, t
+    elif phase == _SETTLE and elapsed >= jcfg.settle_s:
+        new[_J_PHASE] = _NONE
+    return new
+
+
+def _lowering(jcfg: JumpConfig, state: np.ndarray, t: float) -> tuple[float, float]:
+    """(height offset <= 0, its rate) of the jump's lowered pose in the lower and settle phases."""
+    phase, elapsed = int(state[_J_PHASE]), t - state[_J_T0]
+    if phase == _LOWER:
+        depth = min(jcfg.lower_rate * elapsed, jcfg.lower_height)
+        return -depth, -jcfg.lower_rate if depth < jcfg.lower_height else 0.0
+    if phase == _SETTLE:
+        depth = max(jcfg.lower_height - jcfg.lower_rate * elapsed, 0.0)
+        return -depth, jcfg.lower_rate if depth > 0.0 else 0.0
+    return 0.0, 0.0
 
 
 def planner_tick(cfg: PlannerConfig, n: int, default_height: float, state: np.ndarray, command: np.ndarray,
                  estimate: np.ndarray, dt_tick: float, t: float,
-                 assistant_gait: np.ndarray | None = None) -> tuple[np.ndarray, BodyPlan]:
+                 assistant_gait: np.ndarray | None = None, jcfg: JumpConfig | None = None,
+                 jump_request: np.ndarray | None = None) -> tuple[np.ndarray, BodyPlan]:
     """One tick at time t: (new planner state, BodyPlan) from the previous state, the modified
     command (yaw frame) and the estimate. The first tick starts the track at the estimate.
     assistant_gait (5, optional): the driving assistant's period T and stance fractions (Eq. 5.39, 5.40),
     which replace the gait's own; the phase stays continuous (advance_gait changes its rate only).
+    jcfg: the jump's config (JumpConfig() if None); jump_request (2, optional): (time, h_J) of the
+    JumpTrigger's newest request, handled like a timeline `behavior: jump`.
 
     Non-finite command entries count as zero (the arbiter handles the fault); nothing non-finite
     is produced from finite state and estimate.
     """
     c = ModifiedCommand(np.nan_to_num(command))
     est = EstimatedState(estimate)
+    jcfg = JumpConfig() if jcfg is None else jcfg
+    new = state.copy()
+    if state[_STARTED] >= 0.5:
+        request = (c.jump_time, c.jump_height) if int(round(c.behavior)) == 1 else (-1.0, 0.0)
+        if jump_request is not None and np.all(np.isfinite(jump_request)) and jump_request[0] > request[0]:
+            request = (float(jump_request[0]), float(jump_request[1]))
+        new = jump_step(jcfg, state, request, est, t, dt_tick)
+    new[_J_VZ] = float(est.vz)
+    j_phase = int(new[_J_PHASE])
+    if j_phase == _NONE and state[_J_PHASE] == _SETTLE:  # back to driving-stepping: track at the estimate
+        new[_TRACK], new[_HEADING] = np.array([est.x, est.y]), float(est.yaw) - c.yaw_off
+    jumping = j_phase != _NONE
+    if jumping:  # 5.1.2: only the driving velocity is kept
+        c = ModifiedCommand(c[:].copy())
+        c.v_step_x = c.v_step_y = c.a_step_x = c.a_step_y = c.v_yaw = c.a_yaw = 0.0
+        c.gait = _STAND
     target = gait_target(cfg, c.gait, c.gait_character)
-    if assistant_gait is not None and np.all(np.isfinite(assistant_gait)) and assistant_gait[0] > 0.0:
+    if (not jumping and assistant_gait is not None and np.all(np.isfinite(assistant_gait))
+            and assistant_gait[0] > 0.0):
         target[8], target[4:8] = assistant_gait[0], np.clip(assistant_gait[1:5], 0.0, 1.0)
     p_est, yaw_est = np.array([est.x, est.y]), float(est.yaw)
     rpy_off = np.array([c.roll_off, c.pitch_off, c.yaw_off])
     rpy_rate = np.array([c.roll_rate, c.pitch_rate, c.yaw_off_rate])
-    new = state.copy()
     if state[_STARTED] < 0.5:
         new[_STARTED], new[_TRACK], new[_HEADING] = 1.0, p_est, yaw_est - c.yaw_off
         new[_INTEGRAL], new[_GAIT] = 0.0, initial_gait_state(target)
         new[_GROUND] = float(np.mean(estimate[19:31].reshape(4, 3)[:, 2]))
+        new[_J_SEEN] = c.jump_time  # a request made before the start is not replayed
     else:
         new[_GAIT] = advance_gait(cfg, state[_GAIT], target, dt_tick)
     v_step_y, v_drive_y = np.array([c.v_step_x, c.v_step_y]), np.array([c.v_drive_x, c.v_drive_y])
     heading = float(new[_HEADING])
+    if j_phase in (_JUMP, _LAND):
+        v_drive, a_drive = yaw_to_global(v_drive_y, heading), yaw_to_global(np.array([c.a_drive_x, c.a_drive_y]),
+                                                                            heading)
+        if j_phase == _JUMP:
+            plan = jump_plan(jcfg, n, estimate, t - new[_J_T0], float(new[_J_HCMD]), float(new[_J_YAW]), v_drive,
+                             a_drive, t, dt_tick)
+        else:
+            plan = landing_plan(jcfg, n, estimate, t - new[_J_T0], float(new[_J_YAW]), v_drive, a_drive, t)
+        new[_TRACK] = p_est  # the track follows the estimate through the flight (Eq. 5.20 plans from it)
+        return new, plan
     if state[_STARTED] >= 0.5:
         v_g = yaw_to_global(v_step_y, heading) + yaw_to_global(v_drive_y, heading)
         new[_TRACK], new[_HEADING] = update_track(cfg, state[_TRACK], heading, v_g[:2], c.v_yaw, p_est, yaw_est,
@@ -74,16 +163,20 @@ def planner_tick(cfg: PlannerConfig, n: int, default_height: float, state: np.nd
                                              dt_tick)
     contact, sub, stance_s, swing_s = leg_phases(new[_GAIT])
     cps = estimate[19:31].reshape(4, 3)
-    if contact.any() and state[_STARTED] >= 0.5:
-        new[_GROUND] = float(np.mean(cps[contact > 0.5, 2]))  # flat ground under the rolling wheels
+    # Flat ground under the rolling wheels; not while settling from a flight with the wheels maybe
+    # still in the air (falling faster than 0.3 m/s).
+    landed = j_phase != _SETTLE or abs(float(est.vz)) < 0.3
+    if contact.any() and state[_STARTED] >= 0.5 and landed:
+        new[_GROUND] = float(np.mean(cps[contact > 0.5, 2]))
 
     s_ref, dt = contact_trajectory(cfg, new[_GAIT], target, n)
     v_step, v_drive = yaw_to_global(v_step_y, heading), yaw_to_global(v_drive_y, heading)
     a_step = yaw_to_global(np.array([c.a_step_x, c.a_step_y]), heading)
     a_drive = yaw_to_global(np.array([c.a_drive_x, c.a_drive_y]), heading)
     theta_pose = rpy_off + np.array([0.0, 0.0, heading])  # Eq. 5.3 with theta_def = 0, on the track heading
-    p_pose = np.array([*new[_TRACK], new[_GROUND] + default_height + c.height_off])  # Eq. 5.3, p_def = (0, 0, h)
-    p_dot_pose = np.array([0.0, 0.0, c.height_rate])
+    low, low_rate = _lowering(jcfg, new, t)  # the jump's lowered default pose (5.1.2)
+    p_pose = np.array([*new[_TRACK], new[_GROUND] + default_height + c.height_off + low])  # Eq. 5.3
+    p_dot_pose = np.array([0.0, 0.0, c.height_rate + low_rate])
     comp = compensation(cfg, new[_INTEGRAL], v_step + v_drive)
     x_ref = state_trajectory(theta_pose + comp, p_pose, rpy_rate, p_dot_pose, v_step_y + v_drive_y, heading,
                              c.v_yaw, n, dt)
@@ -91,18 +184,20 @@ def planner_tick(cfg: PlannerConfig, n: int, default_height: float, state: np.nd
     p_dot = p_dot_pose + v_step + v_drive  # Eq. 5.12
     x_cmd = state_command(theta_pose, p_pose, theta_dot, p_dot, c.a_yaw, a_step + a_drive, dt)
     plan = BodyPlan(x_ref, s_ref, dt, x_cmd, v_drive, a_drive, v_step, a_step, contact, sub, stance_s, swing_s,
-                    float(c.behavior), float(t))
+                    1.0 if jumping else 0.0, float(t))
     return new, plan
 
 
 class TrajectoryContactPlanner(LeafSystem):
-    """Thesis 5.1.2-5.1.3 (driving-stepping) at the planner rate.
+    """Thesis 5.1.2-5.1.3 (driving-stepping and driving-jumping) at the planner rate.
 
     Input ports:
       modified_command (ModifiedCommand layout, yaw frame; gait, gait_character and behaviour passed through)
       estimated_state (EstimatedState layout, model/estimated_state.py)
       assistant_gait (5, optional): gait period T then stance fraction per leg from the DrivingAssistant
         (Eq. 5.39, 5.40); unconnected, the gait table's (with the dynamic character).
+      jump_request (2, optional): (time, h_J) of the JumpTrigger's newest request; unconnected, only
+        the command's `behavior: jump` starts a jump.
     Output ports (state outputs, written by the periodic update; no direct feedthrough):
       body_plan (BodyPlan.size(N)): X_ref, S_ref, dt, x_cmd, the commands in G, contact and phase now,
         sub-phase durations, behaviour and the plan's time (planning/plan_ports.py).
@@ -112,12 +207,14 @@ class TrajectoryContactPlanner(LeafSystem):
     """
 
     def __init__(self, cfg: PlannerConfig, horizon_steps: int, default_height: float, rate_hz: float,
-                 offset_s: float = 0.0):
+                 offset_s: float = 0.0, jump: JumpConfig | None = None):
         super().__init__()
         self._cfg, self._n, self._h, self._dt = cfg, int(horizon_steps), float(default_height), 1.0 / rate_hz
+        self._jump = JumpConfig() if jump is None else jump
         self._cmd = self.DeclareVectorInputPort("modified_command", MODIFIED_COMMAND_SIZE)
         self._est = self.DeclareVectorInputPort("estimated_state", ESTIMATE_SIZE)
         self._assist = self.DeclareVectorInputPort("assistant_gait", 5)
+        self._request = self.DeclareVectorInputPort("jump_request", 2)
         self._state = self.DeclareDiscreteState(PLANNER_STATE_SIZE)
         # Until the first tick: a stand plan at the origin (finite, dt > 0), so readers need no special case.
         _, plan = planner_tick(cfg, self._n, self._h, np.zeros(PLANNER_STATE_SIZE), np.zeros(MODIFIED_COMMAND_SIZE),
@@ -131,8 +228,9 @@ class TrajectoryContactPlanner(LeafSystem):
     def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
         prev = context.get_discrete_state(self._state).get_value()
         assist = self._assist.Eval(context) if self._assist.HasValue(context) else None
+        request = self._request.Eval(context) if self._request.HasValue(context) else None
         new, plan = planner_tick(self._cfg, self._n, self._h, prev, self._cmd.Eval(context),
-                                 self._est.Eval(context), self._dt, context.get_time(), assist)
+                                 self._est.Eval(context), self._dt, context.get_time(), assist, self._jump, request)
         discrete_state.set_value(self._state, new)
         discrete_state.set_value(self._plan, plan.pack())
         discrete_state.set_value(self._schedule,

@@ -1,0 +1,72 @@
+"""metrics.json `jump` (issue #12) and the plot of Figure 6.4, from a run's logs.
+
+A jump is counted where the planned behaviour (body_plan's behaviour) leaves driving-stepping (0).
+Its window runs from there to the return to 0. Clearance: the smallest distance between a wheel
+and an obstacle box over the run, the wheels taken as spheres of the tire radius around the
+wheel centres (plant kinematics of the logged states); the legs' links are above the wheels in
+every pose a jump reaches, so the wheels bound the clearance of the whole leg.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from hybrid_drake.app.metrics import quat_to_rpy
+
+
+def jump_windows(t: np.ndarray, behavior: np.ndarray) -> list[tuple[int, int]]:
+    """(start, end) sample indices of each jump: behaviour > 0.5 from start until end (exclusive)."""
+    on = behavior > 0.5
+    edges = np.flatnonzero(np.diff(on.astype(int)))
+    starts = [i + 1 for i in edges if not on[i]]
+    ends = [i + 1 for i in edges if on[i]]
+    out = []
+    for s in starts:
+        e = next((x for x in ends if x > s), len(t))
+        out.append((s, e))
+    return out
+
+
+def box_distance(points: np.ndarray, center: np.ndarray, size: np.ndarray) -> np.ndarray:
+    """Distance (K,) from points (K, 3) to an axis-aligned box (0 inside)."""
+    d = np.abs(points - center) - 0.5 * size
+    return np.linalg.norm(np.maximum(d, 0.0), axis=-1)
+
+
+def min_clearance(wheel_centres: np.ndarray, radius: float, boxes: list[tuple[np.ndarray, np.ndarray]]) -> float | None:
+    """Smallest wheel-obstacle distance over the run (negative: penetration); None without obstacles.
+    wheel_centres (T, 4, 3) in G; boxes [(center, size)]."""
+    if not boxes:
+        return None
+    pts = wheel_centres.reshape(-1, 3)
+    return float(min(np.min(box_distance(pts, c, s)) for c, s in boxes) - radius)
+
+
+def jump_metrics(t: np.ndarray, q: np.ndarray, v: np.ndarray, behavior: np.ndarray, jump_height: np.ndarray,
+                 drive_cmd: np.ndarray, clearance: float | None) -> dict[str, Any] | None:
+    """metrics.json `jump`, or None if no jump ran. q, v: the plant's base states (quaternion, xyz |
+    omega, v); jump_height: the user's h_J over time; drive_cmd: the commanded forward speed."""
+    windows = jump_windows(t, behavior)
+    if not windows:
+        return None
+    heights, rises, ratios, tilts, speeds = [], [], [], [], []
+    rpy = quat_to_rpy(q[:, 0:4])
+    for s, e in windows:
+        z_before = float(q[max(s - 1, 0), 6])
+        z_max = float(np.max(q[s:e, 6]))
+        heights.append(z_max)
+        rises.append(z_max - z_before)
+        h_cmd = float(jump_height[s])
+        ratios.append((z_max - z_before) / h_cmd if h_cmd > 0 else None)
+        land = (t >= t[min(e, len(t) - 1)] - 0.6) & (t <= t[min(e, len(t) - 1)] + 0.5)
+        tilts.append(float(np.degrees(np.max(np.hypot(rpy[land, 0], rpy[land, 1])))) if land.any() else None)
+        mid = t[s] + 0.5 * (t[min(e, len(t) - 1)] - t[s])
+        around = (t >= mid - 1.0) & (t <= mid + 1.0)
+        cmd = float(np.mean(drive_cmd[around]))
+        speeds.append(float(np.mean(v[around, 3]) / cmd) if cmd > 1e-3 else None)
+    return {"count": len(windows), "max_base_height_m": max(heights), "rise_m": rises,
+            "rise_ratio": ratios, "landing_tilt_deg": tilts, "min_clearance_m": clearance,
+            "speed_retained": min((x for x in speeds if x is not None), default=None),
+            "start_s": [float(t[s]) for s, _ in windows]}
