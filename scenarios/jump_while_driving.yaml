@@ -12,3 +12,8 @@ expect:
   fell: false
   max_tilt_deg: 20.0
   min_distance_m: 2.2
+  min_jump_count: 1
+  max_jump_count: 1
+  min_jump_rise_ratio: 0.8        # the base rises by >= 80 % of the commanded 0.15 m
+  max_landing_tilt_deg: 20.0
+  min_speed_retained: 0.8         # keeps driving

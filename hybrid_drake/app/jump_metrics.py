@@ -70,3 +70,56 @@ def jump_metrics(t: np.ndarray, q: np.ndarray, v: np.ndarray, behavior: np.ndarr
             "rise_ratio": ratios, "landing_tilt_deg": tilts, "min_clearance_m": clearance,
             "speed_retained": min((x for x in speeds if x is not None), default=None),
             "start_s": [float(t[s]) for s, _ in windows]}
+
+
+def wheel_centres(plant, q: np.ndarray, legs: list[str]) -> np.ndarray:
+    """(T, 4, 3) wheel centres in G for the logged plant positions q (T, nq), by the plant's kinematics."""
+    ctx = plant.CreateDefaultContext()
+    bodies = [plant.GetBodyByName(f"{leg}_wheel_link") for leg in legs]
+    out = np.empty((len(q), len(bodies), 3))
+    for k, qk in enumerate(q):
+        plant.SetPositions(ctx, qk)
+        for i, b in enumerate(bodies):
+            out[k, i] = plant.EvalBodyPoseInWorld(ctx, b).translation()
+    return out
+
+
+def obstacle_boxes(obstacles) -> list[tuple[np.ndarray, np.ndarray]]:
+    """(center, size) of the scenario's boxes; a rotated box by its bounding box (a larger box:
+    the clearance is then a lower bound)."""
+    from hybrid_drake.model.rotations import rotation_rpy
+
+    out = []
+    for o in obstacles:
+        R = np.abs(rotation_rpy(np.array(o.rpy, dtype=float)))
+        out.append((np.array(o.center, dtype=float), R @ np.array(o.size, dtype=float)))
+    return out
+
+
+def save_jump_plot(path, t: np.ndarray, q: np.ndarray, wheels: np.ndarray, radius: float,
+                   boxes: list[tuple[np.ndarray, np.ndarray]], window: tuple[int, int]) -> None:
+    """Figure 6.4: FR and HR wheel heights (lowest point of the tire) and the base height over the
+    first jump, against the distance driven, the obstacles drawn as their side view."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Rectangle
+
+    s, e = window
+    t_lo, t_hi = t[s] - 0.3, t[min(e, len(t) - 1)] + 0.3
+    sel = (t >= t_lo) & (t <= t_hi)
+    fig, ax = plt.subplots(figsize=(8, 4))
+    ax.plot(q[sel, 4], q[sel, 6], color="tab:green", label="base height")
+    ax.plot(wheels[sel, 0, 0], wheels[sel, 0, 2] - radius, color="red", label="FR wheel (lowest point)")
+    ax.plot(wheels[sel, 2, 0], wheels[sel, 2, 2] - radius, color="magenta", label="HR wheel (lowest point)")
+    for c, size in boxes:
+        ax.add_patch(Rectangle((c[0] - size[0] / 2, c[2] - size[2] / 2), size[0], size[2], color="0.6",
+                               label="obstacle"))
+    ax.axhline(0.0, color="k", lw=0.8)
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("height (m)")
+    ax.set_title(f"Jump at t = {t[s]:.2f} s (Figure 6.4)")
+    ax.legend(loc="upper right", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

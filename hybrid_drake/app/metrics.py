@@ -177,6 +177,20 @@ def percentiles_ms(samples_s: list[float]) -> tuple[float | None, float | None]:
 
 
 # expect key -> (metrics path, comparison)
+def _jump_count(metrics: dict) -> int:
+    return int((metrics.get("jump") or {}).get("count", 0))
+
+
+def _smallest(values: list) -> float | None:
+    kept = [v for v in values if v is not None]
+    return min(kept) if kept else None
+
+
+def _largest(values: list) -> float | None:
+    kept = [v for v in values if v is not None]
+    return max(kept) if kept else None
+
+
 _CHECKS = {
     "fell": (("fell",), "eq"),
     "min_distance_m": (("distance_m",), "ge"),
@@ -206,6 +220,12 @@ _CHECKS = {
     "min_min_utility": (("assistant", "min_utility"), "ge"),
     "max_swing_height_m": (("assistant", "max_swing_height_m"), "le"),
     "min_swing_height_m": (("assistant", "max_swing_height_m"), "ge"),
+    "min_jump_count": ((_jump_count,), "ge"),
+    "max_jump_count": ((_jump_count,), "le"),
+    "min_jump_rise_ratio": (("jump", "rise_ratio", _smallest), "ge"),
+    "max_landing_tilt_deg": (("jump", "landing_tilt_deg", _largest), "le"),
+    "min_clearance_m": (("jump", "min_clearance_m"), "ge"),
+    "min_speed_retained": (("jump", "speed_retained"), "ge"),
 }
 
 

@@ -11,6 +11,7 @@ from pydrake.geometry import Meshcat
 from pydrake.systems.analysis import Simulator
 from tqdm import tqdm
 
+from hybrid_drake.app import jump_metrics as jm
 from hybrid_drake.app import metrics as m
 from hybrid_drake.app.assistant_plots import PANELS as ASSISTANT_PANELS
 from hybrid_drake.app.estimator_metrics import estimator_entries, estimator_panels, estimator_timing
@@ -122,6 +123,30 @@ def compute_metrics(p: Prepared, logs: dict[str, np.ndarray], wall_s: float, fau
     return out
 
 
+def add_jump_metrics(metrics: dict, p: Prepared, sim: Simulation, logs: dict[str, np.ndarray]):
+    """metrics.json `jump` (app/jump_metrics.py); returns a function saving the Figure 6.4 plot, or None."""
+    if "body_plan" not in logs:
+        return None
+    t, robot = logs["t"], p.robot
+    nq = 7 + len(robot.joint_names)
+    q, v = logs["state"][:, :nq], logs["state"][:, nq:]
+    behavior = logs["body_plan"][:, -2]
+    windows = jm.jump_windows(t, behavior)
+    boxes = jm.obstacle_boxes(p.scenario.terrain.obstacles)
+    radius = robot.tire[0]
+    wheels = jm.wheel_centres(sim.plant, q, robot.legs) if (windows or boxes) else None
+    clearance = jm.min_clearance(wheels, radius, boxes) if wheels is not None else None
+    user = UserCommand(logs["user_command"].T)
+    metrics["jump"] = jm.jump_metrics(t, q, v, behavior, user.jump_height, ModifiedCommand(
+        logs["modified_command"].T).v_drive_x, clearance)
+    if metrics["jump"] is None and clearance is not None:
+        metrics["jump"] = {"count": 0, "max_base_height_m": float(np.max(q[:, 6])), "min_clearance_m": clearance,
+                           "speed_retained": None}
+    if not windows:
+        return None
+    return lambda path: jm.save_jump_plot(path, t, q, wheels, radius, boxes, windows[0])
+
+
 def recovered_after(sc: Scenario, settle_s: float = 2.0) -> float | None:
     """Time from which the base must be back on its track: settle_s after the last disturbance (issue #11)."""
     ends = [d.start + d.duration for d in sc.disturbances]
@@ -195,6 +220,7 @@ def write_outputs(stage: Path, p: Prepared, sim: Simulation, context, wall: floa
     est, shadow = (metrics.get(k) or {} for k in ("estimator", "estimator_shadow"))
     if est.get("position_rmse_m") is not None and shadow.get("position_rmse_m"):
         metrics["estimator_rmse_ratio"] = est["position_rmse_m"] / shadow["position_rmse_m"]
+    jump_plot = add_jump_metrics(metrics, p, sim, logs)
     metrics.update(seed=p.scenario.seed, overrides=overrides, version=package_version())
     failures = m.check_expect(p.scenario.expect, metrics)
     metrics["expect_failures"] = failures
@@ -203,6 +229,8 @@ def write_outputs(stage: Path, p: Prepared, sim: Simulation, context, wall: floa
     if plots:
         save_plots(logs, metrics, p, stage / "plots.png",
                    extra=estimator_panels() + LOCOMOTION_PANELS + ASSISTANT_PANELS)
+    if plots and jump_plot is not None:
+        jump_plot(stage / "jump.png")
     if sim.visualizer is not None:
         sim.visualizer.StopRecording()
         frame_replay(sim.meshcat, logs["state"][:, 4:7])

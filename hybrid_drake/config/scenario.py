@@ -212,6 +212,14 @@ class Expect:
     min_min_utility: float | None = None
     max_swing_height_m: float | None = None  # m, the assistant's highest swing height z_apex (Eq. 5.38)
     min_swing_height_m: float | None = None  # m, ... at least this high
+    # Jumps (metrics jump, issue #12): how many ran, the base's rise over h_J (every jump), the tilt
+    # around each landing, the wheels' clearance to the obstacles, the forward speed kept.
+    min_jump_count: int | None = None
+    max_jump_count: int | None = None
+    min_jump_rise_ratio: float | None = None
+    max_landing_tilt_deg: float | None = None
+    min_clearance_m: float | None = None
+    min_speed_retained: float | None = None
 
     def check(self) -> list[tuple[str, str]]:
         ranges = {"min_distance_m": 1e5, "max_distance_m": 1e5, "max_tilt_deg": 180.0,
@@ -221,10 +229,13 @@ class Expect:
                   "max_pose_height_error_m": 10.0, "max_final_abs_y_m": 1e5, "max_estimator_to_shadow_rmse_ratio": 1e6,
                   "max_swings": 1e6, "min_swings": 1e6, "max_leg_work_j": 1e7, "max_track_error_m": 1e5,
                   "max_recovered_track_error_m": 1e5, "max_min_utility": 1.0, "min_min_utility": 1.0,
-                  "max_swing_height_m": 1.0, "min_swing_height_m": 1.0}
+                  "max_swing_height_m": 1.0, "min_swing_height_m": 1.0, "min_jump_count": 1e6,
+                  "max_jump_count": 1e6, "min_jump_rise_ratio": 10.0, "max_landing_tilt_deg": 180.0,
+                  "min_speed_retained": 10.0}
         out = [p for k, hi in ranges.items() for p in _within(getattr(self, k), 0.0, hi, k)]
         out += (_within(self.min_final_yaw_rad, -10.0, 10.0, "min_final_yaw_rad", " rad")
                 + _within(self.max_final_yaw_rad, -10.0, 10.0, "max_final_yaw_rad", " rad"))
+        out += _within(self.min_clearance_m, -1.0, 1.0, "min_clearance_m", " m")
         return (out + _within(self.max_final_base_height_m, -10.0, 10.0, "max_final_base_height_m", " m")
                 + _within(self.min_final_base_height_m, -10.0, 10.0, "min_final_base_height_m", " m"))
 
