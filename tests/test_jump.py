@@ -1,0 +1,169 @@
+"""Driving-jumping (thesis 5.1.2, 5.1.3, 5.2.3; issue #12): the plain functions of
+planning/jump_planner.py, the jump's flight swing, the MPC's shrinking horizon and the jump metrics."""
+
+from __future__ import annotations
+
+import unittest
+
+import numpy as np
+
+from hybrid_drake.app import jump_metrics as jm
+from hybrid_drake.config.jump_config import JumpConfig
+from hybrid_drake.config.locomotion_config import FootstepConfig, PlannerConfig
+from hybrid_drake.model.estimated_state import initial_estimate
+from hybrid_drake.planning import jump_planner as jp
+from hybrid_drake.planning.input_modifier import MODIFIED_COMMAND_SIZE, ModifiedCommand
+from hybrid_drake.planning.swing_trajectory import f_swing_jump
+from hybrid_drake.planning.trajectory_contact_system import PLANNER_STATE_SIZE, planner_tick
+
+
+class AccelerationTest(unittest.TestCase):
+    def test_eq_5_16_reaches_the_target_by_t_acc(self):
+        # With k_J = 1 the constant a_J brings h from h0 (moving at v0) to h_cmd at t_acc: integrate it.
+        cfg = JumpConfig(k_j=1.0)
+        h0, v0, s = 0.27, 0.3, 0.05
+        a = jp.jump_acceleration(cfg, 0.4, h0, v0, s, 1e-3)
+        tau = cfg.t_acc - s
+        self.assertAlmostEqual(h0 + v0 * tau + 0.5 * a * tau**2, 0.4, places=12)
+
+    def test_gain_scales_and_bounds_hold(self):
+        cfg = JumpConfig(k_j=0.5)
+        full = jp.jump_acceleration(JumpConfig(k_j=1.0), 0.3, 0.27, 0.0, 0.0, 1e-3)
+        self.assertAlmostEqual(jp.jump_acceleration(cfg, 0.3, 0.27, 0.0, 0.0, 1e-3), 0.5 * full)
+        self.assertEqual(jp.jump_acceleration(cfg, 5.0, 0.27, 0.0, 0.199, 1e-3), cfg.a_max)  # saturated
+        self.assertEqual(jp.jump_acceleration(cfg, 0.0, 0.5, 2.0, 0.1, 1e-3), -jp.GRAVITY)  # legs only push
+        self.assertTrue(np.isfinite(jp.jump_acceleration(cfg, 0.4, 0.3, 0.0, cfg.t_acc, 0.0125)))
+
+    def test_acceleration_target_gives_the_apex(self):
+        # Even acceleration over d in t_acc, then the ballistic climb v^2 / 2g: the apex is the asked rise.
+        cfg = JumpConfig()
+        for rise in (0.05, 0.15, 0.25):
+            d = jp.acceleration_target(cfg, rise)
+            v = 2.0 * d / cfg.t_acc
+            self.assertAlmostEqual(d + v * v / (2.0 * jp.GRAVITY), rise, places=12)
+
+
+class TiltTest(unittest.TestCase):
+    def test_splines_meet_at_t_tilt_and_end_level(self):
+        cfg = JumpConfig()
+        eps = 1e-7
+        before, after = jp.tilt(cfg, cfg.t_tilt - eps), jp.tilt(cfg, cfg.t_tilt + eps)
+        self.assertAlmostEqual(before[0], cfg.theta_tilt, places=6)
+        self.assertAlmostEqual(after[0], cfg.theta_tilt, places=6)
+        self.assertAlmostEqual(before[1], 0.0, places=5)
+        self.assertAlmostEqual(after[1], 0.0, places=5)
+        self.assertEqual(jp.tilt(cfg, 0.0), (0.0, 0.0, 0.0))
+        self.assertAlmostEqual(jp.tilt(cfg, cfg.duration_s - eps)[0], 0.0, places=6)
+
+    def test_rate_is_the_derivative(self):
+        # Central finite differences of the angle and rate against the spline's own derivatives.
+        cfg = JumpConfig()
+        h = 1e-6
+        for t in np.linspace(0.01, cfg.duration_s - 0.01, 17):
+            if abs(t - cfg.t_tilt) < 1e-3:
+                continue
+            th, dth, ddth = jp.tilt(cfg, t)
+            self.assertAlmostEqual((jp.tilt(cfg, t + h)[0] - jp.tilt(cfg, t - h)[0]) / (2 * h), dth, places=5)
+            self.assertAlmostEqual((jp.tilt(cfg, t + h)[1] - jp.tilt(cfg, t - h)[1]) / (2 * h), ddth, places=3)
+
+
+class ContactTest(unittest.TestCase):
+    def test_front_leaves_first_and_horizon_shrinks(self):
+        cfg = JumpConfig()
+        durations = jp.contact_durations(cfg)
+        np.testing.assert_array_equal(durations, [cfg.contact_front_s] * 2 + [cfg.contact_hind_s] * 2)
+        self.assertLessEqual(durations[0], durations[2])  # 5.1.3: t_c^front <= t_c^hind
+        n, dt = 10, cfg.duration_s / 10
+        s_ref, active = jp.jump_contact_trajectory(cfg, 0.0, dt, n)
+        self.assertEqual(active, n)
+        # Brute force: leg i in contact on row k iff k dt < t_c^i.
+        for k in range(n):
+            np.testing.assert_array_equal(s_ref[k], (k * dt < durations).astype(float))
+        s_ref, active = jp.jump_contact_trajectory(cfg, 3.5 * dt, dt, n)
+        self.assertEqual(active, 7)  # rows starting at 3.5 dt .. 9.5 dt are inside T_J = 10 dt
+        self.assertTrue(np.all(s_ref[7:] == jp.OUTSIDE))
+
+    def test_sub_phases(self):
+        cfg = JumpConfig()
+        contact, phase, stance, swing = jp.jump_contact(cfg, 0.19)
+        np.testing.assert_array_equal(contact, [0, 0, 1, 1])
+        np.testing.assert_allclose(stance + swing, cfg.duration_s)
+        self.assertAlmostEqual(phase[2], 0.19 / cfg.contact_hind_s)
+        self.assertAlmostEqual(phase[0], (0.19 - cfg.contact_front_s) / (cfg.duration_s - cfg.contact_front_s))
+
+
+class PlanTest(unittest.TestCase):
+    def test_plan_follows_eq_5_21(self):
+        cfg = JumpConfig()
+        est = initial_estimate()
+        est[2], est[5] = 0.27, 0.0
+        plan = jp.jump_plan(cfg, 10, est, 0.0, 0.37, 0.0, np.array([1.0, 0.0, 0.0]), np.zeros(3), 3.0, 0.0125)
+        self.assertEqual(plan.behavior, 1.0)
+        dt = plan.dt
+        a = jp.jump_acceleration(cfg, 0.37, 0.27, 0.0, 0.0, 0.0125)
+        # Brute force integration of Eq. 5.21 in small steps.
+        z, vz, t = 0.27, 0.0, 0.0
+        h = dt / 1000
+        for k in range(10):
+            for _ in range(1000):
+                acc = a if t < cfg.t_acc else -jp.GRAVITY
+                z, vz, t = z + vz * h + 0.5 * acc * h * h, vz + acc * h, t + h
+            self.assertAlmostEqual(plan.x_ref[k, 5], z, places=4)
+            self.assertAlmostEqual(plan.x_ref[k, 11], vz, places=3)
+            self.assertAlmostEqual(plan.x_ref[k, 3], (k + 1) * dt, places=9)  # v_d only in xy (Eq. 5.18)
+        np.testing.assert_allclose(plan.v_step, 0.0)
+
+
+class FlightSwingTest(unittest.TestCase):
+    def test_cubic_z_to_the_tuck(self):
+        cfg = FootstepConfig()
+        p1 = np.array([[0.0, 0.0, -0.3]] * 4)
+        p2 = np.array([[0.05, 0.0, -0.3]] * 4)
+        target = np.array([0.0, 0.0, 0.06])
+        pos0, vel0, _ = f_swing_jump(cfg, np.zeros(4), p1, p2, target)
+        pos1, vel1, _ = f_swing_jump(cfg, np.ones(4), p1, p2, target)
+        np.testing.assert_allclose(pos0, p1)
+        np.testing.assert_allclose(pos1, p2 + target)
+        np.testing.assert_allclose(vel0[:, 2], 0.0)
+        np.testing.assert_allclose(vel1[:, 2], 0.0)
+        phi = np.full(4, 0.5)
+        h = 1e-6
+        d = (f_swing_jump(cfg, phi + h, p1, p2, target)[0] - f_swing_jump(cfg, phi - h, p1, p2, target)[0]) / (2 * h)
+        np.testing.assert_allclose(d, f_swing_jump(cfg, phi, p1, p2, target)[1], atol=1e-6)
+
+
+class PlannerTickTest(unittest.TestCase):
+    def test_a_jump_request_runs_through_the_phases_once(self):
+        cfg, jcfg = PlannerConfig(), JumpConfig()
+        est = initial_estimate()
+        est[2] = 0.32
+        cmd = ModifiedCommand(np.zeros(MODIFIED_COMMAND_SIZE))
+        cmd.v_drive_x, cmd.jump_time = 1.0, -1.0
+        state = np.zeros(PLANNER_STATE_SIZE)
+        dt = 1.0 / 80.0
+        behaviors = []
+        for k in range(200):
+            t = k * dt
+            if k == 10:
+                cmd.behavior, cmd.jump_time, cmd.jump_height = 1.0, t, 0.15
+            state, plan = planner_tick(cfg, 10, 0.32, state, cmd[:], est, dt, t, None, jcfg)
+            self.assertTrue(np.all(np.isfinite(plan.pack())))
+            behaviors.append(plan.behavior)
+        b = np.array(behaviors)
+        self.assertEqual(int(np.sum(np.diff((b > 0.5).astype(int)) == 1)), 1)  # one jump, not repeated
+        self.assertIn(2.0, b)  # landing phase (the estimate never lands: the timeout ends it)
+        self.assertEqual(b[-1], 0.0)
+
+
+class MetricsTest(unittest.TestCase):
+    def test_box_distance_and_windows(self):
+        c, s = np.array([1.0, 0.0, 0.05]), np.array([0.1, 2.0, 0.1])
+        pts = np.array([[1.0, 0.0, 0.3], [0.8, 0.0, 0.05], [1.0, 0.0, 0.05]])
+        np.testing.assert_allclose(jm.box_distance(pts, c, s), [0.2, 0.15, 0.0])
+        t = np.arange(10.0)
+        self.assertEqual(jm.jump_windows(t, np.array([0, 0, 1, 1, 2, 1, 0, 0, 1, 1.0])), [(2, 6), (8, 10)])
+        self.assertIsNone(jm.min_clearance(np.zeros((2, 4, 3)), 0.05, []))
+
+
+if __name__ == "__main__":
+    unittest.main()
