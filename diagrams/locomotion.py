@@ -22,6 +22,7 @@ from hybrid_drake.control.wheel_controller import WheelController
 from hybrid_drake.model.robot_model import RobotModel
 from hybrid_drake.planning.driving_assistant import DrivingAssistant
 from hybrid_drake.planning.footstep_system import FootstepPlanner
+from hybrid_drake.planning.jump_trigger import JumpTrigger
 from hybrid_drake.planning.trajectory_contact_system import TrajectoryContactPlanner
 
 # The assistant sits between the estimator and the planner: both planners read its newest output.
@@ -37,6 +38,7 @@ class LocomotionParts:
     wbic: Wbic
     wheel: WheelController
     assistant: DrivingAssistant | None = None  # 5.3; None with controller.assistant.enabled false
+    jump_trigger: JumpTrigger | None = None  # issue #12: terrain-triggered jumps
 
 
 def locomotion_faults() -> dict[str, tuple[str, ...]]:
@@ -97,7 +99,21 @@ def add_locomotion(builder: DiagramBuilder, robot: RobotModel, cfg: ControllerCo
     for port in ("joint_desired_state", "joint_feedforward_torque", "joint_gains"):
         builder.Connect(wheel.GetOutputPort(port), arbiter.GetInputPort(f"locomotion_{port}"))
     builder.Connect(planner.GetOutputPort("contact_schedule"), arbiter.GetInputPort("locomotion_contact_schedule"))
-    return LocomotionParts(planner, footstep, mpc, wbic, wheel, assistant)
+    trigger = add_jump_trigger(builder, cfg, estimated_state, planner)
+    return LocomotionParts(planner, footstep, mpc, wbic, wheel, assistant, trigger)
+
+
+def add_jump_trigger(builder: DiagramBuilder, cfg: ControllerConfig, estimated_state: OutputPort,
+                     planner: LeafSystem) -> JumpTrigger:
+    """The JumpTrigger (issue #12) into the planner's jump_request; its terrain_profile is the
+    controller diagram's `terrain_profile` input (the simulated TerrainSensor; unconnected: no
+    terrain-triggered jumps)."""
+    trigger = builder.AddNamedSystem("jump_trigger", JumpTrigger(
+        cfg.jump, cfg.rates.planner_hz, offset_s=STAGES["assistant"] * cfg.rates.event_stagger_s))
+    builder.Connect(estimated_state, trigger.GetInputPort("estimated_state"))
+    builder.ExportInput(trigger.GetInputPort("terrain_profile"), "terrain_profile")
+    builder.Connect(trigger.GetOutputPort("jump_request"), planner.GetInputPort("jump_request"))
+    return trigger
 
 
 def add_assistant(builder: DiagramBuilder, robot: RobotModel, cfg: ControllerConfig, sensors: dict[str, OutputPort],

@@ -41,6 +41,7 @@ from hybrid_drake.sim.plant import (
     set_joint_gains,
 )
 from hybrid_drake.sim.sensor_faults import SensorFaultInjector
+from hybrid_drake.sim.terrain_sensor import TerrainSensor
 
 # add_extras(builder, controller diagram, plant, robot instance): observers added before the build
 AddExtras = Callable[[DiagramBuilder, Diagram, MultibodyPlant, ModelInstanceIndex], None]
@@ -105,6 +106,12 @@ def build_simulation(scenario: Scenario, robot: RobotModel, cfg: ControllerConfi
     builder.AddSystem(controller.diagram)
     for name in ROBOT_OUTPUTS:
         builder.Connect(sensors[name], controller.diagram.GetInputPort(name))
+    if cfg.jump.trigger and controller.diagram.HasInputPort("terrain_profile"):  # the JumpTrigger's eyes (#12)
+        terrain = builder.AddNamedSystem("terrain_sensor", TerrainSensor(
+            cfg.jump, scenario.sensors.terrain, scene_graph, plant, scenario.seed))
+        builder.Connect(scene_graph.get_query_output_port(), terrain.GetInputPort("geometry_query"))
+        builder.Connect(plant.get_state_output_port(instance), terrain.GetInputPort("robot_state"))
+        builder.Connect(terrain.GetOutputPort("terrain_profile"), controller.diagram.GetInputPort("terrain_profile"))
     if command_source is None:
         user_command = add_command_timeline(builder, scenario.commands, scenario.duration)
     else:

@@ -167,3 +167,36 @@ class MetricsTest(unittest.TestCase):
 
 if __name__ == "__main__":
     unittest.main()
+
+
+class TriggerTest(unittest.TestCase):
+    """JumpTrigger.decide on synthetic profiles (planning/jump_trigger.py)."""
+
+    def setUp(self):
+        from hybrid_drake.planning import jump_trigger as jt
+
+        self.jt = jt
+        self.cfg = JumpConfig(trigger=True)
+        self.d = self.cfg.profile_start + self.cfg.profile_resolution * np.arange(self.cfg.profile_samples)
+
+    def profile(self, start: float, depth: float, height: float) -> np.ndarray:
+        return np.where((self.d >= start) & (self.d < start + depth), height, 0.0)
+
+    def test_box_within_reach_jumps_at_the_right_distance(self):
+        v = 1.5
+        lead = v * self.jt.apex_time(self.cfg, 0.2) + self.cfg.trigger_lead
+        far = self.profile(lead + 0.3, 0.1, 0.1)
+        self.assertIsNone(self.jt.decide(self.cfg, far, self.d, v))  # seen, too early
+        near = self.profile(lead - 0.1, 0.1, 0.1)  # middle at lead - 0.05
+        h = self.jt.decide(self.cfg, near, self.d, v)
+        self.assertAlmostEqual(h, min(0.1 + self.cfg.trigger_height_margin, self.cfg.h_max))
+
+    def test_small_bump_and_wall_do_not_jump(self):
+        self.assertIsNone(self.jt.decide(self.cfg, self.profile(0.6, 0.15, 0.015), self.d, 1.5))
+        self.assertIsNone(self.jt.decide(self.cfg, self.profile(0.6, 0.15, 0.4), self.d, 1.5))
+        self.assertIsNone(self.jt.decide(self.cfg, self.profile(0.6, 0.1, 0.1), self.d, 0.0))  # standing
+
+    def test_step_has_no_end(self):
+        step = np.where(self.d >= 0.3, 0.08, 0.0)  # landing point 0.55 m ahead: within v t_apex + lead
+        self.assertEqual(self.jt.find_obstacle(self.cfg, step, self.d)[2], float("inf"))
+        self.assertIsNotNone(self.jt.decide(self.cfg, step, self.d, 1.0))

@@ -41,7 +41,7 @@ class JumpConfig:
     lower_rate: float = 0.3  # m/s, p_dot_max while crouching: 5 cm in 0.17 s (the thesis: prefer a high rate)
     # m, p_planner of Eq. 5.34 for the flight (5.2.3: the highest ground clearance): the wheels are
     # pulled up by this much relative to the shoulder at lift-off, in a cubic over the swing.
-    swing_target: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.06])
+    swing_target: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.08])
     # s: after T_J the wheels stretch from the tuck back to their lift-off length in this time
     # (before the touch-down, so the legs have their stroke to take the landing).
     land_s: float = 0.1
@@ -57,9 +57,23 @@ class JumpConfig:
     trigger_max_height: float = 0.16  # m, highest obstacle a jump is attempted over
     # m, h_J = obstacle height x this + margin (the wheel must rise above it, and the legs' tuck helps).
     trigger_height_gain: float = 1.0
-    trigger_height_margin: float = 0.05
+    trigger_height_margin: float = 0.1
     h_min: float = 0.1  # m, h_J bounds of the trigger
     h_max: float = 0.2
+    # The JumpTrigger may start jumps (a timeline `behavior: jump` always can); off by default so the
+    # driving-assistant scenarios with boxes (stuck_wheel) keep testing the assistant; on, the
+    # simulation adds the TerrainSensor.
+    trigger: bool = False
+    # The terrain profile's layout (sim/terrain_sensor.py fills it, planning/jump_trigger.py reads it):
+    # heights at profile_start + k profile_resolution ahead of the body along its heading.
+    profile_start: float = 0.1  # m
+    profile_resolution: float = 0.02  # m: a 10 cm box is 5 samples deep
+    profile_samples: int = 100  # 2 m of range: 1.3 s ahead at 1.5 m/s
+    trigger_cooldown_s: float = 1.0  # s, no new request this soon after one
+    step_landing_depth: float = 0.25  # m, an obstacle without an end (a step): land this far past its edge
+    # m: the request goes out this much earlier than "apex over the middle"; the front wheels must
+    # already be off the ground when they reach the obstacle (jump_over_box: 0 hit its face).
+    trigger_lead: float = 0.15
 
     def check(self) -> list[tuple[str, str]]:
         out = _ranges(self, {"duration_s": (0.1, 2.0), "t_acc": (0.02, 1.0), "t_tilt": (0.0, 1.0),
@@ -69,7 +83,10 @@ class JumpConfig:
                              "settle_s": (0.0, 5.0), "land_s": (0.01, 1.0), "land_timeout_s": (0.0, 2.0),
                              "touchdown_dv": (0.01, 10.0), "trigger_min_height": (0.0, 0.5),
                              "trigger_max_height": (0.0, 0.5), "trigger_height_gain": (0.0, 5.0),
-                             "trigger_height_margin": (0.0, 0.3), "h_min": (0.0, 0.5), "h_max": (0.0, 0.5)})
+                             "trigger_height_margin": (0.0, 0.3), "h_min": (0.0, 0.5), "h_max": (0.0, 0.5),
+                             "profile_start": (0.0, 2.0), "profile_resolution": (0.005, 0.5),
+                             "profile_samples": (2, 1000), "trigger_cooldown_s": (0.0, 10.0),
+                             "step_landing_depth": (0.0, 2.0), "trigger_lead": (-1.0, 1.0)})
         if not self.t_tilt < self.t_acc:
             out.append(("t_tilt", "must be < t_acc (thesis 5.1.2: the body must tilt forward again)"))
         if not self.t_acc < self.duration_s:

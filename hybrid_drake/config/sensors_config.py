@@ -67,7 +67,20 @@ class WheelEncoderFilter:
 
 
 @dataclass
+class TerrainNoise:
+    """The terrain sensor's errors (sim/terrain_sensor.py; a depth camera on the robot)."""
+
+    height_noise: float = 0.005  # m, std of white noise per profile sample (a depth camera at ~1 m: ~5 mm)
+    rate_hz: float = 20.0  # Hz, profiles per second (a depth camera's 15-30 frames)
+
+    def check(self) -> list[tuple[str, str]]:
+        return (_in_range("height_noise", self.height_noise, 0.0, 0.1, "m")
+                + _in_range("rate_hz", self.rate_hz, 1.0, 200.0, "Hz"))
+
+
+@dataclass
 class SensorsConfig:
+    terrain: TerrainNoise = field(default_factory=TerrainNoise)
     imu: ImuNoise = field(default_factory=ImuNoise)
     joint_encoders: JointEncoderNoise = field(default_factory=JointEncoderNoise)
     wheel_encoders: WheelEncoderFilter = field(default_factory=WheelEncoderFilter)
