@@ -45,6 +45,9 @@ class JumpConfig:
     # s: after T_J the wheels stretch from the tuck back to their lift-off length in this time
     # (before the touch-down, so the legs have their stroke to take the landing).
     land_s: float = 0.1
+    # s: the hind legs start stretching this much after the front ones (they cross the obstacle
+    # last, ~0.25 s after the front wheels at 1.5 m/s).
+    land_hind_delay_s: float = 0.0
     land_timeout_s: float = 0.5  # s, longest wait for a touch-down after T_J (then contact is assumed)
     # m/s: a rise of the vertical velocity above free fall within one planner tick that counts as a
     # touch-down (12.5 ms of free fall changes it by 0.12 m/s; an impact by ~1 m/s).
@@ -80,7 +83,7 @@ class JumpConfig:
                              "theta_tilt": (-0.5, 0.5), "k_j": (0.0, 5.0), "a_max": (1.0, 100.0),
                              "contact_front_s": (0.0, 1.0), "contact_hind_s": (0.0, 1.0),
                              "lower_height": (0.0, 0.1), "lower_rate": (0.01, 5.0), "swing_target": (-0.2, 0.2),
-                             "settle_s": (0.0, 5.0), "land_s": (0.01, 1.0), "land_timeout_s": (0.0, 2.0),
+                             "settle_s": (0.0, 5.0), "land_s": (0.01, 1.0), "land_timeout_s": (0.0, 2.0), "land_hind_delay_s": (0.0, 1.0),
                              "touchdown_dv": (0.01, 10.0), "trigger_min_height": (0.0, 0.5),
                              "trigger_max_height": (0.0, 0.5), "trigger_height_gain": (0.0, 5.0),
                              "trigger_height_margin": (0.0, 0.3), "h_min": (0.0, 0.5), "h_max": (0.0, 0.5),

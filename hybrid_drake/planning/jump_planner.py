@@ -176,7 +176,9 @@ def landing_plan(cfg: JumpConfig, n: int, estimate: np.ndarray, e: float, yaw: f
                             [a_drive[0], a_drive[1], -GRAVITY]])
     s_ref = np.zeros((n, 4))
     s_ref[1:] = OUTSIDE  # nothing to optimise in flight
-    phase = np.full(4, min(e / cfg.land_s, 1.0))
+    # The hind wheels pass the obstacle last: they stay tucked land_hind_delay_s longer.
+    delay = np.where(FRONT, 0.0, cfg.land_hind_delay_s)
+    phase = np.clip((e - delay) / cfg.land_s, 0.0, 1.0)
     zero = np.zeros(3)
     # stance_s 0: the footstep planner's phase_at never hands this swing over to a contact itself.
     return BodyPlan(x_ref, s_ref, dt, x_cmd, np.asarray(v_drive, dtype=float), np.asarray(a_drive, dtype=float),
