@@ -73,7 +73,9 @@ class JumpConfig:
     profile_resolution: float = 0.02  # m: a 10 cm box is 5 samples deep
     profile_samples: int = 100  # 2 m of range: 1.3 s ahead at 1.5 m/s
     trigger_cooldown_s: float = 1.0  # s, no new request this soon after one
-    step_landing_depth: float = 0.25  # m, an obstacle without an end (a step): land this far past its edge
+    # m, an obstacle without an end (a step): its "middle" this far past its edge. 0.25 m let the front
+    # wheels hit the step face before lifting (jump_onto_step: 44 deg); 0 lifts them 0.2 m before it.
+    step_landing_depth: float = 0.0
     # m: the request goes out this much earlier than "apex over the middle"; the front wheels must
     # already be off the ground when they reach the obstacle (jump_over_box: 0 hit its face).
     trigger_lead: float = 0.15
