@@ -32,14 +32,16 @@ class BodyPlan:
     """What the trajectory and contact planner (5.1.2, 5.1.3) publishes each planner tick.
 
     x_ref (N, 12): X_ref of Eq. 5.7, the body states at t + k dt, k = 1..N.
-    s_ref (N, 4): S_ref, 1 where a leg is planned in contact during step k, else 0.
-    dt: the horizon's step, s (N dt covers one full gait cycle).
+    s_ref (N, 4): S_ref, 1 where a leg is planned in contact during step k, else 0; -1 on the rows
+      past a jump's shrinking horizon (5.1.2), which the MPC leaves out.
+    dt: the horizon's step, s (N dt covers one full gait cycle, or the jump's T_J).
     x_cmd (18): Eq. 5.15 at the current time.
     v_drive, a_drive, v_step, a_step (3 each): v_d^cmd, a_d^cmd, v_g^cmd, a_g^cmd of Eq. 5.2 in G.
     contact (4): the planned contact state now (s_phi of Eq. 4.8), 1 or 0.
     phase (4): phase through the current contact or swing sub-phase, 0..1 (Eq. 4.8).
     stance_s, swing_s (4 each): durations of each leg's contact and swing sub-phases, s.
-    behavior: 0 driving-stepping, 1 driving-jumping.
+    behavior: 0 driving-stepping, 1 driving-jumping (lowering, the jump, settling), 2 its landing
+      (in flight after T_J until a touch-down; planning/jump_planner.landing_plan).
     t_plan: the time (s) the plan was made at: contact and phase hold then, x_ref[k] is at t_plan + (k + 1) dt.
       Blocks faster than the planner (footstep planner at the WBIC rate) advance the phase from it.
     """
