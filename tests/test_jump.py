@@ -200,3 +200,39 @@ class TriggerTest(unittest.TestCase):
         step = np.where(self.d >= 0.3, 0.08, 0.0)  # landing point 0.55 m ahead: within v t_apex + lead
         self.assertEqual(self.jt.find_obstacle(self.cfg, step, self.d)[2], float("inf"))
         self.assertIsNotNone(self.jt.decide(self.cfg, step, self.d, 1.0))
+
+
+class ShrinkingHorizonTest(unittest.TestCase):
+    """The MPC drops the rows past a jump's horizon (S_ref -1): they cannot change the forces, and
+    the result is that of an MPC built with the shorter horizon."""
+
+    def test_dropped_rows_do_not_count(self):
+        from hybrid_drake.config.locomotion_config import MpcConfig
+        from hybrid_drake.control.mpc import MpcSolver
+        from hybrid_drake.control.mpc_bench import _trot_inputs
+        from hybrid_drake.model.robot_model import RobotModel
+
+        robot = RobotModel.load("wheeled_mini_cheetah")
+        x0, x_ref, p_ref, s_ref, dt = _trot_inputs(robot, 10, 0.13)
+        s_short = s_ref.copy()
+        s_short[6:] = jp.OUTSIDE
+        long_solver = MpcSolver(robot, MpcConfig(horizon_steps=10))
+        a = long_solver.solve(x0, x_ref, p_ref, s_short, dt)
+        x_other = x_ref.copy()
+        x_other[6:, 5] += 0.3  # a different reference past the horizon
+        b = long_solver.solve(x0, x_other, p_ref, s_short, dt)
+        self.assertTrue(a.ok and b.ok)
+        np.testing.assert_allclose(a.forces, b.forces, atol=1e-9)
+        short = MpcSolver(robot, MpcConfig(horizon_steps=6)).solve(x0, x_ref[:6], p_ref[:6], s_ref[:6], dt)
+        np.testing.assert_allclose(a.forces[:6], short.forces, atol=0.05)  # N, OSQP's tolerance
+        np.testing.assert_allclose(a.forces[6:], 0.0)
+
+
+class ConfigTest(unittest.TestCase):
+    def test_ordering_is_checked(self):
+        keys = {k for k, _ in JumpConfig(t_tilt=0.25, t_acc=0.2).check()}
+        self.assertIn("t_tilt", keys)
+        keys = {k for k, _ in JumpConfig(contact_front_s=0.2, contact_hind_s=0.15).check()}
+        self.assertIn("contact_front_s", keys)
+        self.assertEqual(JumpConfig().check(), [])
+        self.assertIn("k_j", {k for k, _ in JumpConfig(k_j=float("nan")).check()})

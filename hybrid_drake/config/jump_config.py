@@ -83,9 +83,10 @@ class JumpConfig:
     def check(self) -> list[tuple[str, str]]:
         out = _ranges(self, {"duration_s": (0.1, 2.0), "t_acc": (0.02, 1.0), "t_tilt": (0.0, 1.0),
                              "theta_tilt": (-0.5, 0.5), "k_j": (0.0, 5.0), "a_max": (1.0, 100.0),
-                             "contact_front_s": (0.0, 1.0), "contact_hind_s": (0.0, 1.0),
+                             "contact_front_s": (0.01, 1.0), "contact_hind_s": (0.01, 1.0),
                              "lower_height": (0.0, 0.1), "lower_rate": (0.01, 5.0), "swing_target": (-0.2, 0.2),
-                             "settle_s": (0.0, 5.0), "land_s": (0.01, 1.0), "land_timeout_s": (0.0, 2.0), "land_hind_delay_s": (0.0, 1.0),
+                             "settle_s": (0.0, 5.0), "land_s": (0.01, 1.0), "land_timeout_s": (0.0, 2.0),
+                             "land_hind_delay_s": (0.0, 1.0),
                              "touchdown_dv": (0.01, 10.0), "trigger_min_height": (0.0, 0.5),
                              "trigger_max_height": (0.0, 0.5), "trigger_height_gain": (0.0, 5.0),
                              "trigger_height_margin": (0.0, 0.3), "h_min": (0.0, 0.5), "h_max": (0.0, 0.5),
