@@ -108,7 +108,7 @@ def build_simulation(scenario: Scenario, robot: RobotModel, cfg: ControllerConfi
         builder.Connect(sensors[name], controller.diagram.GetInputPort(name))
     if cfg.jump.trigger and controller.diagram.HasInputPort("terrain_profile"):  # the JumpTrigger's eyes (#12)
         terrain = builder.AddNamedSystem("terrain_sensor", TerrainSensor(
-            cfg.jump, scenario.sensors.terrain, scene_graph, plant, scenario.seed))
+            cfg.jump, scenario.sensors.terrain, scene_graph, plant, instance, scenario.seed))
         builder.Connect(scene_graph.get_query_output_port(), terrain.GetInputPort("geometry_query"))
         builder.Connect(plant.get_state_output_port(instance), terrain.GetInputPort("robot_state"))
         builder.Connect(terrain.GetOutputPort("terrain_profile"), controller.diagram.GetInputPort("terrain_profile"))

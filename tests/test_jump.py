@@ -236,3 +236,31 @@ class ConfigTest(unittest.TestCase):
         self.assertIn("contact_front_s", keys)
         self.assertEqual(JumpConfig().check(), [])
         self.assertIn("k_j", {k for k, _ in JumpConfig(k_j=float("nan")).check()})
+
+
+class RayCastTest(unittest.TestCase):
+    def test_against_brute_force_on_a_rotated_box(self):
+        from hybrid_drake.model.rotations import rotation_rpy
+        from hybrid_drake.sim.terrain_sensor import ray_box_heights
+
+        R = rotation_rpy(np.array([0.1, -0.2, 0.7]))
+        p, half = np.array([1.0, 0.2, 0.05]), np.array([0.1, 0.3, 0.05])
+        rng = np.random.default_rng(3)
+        origins = np.column_stack([rng.uniform(0.6, 1.4, 200), rng.uniform(-0.3, 0.7, 200), np.full(200, 2.0)])
+        got = ray_box_heights(origins, R, p, half)
+        zs = np.linspace(2.0, -0.5, 25001)  # march down each ray in 0.1 mm steps
+        for o, h in zip(origins, got, strict=True):
+            pts = np.column_stack([np.full_like(zs, o[0]), np.full_like(zs, o[1]), zs])
+            inside = np.all(np.abs((pts - p) @ R) <= half, axis=1)
+            if inside.any():
+                self.assertAlmostEqual(h, zs[np.argmax(inside)], delta=2e-4)
+            else:
+                self.assertEqual(h, -np.inf)
+
+    def test_axis_aligned_top(self):
+        from hybrid_drake.sim.terrain_sensor import ray_box_heights
+
+        h = ray_box_heights(np.array([[2.6, 0.0, 2.0], [2.8, 0.0, 2.0]]), np.eye(3), np.array([2.6, 0.0, 0.05]),
+                            np.array([0.05, 0.75, 0.05]))
+        self.assertAlmostEqual(h[0], 0.1)
+        self.assertEqual(h[1], -np.inf)
