@@ -1,7 +1,9 @@
-# NOT IN THE SUITE (issue #12, unfinished). With the overrides below (the best of ~20 tried) the
-# trigger jumps (h_J 0.28 m, rise 0.20 m, speed retained 1.04, no fall) and the front wheels clear
-# the box, but the hind wheels skim its top rear edge (min_clearance_m -0.9 mm, 20 ms of contact)
-# and the body tilts 24 deg. Run: hybrid-drake run docs/wip_scenarios/jump_over_box.yaml
+# NOT IN THE SUITE (issue #12, unfinished). With the overrides below (the best of ~25 tried) the
+# trigger jumps (h_J 0.30 m, rise 0.20 m, speed retained 1.06, no fall) and the front wheels clear
+# the box, but the hind wheels skim its top rear edge: min_clearance_m -0.36 mm (SceneGraph signed
+# distance; the contact monitor saw no contact force), body tilt 31 deg. At 2 m/s, with lower_height
+# 0.05, h_max 0.28, margin 0.18, a 12 cm box was cleared by 14 mm (wheel-sphere bound).
+# Run: hybrid-drake run docs/wip_scenarios/jump_over_box.yaml
 # Issue #12: driving at 1.5 m/s towards a box 10 cm high and 10 cm deep across the path, nothing
 # commanded: the JumpTrigger sees it in the terrain profile and jumps; no wheel touches the box.
 name: jump_over_box
@@ -12,8 +14,8 @@ terrain:
     - {center: [2.6, 0.0, 0.05], size: [0.10, 1.5, 0.10]}
 controller:
   jump: {trigger: true, duration_s: 0.36, land_s: 0.08, swing_target: [0.0, 0.0, 0.12], theta_tilt: -0.15,
-         contact_front_s: 0.15, h_max: 0.28, trigger_height_margin: 0.18, trigger_lead: 0.10,
-         land_hind_delay_s: 0.08}
+         contact_front_s: 0.15, trigger_lead: 0.10,
+         land_hind_delay_s: 0.08, lower_height: 0.08, h_max: 0.30, trigger_height_margin: 0.2}
 sensors: {terrain: {rate_hz: 40.0}}
 commands:
   - {t: 0.0, behavior: drive_step, gait: stand}

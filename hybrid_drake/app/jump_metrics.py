@@ -1,10 +1,10 @@
 """metrics.json `jump` (issue #12) and the plot of Figure 6.4, from a run's logs.
 
 A jump is counted where the planned behaviour (body_plan's behaviour) leaves driving-stepping (0).
-Its window runs from there to the return to 0. Clearance: the smallest distance between a wheel
-and an obstacle box over the run, the wheels taken as spheres of the tire radius around the
-wheel centres (plant kinematics of the logged states); the legs' links are above the wheels in
-every pose a jump reaches, so the wheels bound the clearance of the whole leg.
+Its window runs from there to the return to 0. Clearance (`geometry_clearance`): the smallest
+signed distance between any robot geometry (wheels, legs, body) and any obstacle over the logged
+states, by SceneGraph's signed-distance queries (negative: penetration, i.e. a touch). Without a
+context, `min_clearance` bounds it from below with the wheels as spheres of the tire radius.
 """
 
 from __future__ import annotations
@@ -123,3 +123,31 @@ def save_jump_plot(path, t: np.ndarray, q: np.ndarray, wheels: np.ndarray, radiu
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def geometry_clearance(sim, root_context, q: np.ndarray, stride: int = 1) -> float | None:
+    """Smallest signed distance between a robot geometry (wheels, legs, body) and a geometry that
+    is not the robot's (the ground is left out: the ground box's top is at z = 0 and sits below
+    every obstacle) over the logged plant positions q (T, nq), by SceneGraph's
+    ComputeSignedDistancePairwiseClosestPoints; None without obstacles. Uses a copy of the context."""
+    from pydrake.geometry import Role
+
+    plant = sim.plant
+    ctx = root_context.Clone()
+    plant_ctx = plant.GetMyMutableContextFromRoot(ctx)
+    sg = next(s for s in (sim.diagram.GetSystems()) if s.get_name() == "scene_graph")
+    sg_ctx = sg.GetMyContextFromRoot(ctx)
+    inspector = sg.model_inspector()
+    robot = {plant.GetBodyFrameIdOrThrow(b) for b in plant.GetBodyIndices(sim.robot_instance)}
+    obstacles = {g for g in inspector.GetAllGeometryIds(Role.kProximity)
+                 if inspector.GetFrameId(g) not in robot and "obstacle" in inspector.GetName(g)}
+    if not obstacles:
+        return None
+    best = np.inf
+    for k in range(0, len(q), stride):
+        plant.SetPositions(plant_ctx, sim.robot_instance, q[k])
+        query = sg.get_query_output_port().Eval(sg_ctx)
+        for pair in query.ComputeSignedDistancePairwiseClosestPoints(0.5):
+            if (pair.id_A in obstacles) != (pair.id_B in obstacles):
+                best = min(best, pair.distance)
+    return float(best) if np.isfinite(best) else 0.5

@@ -123,7 +123,7 @@ def compute_metrics(p: Prepared, logs: dict[str, np.ndarray], wall_s: float, fau
     return out
 
 
-def add_jump_metrics(metrics: dict, p: Prepared, sim: Simulation, logs: dict[str, np.ndarray]):
+def add_jump_metrics(metrics: dict, p: Prepared, sim: Simulation, logs: dict[str, np.ndarray], context=None):
     """metrics.json `jump` (app/jump_metrics.py); returns a function saving the Figure 6.4 plot, or None."""
     if "body_plan" not in logs:
         return None
@@ -135,7 +135,9 @@ def add_jump_metrics(metrics: dict, p: Prepared, sim: Simulation, logs: dict[str
     boxes = jm.obstacle_boxes(p.scenario.terrain.obstacles)
     radius = robot.tire[0]
     wheels = jm.wheel_centres(sim.plant, q, robot.legs) if (windows or boxes) else None
-    clearance = jm.min_clearance(wheels, radius, boxes) if wheels is not None else None
+    # Exact: SceneGraph's signed distances robot <-> obstacles; the wheel-sphere bound without a context.
+    clearance = (jm.geometry_clearance(sim, context, q) if context is not None and boxes
+                 else jm.min_clearance(wheels, radius, boxes) if wheels is not None else None)
     user = UserCommand(logs["user_command"].T)
     metrics["jump"] = jm.jump_metrics(t, q, v, behavior, user.jump_height, ModifiedCommand(
         logs["modified_command"].T).v_drive_x, clearance)
@@ -220,7 +222,7 @@ def write_outputs(stage: Path, p: Prepared, sim: Simulation, context, wall: floa
     est, shadow = (metrics.get(k) or {} for k in ("estimator", "estimator_shadow"))
     if est.get("position_rmse_m") is not None and shadow.get("position_rmse_m"):
         metrics["estimator_rmse_ratio"] = est["position_rmse_m"] / shadow["position_rmse_m"]
-    jump_plot = add_jump_metrics(metrics, p, sim, logs)
+    jump_plot = add_jump_metrics(metrics, p, sim, logs, context)
     metrics.update(seed=p.scenario.seed, overrides=overrides, version=package_version())
     failures = m.check_expect(p.scenario.expect, metrics)
     metrics["expect_failures"] = failures
