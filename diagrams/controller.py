@@ -5,7 +5,7 @@ model.robot_interface.ROBOT_OUTPUTS. Outputs: the robot command ports of ROBOT_I
 `modified_command`, `estimated_state[_shadow]`, `estimator_diagnostics[_shadow]` (`_shadow`: unless
 built without the shadow estimator),
 `joint_gains` (kp 16, kd 16 the drives should use; the simulated drives apply them, the
-hardware does not yet), `contact_schedule`, `controller_mode` and `faults` for logging.
+RobotHardware puts them in every frame), `contact_schedule`, `controller_mode` and `faults` for logging.
 Each sensor input enters through a PassThrough ("sensor bus"), so blocks that are not
 built yet leave the port in place and the wiring of simulation and hardware never changes.
 
@@ -18,7 +18,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import PassThrough
 
 from hybrid_drake.config.controller_config import ControllerConfig
@@ -44,11 +44,12 @@ class ControllerParts:
 
 
 def build_controller(robot: RobotModel, cfg: ControllerConfig, *, estimators: bool = True,
-                     locomotion: bool = True, shadow: bool = True) -> ControllerParts:
+                     locomotion: bool = True, shadow: bool = True, mpc: LeafSystem | None = None) -> ControllerParts:
     """Assembles the blocks of Figure 5.1 behind the fixed port set. `estimators=False` (benchmarks)
     leaves out the state estimator and with it the locomotion controller, which reads it;
     `locomotion=False` leaves the robot on stand/hold; `shadow=False` leaves out the second
-    estimator and its `*_shadow` ports (scenario `estimator.shadow`)."""
+    estimator and its `*_shadow` ports (scenario `estimator.shadow`); `mpc` replaces the MPC block
+    by one with its ports (the hardware's MpcAsync)."""
     builder = DiagramBuilder()
     d = cfg.rates.event_stagger_s
     sensors = {}
@@ -99,7 +100,7 @@ def build_controller(robot: RobotModel, cfg: ControllerConfig, *, estimators: bo
     loco = None
     if locomotion:
         loco = add_locomotion(builder, robot, cfg, sensors, modifier.GetOutputPort("modified_command"),
-                              parts.selected.GetOutputPort("estimated_state"), arbiter)
+                              parts.selected.GetOutputPort("estimated_state"), arbiter, mpc)
         builder.ExportOutput(loco.planner.GetOutputPort("body_plan"), "body_plan")
         builder.ExportOutput(loco.footstep.GetOutputPort("feet_plan"), "feet_plan")
         builder.ExportOutput(loco.mpc.GetOutputPort("mpc_forces"), "mpc_forces")

@@ -24,8 +24,11 @@ from pydrake.systems.primitives import ConstantVectorSource
 
 from hybrid_drake.config.controller_config import ControllerConfig, load_controller_config
 from hybrid_drake.config.typed_yaml import ConfigError
+from hybrid_drake.control.mpc_async import MpcAsync
+from hybrid_drake.control.mpc_worker import MpcWorker
 from hybrid_drake.diagrams.controller import ControllerParts, build_controller
-from hybrid_drake.hardware.config import HardwareConfig, load_hardware_config
+from hybrid_drake.diagrams.locomotion import STAGES
+from hybrid_drake.hardware.config import HardwareConfig, load_hardware_config, with_timeline
 from hybrid_drake.hardware.fault_injection import CONTROLLER_FAULTS, CommandFaults, apply_robot_faults
 from hybrid_drake.hardware.imu import ImuDriver, make_imu
 from hybrid_drake.hardware.realtime import realtime
@@ -53,6 +56,11 @@ class HardwareStation:
     hardware: RobotHardware
     controller: ControllerParts
     estop_button: ConstantVectorSource  # 1.0 = pressed (a joystick button on the robot)
+    mpc_async: MpcAsync | None = None  # the MPC beside the loop (controller.mpc_execution not sync)
+
+    def close(self) -> None:
+        if self.mpc_async is not None:
+            self.mpc_async.worker.close()
 
 
 @dataclass
@@ -80,9 +88,14 @@ def build_hardware_diagram(cfg: HardwareConfig, robot: RobotModel, limits: Joint
         raise ValueError("limits carry other joint gains than the controller config's `gains`")
     builder = DiagramBuilder()
     hw = builder.AddNamedSystem("robot_hardware", RobotHardware(cfg, limits, buses, imu, clock or time.perf_counter))
-    # Stand/hold only on the robot's clock for now: the locomotion controller (~2 ms a tick in
-    # Python) cannot hold the 500 Hz deadline in this process (issue #13 moves the MPC out).
-    controller = build_controller(robot, ctrl, locomotion=False)
+    c = cfg.controller
+    mpc = None
+    if c.locomotion and c.mpc_execution != "sync":
+        # The solve beside the loop (thesis 5.5); its worker below the loop's priority, when it has one.
+        worker = MpcWorker(robot.name, ctrl.mpc, c.mpc_execution, max(0, cfg.realtime.fifo_priority - 5))
+        mpc = MpcAsync(robot, ctrl.mpc, worker, ctrl.rates.mpc_hz, ctrl.rates.wbic_hz,
+                       offset_s=STAGES["mpc"] * ctrl.rates.event_stagger_s)
+    controller = build_controller(robot, ctrl, locomotion=c.locomotion, shadow=c.shadow_estimator, mpc=mpc)
     builder.AddSystem(controller.diagram)
     for name in ROBOT_OUTPUTS:
         builder.Connect(hw.GetOutputPort(name), controller.diagram.GetInputPort(name))
@@ -94,62 +107,111 @@ def build_hardware_diagram(cfg: HardwareConfig, robot: RobotModel, limits: Joint
             builder.Connect(controller.diagram.GetOutputPort(name), command_source.GetInputPort(name))
     for name in ROBOT_INPUTS:
         builder.Connect(command_source.GetOutputPort(name), hw.GetInputPort(name))
+    builder.Connect(controller.diagram.GetOutputPort("joint_gains"), hw.GetInputPort("joint_gains"))
     user = add_command_timeline(builder, cfg.commands, duration)
     builder.Connect(user, controller.diagram.GetInputPort("user_command"))
     estop = builder.AddNamedSystem("estop_button", ConstantVectorSource([0.0]))
     builder.Connect(estop.get_output_port(), hw.GetInputPort("estop"))
     diagram = builder.Build()
     diagram.set_name("hardware")
-    return HardwareStation(diagram, hw, controller, estop)
+    return HardwareStation(diagram, hw, controller, estop, mpc)
 
 
 OnTick = Callable[[float, RunHandle], None]
 
 
-def run_session(cfg: HardwareConfig, virtual: bool, duration: float | None, *, prefix: str | None = None,
-                on_tick: OnTick | None = None, realtime_rate: float | None = None,
+BUS_MODES = ("virtual", "virtual-lockstep")  # --bus values; none: the robot's own buses
+
+
+def bus_mode(virtual: bool | str | None) -> str | None:
+    """None (the robot), "virtual" (the robot in its own process, on the robot's clock) or
+    "virtual-lockstep" (in this process, advanced tick by tick; `True` means this one)."""
+    if virtual is True:
+        return "virtual-lockstep"
+    if not virtual:
+        return None
+    if virtual not in BUS_MODES:
+        raise ConfigError(None, "--bus", f"{virtual!r} is not allowed; allowed: {', '.join(BUS_MODES)}")
+    return virtual
+
+
+def run_session(cfg: HardwareConfig, virtual: bool | str | None, duration: float | None, *,
+                prefix: str | None = None, on_tick: OnTick | None = None, realtime_rate: float | None = None,
                 before_start: Callable[[object], None] | None = None) -> dict:
     """One run; returns the summary (frames, faults, loop timing, why it stopped, ...).
-    `realtime_rate` overrides the config's (0: as fast as possible, no deadline watchdog; for
-    tests). SIGINT and SIGTERM stop the loop within a tick and go through the shutdown."""
+    `virtual`: see `bus_mode`. `realtime_rate` overrides the config's (0: as fast as possible,
+    no deadline watchdog; lock-step only, for tests). SIGINT and SIGTERM stop the loop within a
+    tick and go through the shutdown."""
+    mode = bus_mode(virtual)
     if realtime_rate is not None:
         cfg = dataclasses.replace(cfg, realtime_rate=realtime_rate)
+    if mode == "virtual" and cfg.realtime_rate <= 0.0:
+        raise ConfigError(None, "realtime_rate", "0 (unpaced) needs --bus virtual-lockstep: the robot in its own "
+                                                 "process runs on its own clock")
     stop = StopSignals()
-    with stop.install(), realtime(cfg.realtime, apply=not virtual) as got:
-        robot = RobotModel.load(cfg.robot)
-        ctrl = load_controller_config(robot.name)
-        limits = JointLimits.from_config(cfg, robot, gains=ctrl.gains)
-        vrobot = None
-        if virtual:
-            from hybrid_drake.hardware.virtual_robot import VirtualRobot
+    robot = RobotModel.load(cfg.robot)
+    ctrl = load_controller_config(robot.name)
+    limits = JointLimits.from_config(cfg, robot, gains=ctrl.gains)
+    vrobot = None
+    buses: dict = {}
+    imu = None
+    try:
+        with stop.install():
+            if mode == "virtual":  # started before the loop's scheduling is asked for: not inherited
+                from hybrid_drake.hardware.imu import MicrostrainMipImu
+                from hybrid_drake.hardware.virtual_link import new_link_spec, open_side
+                from hybrid_drake.hardware.virtual_process import VirtualRobotProcess
 
-            prefix = prefix or new_virtual_prefix()
-            vrobot = VirtualRobot(cfg, robot, prefix)
-            if before_start is not None:
-                before_start(vrobot)
-            clock = LoopClock()
+                spec = new_link_spec(cfg.virtual, list(cfg.buses))
+                vrobot = VirtualRobotProcess(cfg, spec, cfg.realtime_rate)
+                vrobot.wait_ready()
+                if before_start is not None:
+                    before_start(vrobot)
+                imu = make_imu(cfg.imu, MicrostrainMipImu(vrobot.imu_stream))
+                buses = open_side(spec, "host")
+                pump, clock = sleep_pump, None
+            elif mode == "virtual-lockstep":
+                from hybrid_drake.hardware.virtual_robot import VirtualRobot
 
-            def pump(dt: float) -> None:
-                clock.run_excluded(vrobot.advance_by, dt)
-        else:
-            pump, clock = sleep_pump, None
-        imu = make_imu(cfg.imu, vrobot.imu if vrobot is not None else None)
-        buses: dict = {}
-        try:
-            buses = open_buses(cfg, prefix if virtual else None)
-            summary = _run(cfg, robot, ctrl, limits, buses, imu, vrobot, pump, clock, duration, on_tick, stop)
-            summary["realtime"] = {**got, "gc_frozen": "loop" in summary}
-            return summary
-        finally:
-            close_buses(buses)
+                prefix = prefix or new_virtual_prefix()
+                vrobot = VirtualRobot(cfg, robot, prefix)
+                if before_start is not None:
+                    before_start(vrobot)
+                clock = LoopClock()
+
+                def pump(dt: float) -> None:
+                    clock.run_excluded(vrobot.advance_by, dt)
+
+                imu = make_imu(cfg.imu, vrobot.imu)
+                buses = open_buses(cfg, prefix)
+            else:
+                pump, clock = sleep_pump, None
+                imu = make_imu(cfg.imu, None)
+                buses = open_buses(cfg, None)
+            # Lock-step runs the physics in this process: a real-time class would hand it to it too.
+            with realtime(cfg.realtime, apply=mode != "virtual-lockstep") as got:
+                summary = _run(cfg, robot, ctrl, limits, buses, imu, vrobot, pump, clock, duration, on_tick, stop)
+                summary["realtime"] = {**got, "gc_frozen": "loop" in summary}
+                summary["bus"] = mode or "robot"
+                return summary
+    finally:
+        close_buses(buses)
+        if imu is not None:
             imu.close()
-            if vrobot is not None:
-                vrobot.close()
+        if vrobot is not None:
+            vrobot.close()
 
 
 def _run(cfg, robot, ctrl, limits, buses, imu, vrobot, pump, clock, duration, on_tick, stop: StopSignals) -> dict:
     wall0 = time.perf_counter()
     station = build_hardware_diagram(cfg, robot, limits, buses, imu, duration if duration else 3600.0, clock, ctrl)
+    try:
+        return _run_station(station, cfg, limits, buses, imu, vrobot, pump, clock, duration, on_tick, stop, wall0)
+    finally:
+        station.close()
+
+
+def _run_station(station, cfg, limits, buses, imu, vrobot, pump, clock, duration, on_tick, stop, wall0) -> dict:
     hw = station.hardware
     summary: dict = {}
     faults: list[dict] = []
@@ -200,10 +262,7 @@ def _run(cfg, robot, ctrl, limits, buses, imu, vrobot, pump, clock, duration, on
 def _finish(summary: dict, faults: list[dict], reason: StopReason, wall0: float, vrobot) -> dict:
     summary.update({"faults": faults, "stop": reason.as_dict(), "wall_time_s": time.perf_counter() - wall0})
     if vrobot is not None:
-        s = vrobot.drive_states()
-        summary["virtual"] = {"replies": s.replies, "dropped": s.dropped, "received": s.received,
-                              "malformed": s.malformed, "base_xyz": vrobot.base_position().round(4).tolist(),
-                              "active_drives": [n for n, a in vrobot.active().items() if a]}
+        summary["virtual"] = vrobot.summary()
     return summary
 
 
@@ -227,14 +286,16 @@ def _loop(cfg, station: HardwareStation, start, vrobot, clock, duration, on_tick
     context = simulator.get_mutable_context()
     hw_context = hw.GetMyMutableContextFromRoot(context)
     hw.set_initial_state(hw_context, start.readings, start.imu, 0.0)
-    offset = vrobot.time if vrobot is not None else 0.0
+    lockstep = clock is not None  # the simulated robot is advanced by this loop, on the loop clock
+    offset = vrobot.time if lockstep else 0.0
     handle = RunHandle(station, context, vrobot)
     injected = np.zeros(len(cfg.faults), bool)
 
     def monitor(ctx):
         t = ctx.get_time()
         if vrobot is not None:
-            apply_robot_faults(cfg.faults, injected, t, vrobot, vrobot.prefix, hw.buses)
+            apply_robot_faults(cfg.faults, injected, t, vrobot, hw.buses)
+        if lockstep:
             clock.run_excluded(vrobot.advance_to, t + offset)
             st = hw.status(hw_context)
             if st.wall_start is not None and cfg.realtime_rate > 0.0:  # the loop's own schedule
@@ -246,9 +307,9 @@ def _loop(cfg, station: HardwareStation, start, vrobot, clock, duration, on_tick
         return EventStatus.Succeeded()
 
     simulator.set_monitor(monitor)
-    # On the robot Drake paces the loop; on the virtual bus the monitor does, on the loop
-    # clock that leaves out the simulated robot's own computation (LoopClock).
-    simulator.set_target_realtime_rate(cfg.realtime_rate if vrobot is None else 0.0)
+    # On the robot (and against the robot in its own process) Drake paces the loop; in lock-step
+    # the monitor does, on the loop clock that leaves out the simulated robot's computation (LoopClock).
+    simulator.set_target_realtime_rate(0.0 if lockstep else cfg.realtime_rate)
     error: StopReason | None = None
     # Everything built so far is long-lived: keep the cyclic GC from walking it every few
     # ticks (those walks were the loop's worst stalls, up to 5 ms).
@@ -287,6 +348,9 @@ def _loop(cfg, station: HardwareStation, start, vrobot, clock, duration, on_tick
                "send_errors": int(c["send_errors"]), "imu_samples": int(c["imu_samples"]),
                "final_mode": st.mode.name, "interrupted": reason.kind in ("signal", "exception", "bus")}
     frames = [int(c["frames_sent"]), int(c["frames_received"]), int(c["malformed"])]
+    if station.mpc_async is not None:
+        summary["mpc"] = {"execution": station.mpc_async.worker.mode,
+                          **station.mpc_async.stats(station.mpc_async.GetMyContextFromRoot(context))}
     return LoopResult(summary, loop_timing(hw, hw_context), faults, frames, reason, st.mode, st.estop, q_last)
 
 
@@ -318,30 +382,39 @@ def format_summary(s: dict) -> str:
     return "\n".join(lines)
 
 
-def run_hardware(config_path: str, bus: str | None, duration: float | None) -> int:
-    """`hybrid-drake hardware CONFIG.yaml [--bus virtual] [--duration S]`. Exit code: 0 clean,
-    1 a fault (watchdog, non-finite command, deadlines, e-stop, bus error), 2 bad input,
+def run_hardware(config_path: str, bus: str | None, duration: float | None, commands: str | None = None) -> int:
+    """`hybrid-drake hardware CONFIG.yaml [--bus virtual|virtual-lockstep] [--duration S] [--commands FILE]`.
+    Exit code: 0 clean, 1 a fault (watchdog, non-finite command, deadlines, e-stop, bus error), 2 bad input,
     3 an exception in a block, 128 + n stopped by signal n (130 SIGINT, 143 SIGTERM). Every
     way out went through damping and out of motor mode; the summary's last line says why."""
     try:
-        if bus not in (None, "virtual"):
-            raise ConfigError(None, "--bus", f"{bus!r} is not allowed; allowed: virtual (or omit for the robot)")
+        if bus is not None and bus not in BUS_MODES:
+            raise ConfigError(None, "--bus", f"{bus!r} is not allowed; allowed: {', '.join(BUS_MODES)} "
+                                             "(or omit for the robot)")
         if duration is not None and duration <= 0.0:
             raise ConfigError(None, "--duration", "must be > 0 s")
         cfg = load_hardware_config(config_path)
+        if commands is not None:
+            cfg = with_timeline(cfg, commands)
         if bus is None and cfg.imu.driver == "simulated":
             raise ConfigError(config_path, "imu.driver",
                               "'simulated' needs --bus virtual; on the robot: microstrain_mip")
         if bus is None and cfg.faults:
             raise ConfigError(config_path, "faults", "injected faults need --bus virtual; on the robot: none")
+        if bus == "virtual" and cfg.realtime_rate <= 0.0:
+            raise ConfigError(config_path, "realtime_rate", "0 (unpaced) needs --bus virtual-lockstep: the robot "
+                                                            "in its own process runs on its own clock")
     except ConfigError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
     try:
-        summary = run_session(cfg, bus == "virtual", duration)
+        summary = run_session(cfg, bus, duration)
     except ConfigError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
+    except RuntimeError as err:  # the virtual robot's process did not come up
+        print(f"error: {err}", file=sys.stderr)
+        return 1
     except (can.CanError, OSError, ImportError) as err:
         print(f"error: cannot open the robot's CAN buses or IMU ({config_path}): {err}", file=sys.stderr)
         return 1

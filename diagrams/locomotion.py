@@ -54,8 +54,10 @@ def locomotion_gains(cfg: ControllerConfig) -> np.ndarray:
 
 
 def add_locomotion(builder: DiagramBuilder, robot: RobotModel, cfg: ControllerConfig, sensors: dict[str, OutputPort],
-                   modified_command: OutputPort, estimated_state: OutputPort, arbiter: LeafSystem) -> LocomotionParts:
-    """Adds and wires the locomotion blocks; connects their command and faults to the arbiter."""
+                   modified_command: OutputPort, estimated_state: OutputPort, arbiter: LeafSystem,
+                   mpc: LeafSystem | None = None) -> LocomotionParts:
+    """Adds and wires the locomotion blocks; connects their command and faults to the arbiter.
+    `mpc`: a block with Mpc's ports to use instead (the hardware's MpcAsync, control/mpc_async.py)."""
     d = cfg.rates.event_stagger_s
     n = cfg.mpc.horizon_steps
     planner = builder.AddNamedSystem("trajectory_contact_planner", TrajectoryContactPlanner(
@@ -70,7 +72,7 @@ def add_locomotion(builder: DiagramBuilder, robot: RobotModel, cfg: ControllerCo
     builder.Connect(sensors["leg_joint_position"], footstep.GetInputPort("leg_joint_position"))
     assistant = add_assistant(builder, robot, cfg, sensors, modified_command, estimated_state, planner, footstep)
 
-    mpc = builder.AddNamedSystem("mpc", Mpc(robot, cfg.mpc, cfg.rates.mpc_hz, offset_s=STAGES["mpc"] * d))
+    mpc = builder.AddNamedSystem("mpc", mpc or Mpc(robot, cfg.mpc, cfg.rates.mpc_hz, offset_s=STAGES["mpc"] * d))
     builder.Connect(planner.GetOutputPort("body_plan"), mpc.GetInputPort("body_plan"))
     builder.Connect(footstep.GetOutputPort("feet_plan"), mpc.GetInputPort("feet_plan"))
     builder.Connect(estimated_state, mpc.GetInputPort("estimated_state"))

@@ -189,6 +189,16 @@ class VirtualConfig:
     heartbeat_rate_ms: int = 100
     plant_time_step: float = 0.001  # s (1 kHz, DESIGN.md)
     seed: int = 0
+    # `--bus virtual` (the robot in its own process): the CAN links between the processes.
+    # udp_multicast: python-can's msgpack-over-UDP, no privileges (hardware/virtual_link.py);
+    # socketcan: a vcan device per bus (`ip link add dev vcan0 type vcan`), where the kernel has them.
+    interface: Literal["udp_multicast", "socketcan"] = "udp_multicast"
+    udp_group: str = "239.74.163.2"  # an administratively scoped IPv4 multicast group (239/8)
+    vcan_channels: dict[str, str] = field(default_factory=dict)  # socketcan: bus -> device (default v<bus>)
+    # SCHED_FIFO priority of the robot's process (0: normal). The real robot's physics never
+    # falls behind; a simulated one that shares the cores with the controller does, and its late
+    # replies look like silent drives. Below the loop's `realtime.fifo_priority`, when permitted.
+    fifo_priority: int = 0
 
     def check(self) -> list[tuple[str, str]]:
         out = [] if 0.0 <= self.drop_rate < 1.0 else [("drop_rate", f"must be in [0, 1), got {self.drop_rate}")]
@@ -200,7 +210,24 @@ class VirtualConfig:
                 + _within("encoder_rate_ms", self.encoder_rate_ms, 1, 100, "ms")
                 + _within("heartbeat_rate_ms", self.heartbeat_rate_ms, 1, 1000, "ms")
                 + _within("plant_time_step", self.plant_time_step, 1e-5, 0.005, "s")
-                + _within("seed", self.seed, 0, 2**32 - 1, ""))
+                + _within("seed", self.seed, 0, 2**32 - 1, "")
+                + _within("fifo_priority", self.fifo_priority, 0, 98, "(0: normal)")
+                + ([] if self.udp_group.startswith("239.") and self.udp_group.count(".") == 3
+                   else [("udp_group", "must be an IPv4 group in 239.0.0.0/8, e.g. 239.74.163.2")]))
+
+
+@dataclass
+class HostControllerConfig:
+    """Which controller runs on the robot's clock, and how (`controller:` of the hardware config)."""
+
+    # The driving-stepping controller of Figure 5.1 (planner, footstep planner, MPC, WBIC, wheel
+    # controller) behind the arbiter; false: stand/hold and the estimators only.
+    locomotion: bool = False
+    shadow_estimator: bool = True  # the second estimator beside the selected one (diagnostics only)
+    # The MPC beside the 500 Hz loop (thesis 5.5: 80 Hz in parallel with the WBIC): "process", a
+    # worker process; "thread", a thread (the GIL: see control/mpc_async.py); "sync", inside the
+    # loop's tick as in simulation.
+    mpc_execution: Literal["process", "thread", "sync"] = "process"
 
 
 @dataclass
@@ -240,6 +267,7 @@ class HardwareConfig:
     realtime: RealtimeConfig = field(default_factory=RealtimeConfig)  # scheduling of the loop (robot only)
     # Faults injected on purpose (virtual bus only), e.g. [{kind: nan_command, t: 1.0, joint: FR_knee}].
     faults: list[InjectedFault] = field(default_factory=list)
+    controller: HostControllerConfig = field(default_factory=HostControllerConfig)
 
     def check(self) -> list[tuple[str, str]]:
         out = (_within("loop_rate_hz", self.loop_rate_hz, 50.0, 2000.0, "Hz")
@@ -269,6 +297,23 @@ class HardwareConfig:
 
     def ranges_of(self, joint: JointConfig) -> MotorRanges:
         return (joint.ranges or self.motor_ranges).ranges()
+
+
+@dataclass
+class RunTimeline:
+    """`hybrid-drake hardware CONFIG --commands FILE`: a run's user commands (and the controller
+    they need) kept apart from the robot's configuration; they replace the config's sections."""
+
+    commands: list[CommandEntry]
+    controller: HostControllerConfig | None = None
+
+
+def with_timeline(cfg: HardwareConfig, path: str | Path) -> HardwareConfig:
+    """`cfg` with the `commands` (and `controller`, if given) of the timeline file at `path`."""
+    import dataclasses
+
+    timeline = load_file(RunTimeline, path)
+    return dataclasses.replace(cfg, commands=timeline.commands, controller=timeline.controller or cfg.controller)
 
 
 def check_against_model(cfg: HardwareConfig, path: str | Path, joint_names: list[str],

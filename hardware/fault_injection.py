@@ -95,8 +95,7 @@ class HostGone(BusOff):
         pass
 
 
-def apply_robot_faults(faults: list[InjectedFault], done: np.ndarray, t: float, vrobot, prefix: str,
-                       host_buses: dict) -> None:
+def apply_robot_faults(faults: list[InjectedFault], done: np.ndarray, t: float, vrobot, host_buses: dict) -> None:
     """Robot-side and bus faults due by loop time `t` (each once; `done` marks those applied).
     `host_buses` is the host's own dict of buses: bus_off and host_gone replace entries in it."""
     for k, f in enumerate(faults):
@@ -111,9 +110,4 @@ def apply_robot_faults(faults: list[InjectedFault], done: np.ndarray, t: float, 
         elif f.kind == "silent":
             vrobot.silence(f.joint)
         elif f.kind == "garbage":
-            bus = can.Bus(interface="virtual", channel=f"{prefix}-{f.bus}")
-            try:
-                for arb, data in GARBAGE:
-                    bus.send(can.Message(arbitration_id=arb, data=data, is_extended_id=False))
-            finally:
-                bus.shutdown()
+            vrobot.send_garbage(f.bus, list(GARBAGE))

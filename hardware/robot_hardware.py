@@ -64,6 +64,7 @@ class Status:
     wheel_gains_damped: bool = False
     estop: bool = False  # latched by the e-stop input; only a restart clears it
     estop_sent: bool = False  # the ODrives' own Estop went out
+    wheel_kd_sent: tuple[float, ...] = ()  # the ODrives' velocity gains last sent (joint side)
 
     def __deepcopy__(self, memo) -> Status:
         return dataclasses.replace(self, faults=list(self.faults))  # Faults are immutable
@@ -90,6 +91,10 @@ class RobotHardware(LeafSystem):
     Input ports:
       joint_desired_state (32): desired joint positions (16) then velocities (16), leg-major.
       joint_feedforward_torque (16): N m, added to the drives' PD.
+      joint_gains (32, optional): kp (16) then kd (16) the behaviour wants (the arbiter's), limited
+        to the config's gains; unconnected: the config's gains. Legs: every frame carries them;
+        wheels: kd is the ODrive's velocity gain, sent when it changes (the kp slot, the
+        velocity integrator of stand/hold, is not carried: the ODrives run with none).
       estop (1, optional): > 0.5 latches the e-stop (damping, then out of motor mode).
     Output ports (from state, updated at `loop_rate_hz`):
       imu_orientation (4), imu_angular_velocity (3), imu_linear_acceleration (3),
@@ -116,6 +121,7 @@ class RobotHardware(LeafSystem):
         self._wheel_slot = {int(i): k for k, i in enumerate(self._wheel)}
         self._desired = self.DeclareVectorInputPort("joint_desired_state", ROBOT_INPUTS["joint_desired_state"])
         self._ff = self.DeclareVectorInputPort("joint_feedforward_torque", ROBOT_INPUTS["joint_feedforward_torque"])
+        self._gains = self.DeclareVectorInputPort("joint_gains", 32)
         self._estop = self.DeclareVectorInputPort("estop", 1)
         sensors0 = np.zeros(N_SENSORS)
         sensors0[SLICES["imu_orientation"]] = [1.0, 0.0, 0.0, 0.0]
@@ -146,7 +152,7 @@ class RobotHardware(LeafSystem):
         if imu is not None:
             self._store_imu(sensors, imu)
             heard[-1] = t0
-        status = Status(mode=Mode.RUN, t_start=t0)
+        status = Status(mode=Mode.RUN, t_start=t0, wheel_kd_sent=tuple(self.limits.kd[self._wheel]))
         context.get_mutable_abstract_state(self._status).set_value(status)
 
     @property
@@ -321,7 +327,7 @@ class RobotHardware(LeafSystem):
             if cmd is not None:
                 out, clamped = self.drives.command_frames(*cmd)
                 cnt[C["protocol_clamps"]] += clamped
-                return out
+                return self._wheel_gain_changes(st, cmd[4]) + out
         frames: list[Frame] = []
         if st.mode is not Mode.RUN:
             if st.estop and not st.estop_sent:
@@ -337,12 +343,30 @@ class RobotHardware(LeafSystem):
             out = [f for i, f in enumerate(out) if not self.drives.is_wheel[i]]
         return frames + out
 
+    def _wheel_gain_changes(self, st: Status, kd: np.ndarray) -> list[Frame]:
+        """Set_Vel_Gains to the wheels whose commanded velocity gain differs from the one sent."""
+        frames: list[Frame] = []
+        for k, i in enumerate(self._wheel):
+            if abs(kd[i] - st.wheel_kd_sent[k]) > 1e-9:
+                frames += self.drives.wheel_gain_frames(int(i), float(kd[i]))
+        if frames:
+            st.wheel_kd_sent = tuple(kd[self._wheel])
+        return frames
+
     def _limited_command(self, context: Context, st: Status, t: float, q_meas: np.ndarray,
                          cnt: np.ndarray) -> tuple[np.ndarray, ...] | None:
         """The controller's command, limited; None (and a latched fault) if any value is not finite."""
         desired = self._desired.Eval(context)
         ff = self._ff.Eval(context)
         bad = nonfinite_fields(self._names, desired, ff)
+        if self._gains.HasValue(context):
+            gains = self._gains.Eval(context)
+            kp = np.where(self.drives.is_wheel, 0.0, gains[:16])  # wheels: velocity mode, no position loop
+            kd = gains[16:]
+            bad += [f"{self._names[i]} {f}={x[i]}" for x, f in ((kp, "kp"), (kd, "kd"))
+                    for i in np.flatnonzero(~np.isfinite(x))]
+        else:
+            kp, kd = self.limits.kp, self.limits.kd
         if bad:
             more = f" (+{len(bad) - 3} more)" if len(bad) > 3 else ""
             self._damp(st, t, f"non-finite command: {', '.join(bad[:3])}{more}")
@@ -350,7 +374,7 @@ class RobotHardware(LeafSystem):
         e = self.cfg.safety.max_position_error
         q_d = np.where(self.drives.is_wheel, desired[:16], np.clip(desired[:16], q_meas - e, q_meas + e))
         n = int(np.count_nonzero(q_d != desired[:16]))
-        cmd, m = limit_command(self.limits, q_d, desired[16:], ff, self.limits.kp, self.limits.kd)
+        cmd, m = limit_command(self.limits, q_d, desired[16:], ff, kp, kd)
         cnt[C["limit_clamps"]] += n + m
         return cmd
 

@@ -279,10 +279,15 @@ class EmulatedDrives(LeafSystem):
 class VirtualRobot:
     """The simulated robot: plant + sensors + emulated drives, on virtual channels `<prefix>-<bus>`."""
 
-    def __init__(self, cfg: HardwareConfig, robot: RobotModel, prefix: str):
+    def __init__(self, cfg: HardwareConfig, robot: RobotModel, prefix: str, buses: dict | None = None,
+                 imu: SimulatedImu | None = None):
+        """`buses` (default: python-can virtual channels `<prefix>-<bus>`, the lock-step form) and
+        `imu` (default: a SimulatedImu the host polls in the same process) are the robot's ends of
+        the links; the separate-process form (virtual_process.py) passes its own."""
         self.cfg, self.robot, self.prefix = cfg, robot, prefix
-        self.buses = {name: can.Bus(interface="virtual", channel=f"{prefix}-{name}") for name in cfg.buses}
-        self.imu = SimulatedImu()
+        self.buses = buses if buses is not None else {
+            name: can.Bus(interface="virtual", channel=f"{prefix}-{name}") for name in cfg.buses}
+        self.imu = imu if imu is not None else SimulatedImu()
         ctrl = load_controller_config(robot.name)
         builder = DiagramBuilder()
         plant, scene_graph, instance = add_plant(builder, PlantConfig(time_step=cfg.virtual.plant_time_step), robot)
@@ -344,6 +349,18 @@ class VirtualRobot:
         s = ctx.get_mutable_abstract_state(0).get_mutable_value()
         names = [j.joint for j in self.drives.joints] + ["imu"]
         s.silent[names.index(name)] = True
+
+    def send_garbage(self, bus: str, frames: list[tuple[int, bytes]]) -> None:
+        """Fault injection: frames no drive would send, onto `bus` towards the host."""
+        for arb, data in frames:
+            self.buses[bus].send(can.Message(arbitration_id=arb, data=data, is_extended_id=False))
+
+    def summary(self) -> dict:
+        """The run summary's `virtual` section."""
+        s = self.drive_states()
+        return {"replies": s.replies, "dropped": s.dropped, "received": s.received, "malformed": s.malformed,
+                "base_xyz": self.base_position().round(4).tolist(),
+                "active_drives": [n for n, a in self.active().items() if a]}
 
     def drive_states(self) -> DriveStates:
         return self._states()

@@ -67,3 +67,8 @@ virtual:
   torque_noise: 0.05
   plant_time_step: 0.001      # s, 1 kHz
   seed: 0
+  # --bus virtual: the robot's own process, its CAN links (udp_multicast here; socketcan on
+  # vcan0..3 where the kernel has vcan) and its priority: the physics (~0.75 s CPU per second)
+  # must not fall behind the controller it serves, or its late replies trip the watchdog.
+  interface: udp_multicast
+  fifo_priority: 70

@@ -347,7 +347,9 @@ class PortParityTest(unittest.TestCase):
         self.assertEqual(hw_out, {n: p.size() for n, p in sim_ports.items()})
         self.assertEqual(hw_out, ROBOT_OUTPUTS)
         hw_in = {hw.get_input_port(i).get_name(): hw.get_input_port(i).size() for i in range(hw.num_input_ports())}
-        self.assertEqual({k: v for k, v in hw_in.items() if k != "estop"}, ROBOT_INPUTS)
+        # joint_gains: the arbiter's per-behaviour kp/kd, as the simulation's DriveGains takes them.
+        self.assertEqual({k: v for k, v in hw_in.items() if k != "estop"}, {**ROBOT_INPUTS, "joint_gains": 32})
+        self.assertEqual(hw_in["joint_gains"], ctrl_out_size(station, "joint_gains"))
         self.assertEqual(plant.get_desired_state_input_port(instance).size(), ROBOT_INPUTS["joint_desired_state"])
         self.assertEqual(plant.get_actuation_input_port(instance).size(), ROBOT_INPUTS["joint_feedforward_torque"])
         ctrl = station.controller.diagram
@@ -367,6 +369,17 @@ class PortParityTest(unittest.TestCase):
                 bus.shutdown()
 
 
+def ctrl_out_size(station, name: str) -> int:
+    return station.controller.diagram.GetOutputPort(name).size()
+
+
+def fast_path(folder: str) -> Path:
+    """The bundled config, unpaced (realtime_rate 0), in `folder`."""
+    fast = Path(folder) / "fast.yaml"
+    fast.write_text(bundled_config_path().read_text().replace("realtime_rate: 1.0", "realtime_rate: 0.0"))
+    return fast
+
+
 class CliAndBenchTest(unittest.TestCase):
     def test_cli_entry_point(self):
         with tempfile.TemporaryDirectory() as d:
@@ -379,6 +392,10 @@ class CliAndBenchTest(unittest.TestCase):
             self.assertIn("loop_rate", err.getvalue())
             with contextlib.redirect_stderr(io.StringIO()):
                 self.assertEqual(run_hardware(str(bundled_config_path()), "bogus", 0.2), 2)
+            err = io.StringIO()
+            with contextlib.redirect_stderr(err):
+                self.assertEqual(run_hardware(str(fast_path(d)), "virtual", 0.2), 2)  # its own clock: real time
+            self.assertIn("realtime_rate", err.getvalue())
             sim_imu = Path(d) / "sim_imu.yaml"
             text = bundled_config_path().read_text()
             sim_imu.write_text(text.replace("driver: microstrain_mip", "driver: simulated"))
@@ -386,11 +403,10 @@ class CliAndBenchTest(unittest.TestCase):
             with contextlib.redirect_stderr(err):
                 self.assertEqual(run_hardware(str(sim_imu), None, 0.2), 2)  # no simulated IMU on the robot
             self.assertIn("imu.driver", err.getvalue())
-            fast = Path(d) / "fast.yaml"
-            fast.write_text(bundled_config_path().read_text().replace("realtime_rate: 1.0", "realtime_rate: 0.0"))
+            fast = fast_path(d)
             out = io.StringIO()
             with contextlib.redirect_stdout(out):
-                code = run_hardware(str(fast), "virtual", 0.3)
+                code = run_hardware(str(fast), "virtual-lockstep", 0.3)  # unpaced: in-process only
             self.assertEqual(code, 0, out.getvalue())
             self.assertIn("frames:", out.getvalue())
             self.assertIn("faults: 0", out.getvalue())

@@ -78,7 +78,7 @@ def _cmd_hardware(args: argparse.Namespace) -> int:
     except ImportError as err:
         print(f"hardware support is not available: {err}", file=sys.stderr)
         return EXIT_BAD_INPUT
-    return run_hardware(args.config, args.bus, args.duration)
+    return run_hardware(args.config, args.bus, args.duration, args.commands)
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
@@ -126,8 +126,14 @@ def build_parser() -> argparse.ArgumentParser:
 
     hw = sub.add_parser("hardware", help="run the controller on the robot over CAN")
     hw.add_argument("config", help="hardware/<robot>.yaml")
-    hw.add_argument("--bus", choices=["virtual"], default=None, help="run against a simulated robot on a virtual bus")
+    hw.add_argument("--bus", choices=["virtual", "virtual-lockstep"], default=None,
+                    help="run against a simulated robot: `virtual` in its own process over CAN (udp_multicast "
+                         "or vcan), on the robot's clock; `virtual-lockstep` in this process, stepped with the "
+                         "loop (deterministic, for tests)")
     hw.add_argument("--duration", type=float, default=None, help="stop after S seconds")
+    hw.add_argument("--commands", metavar="FILE", default=None,
+                    help="a run's timeline: `commands:` (scenario format) and optionally `controller:` "
+                         "(e.g. locomotion: true), replacing the config's; e.g. hardware/trot_then_drive.yaml")
     hw.set_defaults(func=_cmd_hardware)
 
     diagram = sub.add_parser("diagram", help="write the assembled diagram as a Graphviz SVG")

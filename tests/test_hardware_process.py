@@ -1,0 +1,99 @@
+"""`--bus virtual`: the simulated robot in its own process, over CAN links that cross processes.
+
+These runs are in real time (the robot keeps its own clock), so their timeouts are widened: a
+loaded test machine must not trip the watchdog before the event under test does.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+import unittest
+
+import can
+
+from hybrid_drake.diagrams.hardware import run_session
+from hybrid_drake.hardware.config import bundled_config_path, load_hardware_config
+from hybrid_drake.hardware.virtual_link import LinkSpec, new_link_spec, open_side
+
+CFG = load_hardware_config(bundled_config_path())
+
+
+def patient(cfg=CFG, **safety):
+    """Deadlines and timeouts far beyond what a loaded machine's hiccups reach."""
+    s = dataclasses.replace(cfg.safety, max_missed_deadlines=1000, motor_timeout=0.2, imu_timeout=0.2,
+                            odrive_watchdog_timeout=0.5, mini_cheetah_can_timeout=0.5, **safety)
+    return dataclasses.replace(cfg, safety=s)
+
+
+def drain(bus, wait: float = 0.5) -> list[can.Message]:
+    out, end = [], time.monotonic() + wait
+    while time.monotonic() < end:
+        msg = bus.recv(0.01)
+        if msg is not None:
+            out.append(msg)
+    return out
+
+
+class LinkTest(unittest.TestCase):
+    def test_each_side_hears_the_other_and_never_itself(self):
+        spec = new_link_spec(CFG.virtual, list(CFG.buses))
+        self.assertEqual(spec.interface, "udp_multicast")
+        host, robot, sniffer = open_side(spec, "host"), open_side(spec, "robot"), open_side(spec, "sniffer")
+        try:
+            host["can1"].send(can.Message(arbitration_id=1, data=b"\x01\x02", is_extended_id=False))
+            robot["can1"].send(can.Message(arbitration_id=0, data=b"\x03", is_extended_id=False))
+            self.assertEqual([bytes(m.data) for m in drain(robot["can1"])], [b"\x01\x02"])
+            self.assertEqual([bytes(m.data) for m in drain(host["can1"])], [b"\x03"])
+            self.assertEqual(sorted(bytes(m.data) for m in drain(sniffer["can1"])), [b"\x01\x02", b"\x03"])
+            self.assertEqual(drain(host["can0"], 0.1) + drain(robot["can0"], 0.1), [])  # another bus
+        finally:
+            for side in (host, robot, sniffer):
+                for b in side.values():
+                    b.shutdown()
+
+    def test_ports_of_two_buses_never_meet(self):
+        spec = LinkSpec("udp_multicast", ("a", "b"), base_port=40000)
+        self.assertEqual((spec.ports("a"), spec.ports("b")), ((40000, 40001), (40002, 40003)))
+
+
+class SeparateProcessTest(unittest.TestCase):
+    def test_stands_up_and_ends_with_every_drive_out_of_motor_mode(self):
+        s = run_session(patient(), "virtual", 1.5)
+        self.assertTrue(s["startup"]["ok"], s["faults"])
+        self.assertEqual(s["bus"], "virtual")
+        self.assertEqual(s["stop"]["kind"], "end", s["faults"])
+        self.assertGreater(s["loop"]["imu_samples"], 100)  # MIP packets, parsed by the robot's driver
+        v = s["virtual"]
+        self.assertEqual(v["process"], "separate")
+        self.assertEqual(v["active_drives"], [])
+        self.assertGreater(v["received"], 16 * 500)
+
+    def test_a_robot_process_that_dies_looks_like_silent_drives_and_the_host_goes_safe(self):
+        killed = {}
+
+        def on_tick(t, run):
+            if t >= 1.0 and not killed:
+                killed["t"] = t
+                run.vrobot.kill()
+
+        s = run_session(patient(), "virtual", 3.0, on_tick=on_tick)
+        self.assertTrue(s["startup"]["ok"], s["faults"])
+        self.assertTrue(killed)
+        first = s["faults"][0]
+        self.assertGreaterEqual(first["t"], killed["t"], s["faults"])
+        self.assertLess(first["t"], killed["t"] + 0.3)  # motor_timeout 0.2 s
+        self.assertIn("silent > 200 ms", first["cause"])
+        self.assertIn("imu", first["cause"])
+        self.assertEqual((s["loop"]["final_mode"], s["stop"]["kind"], s["stop"]["exit_code"]), ("OFF", "fault", 1))
+        self.assertTrue(s["virtual"]["died"])
+
+    def test_needs_real_time(self):
+        from hybrid_drake.config.typed_yaml import ConfigError
+
+        with self.assertRaises(ConfigError):
+            run_session(CFG, "virtual", 0.1, realtime_rate=0.0)
+
+
+if __name__ == "__main__":
+    unittest.main()
