@@ -35,6 +35,7 @@ from hybrid_drake.hardware.realtime import realtime
 from hybrid_drake.hardware.robot_hardware import RobotHardware, loop_timing
 from hybrid_drake.hardware.safety import JointLimits, Mode
 from hybrid_drake.hardware.session import (
+    GcSlot,
     LoopClock,
     close_buses,
     new_virtual_prefix,
@@ -87,7 +88,10 @@ def build_hardware_diagram(cfg: HardwareConfig, robot: RobotModel, limits: Joint
     if not (np.array_equal(limits.kp, kp) and np.array_equal(limits.kd, kd)):
         raise ValueError("limits carry other joint gains than the controller config's `gains`")
     builder = DiagramBuilder()
-    hw = builder.AddNamedSystem("robot_hardware", RobotHardware(cfg, limits, buses, imu, clock or time.perf_counter))
+    chain_end = (STAGES["arbiter"] + 0.5) * ctrl.rates.event_stagger_s  # after the arbiter's stage
+    hw = builder.AddNamedSystem("robot_hardware", RobotHardware(
+        cfg, limits, buses, imu, clock or time.perf_counter, chain_end_s=chain_end or None,
+        cpu_clock=getattr(clock, "cpu", time.thread_time)))
     c = cfg.controller
     mpc = None
     if c.locomotion and c.mpc_execution != "sync":
@@ -290,9 +294,12 @@ def _loop(cfg, station: HardwareStation, start, vrobot, clock, duration, on_tick
     offset = vrobot.time if lockstep else 0.0
     handle = RunHandle(station, context, vrobot)
     injected = np.zeros(len(cfg.faults), bool)
+    gc_slot = GcSlot(1.0 / cfg.loop_rate_hz, hw.chain_end_s) if hw.chain_end_s else None
 
     def monitor(ctx):
         t = ctx.get_time()
+        if gc_slot is not None:
+            gc_slot.maybe_collect(t)
         if vrobot is not None:
             apply_robot_faults(cfg.faults, injected, t, vrobot, hw.buses)
         if lockstep:
@@ -312,9 +319,11 @@ def _loop(cfg, station: HardwareStation, start, vrobot, clock, duration, on_tick
     simulator.set_target_realtime_rate(0.0 if lockstep else cfg.realtime_rate)
     error: StopReason | None = None
     # Everything built so far is long-lived: keep the cyclic GC from walking it every few
-    # ticks (those walks were the loop's worst stalls, up to 5 ms).
+    # ticks (those walks were the loop's worst stalls, up to 5 ms); collections only in GcSlot's.
     gc.collect()
     gc.freeze()
+    if gc_slot is not None:
+        gc.disable()
     try:
         simulator.Initialize()
         simulator.ResetStatistics()  # Drake's real-time pacing starts here
@@ -324,6 +333,7 @@ def _loop(cfg, station: HardwareStation, start, vrobot, clock, duration, on_tick
     except BaseException as err:  # noqa: BLE001 (every way out goes through the shutdown)
         error = exception_reason(err, context.get_time())
     finally:
+        gc.enable()
         gc.unfreeze()
     t = context.get_time()
     st = hw.status(hw_context)
@@ -348,6 +358,8 @@ def _loop(cfg, station: HardwareStation, start, vrobot, clock, duration, on_tick
                "send_errors": int(c["send_errors"]), "imu_samples": int(c["imu_samples"]),
                "final_mode": st.mode.name, "interrupted": reason.kind in ("signal", "exception", "bus")}
     frames = [int(c["frames_sent"]), int(c["frames_received"]), int(c["malformed"])]
+    if gc_slot is not None:
+        summary["gc"] = gc_slot.summary()
     if station.mpc_async is not None:
         summary["mpc"] = {"execution": station.mpc_async.worker.mode,
                           **station.mpc_async.stats(station.mpc_async.GetMyContextFromRoot(context))}
@@ -366,7 +378,18 @@ def format_summary(s: dict) -> str:
         t = s["timing"]
         lines.append(f"loop period (nominal {t['nominal_ms']:.3f} ms): p50 {t['p50_ms']:.3f} ms, "
                      f"p99 {t['p99_ms']:.3f} ms, max {t['max_ms']:.3f} ms, jitter (std) {t['jitter_std_ms']:.3f} ms, "
-                     f"{t['deadline_misses']} deadline misses")
+                     f"{t['deadline_misses']} deadline misses ({t['misses_per_min']:.0f} per minute)")
+        if "tick_cpu_p50_ms" in t:
+            lines.append(f"tick (sensors to joint command): CPU p50 {t['tick_cpu_p50_ms']:.3f} ms, "
+                         f"p99 {t['tick_cpu_p99_ms']:.3f} ms, max {t['tick_cpu_max_ms']:.3f} ms; span p50 "
+                         f"{t['tick_span_p50_ms']:.3f} ms, p99 {t['tick_span_p99_ms']:.3f} ms, "
+                         f"max {t['tick_span_max_ms']:.3f} ms")
+    if "mpc" in s.get("loop", {}):
+        m = s["loop"]["mpc"]
+        lines.append(f"MPC ({m['execution']}): {m['submitted']:.0f} solves, {m['late']:.0f} late, "
+                     f"{m['failed']:.0f} failed, solve {m['solve_ms_mean']:.2f} ms mean; solution age at use "
+                     f"p50 {m['age_p50_ms'] or 0:.1f} ms, p99 {m['age_p99_ms'] or 0:.1f} ms, "
+                     f"max {m['age_max_ms']:.1f} ms")
     if "virtual" in s:
         v = s["virtual"]
         lines.append(f"virtual robot: {v['replies']} replies, {v['dropped']} dropped, "

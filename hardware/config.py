@@ -158,7 +158,8 @@ class SafetyConfig:
         out = (_within("motor_timeout", self.motor_timeout, 0.0, 1.0, "s", lo_open=True)
                + _within("imu_timeout", self.imu_timeout, 0.0, 1.0, "s", lo_open=True)
                + _within("startup_timeout", self.startup_timeout, 0.0, 10.0, "s", lo_open=True)
-               + _within("max_missed_deadlines", self.max_missed_deadlines, 1, 1000, "ticks")
+               # Up to 10^6: timing-budget runs (app/hardware_bench.py) count misses without stopping.
+               + _within("max_missed_deadlines", self.max_missed_deadlines, 1, 1_000_000, "ticks")
                + _within("deadline_slack", self.deadline_slack, 0.0, 100.0, "periods", lo_open=True)
                + _within("damping_kd", self.damping_kd, 0.0, 20.0, "N m s/rad", lo_open=True)
                + _within("wheel_damping_kd", self.wheel_damping_kd, 0.0, 20.0, "N m s/rad", lo_open=True)

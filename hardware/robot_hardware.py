@@ -44,7 +44,7 @@ for _name, _n in ROBOT_OUTPUTS.items():
 N_SENSORS = _o
 COUNTERS = ("ticks", "frames_sent", "frames_received", "malformed", "limit_clamps", "protocol_clamps",
             "send_errors", "deadline_misses", "consecutive_late", "imu_samples",
-            "period_n", "period_sum", "period_sumsq", "period_max")
+            "period_n", "period_sum", "period_sumsq", "period_max", "tick_n", "tick_span_max", "tick_cpu_max")
 C = {name: i for i, name in enumerate(COUNTERS)}
 AXIS_ERROR_NAMES = {0x800: "watchdog timer expired", 0x4000: "estop requested"}  # ODrive 0.5 AxisError bits
 HIST_BIN = 1e-5  # s, loop-period histogram bin
@@ -65,6 +65,7 @@ class Status:
     estop: bool = False  # latched by the e-stop input; only a restart clears it
     estop_sent: bool = False  # the ODrives' own Estop went out
     wheel_kd_sent: tuple[float, ...] = ()  # the ODrives' velocity gains last sent (joint side)
+    cpu_start: float = 0.0  # thread CPU time at this period's tick (the tick's own measurement)
 
     def __deepcopy__(self, memo) -> Status:
         return dataclasses.replace(self, faults=list(self.faults))  # Faults are immutable
@@ -108,11 +109,15 @@ class RobotHardware(LeafSystem):
     """
 
     def __init__(self, cfg: HardwareConfig, limits: JointLimits, buses: dict[str, can.BusABC], imu: ImuDriver,
-                 clock: Callable[[], float] = time.perf_counter):
+                 clock: Callable[[], float] = time.perf_counter, chain_end_s: float | None = None,
+                 cpu_clock: Callable[[], float] = time.thread_time):
+        """`chain_end_s`: the offset after the controller's last stage of each period; an event
+        there measures the period's computation (tick_timing): its span on the loop clock from
+        this tick's start, and the loop thread's CPU time, which preemption does not inflate."""
         super().__init__()
         self.cfg, self.limits = cfg, limits
         self.drives = Drives(cfg, limits.v_max, limits.tau_max)
-        self._buses, self._imu, self._clock = buses, imu, clock
+        self._buses, self._imu, self._clock, self._cpu = buses, imu, clock, cpu_clock
         self._period = 1.0 / cfg.loop_rate_hz
         self._names = [j.joint for j in cfg.joints] + ["imu"]
         self._leg = np.flatnonzero(~self.drives.is_wheel)
@@ -129,11 +134,17 @@ class RobotHardware(LeafSystem):
         self._heard = self.DeclareDiscreteState(np.full(len(self._names), -np.inf))
         self._counters = self.DeclareDiscreteState(len(COUNTERS))
         self._hist = self.DeclareDiscreteState(HIST_BINS)
+        self._tick_hist = self.DeclareDiscreteState(2 * HIST_BINS)  # span, then CPU
         self._status = self.DeclareAbstractState(AbstractValue.Make(Status()))
         for name, s in SLICES.items():
             self.DeclareVectorOutputPort(name, s.stop - s.start, self._make_calc(s),
                                          prerequisites_of_calc={self.discrete_state_ticket(self._sensors)})
         self.DeclarePeriodicUnrestrictedUpdateEvent(self._period, 0.0, self._tick)
+        self.chain_end_s = chain_end_s
+        if chain_end_s is not None:
+            if not 0.0 < chain_end_s < self._period:
+                raise ValueError(f"chain_end_s must lie inside the period, got {chain_end_s}")
+            self.DeclarePeriodicUnrestrictedUpdateEvent(self._period, chain_end_s, self._chain_end)
 
     def _make_calc(self, s: slice):
         def calc(context: Context, out) -> None:
@@ -166,6 +177,23 @@ class RobotHardware(LeafSystem):
     def counters(self, context: Context) -> dict[str, float]:
         v = context.get_discrete_state(self._counters).get_value()
         return {name: float(v[i]) for i, name in enumerate(COUNTERS)}
+
+    def tick_histograms(self, context: Context) -> tuple[np.ndarray, np.ndarray]:
+        v = context.get_discrete_state(self._tick_hist).get_value()
+        return v[:HIST_BINS].copy(), v[HIST_BINS:].copy()
+
+    def _chain_end(self, context: Context, state: State) -> None:
+        st: Status = state.get_mutable_abstract_state(self._status).get_mutable_value()
+        if st.mode is Mode.OFF or st.last_wall is None:
+            return
+        span, cpu = self._clock() - st.last_wall, self._cpu() - st.cpu_start
+        cnt = state.get_mutable_discrete_state(self._counters).get_mutable_value()
+        hist = state.get_mutable_discrete_state(self._tick_hist).get_mutable_value()
+        cnt[C["tick_n"]] += 1
+        cnt[C["tick_span_max"]] = max(cnt[C["tick_span_max"]], span)
+        cnt[C["tick_cpu_max"]] = max(cnt[C["tick_cpu_max"]], cpu)
+        hist[min(int(span / HIST_BIN), HIST_BINS - 1)] += 1
+        hist[HIST_BINS + min(int(cpu / HIST_BIN), HIST_BINS - 1)] += 1
 
     def period_histogram(self, context: Context) -> np.ndarray:
         return context.get_discrete_state(self._hist).get_value().copy()
@@ -213,6 +241,7 @@ class RobotHardware(LeafSystem):
         t = context.get_time()
         wall = self._clock()
         st: Status = state.get_mutable_abstract_state(self._status).get_mutable_value()
+        st.cpu_start = self._cpu()
         sensors = state.get_mutable_discrete_state(self._sensors).get_mutable_value()
         heard = state.get_mutable_discrete_state(self._heard).get_mutable_value()
         cnt = state.get_mutable_discrete_state(self._counters).get_mutable_value()
@@ -380,7 +409,9 @@ class RobotHardware(LeafSystem):
 
 
 def loop_timing(hw: RobotHardware, context: Context) -> dict[str, float]:
-    """Loop period statistics from the Context: p50/p99/mean/max (ms) and jitter (std, ms)."""
+    """Loop period statistics from the Context: p50/p99/mean/max (ms) and jitter (std, ms);
+    deadline misses (and per minute of loop time); with a chain-end event, the period's
+    computation: tick_span_* (loop clock, from the tick to the last stage) and tick_cpu_*."""
     c = hw.counters(context)
     hist = hw.period_histogram(context)
     n = c["period_n"]
@@ -390,7 +421,16 @@ def loop_timing(hw: RobotHardware, context: Context) -> dict[str, float]:
     mids = (np.arange(HIST_BINS) + 0.5) * HIST_BIN
     mean = c["period_sum"] / n
     std = max(c["period_sumsq"] / n - mean * mean, 0.0) ** 0.5
+    ticks = {}
+    if c["tick_n"] > 0:
+        for name, h, top in zip(("tick_span", "tick_cpu"), hw.tick_histograms(context),
+                                (c["tick_span_max"], c["tick_cpu_max"]), strict=True):
+            p50, p99 = _percentiles(h, (0.5, 0.99))
+            ticks.update({f"{name}_p50_ms": p50, f"{name}_p99_ms": p99, f"{name}_max_ms": 1e3 * top})
+    seconds = n / hw.cfg.loop_rate_hz
     return {
+        **ticks,
+        "misses_per_min": 60.0 * c["deadline_misses"] / max(seconds, 1e-9),
         "n": int(n),
         "nominal_ms": 1e3 / hw.cfg.loop_rate_hz,
         "p50_ms": 1e3 * float(mids[np.searchsorted(cdf, 0.5)]),
@@ -400,3 +440,9 @@ def loop_timing(hw: RobotHardware, context: Context) -> dict[str, float]:
         "jitter_std_ms": 1e3 * std,
         "deadline_misses": int(c["deadline_misses"]),
     }
+
+
+def _percentiles(hist: np.ndarray, qs: tuple[float, ...]) -> list[float]:
+    """Percentiles (ms) of a HIST_BIN histogram, bin centres."""
+    cdf = np.cumsum(hist) / max(hist.sum(), 1.0)
+    return [1e3 * (float(np.searchsorted(cdf, q)) + 0.5) * HIST_BIN for q in qs]

@@ -6,6 +6,7 @@ virtual bus. Both sequences only send frames made by `Drives` and limited by `Jo
 
 from __future__ import annotations
 
+import gc
 import time
 import uuid
 from collections.abc import Callable
@@ -196,19 +197,51 @@ class LoopClock:
 
     def __init__(self) -> None:
         self.excluded = 0.0
+        self.excluded_cpu = 0.0
 
     def __call__(self) -> float:
         return time.perf_counter() - self.excluded
 
+    def cpu(self) -> float:
+        """The loop thread's CPU time without the simulated robot's."""
+        return time.thread_time() - self.excluded_cpu
+
     def run_excluded(self, fn: Callable[..., None], *args) -> None:
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.thread_time()
         try:
             fn(*args)
         finally:
             self.excluded += time.perf_counter() - t
+            self.excluded_cpu += time.thread_time() - c
 
     def pace_until(self, wall: float) -> None:
         """Sleeps until the loop clock reads `wall`."""
         remaining = wall - self()
         if remaining > 0.0:
             time.sleep(remaining)
+
+
+class GcSlot:
+    """Cyclic garbage collection outside the tick. The loop runs with the collector off (after
+    `gc.freeze()` of everything built before it): a tick makes no reference cycles (measured:
+    tests/test_hardware_timing.py), so an automatic collection would only walk live objects, at
+    a random point of some tick. Every `every_s` of loop time the young generation is collected
+    in the slot after the period's last stage, where the next tick is furthest away."""
+
+    def __init__(self, period: float, chain_end: float, every_s: float = 1.0):
+        self._period, self._chain_end, self._every = period, chain_end, every_s
+        self._next = every_s
+        self.collections, self.collected, self.max_ms = 0, 0, 0.0
+
+    def maybe_collect(self, t: float) -> None:
+        if t + 1e-9 < self._next or abs((t % self._period) - self._chain_end) > 1e-7:
+            return
+        self._next = t + self._every
+        t0 = time.perf_counter()
+        self.collected += gc.collect(0)
+        self.max_ms = max(self.max_ms, 1e3 * (time.perf_counter() - t0))
+        self.collections += 1
+
+    def summary(self) -> dict:
+        return {"collections": self.collections, "collected_objects": self.collected,
+                "max_ms": round(self.max_ms, 4)}

@@ -27,8 +27,8 @@ from hybrid_drake.hardware.virtual_link import LinkSpec, open_side
 # s to wait for the child's "ready": it imports Drake and builds the plant (3-5 s idle, far
 # more on a loaded machine); a robot that never comes up is a start-up failure, not a hang.
 READY_TIMEOUT = 120.0
-STOP_TIMEOUT = 10.0  # s for the child's summary after "stop", then it is killed
-STOP_SETTLE = 0.02  # s of robot time the child runs after "stop": the last frames get handled
+STOP_TIMEOUT = 30.0  # s for the child's summary after "stop" (it may have to catch up), then it is killed
+STOP_SETTLE = 0.02  # s of robot time the child runs past "now" after "stop": the last frames get handled
 CATCH_UP_STEPS = 5  # plant steps per advance at most, so the pipe is polled every few ms when behind
 
 
@@ -79,13 +79,13 @@ def robot_main(cfg: HardwareConfig, spec: LinkSpec, ctrl: Connection, imu_out: C
         except OSError as err:
             scheduler = f"normal (SCHED_FIFO {cfg.virtual.fifo_priority} refused: {err.strerror})"
     ctrl.send(("ready", {"time": vrobot.time, "scheduler": scheduler}))
-    wall0, t0, max_lag = time.perf_counter(), vrobot.time, 0.0
+    wall0, t0, max_lag, cpu0 = time.perf_counter(), vrobot.time, 0.0, time.process_time()
     try:
         while True:
             if ctrl.poll(0.0):
                 msg = ctrl.recv()
-                if msg[0] == "stop":  # frames still on their way (the exit frames): read them first
-                    vrobot.advance_to(vrobot.time + msg[1])
+                if msg[0] == "stop":  # catch up with the wall clock, so every frame sent is handled
+                    vrobot.advance_to(max(vrobot.time, t0 + (time.perf_counter() - wall0) * rate) + msg[1])
                     break
                 if msg[0] == "silence":
                     vrobot.silence(msg[1])
@@ -98,7 +98,9 @@ def robot_main(cfg: HardwareConfig, spec: LinkSpec, ctrl: Connection, imu_out: C
             else:
                 time.sleep(min(dt, vrobot.time + dt - target) / max(rate, 1e-9))
         ctrl.send(("stopped", {**vrobot.summary(), "scheduler": scheduler, "robot_time_s": round(vrobot.time, 4),
-                               "max_lag_ms": round(1e3 * max_lag, 3)}))
+                               "max_lag_ms": round(1e3 * max_lag, 3),
+                               "cpu_s_per_robot_s": round((time.process_time() - cpu0) / max(vrobot.time - t0, 1e-9),
+                                                          3)}))
     except (EOFError, BrokenPipeError, OSError):
         pass  # the host is gone
     finally:

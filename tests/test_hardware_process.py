@@ -21,8 +21,9 @@ CFG = load_hardware_config(bundled_config_path())
 
 def patient(cfg=CFG, **safety):
     """Deadlines and timeouts far beyond what a loaded machine's hiccups reach."""
-    s = dataclasses.replace(cfg.safety, max_missed_deadlines=1000, motor_timeout=0.2, imu_timeout=0.2,
-                            odrive_watchdog_timeout=0.5, mini_cheetah_can_timeout=0.5, **safety)
+    wide = {"max_missed_deadlines": 1000, "motor_timeout": 0.2, "imu_timeout": 0.2, "odrive_watchdog_timeout": 0.5,
+            "mini_cheetah_can_timeout": 0.5}
+    s = dataclasses.replace(cfg.safety, **{**wide, **safety})
     return dataclasses.replace(cfg, safety=s)
 
 

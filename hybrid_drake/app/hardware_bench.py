@@ -1,15 +1,28 @@
-"""Loop timing benchmark: the hardware diagram at its configured rate on the virtual bus.
+"""Loop timing benchmarks: the hardware diagram at its configured rate against the simulated robot.
 
 `run_loop_benchmark(seconds)` runs the bundled configuration against the simulated robot in
-real time (paced on the loop clock, which leaves out the simulated robot's own computation;
-see session.LoopClock) and reports the loop period's p50/p99, jitter and deadline misses.
+real time, in lock-step (paced on the loop clock, which leaves out the simulated robot's own
+computation; see session.LoopClock), and reports the loop period's p50/p99, jitter and misses.
+
+`run_timing_budget(...)` is issue 15's table: one run of the controller (stand/hold, or the full
+driving-stepping controller of a timeline file) against the robot in its own process
+(`virtual`) or in lock-step, optionally beside a CPU-bound neighbour process; the deadline
+watchdog counts misses but does not stop the run (max_missed_deadlines 10^6), so the figures
+cover the whole run: tick CPU and span p50/p99/max, period p50/p99/max, misses per minute,
+MPC solution age at use, the machine's load. `mpc_thread_interference` measures whether a thread
+would do for the MPC (the GIL).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import os
+import subprocess
+import sys
+import threading
+import time
 
-from hybrid_drake.hardware.config import bundled_config_path, load_hardware_config
+from hybrid_drake.hardware.config import bundled_config_path, load_hardware_config, with_timeline
 
 
 def run_loop_benchmark(seconds: float = 3.0, config_path: str | None = None) -> dict:
@@ -18,7 +31,7 @@ def run_loop_benchmark(seconds: float = 3.0, config_path: str | None = None) -> 
 
     cfg = load_hardware_config(config_path or bundled_config_path())
     cfg = dataclasses.replace(cfg, realtime_rate=1.0)
-    summary = run_session(cfg, True, seconds)
+    summary = run_session(cfg, "virtual-lockstep", seconds)
     t = summary.get("timing", {})
     return {
         "rate_hz": cfg.loop_rate_hz,
@@ -36,10 +49,118 @@ def run_loop_benchmark(seconds: float = 3.0, config_path: str | None = None) -> 
     }
 
 
+def run_timing_budget(seconds: float, bus: str = "virtual", commands: str | None = None,
+                      neighbour: bool = False, mpc_execution: str | None = None) -> dict:
+    """One row of the timing table (see the module docstring)."""
+    from hybrid_drake.diagrams.hardware import run_session
+
+    cfg = load_hardware_config(bundled_config_path())
+    if commands:
+        cfg = with_timeline(cfg, commands)
+    if mpc_execution:
+        cfg = dataclasses.replace(cfg, controller=dataclasses.replace(cfg.controller, mpc_execution=mpc_execution))
+    cfg = dataclasses.replace(cfg, realtime_rate=1.0,
+                              safety=dataclasses.replace(cfg.safety, max_missed_deadlines=1_000_000))
+    hog = subprocess.Popen([sys.executable, "-c", "while 1: pass"]) if neighbour else None
+    try:
+        load0 = os.getloadavg()[0]
+        summary = run_session(cfg, bus, seconds)
+    finally:
+        if hog is not None:
+            hog.kill()
+            hog.wait()
+    t, loop = summary.get("timing", {}), summary.get("loop", {})
+    keys = ("tick_cpu_p50_ms", "tick_cpu_p99_ms", "tick_cpu_max_ms", "tick_span_p50_ms", "tick_span_p99_ms",
+            "tick_span_max_ms", "p50_ms", "p99_ms", "max_ms", "deadline_misses", "misses_per_min")
+    mpc = loop.get("mpc", {})
+    return {"bus": bus, "controller": "locomotion" if cfg.controller.locomotion else "hold",
+            "mpc": mpc.get("execution", cfg.controller.mpc_execution if cfg.controller.locomotion else None),
+            "neighbour": neighbour, "load_1min_before": round(load0, 2), "load_1min_after": os.getloadavg()[0],
+            "loop_s": loop.get("duration_s"), **{k: t.get(k) for k in keys},
+            "mpc_age_p50_ms": mpc.get("age_p50_ms"), "mpc_age_p99_ms": mpc.get("age_p99_ms"),
+            "mpc_age_max_ms": mpc.get("age_max_ms"), "mpc_late": mpc.get("late"), "mpc_solves": mpc.get("submitted"),
+            "mpc_solve_ms_mean": mpc.get("solve_ms_mean"), "gc": loop.get("gc"),
+            "faults": [f["cause"][:80] for f in summary["faults"]][:3], "robot": summary.get("virtual", {}),
+            "scheduler": summary.get("realtime", {}).get("scheduler")}
+
+
+def mpc_thread_interference(seconds: float = 2.0) -> dict:
+    """How much a busy loop on the main thread slows down while a thread solves MPC problems
+    back to back: the loop's iterations per second alone and beside the solving thread, and the
+    solver's solves per second alone and beside the loop. A solver that released the GIL would
+    leave the main thread's rate near its own (on a free core)."""
+    import numpy as np
+
+    from hybrid_drake.config.locomotion_config import MpcConfig
+    from hybrid_drake.control.mpc import MpcSolver
+    from hybrid_drake.model.robot_model import RobotModel
+
+    robot = RobotModel.load("wheeled_mini_cheetah")
+    cfg = MpcConfig()
+    solver = MpcSolver(robot, cfg)
+    n = cfg.horizon_steps
+    x_ref = np.zeros((n, 12))
+    x_ref[:, 5] = robot.params.default_height
+    p_ref = np.repeat((robot.default_stance(robot.params.default_height) + robot.leg_geometry.hip_offsets)[None],
+                      n, axis=0)
+    x0 = np.concatenate([np.zeros(5), [robot.params.default_height], np.zeros(6), [-9.81]])
+    s_ref = np.ones((n, 4))
+
+    def spin(stop: threading.Event) -> float:
+        k, t0 = 0, time.perf_counter()
+        a = np.ones(12)
+        while not stop.is_set():
+            a = a * 1.0000001  # numpy work, as the loop's blocks do
+            k += 1
+        return k / (time.perf_counter() - t0)
+
+    def solve_for(stop: threading.Event, out: list) -> None:
+        k, t0 = 0, time.perf_counter()
+        while not stop.is_set():
+            solver.solve(x0, x_ref, p_ref, s_ref, 0.03)
+            k += 1
+        out.append(k / (time.perf_counter() - t0))
+
+    def timed(fn, *args):
+        stop = threading.Event()
+        timer = threading.Timer(seconds, stop.set)
+        timer.start()
+        return fn(stop, *args)
+
+    alone = timed(spin)
+    solves_alone: list = []
+    timed(solve_for, solves_alone)
+    stop = threading.Event()
+    solves_beside: list = []
+    th = threading.Thread(target=solve_for, args=(stop, solves_beside))
+    th.start()
+    threading.Timer(seconds, stop.set).start()
+    beside = spin(stop)
+    th.join()
+    return {"loop_iter_per_s_alone": alone, "loop_iter_per_s_beside_mpc_thread": beside,
+            "loop_slowdown": alone / beside, "solves_per_s_alone": solves_alone[0],
+            "solves_per_s_beside_loop": solves_beside[0], "load_1min": os.getloadavg()[0]}
+
+
 def main() -> None:
+    import argparse
     import json
 
-    print(json.dumps(run_loop_benchmark(), indent=2))
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--budget", action="store_true", help="one timing-budget row (see run_timing_budget)")
+    p.add_argument("--gil", action="store_true", help="mpc_thread_interference")
+    p.add_argument("--seconds", type=float, default=20.0)
+    p.add_argument("--bus", default="virtual")
+    p.add_argument("--commands", default=None)
+    p.add_argument("--neighbour", action="store_true")
+    p.add_argument("--mpc", default=None)
+    a = p.parse_args()
+    if a.gil:
+        print(json.dumps(mpc_thread_interference(a.seconds)))
+    elif a.budget:
+        print(json.dumps(run_timing_budget(a.seconds, a.bus, a.commands, a.neighbour, a.mpc)))
+    else:
+        print(json.dumps(run_loop_benchmark(), indent=2))
 
 
 if __name__ == "__main__":
