@@ -72,7 +72,9 @@ def add_locomotion(builder: DiagramBuilder, robot: RobotModel, cfg: ControllerCo
     builder.Connect(sensors["leg_joint_position"], footstep.GetInputPort("leg_joint_position"))
     assistant = add_assistant(builder, robot, cfg, sensors, modified_command, estimated_state, planner, footstep)
 
-    mpc = builder.AddNamedSystem("mpc", mpc or Mpc(robot, cfg.mpc, cfg.rates.mpc_hz, offset_s=STAGES["mpc"] * d))
+    if mpc is None:
+        mpc = Mpc(robot, cfg.mpc, cfg.rates.mpc_hz, offset_s=STAGES["mpc"] * d)
+    mpc = builder.AddNamedSystem("mpc", mpc)
     builder.Connect(planner.GetOutputPort("body_plan"), mpc.GetInputPort("body_plan"))
     builder.Connect(footstep.GetOutputPort("feet_plan"), mpc.GetInputPort("feet_plan"))
     builder.Connect(estimated_state, mpc.GetInputPort("estimated_state"))

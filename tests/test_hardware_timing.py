@@ -46,7 +46,10 @@ class NoAllocationTest(unittest.TestCase):
                 seen["cycles"] = gc.collect()
                 gc.enable()
 
-        cfg = dataclasses.replace(LOCO, commands=TROT)
+        # The MPC in its worker process, as on the robot: its program memo (one condensed QP per
+        # contact pattern, numpy buffers of tens of kB, least recently used dropped) is not the loop's.
+        cfg = dataclasses.replace(LOCO, commands=TROT, controller=dataclasses.replace(LOCO.controller,
+                                                                                      mpc_execution="process"))
         try:
             s = run_session(cfg, "virtual-lockstep", 3.05, realtime_rate=0.0, on_tick=on_tick)
         finally:
@@ -54,8 +57,8 @@ class NoAllocationTest(unittest.TestCase):
             gc.enable()
         self.assertEqual(s["faults"], [])
         self.assertEqual(seen["cycles"], 0)  # so the loop can run with the collector off (GcSlot)
-        # Live temporaries (~300 kB: state copies, caches) but no growth tick over tick: measured
-        # 314 kB after 250 ticks, 288 kB after 500. 4 kB over 250 ticks would be 16 B a tick.
+        # Live temporaries (state copies, caches) but no growth tick over tick: 4 kB over 250 ticks
+        # would be 16 B a tick.
         self.assertLess(seen["500"] - seen["250"], 4096, seen)
 
 
