@@ -27,12 +27,14 @@ from hybrid_drake.config.typed_yaml import ConfigError
 from hybrid_drake.control.mpc_async import MpcAsync
 from hybrid_drake.control.mpc_worker import MpcWorker
 from hybrid_drake.diagrams.controller import ControllerParts, build_controller
+from hybrid_drake.diagrams.hardware_summary import format_summary
 from hybrid_drake.diagrams.locomotion import STAGES
 from hybrid_drake.hardware.config import HardwareConfig, load_hardware_config, with_timeline
 from hybrid_drake.hardware.fault_injection import CONTROLLER_FAULTS, CommandFaults, apply_robot_faults
 from hybrid_drake.hardware.imu import ImuDriver, make_imu
+from hybrid_drake.hardware.loop_timing import loop_timing
 from hybrid_drake.hardware.realtime import realtime
-from hybrid_drake.hardware.robot_hardware import RobotHardware, loop_timing
+from hybrid_drake.hardware.robot_hardware import RobotHardware
 from hybrid_drake.hardware.safety import JointLimits, Mode
 from hybrid_drake.hardware.session import (
     GcSlot,
@@ -364,45 +366,6 @@ def _loop(cfg, station: HardwareStation, start, vrobot, clock, duration, on_tick
         summary["mpc"] = {"execution": station.mpc_async.worker.mode,
                           **station.mpc_async.stats(station.mpc_async.GetMyContextFromRoot(context))}
     return LoopResult(summary, loop_timing(hw, hw_context), faults, frames, reason, st.mode, st.estop, q_last)
-
-
-def format_summary(s: dict) -> str:
-    lines = []
-    f = s["frames"]
-    lines.append(f"frames: {f['sent']} sent, {f['received']} received, {f['malformed']} malformed")
-    if "loop" in s:
-        lp = s["loop"]
-        lines.append(f"loop: {lp['duration_s']:.3f} s, {lp['ticks']} ticks, final mode {lp['final_mode']}, "
-                     f"{lp['limit_clamps']} values limited, {lp['protocol_clamps']} clamped by the protocol")
-    if s.get("timing", {}).get("n"):
-        t = s["timing"]
-        lines.append(f"loop period (nominal {t['nominal_ms']:.3f} ms): p50 {t['p50_ms']:.3f} ms, "
-                     f"p99 {t['p99_ms']:.3f} ms, max {t['max_ms']:.3f} ms, jitter (std) {t['jitter_std_ms']:.3f} ms, "
-                     f"{t['deadline_misses']} deadline misses ({t['misses_per_min']:.0f} per minute)")
-        if "tick_cpu_p50_ms" in t:
-            lines.append(f"tick (sensors to joint command): CPU p50 {t['tick_cpu_p50_ms']:.3f} ms, "
-                         f"p99 {t['tick_cpu_p99_ms']:.3f} ms, max {t['tick_cpu_max_ms']:.3f} ms; span p50 "
-                         f"{t['tick_span_p50_ms']:.3f} ms, p99 {t['tick_span_p99_ms']:.3f} ms, "
-                         f"max {t['tick_span_max_ms']:.3f} ms")
-    if "mpc" in s.get("loop", {}):
-        m = s["loop"]["mpc"]
-        lines.append(f"MPC ({m['execution']}): {m['submitted']:.0f} solves, {m['late']:.0f} late, "
-                     f"{m['failed']:.0f} failed, solve {m['solve_ms_mean']:.2f} ms mean; solution age at use "
-                     f"p50 {m['age_p50_ms'] or 0:.1f} ms, p99 {m['age_p99_ms'] or 0:.1f} ms, "
-                     f"max {m['age_max_ms']:.1f} ms")
-    if "virtual" in s:
-        v = s["virtual"]
-        lines.append(f"virtual robot: {v['replies']} replies, {v['dropped']} dropped, "
-                     f"base after shutdown at {v['base_xyz']}, "
-                     f"drives still active: {', '.join(v['active_drives']) or 'none'}")
-    if "realtime" in s:
-        r = s["realtime"]
-        lines.append(f"realtime: {r['scheduler']}, CPUs {r['cpus']}, gc frozen: {r['gc_frozen']}")
-        lines += [f"  warning: {w}" for w in r["warnings"]]
-    lines.append(f"faults: {len(s['faults'])}")
-    lines += [f"  t={x['t']:.3f} s  {x['block']}: {x['cause']}" for x in s["faults"]]
-    lines.append(f"stopped: {s['stop']['text']}")
-    return "\n".join(lines)
 
 
 def run_hardware(config_path: str, bus: str | None, duration: float | None, commands: str | None = None) -> int:

@@ -29,47 +29,60 @@ from hybrid_drake.hardware.virtual_link import LinkSpec, open_side
 READY_TIMEOUT = 120.0
 STOP_TIMEOUT = 30.0  # s for the child's summary after "stop" (it may have to catch up), then it is killed
 STOP_SETTLE = 0.02  # s of robot time the child runs past "now" after "stop": the last frames get handled
+MAX_CATCH_UP = 1.0  # s of robot time at most that the child catches up after "stop"
 CATCH_UP_STEPS = 5  # plant steps per advance at most, so the pipe is polled every few ms when behind
 
 
 class StreamedImu(SimulatedImu):
-    """Child side: each pushed sample goes out as a MIP packet on the IMU stream."""
+    """Child side: each pushed sample goes out as a MIP packet on the IMU stream (a datagram
+    socket, non-blocking: a host that does not read loses packets, as a serial port's overflowing
+    buffer does, and never stalls the robot)."""
 
-    def __init__(self, conn: Connection):
+    def __init__(self, sock: socket.socket):
         super().__init__()
-        self._conn = conn
+        sock.setblocking(False)
+        self._sock = sock
+        self.lost = 0
 
     def push(self, sample: ImuSample) -> None:
-        self._conn.send_bytes(sample_packet(sample))
+        try:
+            self._sock.send(sample_packet(sample))
+        except BlockingIOError:
+            self.lost += 1
 
 
 class PipeStream:
     """Host side: the IMU stream as a non-blocking `read(n)` (what MicrostrainMipImu reads)."""
 
-    def __init__(self, conn: Connection):
-        self._conn = conn
+    def __init__(self, sock: socket.socket):
+        sock.setblocking(False)
+        self._sock = sock
 
     def read(self, size: int) -> bytes:
         out = b""
         try:
-            while len(out) < size and self._conn.poll(0.0):
-                out += self._conn.recv_bytes()
-        except (EOFError, OSError):  # the robot is gone: no more bytes, as from an unplugged IMU
+            while len(out) < size:
+                packet = self._sock.recv(4096)
+                if not packet:
+                    break
+                out += packet
+        except (BlockingIOError, OSError):  # nothing more; or the robot is gone (an unplugged IMU)
             pass
         return out
 
     def close(self) -> None:
-        self._conn.close()
+        self._sock.close()
 
 
-def robot_main(cfg: HardwareConfig, spec: LinkSpec, ctrl: Connection, imu_out: Connection, rate: float) -> None:
+def robot_main(cfg: HardwareConfig, spec: LinkSpec, ctrl: Connection, imu_out: socket.socket, rate: float) -> None:
     """The child: build the robot, say ready, run it in real time until told to stop (or the
     host is gone)."""
     from hybrid_drake.hardware.virtual_robot import VirtualRobot
     from hybrid_drake.model.robot_model import RobotModel
 
     buses = open_side(spec, "robot")
-    vrobot = VirtualRobot(cfg, RobotModel.load(cfg.robot), "", buses=buses, imu=StreamedImu(imu_out))
+    imu = StreamedImu(imu_out)
+    vrobot = VirtualRobot(cfg, RobotModel.load(cfg.robot), "", buses=buses, imu=imu)
     dt = cfg.virtual.plant_time_step
     scheduler = "normal"
     if cfg.virtual.fifo_priority > 0:
@@ -84,8 +97,9 @@ def robot_main(cfg: HardwareConfig, spec: LinkSpec, ctrl: Connection, imu_out: C
         while True:
             if ctrl.poll(0.0):
                 msg = ctrl.recv()
-                if msg[0] == "stop":  # catch up with the wall clock, so every frame sent is handled
-                    vrobot.advance_to(max(vrobot.time, t0 + (time.perf_counter() - wall0) * rate) + msg[1])
+                if msg[0] == "stop":  # catch up with the wall clock (a bounded time), so the last frames count
+                    now = t0 + (time.perf_counter() - wall0) * rate
+                    vrobot.advance_to(min(max(vrobot.time, now), vrobot.time + MAX_CATCH_UP) + msg[1])
                     break
                 if msg[0] == "silence":
                     vrobot.silence(msg[1])
@@ -98,7 +112,7 @@ def robot_main(cfg: HardwareConfig, spec: LinkSpec, ctrl: Connection, imu_out: C
             else:
                 time.sleep(min(dt, vrobot.time + dt - target) / max(rate, 1e-9))
         ctrl.send(("stopped", {**vrobot.summary(), "scheduler": scheduler, "robot_time_s": round(vrobot.time, 4),
-                               "max_lag_ms": round(1e3 * max_lag, 3),
+                               "max_lag_ms": round(1e3 * max_lag, 3), "imu_packets_lost": imu.lost,
                                "cpu_s_per_robot_s": round((time.process_time() - cpu0) / max(vrobot.time - t0, 1e-9),
                                                           3)}))
     except (EOFError, BrokenPipeError, OSError):
@@ -115,7 +129,7 @@ class VirtualRobotProcess:
         # process running Drake's threads, and no re-import of the caller's __main__.
         self.spec = spec
         ctrl_host, ctrl_child = socket.socketpair()
-        imu_host, imu_child = socket.socketpair()
+        imu_host, imu_child = socket.socketpair(socket.AF_UNIX, socket.SOCK_DGRAM)
         fds = (ctrl_child.fileno(), imu_child.fileno())
         self._proc = subprocess.Popen([sys.executable, "-m", "hybrid_drake.hardware.virtual_process", *map(str, fds)],
                                       pass_fds=fds, stdin=subprocess.DEVNULL,
@@ -124,7 +138,7 @@ class VirtualRobotProcess:
         imu_child.close()
         self._ctrl = Connection(ctrl_host.detach())
         self._ctrl.send((cfg, spec, rate))
-        self.imu_stream = PipeStream(Connection(imu_host.detach()))
+        self.imu_stream = PipeStream(imu_host)
         self.final: dict | None = None
 
     def wait_ready(self, timeout: float = READY_TIMEOUT) -> None:
@@ -201,7 +215,7 @@ class VirtualRobotProcess:
 def _child(ctrl_fd: int, imu_fd: int) -> None:
     ctrl = Connection(ctrl_fd)
     cfg, spec, rate = ctrl.recv()
-    robot_main(cfg, spec, ctrl, Connection(imu_fd), rate)
+    robot_main(cfg, spec, ctrl, socket.socket(fileno=imu_fd), rate)
 
 
 if __name__ == "__main__":

@@ -77,7 +77,7 @@ class ConfigFuzzTest(unittest.TestCase):
         # gains starting at 0, seed 0, host id 0, unpaced (tests), normal scheduling. Nothing else.
         legal = {f"joints[{i}].direction=-1" for i in range(16)} | {
             "realtime_rate=0", "host_id=0", "motor_ranges.kp[0]=0", "motor_ranges.kd[0]=0",
-            "realtime.fifo_priority=0"} | {
+            "realtime.fifo_priority=0", "virtual.fifo_priority=0"} | {
             f"virtual.{k}=0" for k in ("latency", "drop_rate", "position_noise", "velocity_noise", "torque_noise",
                                        "seed")}
         self.assertLessEqual(set(accepted_edges), legal)
