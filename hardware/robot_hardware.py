@@ -44,7 +44,7 @@ for _name, _n in ROBOT_OUTPUTS.items():
 N_SENSORS = _o
 COUNTERS = ("ticks", "frames_sent", "frames_received", "malformed", "limit_clamps", "protocol_clamps",
             "send_errors", "deadline_misses", "consecutive_late", "imu_samples",
-            "period_n", "period_sum", "period_sumsq", "period_max")
+            "period_n", "period_sum", "period_sumsq", "period_max", "tick_n", "tick_span_max", "tick_cpu_max")
 C = {name: i for i, name in enumerate(COUNTERS)}
 AXIS_ERROR_NAMES = {0x800: "watchdog timer expired", 0x4000: "estop requested"}  # ODrive 0.5 AxisError bits
 HIST_BIN = 1e-5  # s, loop-period histogram bin
@@ -64,6 +64,8 @@ class Status:
     wheel_gains_damped: bool = False
     estop: bool = False  # latched by the e-stop input; only a restart clears it
     estop_sent: bool = False  # the ODrives' own Estop went out
+    wheel_kd_sent: tuple[float, ...] = ()  # the ODrives' velocity gains last sent (joint side)
+    cpu_start: float = 0.0  # thread CPU time at this period's tick (the tick's own measurement)
 
     def __deepcopy__(self, memo) -> Status:
         return dataclasses.replace(self, faults=list(self.faults))  # Faults are immutable
@@ -90,6 +92,10 @@ class RobotHardware(LeafSystem):
     Input ports:
       joint_desired_state (32): desired joint positions (16) then velocities (16), leg-major.
       joint_feedforward_torque (16): N m, added to the drives' PD.
+      joint_gains (32, optional): kp (16) then kd (16) the behaviour wants (the arbiter's), limited
+        to the config's gains; unconnected: the config's gains. Legs: every frame carries them;
+        wheels: kd is the ODrive's velocity gain, sent when it changes (the kp slot, the
+        velocity integrator of stand/hold, is not carried: the ODrives run with none).
       estop (1, optional): > 0.5 latches the e-stop (damping, then out of motor mode).
     Output ports (from state, updated at `loop_rate_hz`):
       imu_orientation (4), imu_angular_velocity (3), imu_linear_acceleration (3),
@@ -103,11 +109,15 @@ class RobotHardware(LeafSystem):
     """
 
     def __init__(self, cfg: HardwareConfig, limits: JointLimits, buses: dict[str, can.BusABC], imu: ImuDriver,
-                 clock: Callable[[], float] = time.perf_counter):
+                 clock: Callable[[], float] = time.perf_counter, chain_end_s: float | None = None,
+                 cpu_clock: Callable[[], float] = time.thread_time):
+        """`chain_end_s`: the offset after the controller's last stage of each period; an event
+        there measures the period's computation (tick_timing): its span on the loop clock from
+        this tick's start, and the loop thread's CPU time, which preemption does not inflate."""
         super().__init__()
         self.cfg, self.limits = cfg, limits
         self.drives = Drives(cfg, limits.v_max, limits.tau_max)
-        self._buses, self._imu, self._clock = buses, imu, clock
+        self._buses, self._imu, self._clock, self._cpu = buses, imu, clock, cpu_clock
         self._period = 1.0 / cfg.loop_rate_hz
         self._names = [j.joint for j in cfg.joints] + ["imu"]
         self._leg = np.flatnonzero(~self.drives.is_wheel)
@@ -116,6 +126,7 @@ class RobotHardware(LeafSystem):
         self._wheel_slot = {int(i): k for k, i in enumerate(self._wheel)}
         self._desired = self.DeclareVectorInputPort("joint_desired_state", ROBOT_INPUTS["joint_desired_state"])
         self._ff = self.DeclareVectorInputPort("joint_feedforward_torque", ROBOT_INPUTS["joint_feedforward_torque"])
+        self._gains = self.DeclareVectorInputPort("joint_gains", 32)
         self._estop = self.DeclareVectorInputPort("estop", 1)
         sensors0 = np.zeros(N_SENSORS)
         sensors0[SLICES["imu_orientation"]] = [1.0, 0.0, 0.0, 0.0]
@@ -123,11 +134,17 @@ class RobotHardware(LeafSystem):
         self._heard = self.DeclareDiscreteState(np.full(len(self._names), -np.inf))
         self._counters = self.DeclareDiscreteState(len(COUNTERS))
         self._hist = self.DeclareDiscreteState(HIST_BINS)
+        self._tick_hist = self.DeclareDiscreteState(2 * HIST_BINS)  # span, then CPU
         self._status = self.DeclareAbstractState(AbstractValue.Make(Status()))
         for name, s in SLICES.items():
             self.DeclareVectorOutputPort(name, s.stop - s.start, self._make_calc(s),
                                          prerequisites_of_calc={self.discrete_state_ticket(self._sensors)})
         self.DeclarePeriodicUnrestrictedUpdateEvent(self._period, 0.0, self._tick)
+        self.chain_end_s = chain_end_s
+        if chain_end_s is not None:
+            if not 0.0 < chain_end_s < self._period:
+                raise ValueError(f"chain_end_s must lie inside the period, got {chain_end_s}")
+            self.DeclarePeriodicUnrestrictedUpdateEvent(self._period, chain_end_s, self._chain_end)
 
     def _make_calc(self, s: slice):
         def calc(context: Context, out) -> None:
@@ -146,7 +163,7 @@ class RobotHardware(LeafSystem):
         if imu is not None:
             self._store_imu(sensors, imu)
             heard[-1] = t0
-        status = Status(mode=Mode.RUN, t_start=t0)
+        status = Status(mode=Mode.RUN, t_start=t0, wheel_kd_sent=tuple(self.limits.kd[self._wheel]))
         context.get_mutable_abstract_state(self._status).set_value(status)
 
     @property
@@ -160,6 +177,23 @@ class RobotHardware(LeafSystem):
     def counters(self, context: Context) -> dict[str, float]:
         v = context.get_discrete_state(self._counters).get_value()
         return {name: float(v[i]) for i, name in enumerate(COUNTERS)}
+
+    def tick_histograms(self, context: Context) -> tuple[np.ndarray, np.ndarray]:
+        v = context.get_discrete_state(self._tick_hist).get_value()
+        return v[:HIST_BINS].copy(), v[HIST_BINS:].copy()
+
+    def _chain_end(self, context: Context, state: State) -> None:
+        st: Status = state.get_mutable_abstract_state(self._status).get_mutable_value()
+        if st.mode is Mode.OFF or st.last_wall is None:
+            return
+        span, cpu = self._clock() - st.last_wall, self._cpu() - st.cpu_start
+        cnt = state.get_mutable_discrete_state(self._counters).get_mutable_value()
+        hist = state.get_mutable_discrete_state(self._tick_hist).get_mutable_value()
+        cnt[C["tick_n"]] += 1
+        cnt[C["tick_span_max"]] = max(cnt[C["tick_span_max"]], span)
+        cnt[C["tick_cpu_max"]] = max(cnt[C["tick_cpu_max"]], cpu)
+        hist[min(int(span / HIST_BIN), HIST_BINS - 1)] += 1
+        hist[HIST_BINS + min(int(cpu / HIST_BIN), HIST_BINS - 1)] += 1
 
     def period_histogram(self, context: Context) -> np.ndarray:
         return context.get_discrete_state(self._hist).get_value().copy()
@@ -207,6 +241,7 @@ class RobotHardware(LeafSystem):
         t = context.get_time()
         wall = self._clock()
         st: Status = state.get_mutable_abstract_state(self._status).get_mutable_value()
+        st.cpu_start = self._cpu()
         sensors = state.get_mutable_discrete_state(self._sensors).get_mutable_value()
         heard = state.get_mutable_discrete_state(self._heard).get_mutable_value()
         cnt = state.get_mutable_discrete_state(self._counters).get_mutable_value()
@@ -321,7 +356,7 @@ class RobotHardware(LeafSystem):
             if cmd is not None:
                 out, clamped = self.drives.command_frames(*cmd)
                 cnt[C["protocol_clamps"]] += clamped
-                return out
+                return self._wheel_gain_changes(st, cmd[4]) + out
         frames: list[Frame] = []
         if st.mode is not Mode.RUN:
             if st.estop and not st.estop_sent:
@@ -337,12 +372,30 @@ class RobotHardware(LeafSystem):
             out = [f for i, f in enumerate(out) if not self.drives.is_wheel[i]]
         return frames + out
 
+    def _wheel_gain_changes(self, st: Status, kd: np.ndarray) -> list[Frame]:
+        """Set_Vel_Gains to the wheels whose commanded velocity gain differs from the one sent."""
+        frames: list[Frame] = []
+        for k, i in enumerate(self._wheel):
+            if abs(kd[i] - st.wheel_kd_sent[k]) > 1e-9:
+                frames += self.drives.wheel_gain_frames(int(i), float(kd[i]))
+        if frames:
+            st.wheel_kd_sent = tuple(kd[self._wheel])
+        return frames
+
     def _limited_command(self, context: Context, st: Status, t: float, q_meas: np.ndarray,
                          cnt: np.ndarray) -> tuple[np.ndarray, ...] | None:
         """The controller's command, limited; None (and a latched fault) if any value is not finite."""
         desired = self._desired.Eval(context)
         ff = self._ff.Eval(context)
         bad = nonfinite_fields(self._names, desired, ff)
+        if self._gains.HasValue(context):
+            gains = self._gains.Eval(context)
+            kp = np.where(self.drives.is_wheel, 0.0, gains[:16])  # wheels: velocity mode, no position loop
+            kd = gains[16:]
+            bad += [f"{self._names[i]} {f}={x[i]}" for x, f in ((kp, "kp"), (kd, "kd"))
+                    for i in np.flatnonzero(~np.isfinite(x))]
+        else:
+            kp, kd = self.limits.kp, self.limits.kd
         if bad:
             more = f" (+{len(bad) - 3} more)" if len(bad) > 3 else ""
             self._damp(st, t, f"non-finite command: {', '.join(bad[:3])}{more}")
@@ -350,29 +403,6 @@ class RobotHardware(LeafSystem):
         e = self.cfg.safety.max_position_error
         q_d = np.where(self.drives.is_wheel, desired[:16], np.clip(desired[:16], q_meas - e, q_meas + e))
         n = int(np.count_nonzero(q_d != desired[:16]))
-        cmd, m = limit_command(self.limits, q_d, desired[16:], ff, self.limits.kp, self.limits.kd)
+        cmd, m = limit_command(self.limits, q_d, desired[16:], ff, kp, kd)
         cnt[C["limit_clamps"]] += n + m
         return cmd
-
-
-def loop_timing(hw: RobotHardware, context: Context) -> dict[str, float]:
-    """Loop period statistics from the Context: p50/p99/mean/max (ms) and jitter (std, ms)."""
-    c = hw.counters(context)
-    hist = hw.period_histogram(context)
-    n = c["period_n"]
-    if n < 1:
-        return {"n": 0}
-    cdf = np.cumsum(hist) / hist.sum()
-    mids = (np.arange(HIST_BINS) + 0.5) * HIST_BIN
-    mean = c["period_sum"] / n
-    std = max(c["period_sumsq"] / n - mean * mean, 0.0) ** 0.5
-    return {
-        "n": int(n),
-        "nominal_ms": 1e3 / hw.cfg.loop_rate_hz,
-        "p50_ms": 1e3 * float(mids[np.searchsorted(cdf, 0.5)]),
-        "p99_ms": 1e3 * float(mids[np.searchsorted(cdf, 0.99)]),
-        "mean_ms": 1e3 * mean,
-        "max_ms": 1e3 * c["period_max"],
-        "jitter_std_ms": 1e3 * std,
-        "deadline_misses": int(c["deadline_misses"]),
-    }
