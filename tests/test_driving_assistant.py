@@ -13,6 +13,7 @@ from pydrake.systems.primitives import ConstantVectorSource
 from hybrid_drake.config.locomotion_config import AssistantConfig, PlannerConfig
 from hybrid_drake.config.scenario import GAIT_NAMES
 from hybrid_drake.model.estimated_state import POSITION, RPY, initial_estimate
+from hybrid_drake.model.kinematics import inverse_kinematics, touchdown_point
 from hybrid_drake.model.robot_model import RobotModel
 from hybrid_drake.planning.contact_planner import gait_target
 from hybrid_drake.planning.driving_assistant import (
@@ -72,7 +73,8 @@ class DynamicVariablesTest(unittest.TestCase):
         phi_c, phi_s = phase_fractions(u, self.stance_gait)
         np.testing.assert_allclose(phi_c, 1.0)
         np.testing.assert_allclose(phi_s, 0.0)
-        self.assertAlmostEqual(gait_period(u, 0.4, 0.25), 0.4)
+        self.assertAlmostEqual(gait_period(u, 0.8, 0.25, "printed"), 0.8)  # T = mean(u) T^gait
+        self.assertAlmostEqual(gait_period(u, 0.8, 0.25, "prose"), 0.25)  # highest frequency: T_minimum
 
     def test_eq_5_38_to_5_40_at_utility_zero(self):
         u = np.zeros(4)
@@ -80,11 +82,20 @@ class DynamicVariablesTest(unittest.TestCase):
         phi_c, phi_s = phase_fractions(u, self.stance_gait)
         np.testing.assert_allclose(phi_c, self.stance_gait)
         np.testing.assert_allclose(phi_s, 1.0 - self.stance_gait)
-        self.assertAlmostEqual(gait_period(u, 0.4, 0.25), 0.25)  # clamped at T_minimum
+        self.assertAlmostEqual(gait_period(u, 0.8, 0.25, "printed"), 0.25)  # clamped at T_minimum
+        self.assertAlmostEqual(gait_period(u, 0.8, 0.25, "prose"), 0.8)  # the gait's own period
+
+    def test_period_between_the_ends(self):
+        u = np.array([0.2, 0.4, 0.6, 0.8])  # mean 0.5
+        self.assertAlmostEqual(gait_period(u, 0.8, 0.25, "printed"), 0.4)
+        self.assertAlmostEqual(gait_period(u, 0.8, 0.25, "prose"), 0.4)
+        self.assertAlmostEqual(gait_period(np.full(4, 0.9), 0.8, 0.25, "prose"), 0.25)
+        self.assertIn("period_rule", [k for k, _ in AssistantConfig(period_rule="fast").check()])
 
     def test_period_never_below_minimum(self):
         for u in np.random.default_rng(0).uniform(0.0, 1.0, (200, 4)):
-            self.assertGreaterEqual(gait_period(u, 0.4, CFG.period_min), CFG.period_min)
+            for rule in ("prose", "printed"):
+                self.assertGreaterEqual(gait_period(u, 0.8, CFG.period_min, rule), CFG.period_min)
             phi_c, phi_s, period = dynamic_gait(CFG, u, self.stance_gait, 0.4)
             self.assertGreaterEqual(period, CFG.period_min)
             np.testing.assert_allclose(phi_c + phi_s, 1.0)
@@ -140,40 +151,93 @@ class SteppingHandoverTest(unittest.TestCase):
         np.testing.assert_allclose(command, np.concatenate([np.full(4, 0.06), np.zeros(12)]))
 
 
-class DrivingAssistantSystemTest(unittest.TestCase):
-    def _run(self, robot: RobotModel, t_end: float) -> np.ndarray:
-        n = 10
-        builder = DiagramBuilder()
-        system = builder.AddSystem(DrivingAssistant(CFG, PlannerConfig(), robot.leg_geometry, n, 80.0))
-        est = initial_estimate()
-        est[POSITION], est[RPY] = [0.0, 0.0, 0.32], [0.0, 0.0, 0.0]
-        _, plan = planner_tick(PlannerConfig(), n, 0.32, np.zeros(PLANNER_STATE_SIZE), np.zeros(MODIFIED_COMMAND_SIZE),
-                               est, 1 / 80, 0.0)
-        plan.v_drive = np.array([0.5, 0.0, 0.0])  # the plan drives on, the wheels stay put: a stuck robot
-        cmd = _trot_command()
-        q = np.tile([0.0, -0.8, 1.6], 4)
-        for port, value in (("estimated_state", est), ("leg_joint_position", q), ("body_plan", plan.pack()),
-                            ("modified_command", cmd)):
-            src = builder.AddSystem(ConstantVectorSource(value))
-            builder.Connect(src.get_output_port(), system.GetInputPort(port))
-        builder.ExportOutput(system.GetOutputPort("assistant_log"), "log")
-        diagram = builder.Build()
-        sim = Simulator(diagram)
-        sim.AdvanceTo(t_end)
-        return diagram.GetOutputPort("log").Eval(sim.get_context()).copy()
+def _plan_all_contact(n: int = 10) -> np.ndarray:
+    """A trot plan with every leg in contact now (what the assistant makes of utility 1)."""
+    est = initial_estimate()
+    _, plan = planner_tick(PlannerConfig(), n, 0.32, np.zeros(PLANNER_STATE_SIZE), _trot_command(), est, 1 / 80, 0.0)
+    plan.contact = np.ones(4)
+    return plan.pack()
 
+
+class LegBendTest(unittest.TestCase):
+    """Eq. 5.35 in closed form: the body moves over wheels that stay (inverse kinematics puts them),
+    and the utility sees how far each leg is bent from its stance."""
+
+    @classmethod
+    def setUpClass(cls):
+        cls.geom = RobotModel.load("wheeled_mini_cheetah").leg_geometry
+        cls.q0 = np.tile([0.0, -0.8, 1.6], 4)
+        cls.feet_b = touchdown_point(cls.geom, cls.q0.reshape(4, 3)) + cls.geom.hip_offsets
+
+    def run_ticks(self, body_path, feet_g, seconds: float = 0.4):
+        """Ticks at 80 Hz; body_path(t) -> body position (3,); feet_g(t, p) -> feet in G (4, 3) or None
+        (they move with the body). Returns the last log (17)."""
+        pcfg, plan, cmd = PlannerConfig(), _plan_all_contact(), _trot_command()
+        state, est, log = np.zeros(33), initial_estimate(), None
+        for k in range(int(seconds * 80)):
+            t = k / 80
+            est[POSITION], est[RPY] = body_path(t), 0.0
+            feet = feet_g(t, est[POSITION])
+            q = self.q0 if feet is None else inverse_kinematics(self.geom, feet - est[POSITION]
+                                                               - self.geom.hip_offsets)[0].ravel()
+            state, _, _, log = assistant_tick(CFG, pcfg, self.geom, state, est, q, plan, cmd, 10, 1 / 80, 0.06)
+        return log
+
+    def push(self, d: np.ndarray):
+        """The body moves by d within 0.1 s (then stays), the wheels stay where they were."""
+        start = np.array([0.0, 0.0, 0.32])
+        path = lambda t: start + d * min(1.0, t / 0.1)  # noqa: E731
+        return self.run_ticks(path, lambda t, p: start + self.feet_b)
+
+    def test_driving_bends_no_leg(self):
+        log = self.run_ticks(lambda t: np.array([1.5 * t, 0.0, 0.32]), lambda t, p: None, seconds=1.0)
+        np.testing.assert_allclose(log[:4], 1.0, atol=1e-9)  # body and wheels move together
+        np.testing.assert_allclose(log[8:12], 1.0)  # no swing (Eq. 5.39)
+
+    def test_push_across_costs_more_than_along(self):
+        along, across = self.push(np.array([0.03, 0.0, 0.0])), self.push(np.array([0.0, 0.03, 0.0]))
+        self.assertTrue(np.all(across[:4] < along[:4]))  # Figure 5.7 in closed loop
+        # 3 cm sideways (0.3 s later, 2.2 cm of it left after the relaxation): every leg swings ...
+        self.assertTrue(np.all(across[:4] < 0.6))
+        self.assertTrue(np.all(across[8:12] < 1.0))
+        self.assertTrue(np.all(across[4:8] > 0.4 * CFG.swing_height))  # ... and high (Eq. 5.38)
+        self.assertTrue(np.all(along[:4] > 0.9))  # 3 cm along the wheels: no swing
+        np.testing.assert_allclose(along[8:12], 1.0)
+
+    def test_stuck_wheel_only_that_leg(self):
+        start = np.array([0.0, 0.0, 0.32])
+        stuck = lambda t, p: np.vstack([start[None, :] + self.feet_b[:1], p + self.feet_b[1:]])  # noqa: E731
+        log = self.run_ticks(lambda t: start + [0.5 * t, 0.0, 0.0], stuck, seconds=0.4)
+        self.assertLess(log[0], 0.5)  # FR bent backwards by the 0.2 m the body drove on
+        self.assertGreater(log[4], 0.06)  # it swings higher than the plain gait's 6 cm
+        np.testing.assert_allclose(log[1:4], 1.0, atol=1e-6)  # the others drive on, no swing
+        np.testing.assert_allclose(log[9:12], 1.0)
+
+
+class DrivingAssistantSystemTest(unittest.TestCase):
     def test_state_in_context(self):
-        robot = RobotModel.load("wheeled_mini_cheetah")
-        a, b = self._run(robot, 0.3), self._run(robot, 0.3)
-        np.testing.assert_array_equal(a, b)
+        robot, n = RobotModel.load("wheeled_mini_cheetah"), 10
+        runs = []
+        for _ in range(2):
+            builder = DiagramBuilder()
+            system = builder.AddSystem(DrivingAssistant(CFG, PlannerConfig(), robot.leg_geometry, n, 80.0))
+            est = initial_estimate()
+            est[POSITION], est[RPY] = [0.0, 0.0, 0.32], [0.0, 0.0, 0.0]
+            for port, value in (("estimated_state", est), ("leg_joint_position", np.tile([0.0, -0.8, 1.6], 4)),
+                                ("body_plan", _plan_all_contact(n)), ("modified_command", _trot_command())):
+                src = builder.AddSystem(ConstantVectorSource(value))
+                builder.Connect(src.get_output_port(), system.GetInputPort(port))
+            builder.ExportOutput(system.GetOutputPort("assistant_log"), "log")
+            diagram = builder.Build()
+            sim = Simulator(diagram)
+            sim.AdvanceTo(0.3)
+            runs.append(diagram.GetOutputPort("log").Eval(sim.get_context()).copy())
+        np.testing.assert_array_equal(runs[0], runs[1])
+        a = runs[0]
         self.assertEqual(a.shape, (17,))
-        # The stance target runs away from the wheels at 0.5 m/s: utilities drop, swing heights rise.
-        self.assertTrue(np.all(a[:4] < 0.5))
-        self.assertTrue(np.all(a[4:8] > 0.06))
+        np.testing.assert_allclose(a[:4], 1.0)  # a robot at rest bends no leg
+        np.testing.assert_allclose(a[8:12], 1.0)
         self.assertGreaterEqual(a[16], CFG.period_min)
-        np.testing.assert_allclose(a[8:12] + a[12:16], 1.0)
-        self.assertTrue(np.all(a[8:12] < 1.0))
-        self.assertEqual(gait_target(PlannerConfig(), TROT, 0.5)[8], 0.4)
 
 
 if __name__ == "__main__":

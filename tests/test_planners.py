@@ -22,7 +22,7 @@ from hybrid_drake.planning.contact_planner import (
     leg_phases,
 )
 from hybrid_drake.planning.footstep_planner import feet_command, landing_offset, shoulders
-from hybrid_drake.planning.footstep_system import FootstepPlanner, footstep_state_size, footstep_tick
+from hybrid_drake.planning.footstep_system import _LAND, FootstepPlanner, footstep_state_size, footstep_tick
 from hybrid_drake.planning.input_modifier import MODIFIED_COMMAND_SIZE, ModifiedCommand
 from hybrid_drake.planning.plan_ports import BodyPlan, FeetPlan
 from hybrid_drake.planning.swing_trajectory import f_swing
@@ -238,6 +238,30 @@ class FootstepPlannerTest(unittest.TestCase):
         contact_plan = feet_command(FC, plan, 0.0, self.p_sh, np.ones(4), np.zeros(4), fp.p_cmd, fp.p_cmd,
                                     fp.p_cmd, np.zeros(4), np.zeros((4, 3)))
         np.testing.assert_allclose(contact_plan[1], np.tile(plan.v_drive, (4, 1)))
+
+    def test_landing_from_estimate_moves_the_target_with_the_body(self):
+        # A trot plan, then one tick with the body 5 cm to the left of where the plan has it: the swing
+        # legs' landing targets (R frame, from the planned shoulder) move by those 5 cm with the option,
+        # and not without it.
+        est = standing_estimate(self.p_sh)
+        ps, fs = np.zeros(PLANNER_STATE_SIZE), np.zeros(footstep_state_size(N))
+        assist = np.concatenate([np.full(4, FC.swing_height), np.zeros(12)])
+        cmd = command("trot")
+        for i in range(12):  # 0.15 s: one diagonal is in the first half of its swing
+            ps, plan = planner_tick(PC, N, 0.32, ps, cmd, est, 1 / 80, i / 80)
+            fs, _ = footstep_tick(FC, self.p_sh, fs, plan.pack(), est, assist, N, i / 80, 1 / 80)
+        moved = est.copy()
+        moved[1] += 0.05
+        t = 12 / 80
+        lands = []
+        for flag in (False, True):
+            cfg = FootstepConfig(landing_from_estimate=flag)
+            new, _ = footstep_tick(cfg, self.p_sh, fs, plan.pack(), moved, assist, N, t, 1 / 80)
+            lands.append(new[_LAND].reshape(4, 3))
+        swinging = plan.contact < 0.5
+        self.assertTrue(swinging.any())
+        np.testing.assert_allclose(lands[1][swinging, 1] - lands[0][swinging, 1], 0.05, atol=1e-9)
+        np.testing.assert_allclose(lands[1][swinging, 0], lands[0][swinging, 0], atol=1e-9)
 
     def test_trot_feet_touch_down_on_the_ground(self):
         outs = self.run_ticks(command("trot", drive=0.5, step=0.2), 1.5, 0.7)

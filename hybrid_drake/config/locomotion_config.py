@@ -76,6 +76,12 @@ class FootstepConfig:
     # by more than this: at start-up (the hold behaviour moves the wheels) or after a slide. Larger than
     # the errors the driving assistant corrects by rolling (5.3), so it does not hide them.
     reanchor_distance: float = 0.15  # m
+    # Where Eq. 5.23's landing offset is measured from: false, the planned shoulder (Eq. 5.29, body on
+    # the track of Eq. 5.9); true, the estimated shoulder, as Cheetah-Software places its footsteps.
+    # The track may lie up to track_distance (15 cm) from the body after a push; a step under the
+    # planned shoulder then lands beside the body, and the roll balance over it pushes the body further
+    # away (the MPC must aim the reaction forces through the CoM). See footstep_system.py.
+    landing_from_estimate: bool = False
 
     def check(self) -> list[tuple[str, str]]:
         out = _ranges(self, {"swing_height": (0.0, 0.3), "phi_apex": (0.05, 0.95), "k1": (0.0, 1.0),
@@ -200,7 +206,7 @@ class AssistantConfig:
     enabled: bool = True
     # m, sigma of Eq. 5.36 along the rolling direction: the wheel can roll an x error away (Eq. 5.37),
     # so 4 cm of it costs only 0.73 of the utility.
-    sigma_x: float = 0.05
+    sigma_x: float = 0.08
     # m, sigma across it: the wheel cannot roll sideways, so 2 cm already costs 0.61 (Figure 5.7).
     sigma_y: float = 0.02
     # s, time constant of the low-pass f of Eq. 5.35: a few WBIC settling times (~20 ms), so the
@@ -219,7 +225,11 @@ class AssistantConfig:
     swing_height: float = 0.12
     # s, T_minimum of Eq. 5.40: the cycle never gets shorter (with trot's half cycle of swing a 0.125 s
     # swing at utility 0, as long as Cheetah-Software's fastest trot swing).
-    period_min: float = 0.25
+    period_min: float = 0.4
+    # Eq. 5.40's direction (driving_assistant.py): "prose", the thesis's text (T = (1 - mean u) T^gait:
+    # high utility, high frequency; a low utility steps at the gait's own period); "printed", the
+    # equation as printed (T = mean(u) T^gait).
+    period_rule: str = "prose"
     # s: a leg whose swing of Eq. 5.39 would last less than this stays in contact (no swing at all):
     # a wheel cannot be lifted and placed in less (a 60 ms swing of 6 mm is chatter, not a step).
     min_swing_s: float = 0.06
@@ -235,4 +245,6 @@ class AssistantConfig:
                              "step_threshold": (0.0, 10.0)})
         if not self.sigma_x > self.sigma_y:
             out.append(("sigma_x", "must be > sigma_y (a wheel rolls along x, it cannot slide along y: Figure 5.7)"))
+        if self.period_rule not in ("prose", "printed"):
+            out.append(("period_rule", "must be prose or printed (Eq. 5.40, see driving_assistant.py)"))
         return out

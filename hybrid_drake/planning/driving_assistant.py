@@ -2,12 +2,19 @@
 stance-leg correction along the rolling direction (Eq. 5.37) and the dynamic swing height, phase
 fractions and gait period (Eq. 5.38-5.40), as numpy functions and the LeafSystem `DrivingAssistant`.
 
-Stance target (p_cmd^i of Eq. 5.35): the footstep planner's stance command follows the measured
-wheel every tick (footstep_system.py: the MPC's moment arms), so its error against the measured
-foot is zero by construction. The assistant therefore keeps its own target, as Eq. 5.30 defines a
-contact foot: measured at touch-down, then moved with the driving velocity v_d in G. Without
-touch-downs (pure driving) it relaxes towards the measured wheel with anchor_time_constant, so a
-slow drift is not a disturbance; a stuck wheel or a push is much faster and counts in full.
+Stance target (p_cmd^i of Eq. 5.35). Eq. 5.35 compares where the plan wants the foot relative to
+the body, R (p_cmd^i - p), with where it is, p_cur^i: the "desired robot kinematics". The footstep
+planner's stance command follows the measured wheel every tick (footstep_system.py: the MPC's moment
+arms), so against it the error would be zero by construction, and its P_ref is relative to the body
+*command*, which Eq. 5.9 lets lie up to 15 cm from the body. The assistant therefore keeps its own
+p_1^i as Eq. 5.29/5.30 define a contact foot: p_hat^i, the foot relative to the measured shoulder
+(p + R p_sh, R frame), taken at touch-down (at start for pure driving) and moved by -v_g dt while in
+contact; its target is p + R p_sh + p_hat^i. So the error is how far the leg has been bent from that
+stance: a stuck wheel (the body drives on, the wheel stays: x), a push (the body moves sideways over
+wheels that cannot roll sideways: y), a yaw torque or a turn (the shoulders turn about the body over
+the wheels: y at the front and hind legs). Driving itself moves body and wheels together and costs
+nothing, also while the body lags or leads its command (the wheels and the MPC own that). p_hat
+relaxes towards the measured foot with anchor_time_constant, so a slow drift is not a disturbance.
 
 Swinging legs: their utility is held from lift-off to touch-down (the swing's height and length
 were chosen at lift-off; lowering the apex halfway over an obstacle would defeat the swing), and
@@ -17,9 +24,15 @@ While a stepping velocity is commanded (above step_threshold) the assistant hand
 through (the table's phases and period, the footstep planner's swing height, no correction): walking
 needs its swings whatever the utility (thesis 5.3: stepping commands "force the robot to step").
 
-Eq. 5.40 as printed, T = mean(u) T^gait (>= T_minimum), is used. The thesis's prose reads the
-other way ("lower utility, lower gait frequency"); at utility 1 no leg swings (Eq. 5.39), so the
-period then only sets the MPC's horizon step.
+Eq. 5.40: as printed, T = mean(u) T^gait (>= T_minimum), the period shortens as the utility falls.
+The thesis's prose says three times the opposite: 5.3.2 "the gait frequency is increased ... according
+to the average utility", 6 "the leg utilities immediately decrease, so the driving assistant responds
+by allowing a lower gait frequency", Figure 6.3 "while driving ... a high gait frequency with the swing
+heights and durations near 0". AssistantConfig.period_rule picks one: "prose" (the default),
+T = (1 - mean(u)) T^gait (>= T_minimum), so a pushed robot steps at the gait's own rhythm (the plain
+trot's, which carries the push) instead of T_minimum's 0.125 s swings of a 12 cm apex; "printed" is
+the equation as it stands. At utility 1 no leg swings (Eq. 5.39), so the period then only sets the
+MPC's horizon step.
 """
 
 from __future__ import annotations
@@ -28,10 +41,11 @@ import numpy as np
 from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
 
 from hybrid_drake.config.locomotion_config import AssistantConfig, PlannerConfig
-from hybrid_drake.model.estimated_state import ESTIMATE_SIZE, RPY
+from hybrid_drake.model.estimated_state import ESTIMATE_SIZE, POSITION, RPY
 from hybrid_drake.model.kinematics import LegGeometry
 from hybrid_drake.model.rotations import rotation_rpy
 from hybrid_drake.planning.contact_planner import gait_target
+from hybrid_drake.planning.footstep_planner import shoulders
 from hybrid_drake.planning.footstep_system import ASSISTANT_SIZE, measured_feet
 from hybrid_drake.planning.input_modifier import MODIFIED_COMMAND_SIZE, ModifiedCommand
 from hybrid_drake.planning.plan_ports import BodyPlan
@@ -39,7 +53,7 @@ from hybrid_drake.planning.plan_ports import BodyPlan
 ASSISTANT_GAIT_SIZE = 5  # gait period T, then the stance fraction phi_c per leg (Eq. 5.39, 5.40)
 # Logged: utility (4), z_apex (4), contact phase phi_c (4), swing phase phi_cbar (4), period T.
 ASSISTANT_LOG_SIZE = 17
-# State: started, anchors (4, 3) G, filtered error (4, 3) B, held utility (4), last contact (4).
+# State: started, p_hat (4, 3) R, filtered error (4, 3) B, held utility (4), last contact (4).
 _STARTED, _ANCHOR, _ERR, _U, _CONTACT = 0, slice(1, 13), slice(13, 25), slice(25, 29), slice(29, 33)
 _STATE_SIZE = 33
 
@@ -79,15 +93,17 @@ def phase_fractions(u: np.ndarray, stance_gait: np.ndarray) -> tuple[np.ndarray,
     return stance_gait + swing_gait * u, swing_gait * (1.0 - np.asarray(u))
 
 
-def gait_period(u: np.ndarray, period_gait: float, period_min: float) -> float:
-    """Eq. 5.40: T = (sum u^i / 4) T^gait, at least T_minimum."""
-    return float(max(np.mean(u) * period_gait, period_min))
+def gait_period(u: np.ndarray, period_gait: float, period_min: float, rule: str = "prose") -> float:
+    """Eq. 5.40, at least T_minimum: "printed" T = (sum u^i / 4) T^gait; "prose" T = (1 - sum u^i / 4) T^gait,
+    the frequency rising with the utility as the thesis's text has it (module docstring)."""
+    mean = float(np.mean(u))
+    return float(max((mean if rule == "printed" else 1.0 - mean) * period_gait, period_min))
 
 
 def dynamic_gait(cfg: AssistantConfig, u: np.ndarray, stance_gait: np.ndarray,
                  period_gait: float) -> tuple[np.ndarray, np.ndarray, float]:
     """(phi_c, phi_cbar, T) of Eq. 5.39-5.40; a swing shorter than cfg.min_swing_s becomes full contact."""
-    period = gait_period(u, period_gait, cfg.period_min)
+    period = gait_period(u, period_gait, cfg.period_min, cfg.period_rule)
     stance, swing = phase_fractions(u, stance_gait)
     none = swing * period < cfg.min_swing_s
     return np.where(none, 1.0, stance), np.where(none, 0.0, swing), period
@@ -104,17 +120,19 @@ def assistant_tick(cfg: AssistantConfig, planner_cfg: PlannerConfig, geom: LegGe
     feet = measured_feet(geom, estimate, q_legs)
     s = state.copy()
     now_c = plan.contact > 0.5
+    sh = estimate[POSITION] + shoulders(geom) @ rotation_rpy(rpy).T  # the measured shoulders, G
+    rel = feet - sh
     if s[_STARTED] < 0.5:
-        s[_STARTED], s[_ANCHOR], s[_ERR], s[_U] = 1.0, feet.ravel(), 0.0, 1.0
+        s[_STARTED], s[_ANCHOR], s[_ERR], s[_U] = 1.0, rel.ravel(), 0.0, 1.0
         prev_c = now_c
     else:
         prev_c = s[_CONTACT] > 0.5
     stance = (prev_c & now_c)[:, None]
-    anchor = s[_ANCHOR].reshape(4, 3)
-    # Eq. 5.30 in G: a contact foot moves with v_d; relaxed towards the wheel (module docstring).
+    # Eq. 5.30 in R: a contact foot moves by -v_g dt; relaxed towards the measured one (module docstring).
     relax = 1.0 - np.exp(-dt / cfg.anchor_time_constant)
-    anchor = np.where(stance, anchor + plan.v_drive * dt + relax * (feet - anchor), feet)
-    raw = np.where(stance, foot_error(rpy, anchor, feet), 0.0)
+    p_hat = s[_ANCHOR].reshape(4, 3)
+    p_hat = np.where(stance, p_hat - plan.v_step * dt + relax * (rel - p_hat), rel)
+    raw = np.where(stance, foot_error(rpy, sh + p_hat, feet), 0.0)
     err = low_pass(s[_ERR].reshape(4, 3), raw, dt, cfg.filter_time_constant)
     u = np.where(now_c, leg_utility(err[:, 0], err[:, 1], cfg.sigma_x, cfg.sigma_y), s[_U])
     target = gait_target(planner_cfg, c.gait, c.gait_character)
@@ -124,7 +142,7 @@ def assistant_tick(cfg: AssistantConfig, planner_cfg: PlannerConfig, geom: LegGe
     if np.hypot(c.v_step_x, c.v_step_y) > cfg.step_threshold:  # stepping: the plain gait (module docstring)
         phi_c, phi_s, period = target[4:8], 1.0 - target[4:8], float(target[8])
         z_apex, v_assist = np.full(4, plain_swing_height), np.zeros((4, 3))
-    s[_ANCHOR], s[_ERR], s[_U], s[_CONTACT] = anchor.ravel(), err.ravel(), u, now_c
+    s[_ANCHOR], s[_ERR], s[_U], s[_CONTACT] = p_hat.ravel(), err.ravel(), u, now_c
     command_out = np.concatenate([z_apex, v_assist.ravel()])
     return s, command_out, np.concatenate([[period], phi_c]), np.concatenate([u, z_apex, phi_c, phi_s, [period]])
 
@@ -135,7 +153,7 @@ class DrivingAssistant(LeafSystem):
     Input ports:
       estimated_state (EstimatedState layout): body pose for Eq. 5.35 and the measured feet.
       leg_joint_position (12): the encoders, for the measured feet (Eq. 4.4, footstep_system.measured_feet).
-      body_plan (BodyPlan.size(N)): contact now and v_d (the stance target, Eq. 5.30).
+      body_plan (BodyPlan.size(N)): contact now and v_g (the stance target, Eq. 5.30).
       modified_command (ModifiedCommand layout): the gait and its dynamic character (phi^gait, T^gait).
     Output ports (state outputs, written by the periodic update):
       assistant_command (16): z_apex per leg (Eq. 5.38), then p_dot_assistant (4, 3) in G (Eq. 5.37),
@@ -143,7 +161,7 @@ class DrivingAssistant(LeafSystem):
       assistant_gait (5): gait period T (Eq. 5.40), then the stance fraction phi_c per leg (Eq. 5.39),
         for TrajectoryContactPlanner's input of that name.
       assistant_log (17): utilities, swing heights, phi_c, phi_cbar (4 each) and T, for logs and plots.
-    State (Context only): stance targets, the low-pass filter state, held utilities, last contact.
+    State (Context only): stance targets p_hat, the low-pass filter state, held utilities, last contact.
     """
 
     def __init__(self, cfg: AssistantConfig, planner_cfg: PlannerConfig, geom: LegGeometry, horizon_steps: int,

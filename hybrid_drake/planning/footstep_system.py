@@ -101,6 +101,8 @@ def footstep_tick(cfg: FootstepConfig, p_sh: np.ndarray, state: np.ndarray, plan
     off = landing_offsets(cfg, plan.stance_s, estimate[VELOCITY], estimate[ANGULAR_VELOCITY_G], rsh_est,
                           plan.v_step, plan.v_drive, height)
     off[:, 2] = ground - p_body[2] - rsh[:, 2]
+    if cfg.landing_from_estimate:  # from the shoulder where the body is, not where the plan has it
+        off[:, :2] += (p_est + rsh_est - p_body - rsh)[:, :2]
     moving = ~now_c & (phase < cfg.xy_finish)
     landing = np.where((moving | lift)[:, None], off, landing)
 
