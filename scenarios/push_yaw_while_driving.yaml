@@ -1,5 +1,7 @@
 # Thesis 5.3, Figure 6.3: driving at 1 m/s in trot (no stepping velocity), a yaw torque pulse
-# of 10 N m for 0.1 s on the body.
+# of 10 N m for 0.1 s on the body. The body turns over its wheels, the front and hind legs bend
+# sideways (Eq. 5.35), and the assistant steps them back under their shoulders. Landings from the
+# shoulder where the body is (footstep.landing_from_estimate, see push_while_driving.yaml).
 name: push_yaw_while_driving
 duration: 8.0
 seed: 0
@@ -8,10 +10,13 @@ disturbances:
 commands:
   - {t: 0.0, behavior: drive_step, gait: stand}
   - {t: 1.5, gait: trot, drive_velocity: [1.0, 0.0]}
-# Issue #11 asks for corrective side steps (swings > 0) here. They do not happen: on four wheels
-# the push costs the legs little utility (min 0.89 lateral, 0.70 yaw; a swing needs about 0.68)
-# and the robot rides it out on its wheels. min_swings is therefore left out on purpose, not met.
+controller:
+  footstep: {landing_from_estimate: true}
+# Measured (issue #11): 7 corrective steps, cross-track error at most 0.023 m, 0.016 m from 2 s
+# after the pulse.
 expect:
   fell: false
-  max_recovered_track_error_m: 0.15   # back within 0.15 m of the commanded path 2 s after the push
+  min_swings: 2
+  max_track_error_m: 0.15
+  max_recovered_track_error_m: 0.05   # back on the commanded path within 2 s of the pulse
   max_faults: 0

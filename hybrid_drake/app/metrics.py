@@ -160,13 +160,16 @@ def track_error(t: np.ndarray, q: np.ndarray, v_cmd_yaw: np.ndarray, yaw_rate_cm
 
 def assistant_metrics(t: np.ndarray, log: np.ndarray | None, t_settled: float) -> dict[str, float] | None:
     """metrics.json `assistant` from its logged output (planning/driving_assistant.py ASSISTANT_LOG_SIZE):
-    the smallest leg utility, the mean gait period and the highest swing height after t_settled; null
-    when the assistant is off."""
+    the smallest leg utility (also per leg), the mean gait period, the highest swing height (also per
+    leg) and the longest swing fraction phi_cbar per leg (Eq. 5.39) after t_settled; null when the
+    assistant is off."""
     if log is None or not np.any(t >= t_settled):
         return None
     a = log[t >= t_settled]
     return {"min_utility": float(np.min(a[:, 0:4])), "min_utility_per_leg": np.min(a[:, 0:4], axis=0).tolist(),
-            "mean_gait_period_s": float(np.mean(a[:, 16])), "max_swing_height_m": float(np.max(a[:, 4:8]))}
+            "mean_gait_period_s": float(np.mean(a[:, 16])), "max_swing_height_m": float(np.max(a[:, 4:8])),
+            "max_swing_height_per_leg_m": np.max(a[:, 4:8], axis=0).tolist(),
+            "max_swing_fraction_per_leg": np.max(a[:, 12:16], axis=0).tolist()}
 
 
 def percentiles_ms(samples_s: list[float]) -> tuple[float | None, float | None]:
@@ -206,6 +209,9 @@ _CHECKS = {
     "min_min_utility": (("assistant", "min_utility"), "ge"),
     "max_swing_height_m": (("assistant", "max_swing_height_m"), "le"),
     "min_swing_height_m": (("assistant", "max_swing_height_m"), "ge"),
+    "max_min_utility_fr": (("assistant", "min_utility_per_leg", 0), "le"),
+    "min_swing_height_fr_m": (("assistant", "max_swing_height_per_leg_m", 0), "ge"),
+    "min_swings_fr": (("swings", "per_leg", 0), "ge"),
 }
 
 

@@ -230,6 +230,9 @@ class AssistantConfig:
     # high utility, high frequency; a low utility steps at the gait's own period); "printed", the
     # equation as printed (T = mean(u) T^gait).
     period_rule: str = "prose"
+    # Adds the commanded yaw rate's differential rolling to the stance wheels (driving_assistant.py):
+    # the wheels then turn the robot instead of resisting the turn.
+    turn_feedforward: bool = True
     # s: a leg whose swing of Eq. 5.39 would last less than this stays in contact (no swing at all):
     # a wheel cannot be lifted and placed in less (a 60 ms swing of 6 mm is chatter, not a step).
     min_swing_s: float = 0.06

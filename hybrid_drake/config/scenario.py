@@ -212,6 +212,12 @@ class Expect:
     min_min_utility: float | None = None
     max_swing_height_m: float | None = None  # m, the assistant's highest swing height z_apex (Eq. 5.38)
     min_swing_height_m: float | None = None  # m, ... at least this high
+    # The front-right leg alone (the stuck wheel of Figure 6.5): its smallest utility, its highest
+    # z_apex, its lift-offs (metrics assistant.min_utility_per_leg[0], max_swing_height_per_leg_m[0],
+    # swings.per_leg[0]).
+    max_min_utility_fr: float | None = None
+    min_swing_height_fr_m: float | None = None
+    min_swings_fr: int | None = None
 
     def check(self) -> list[tuple[str, str]]:
         ranges = {"min_distance_m": 1e5, "max_distance_m": 1e5, "max_tilt_deg": 180.0,
@@ -221,7 +227,8 @@ class Expect:
                   "max_pose_height_error_m": 10.0, "max_final_abs_y_m": 1e5, "max_estimator_to_shadow_rmse_ratio": 1e6,
                   "max_swings": 1e6, "min_swings": 1e6, "max_leg_work_j": 1e7, "max_track_error_m": 1e5,
                   "max_recovered_track_error_m": 1e5, "max_min_utility": 1.0, "min_min_utility": 1.0,
-                  "max_swing_height_m": 1.0, "min_swing_height_m": 1.0}
+                  "max_swing_height_m": 1.0, "min_swing_height_m": 1.0, "max_min_utility_fr": 1.0,
+                  "min_swing_height_fr_m": 1.0, "min_swings_fr": 1e6}
         out = [p for k, hi in ranges.items() for p in _within(getattr(self, k), 0.0, hi, k)]
         out += (_within(self.min_final_yaw_rad, -10.0, 10.0, "min_final_yaw_rad", " rad")
                 + _within(self.max_final_yaw_rad, -10.0, 10.0, "max_final_yaw_rad", " rad"))

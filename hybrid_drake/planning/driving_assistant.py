@@ -20,6 +20,13 @@ Swinging legs: their utility is held from lift-off to touch-down (the swing's he
 were chosen at lift-off; lowering the apex halfway over an obstacle would defeat the swing), and
 their filter input is zero, so the error a swing fixed fades while it flies.
 
+Turning (turn_feedforward): Eq. 5.32 rolls every stance wheel at v_d, so a commanded yaw rate has
+to be forced through the wheels' grip or stepped. With the option the assistant adds to its
+stance-leg velocity (Eq. 5.37's output) the rolling speed the turn asks of each wheel, the body-x
+part of omega x (R p_sh): the outer wheels roll faster, the inner ones slower (skid steering). What
+the wheels cannot do, the lateral slide of the front and hind wheels, still bends the legs and is
+stepped (thesis 5.3: slow turns with small swings).
+
 While a stepping velocity is commanded (above step_threshold) the assistant hands the plain gait
 through (the table's phases and period, the footstep planner's swing height, no correction): walking
 needs its swings whatever the utility (thesis 5.3: stepping commands "force the robot to step").
@@ -82,6 +89,16 @@ def stance_correction(err_b: np.ndarray, rpy: np.ndarray, k_p: float) -> np.ndar
     return v_b @ rotation_rpy(rpy).T
 
 
+def turn_rolling(rpy: np.ndarray, p_sh: np.ndarray, yaw_rate: float) -> np.ndarray:
+    """(4, 3) in G: the extra rolling speed each stance wheel needs for the commanded yaw rate, the
+    body-x part of omega x (R p_sh) (a wheel can only roll along its x; module docstring)."""
+    rot = rotation_rpy(rpy)
+    v_g = np.cross(np.array([0.0, 0.0, yaw_rate]), p_sh @ rot.T)
+    v_b = v_g @ rot
+    v_b[:, 1:] = 0.0
+    return v_b @ rot.T
+
+
 def swing_heights(u: np.ndarray, z_gait: float) -> np.ndarray:
     """Eq. 5.38: z_apex^i = z_apex^gait (1 - u^i)."""
     return z_gait * (1.0 - np.asarray(u))
@@ -138,7 +155,10 @@ def assistant_tick(cfg: AssistantConfig, planner_cfg: PlannerConfig, geom: LegGe
     target = gait_target(planner_cfg, c.gait, c.gait_character)
     phi_c, phi_s, period = dynamic_gait(cfg, u, target[4:8], float(target[8]))
     z_apex = swing_heights(u, cfg.swing_height)
-    v_assist = np.where(now_c[:, None], stance_correction(err, rpy, cfg.k_p), 0.0)
+    v_assist = stance_correction(err, rpy, cfg.k_p)
+    if cfg.turn_feedforward:
+        v_assist = v_assist + turn_rolling(rpy, shoulders(geom), c.v_yaw)
+    v_assist = np.where(now_c[:, None], v_assist, 0.0)
     if np.hypot(c.v_step_x, c.v_step_y) > cfg.step_threshold:  # stepping: the plain gait (module docstring)
         phi_c, phi_s, period = target[4:8], 1.0 - target[4:8], float(target[8])
         z_apex, v_assist = np.full(4, plain_swing_height), np.zeros((4, 3))
