@@ -49,7 +49,8 @@ class ScenarioSetTest(unittest.TestCase):
         gaits = {f"gait_{g}" for g in ("walk", "trot", "pace", "bound", "pronk", "amble")}
         self.assertLessEqual(driving_stepping | gaits, names)
         # Issue #11 (driving assistant, 5.3).
-        self.assertLessEqual({"drive_only", "push_while_driving", "push_yaw_while_driving", "stuck_wheel"}, names)
+        self.assertLessEqual({"drive_only", "push_while_driving", "push_yaw_while_driving", "stuck_wheel",
+                             "slow_turn"}, names)
 
 
 if __name__ == "__main__":
