@@ -27,7 +27,9 @@ from hybrid_drake.planning.driving_assistant import (
     phase_fractions,
     stance_correction,
     swing_heights,
+    turn_rolling,
 )
+from hybrid_drake.planning.footstep_planner import shoulders
 from hybrid_drake.planning.input_modifier import MODIFIED_COMMAND_SIZE, ModifiedCommand
 from hybrid_drake.planning.trajectory_contact_system import PLANNER_STATE_SIZE, planner_tick
 
@@ -106,6 +108,16 @@ class DynamicVariablesTest(unittest.TestCase):
         rpy = np.array([0.0, 0.0, np.pi / 2])  # body x along G's y
         v = stance_correction(err, rpy, 2.0)
         np.testing.assert_allclose(v, np.tile([0.0, 0.04, 0.0], (4, 1)), atol=1e-12)
+
+    def test_turn_rolling_is_the_differential_of_omega_x_r(self):
+        geom = RobotModel.load("wheeled_mini_cheetah").leg_geometry
+        p_sh = shoulders(geom)
+        v = turn_rolling(np.zeros(3), p_sh, 0.3)
+        np.testing.assert_allclose(v[:, 0], -0.3 * p_sh[:, 1])  # (omega x r)_x = -omega y: right legs faster
+        np.testing.assert_allclose(v[:, 1:], 0.0)  # nothing across the wheel: it cannot roll sideways
+        turned = turn_rolling(np.array([0.0, 0.0, np.pi / 2]), p_sh, 0.3)  # body x along G's y
+        np.testing.assert_allclose(turned[:, 1], -0.3 * p_sh[:, 1], atol=1e-12)
+        np.testing.assert_allclose(turned[:, [0, 2]], 0.0, atol=1e-12)
 
     def test_foot_error_in_body_frame(self):
         rpy = np.array([0.0, 0.0, np.pi / 2])

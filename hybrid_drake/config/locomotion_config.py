@@ -205,7 +205,8 @@ class AssistantConfig:
     # On by default for driving-stepping; off gives the plain gait (the comparison of issue #11).
     enabled: bool = True
     # m, sigma of Eq. 5.36 along the rolling direction: the wheel can roll an x error away (Eq. 5.37),
-    # so 4 cm of it costs only 0.73 of the utility.
+    # so 4 cm of it costs only 0.88 of the utility. The legs bend about 4 cm back while the robot
+    # speeds up to 1.5 m/s (measured, drive_only): with 0.05 m that cost 0.68, enough to swing.
     sigma_x: float = 0.08
     # m, sigma across it: the wheel cannot roll sideways, so 2 cm already costs 0.61 (Figure 5.7).
     sigma_y: float = 0.02
@@ -215,16 +216,18 @@ class AssistantConfig:
     # 1/s, k_p of Eq. 5.37: a 1 cm error along the wheel asks 1.5 cm/s extra rolling, closed in ~0.7 s,
     # well below the wheel loop's ~10 rad/s bandwidth (controller.wheel), so it never fights it.
     k_p: float = 1.5
-    # s: the stance target is re-measured at each touch-down (Eq. 5.30); while only driving there is
-    # none, so the target relaxes towards the measured wheel with this time constant. A heading error
-    # of 0.5 deg at 1.5 m/s (1.3 cm/s sideways) then settles at 1.3 cm, not a growing error; a stuck
-    # wheel (0.5 m/s) or a push (~0.5 m/s) is far faster than this and still counts in full.
+    # s: the stance target p_hat is re-measured at each touch-down (Eq. 5.30); while only driving there
+    # is none, so it relaxes towards the measured foot with this time constant: a leg that bends by
+    # 1.3 cm/s settles at 1.3 cm, not a growing error; a stuck wheel (0.5 m/s) or a push (~0.5 m/s)
+    # is far faster than this and counts in full.
     anchor_time_constant: float = 1.0
     # m, z_apex^gait of Eq. 5.38 (the gait's swing height at utility 0): above the 6 cm step of
     # Figure 6.5 with margin for the wheel's round front; at utility 0.5 it is the footstep planner's 6 cm.
     swing_height: float = 0.12
-    # s, T_minimum of Eq. 5.40: the cycle never gets shorter (with trot's half cycle of swing a 0.125 s
-    # swing at utility 0, as long as Cheetah-Software's fastest trot swing).
+    # s, T_minimum of Eq. 5.40: the cycle never gets shorter. The MPC's horizon is one cycle; with
+    # 0.25 s (and the prose rule, T = T_minimum while driving) drive_only slid sideways over its wheels
+    # and fell after 9 s (measured), with trot's own 0.4 s it drives straight. So trot keeps 0.4 s,
+    # walk (0.8 s) runs between 0.4 and 0.8 s.
     period_min: float = 0.4
     # Eq. 5.40's direction (driving_assistant.py): "prose", the thesis's text (T = (1 - mean u) T^gait:
     # high utility, high frequency; a low utility steps at the gait's own period); "printed", the

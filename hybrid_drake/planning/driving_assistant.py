@@ -36,10 +36,10 @@ The thesis's prose says three times the opposite: 5.3.2 "the gait frequency is i
 to the average utility", 6 "the leg utilities immediately decrease, so the driving assistant responds
 by allowing a lower gait frequency", Figure 6.3 "while driving ... a high gait frequency with the swing
 heights and durations near 0". AssistantConfig.period_rule picks one: "prose" (the default),
-T = (1 - mean(u)) T^gait (>= T_minimum), so a pushed robot steps at the gait's own rhythm (the plain
-trot's, which carries the push) instead of T_minimum's 0.125 s swings of a 12 cm apex; "printed" is
-the equation as it stands. At utility 1 no leg swings (Eq. 5.39), so the period then only sets the
-MPC's horizon step.
+T = (1 - mean(u)) T^gait (>= T_minimum), so a pushed robot steps at the gait's own rhythm (walk: 0.8 s,
+0.2 s swings) instead of T_minimum's (0.1 s swings of a 12 cm apex); "printed" is the equation as it
+stands. With trot's 0.4 s = T_minimum (AssistantConfig) both give 0.4 s. At utility 1 no leg swings
+(Eq. 5.39), so the period then only sets the MPC's horizon step.
 """
 
 from __future__ import annotations
