@@ -7,7 +7,7 @@ seed: 0
 commands:
   - {t: 0.0, behavior: drive_step, gait: stand}
   - {t: 1.5, gait: trot, drive_velocity: [1.5, 0.0], step_velocity: [0.0, 0.0]}
-# Measured (issue #11): assistant on 0 lift-offs, 42 J of leg work; off 110 lift-offs, 293 J.
+# Measured (issue #11): assistant on 0 lift-offs, 40 J of leg work; off 110 lift-offs, 293 J.
 expect:
   fell: false
   min_distance_m: 14.0
