@@ -1,7 +1,6 @@
 # Thesis 5.3, Figure 6.3: driving at 1 m/s in trot (no stepping velocity), a yaw torque pulse
 # of 10 N m for 0.1 s on the body. The body turns over its wheels, the front and hind legs bend
-# sideways (Eq. 5.35), and the assistant steps them back under their shoulders. Landings from the
-# shoulder where the body is (footstep.landing_from_estimate, see push_while_driving.yaml).
+# sideways (Eq. 5.35), and the assistant steps them back under their shoulders.
 name: push_yaw_while_driving
 duration: 8.0
 seed: 0
@@ -10,9 +9,7 @@ disturbances:
 commands:
   - {t: 0.0, behavior: drive_step, gait: stand}
   - {t: 1.5, gait: trot, drive_velocity: [1.0, 0.0]}
-controller:
-  footstep: {landing_from_estimate: true}
-# Measured (issue #11): 7 corrective steps, cross-track error at most 0.023 m, 0.016 m from 2 s
+# Measured (issue #11): 7 corrective steps, cross-track error at most 0.026 m, 0.018 m from 2 s
 # after the pulse.
 expect:
   fell: false

@@ -1,15 +1,13 @@
 # Thesis 5.3: a slow turn while driving, yaw rate 0.3 rad/s at 0.5 m/s in trot (no stepping
 # velocity). The stance wheels roll at the turn's differential speeds (assistant.turn_feedforward),
-# the front and hind legs, which would have to slide sideways, bend and make short low swings.
+# the front and hind legs, which would have to slide sideways, bend and make short swings.
 name: slow_turn
 duration: 8.0
 seed: 0
 commands:
   - {t: 0.0, behavior: drive_step, gait: stand}
   - {t: 1.5, gait: trot, drive_velocity: [0.5, 0.0], yaw_rate: 0.3}
-controller:
-  footstep: {landing_from_estimate: true}
-# Measured (issue #11): yaw-rate RMSE 0.095 rad/s, 48 swings, apex at most 0.115 m.
+# Measured (issue #11): yaw-rate RMSE 0.093 rad/s, 50 swings, apex median 6 cm, at most 0.112 m.
 expect:
   fell: false
   max_yaw_rate_rmse_radps: 0.1

@@ -2,7 +2,6 @@
 # front of the front-right wheel only (taller than the 5 cm wheel radius: it cannot roll up).
 # Its utility drops, it swings higher and longer, gets onto the step and the robot carries on
 # (the hind-right wheel, in the same track, meets the step 0.4 s later and does the same).
-# Landings from the shoulder where the body is (footstep.landing_from_estimate).
 name: stuck_wheel
 duration: 9.0
 seed: 0
@@ -12,8 +11,6 @@ terrain:
 commands:
   - {t: 0.0, behavior: drive_step, gait: stand}
   - {t: 1.5, gait: trot, drive_velocity: [0.5, 0.0]}
-controller:
-  footstep: {landing_from_estimate: true}
 expect:
   fell: false
   min_distance_m: 3.3           # the step ends at x = 1.2 m: the robot carries on well past it

@@ -77,10 +77,11 @@ class FootstepConfig:
     # the errors the driving assistant corrects by rolling (5.3), so it does not hide them.
     reanchor_distance: float = 0.15  # m
     # Where Eq. 5.23's landing offset is measured from: false, the planned shoulder (Eq. 5.29, body on
-    # the track of Eq. 5.9); true, the estimated shoulder, as Cheetah-Software places its footsteps.
-    # The track may lie up to track_distance (15 cm) from the body after a push; a step under the
-    # planned shoulder then lands beside the body, and the roll balance over it pushes the body further
-    # away (the MPC must aim the reaction forces through the CoM). See footstep_system.py.
+    # the track of Eq. 5.9, as the thesis has it); true, the estimated shoulder, as Cheetah-Software
+    # places its footsteps. The track may lie up to track_distance (15 cm) from the body after a push;
+    # a step under the planned shoulder then lands beside the body. Measured on push_while_driving
+    # (issue #11): cross-track error 2 s after the push 0.008 m with it, 0.034 m without (both recover);
+    # off by default, so the stepping scenarios keep the thesis's landings.
     landing_from_estimate: bool = False
 
     def check(self) -> list[tuple[str, str]]:
