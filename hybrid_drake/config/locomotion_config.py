@@ -76,6 +76,13 @@ class FootstepConfig:
     # by more than this: at start-up (the hold behaviour moves the wheels) or after a slide. Larger than
     # the errors the driving assistant corrects by rolling (5.3), so it does not hide them.
     reanchor_distance: float = 0.15  # m
+    # Where Eq. 5.23's landing offset is measured from: false, the planned shoulder (Eq. 5.29, body on
+    # the track of Eq. 5.9, as the thesis has it); true, the estimated shoulder, as Cheetah-Software
+    # places its footsteps. The track may lie up to track_distance (15 cm) from the body after a push;
+    # a step under the planned shoulder then lands beside the body. Measured on push_while_driving
+    # (issue #11): cross-track error 2 s after the push 0.008 m with it, 0.034 m without (both recover);
+    # off by default, so the stepping scenarios keep the thesis's landings.
+    landing_from_estimate: bool = False
 
     def check(self) -> list[tuple[str, str]]:
         out = _ranges(self, {"swing_height": (0.0, 0.3), "phi_apex": (0.05, 0.95), "k1": (0.0, 1.0),
@@ -199,8 +206,9 @@ class AssistantConfig:
     # On by default for driving-stepping; off gives the plain gait (the comparison of issue #11).
     enabled: bool = True
     # m, sigma of Eq. 5.36 along the rolling direction: the wheel can roll an x error away (Eq. 5.37),
-    # so 4 cm of it costs only 0.73 of the utility.
-    sigma_x: float = 0.05
+    # so 4 cm of it costs only 0.88 of the utility. The legs bend about 4 cm back while the robot
+    # speeds up to 1.5 m/s (measured, drive_only): with 0.05 m that cost 0.68, enough to swing.
+    sigma_x: float = 0.08
     # m, sigma across it: the wheel cannot roll sideways, so 2 cm already costs 0.61 (Figure 5.7).
     sigma_y: float = 0.02
     # s, time constant of the low-pass f of Eq. 5.35: a few WBIC settling times (~20 ms), so the
@@ -209,17 +217,26 @@ class AssistantConfig:
     # 1/s, k_p of Eq. 5.37: a 1 cm error along the wheel asks 1.5 cm/s extra rolling, closed in ~0.7 s,
     # well below the wheel loop's ~10 rad/s bandwidth (controller.wheel), so it never fights it.
     k_p: float = 1.5
-    # s: the stance target is re-measured at each touch-down (Eq. 5.30); while only driving there is
-    # none, so the target relaxes towards the measured wheel with this time constant. A heading error
-    # of 0.5 deg at 1.5 m/s (1.3 cm/s sideways) then settles at 1.3 cm, not a growing error; a stuck
-    # wheel (0.5 m/s) or a push (~0.5 m/s) is far faster than this and still counts in full.
+    # s: the stance target p_hat is re-measured at each touch-down (Eq. 5.30); while only driving there
+    # is none, so it relaxes towards the measured foot with this time constant: a leg that bends by
+    # 1.3 cm/s settles at 1.3 cm, not a growing error; a stuck wheel (0.5 m/s) or a push (~0.5 m/s)
+    # is far faster than this and counts in full.
     anchor_time_constant: float = 1.0
     # m, z_apex^gait of Eq. 5.38 (the gait's swing height at utility 0): above the 6 cm step of
     # Figure 6.5 with margin for the wheel's round front; at utility 0.5 it is the footstep planner's 6 cm.
     swing_height: float = 0.12
-    # s, T_minimum of Eq. 5.40: the cycle never gets shorter (with trot's half cycle of swing a 0.125 s
-    # swing at utility 0, as long as Cheetah-Software's fastest trot swing).
-    period_min: float = 0.25
+    # s, T_minimum of Eq. 5.40: the cycle never gets shorter. The MPC's horizon is one cycle; with
+    # 0.25 s (and the prose rule, T = T_minimum while driving) drive_only slid sideways over its wheels
+    # and fell after 9 s (measured), with trot's own 0.4 s it drives straight. So trot keeps 0.4 s,
+    # walk (0.8 s) runs between 0.4 and 0.8 s.
+    period_min: float = 0.4
+    # Eq. 5.40's direction (driving_assistant.py): "prose", the thesis's text (T = (1 - mean u) T^gait:
+    # high utility, high frequency; a low utility steps at the gait's own period); "printed", the
+    # equation as printed (T = mean(u) T^gait).
+    period_rule: str = "prose"
+    # Adds the commanded yaw rate's differential rolling to the stance wheels (driving_assistant.py):
+    # the wheels then turn the robot instead of resisting the turn.
+    turn_feedforward: bool = True
     # s: a leg whose swing of Eq. 5.39 would last less than this stays in contact (no swing at all):
     # a wheel cannot be lifted and placed in less (a 60 ms swing of 6 mm is chatter, not a step).
     min_swing_s: float = 0.06
@@ -235,4 +252,6 @@ class AssistantConfig:
                              "step_threshold": (0.0, 10.0)})
         if not self.sigma_x > self.sigma_y:
             out.append(("sigma_x", "must be > sigma_y (a wheel rolls along x, it cannot slide along y: Figure 5.7)"))
+        if self.period_rule not in ("prose", "printed"):
+            out.append(("period_rule", "must be prose or printed (Eq. 5.40, see driving_assistant.py)"))
         return out

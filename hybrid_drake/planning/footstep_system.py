@@ -105,6 +105,8 @@ def footstep_tick(cfg: FootstepConfig, p_sh: np.ndarray, state: np.ndarray, plan
     off[:, 2] = ground - p_body[2] - rsh[:, 2]
     if plan.behavior > 0.5:  # a jump lands at the leg's height below the shoulder at lift-off (5.2.3)
         off[:, 2] = np.where(lift, measured_rel[:, 2], lift_off[:, 2])
+    if cfg.landing_from_estimate:  # from the shoulder where the body is, not where the plan has it
+        off[:, :2] += (p_est + rsh_est - p_body - rsh)[:, :2]
     moving = ~now_c & (phase < cfg.xy_finish)
     landing = np.where((moving | lift)[:, None], off, landing)
 
