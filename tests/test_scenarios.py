@@ -51,6 +51,8 @@ class ScenarioSetTest(unittest.TestCase):
         # Issue #11 (driving assistant, 5.3).
         self.assertLessEqual({"drive_only", "push_while_driving", "push_yaw_while_driving", "stuck_wheel",
                              "slow_turn"}, names)
+        # Issue #12 (driving-jumping, 5.1.2): by hand, triggered by the terrain, and not triggered.
+        self.assertLessEqual({"jump_while_driving", "jump_over_box", "jump_onto_step", "no_false_jump"}, names)
 
 
 if __name__ == "__main__":
