@@ -85,7 +85,9 @@ class SeparateProcessTest(unittest.TestCase):
         self.assertGreaterEqual(first["t"], killed["t"], s["faults"])
         self.assertLess(first["t"], killed["t"] + 0.3)  # motor_timeout 0.2 s
         self.assertIn("silent > 200 ms", first["cause"])
-        self.assertIn("imu", first["cause"])
+        # Which silent devices the first fault names depends on where in their polling the child died
+        # (in the suite it once named only the wheels): that the drives are silent is what counts.
+        self.assertRegex(first["cause"], r"(FR|FL|HR|HL)_(abad|hip|knee|wheel)")
         self.assertEqual((s["loop"]["final_mode"], s["stop"]["kind"], s["stop"]["exit_code"]), ("OFF", "fault", 1))
         self.assertTrue(s["virtual"]["died"])
 

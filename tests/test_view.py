@@ -178,13 +178,28 @@ class BrowserTest(unittest.TestCase):
         page.evaluate(HIDE_JS, True)
         fraction = _robot_fraction(shown, hidden)
         self.assertGreater(fraction, 0.02, f"the robot fills {100 * fraction:.1f} % of the view")
-        slider = page.locator("li.cr.number", has_text="drive velocity x").locator("input")
-        slider.fill("0.5")
-        slider.press("Enter")
+        self._set_slider(page, "drive velocity x", "0.5", "v cmd +0.50")
         self._wait_sim(page, 5.0)
         page.keyboard.press("KeyQ")  # push left
         self._wait_sim(page, 6.5)
         page.screenshot(path=str(SHOTS / "live.png"))
+
+    def _set_slider(self, page, label: str, value: str, shown: str) -> None:
+        """Types the value into the slider's box, as a person would, until the page's status says the
+        controller got it. A second try is allowed and reported (an edit was sometimes lost in the
+        suite, cause not found); a third is a failure."""
+        box = page.locator("li.cr.number", has_text=label).locator("input")
+        for attempt in range(2):
+            box.fill(value)
+            box.press("Enter")
+            deadline = time.monotonic() + 10.0
+            while time.monotonic() < deadline:
+                if shown in page.inner_text(".dg.main"):
+                    if attempt:
+                        print(f"slider {label!r}: the first edit was lost, the second reached the controller")
+                    return
+                time.sleep(0.2)
+        self.fail(f"slider {label!r} set to {value} twice, the page never showed {shown!r}")
 
     def _check_log(self, rec: Path) -> None:
         log = np.load(rec / "log.npz")

@@ -68,9 +68,13 @@ class StatusPanel:
         labels = [label + " " * k for k, label in enumerate(labels)]  # labels must be unique
         if labels == self._shown:
             return
-        for label in self._shown:
+        # Buttons append at the end of the panel, so lines from the first changed one on are redrawn;
+        # the others (and the controls above) are left alone, so the page's DOM changes as little as it can.
+        first = next((k for k, (a, b) in enumerate(zip(labels, self._shown, strict=False)) if a != b),
+                     min(len(labels), len(self._shown)))
+        for label in self._shown[first:]:
             self._meshcat.DeleteButton(label)
-        for label in labels:
+        for label in labels[first:]:
             self._meshcat.AddButton(label)
         self._shown = labels
 

@@ -27,7 +27,7 @@ from hybrid_drake.sim.plant import initial_state
 
 CHUNK_S = 0.1  # simulated seconds between looks at the page's reset button and the pace
 LIVE_LOG_PERIOD_S = 0.25  # without --record the logs are not needed: keep a long session small
-STATUS_ROWS = ("clock", "pace", "v_cmd", "v_est", "yaw", "mode")
+STATUS_ROWS = ("mode", "v_cmd", "yaw", "v_est", "pace", "clock")  # the steadiest lines first: fewer redraws
 
 
 class Pace:

@@ -42,18 +42,26 @@ def swing_target(p2: np.ndarray, cfg: FootstepConfig) -> np.ndarray:
     return p2 + np.asarray(cfg.landing_offset)
 
 
-def f_swing(cfg: FootstepConfig, phi: np.ndarray, p1: np.ndarray, p2: np.ndarray,
-            z_apex: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """f_swing, f' and f'' (each (L, 3), L legs: 4, or 4 per horizon step when batched) at swing
-    phase phi (L,) (5.2.3, Eq. 5.34); module docstring."""
-    phi = np.clip(np.asarray(phi, dtype=float), 0.0, 1.0)
-    target = swing_target(p2, cfg)
+def _swing_xy(cfg: FootstepConfig, phi: np.ndarray, p1: np.ndarray,
+              target: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Position, velocity and acceleration arrays (L, 3) with xy filled: the cubic from p1 to the
+    target, finished at `xy_finish` (both behaviours' swings); z is left for the caller."""
     pos, vel, acc = np.empty_like(p1), np.empty_like(p1), np.empty_like(p1)
     u, du, ddu = _cubic(phi, cfg.xy_finish)
     d_xy = target[:, :2] - p1[:, :2]
     pos[:, :2] = p1[:, :2] + d_xy * u[:, None]
     vel[:, :2] = d_xy * du[:, None]
     acc[:, :2] = d_xy * ddu[:, None]
+    return pos, vel, acc
+
+
+def f_swing(cfg: FootstepConfig, phi: np.ndarray, p1: np.ndarray, p2: np.ndarray,
+            z_apex: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """f_swing, f' and f'' (each (L, 3), L legs: 4, or 4 per horizon step when batched) at swing
+    phase phi (L,) (5.2.3, Eq. 5.34); module docstring."""
+    phi = np.clip(np.asarray(phi, dtype=float), 0.0, 1.0)
+    target = swing_target(p2, cfg)
+    pos, vel, acc = _swing_xy(cfg, phi, p1, target)
 
     z0, zt = p1[:, 2], target[:, 2]
     z_top = np.maximum(z0, zt) + z_apex
@@ -79,12 +87,7 @@ def f_swing_jump(cfg: FootstepConfig, phi: np.ndarray, p1: np.ndarray, p2: np.nd
     the wheel pulled up for the most ground clearance in flight."""
     phi = np.clip(np.asarray(phi, dtype=float), 0.0, 1.0)
     target = p2 + np.asarray(p_planner)
-    pos, vel, acc = np.empty_like(p1), np.empty_like(p1), np.empty_like(p1)
-    u, du, ddu = _cubic(phi, cfg.xy_finish)
-    d_xy = target[:, :2] - p1[:, :2]
-    pos[:, :2] = p1[:, :2] + d_xy * u[:, None]
-    vel[:, :2] = d_xy * du[:, None]
-    acc[:, :2] = d_xy * ddu[:, None]
+    pos, vel, acc = _swing_xy(cfg, phi, p1, target)
     u, du, ddu = _cubic(phi, 1.0)
     d_z = target[:, 2] - p1[:, 2]
     pos[:, 2] = p1[:, 2] + d_z * u
