@@ -6,6 +6,7 @@ from __future__ import annotations
 import os
 import re
 import shutil
+import signal
 import subprocess
 import sys
 import tempfile
@@ -124,7 +125,9 @@ class BrowserTest(unittest.TestCase):
     """The live page in headless Chromium: robot in view, drive slider and push reach the robot; then
     the recorded replay.html animates."""
 
-    DURATION_S = 9.0
+    # A cap: the test ends the session with Ctrl-C (SIGINT) once it has seen what it needs, because
+    # headless Chromium's screenshots take seconds of real time on an idle machine.
+    DURATION_S = 60.0
 
     def test_live_page_and_replay(self):
         SHOTS.mkdir(parents=True, exist_ok=True)
@@ -140,6 +143,7 @@ class BrowserTest(unittest.TestCase):
                     page = browser.new_page(viewport={"width": 1280, "height": 1000})
                     page.goto(url)
                     self._drive_live(page)
+                    proc.send_signal(signal.SIGINT)  # Ctrl-C, as a person ends a session
                     out, _ = proc.communicate(timeout=600)
                     self.assertEqual(proc.returncode, 0, out[-2000:])
                     self._check_log(rec)
@@ -178,28 +182,23 @@ class BrowserTest(unittest.TestCase):
         page.evaluate(HIDE_JS, True)
         fraction = _robot_fraction(shown, hidden)
         self.assertGreater(fraction, 0.02, f"the robot fills {100 * fraction:.1f} % of the view")
-        self._set_slider(page, "drive velocity x", "0.5", "v cmd +0.50")
-        self._wait_sim(page, 5.0)
+        t_drive = self._set_slider(page, "drive velocity x", "0.5", "v cmd +0.50")
+        self._wait_sim(page, t_drive + 3.2)  # _check_log looks at 1.5-3 s after the drive command
         page.keyboard.press("KeyQ")  # push left
-        self._wait_sim(page, 6.5)
+        self._wait_sim(page, self._sim_time(page) + 1.0)
         page.screenshot(path=str(SHOTS / "live.png"))
 
-    def _set_slider(self, page, label: str, value: str, shown: str) -> None:
-        """Types the value into the slider's box, as a person would, until the page's status says the
-        controller got it. A second try is allowed and reported (an edit was sometimes lost in the
-        suite, cause not found); a third is a failure."""
+    def _set_slider(self, page, label: str, value: str, shown: str) -> float:
+        """Types the value into the slider's box, as a person would, and waits for the page's status
+        to say the controller got it; returns the page's simulated time then."""
         box = page.locator("li.cr.number", has_text=label).locator("input")
-        for attempt in range(2):
-            box.fill(value)
-            box.press("Enter")
-            deadline = time.monotonic() + 10.0
-            while time.monotonic() < deadline:
-                if shown in page.inner_text(".dg.main"):
-                    if attempt:
-                        print(f"slider {label!r}: the first edit was lost, the second reached the controller")
-                    return
-                time.sleep(0.2)
-        self.fail(f"slider {label!r} set to {value} twice, the page never showed {shown!r}")
+        box.fill(value)
+        box.press("Enter")
+        deadline = time.monotonic() + 20.0
+        while shown not in page.inner_text(".dg.main"):
+            self.assertLess(time.monotonic(), deadline, f"slider {label!r} = {value}: the page never showed {shown!r}")
+            time.sleep(0.2)
+        return self._sim_time(page)
 
     def _check_log(self, rec: Path) -> None:
         log = np.load(rec / "log.npz")

@@ -103,6 +103,11 @@ def view_scenario(scenario: str, overrides=(), duration: float | None = None, me
     start = time.perf_counter()
     try:
         while simulator.get_context().get_time() < end:
+            # Pace each chunk from its own start: after a slow stretch (the stand-up's first MPC
+            # programs, a busy machine) the Simulator would otherwise run flat out until simulated
+            # time caught up with the wall clock, seconds of the session gone past before a person
+            # (or the browser test) could touch a control.
+            simulator.ResetStatistics()
             simulator.AdvanceTo(min(end, simulator.get_context().get_time() + CHUNK_S))
             clicks = meshcat.GetButtonClicks(RESET_BUTTON)
             if clicks > resets:
