@@ -77,8 +77,10 @@ class TickFiguresTest(unittest.TestCase):
 class StallTest(unittest.TestCase):
     def test_an_injected_stall_trips_the_deadline_watchdog_on_the_robots_clock(self):
         """The loop against the robot in its own process (Drake's own pacing, as on the robot);
-        from t = 1 s every tick takes 10 ms more than its 2 ms period."""
-        cfg = patient(max_missed_deadlines=50)
+        from t = 1 s every tick takes 10 ms more than its 2 ms period. A tick counts as late here
+        when it starts more than 3 periods (6 ms) late: the stall makes every tick that late, while the
+        hold loop's own jitter on this machine (p99 about 3 ms) does not, 50 times in a row."""
+        cfg = patient(max_missed_deadlines=50, deadline_slack=3.0)
 
         def on_tick(t, run):
             if t >= 1.0 and abs((t % 0.002) - 0.00075) < 1e-7:  # once a period, after its last stage
