@@ -221,20 +221,18 @@ class BrowserTest(unittest.TestCase):
         it started, the robot is still in the middle of the view and fills at least 2 % of it."""
         page = browser.new_page(viewport={"width": 1280, "height": 800})
         page.goto(html.as_uri())
-        time.sleep(2.0)
-        first = _png(page)
         time.sleep(1.0)
-        second = _png(page)
-        changed = float(np.mean(np.abs(first.astype(int) - second.astype(int)).sum(axis=2) > 30))
-        self.assertGreater(changed, 0.002, "replay.html does not animate")
-        deadline, last = time.monotonic() + 120, second
+        first = _png(page)  # early in the recording: the robot folded or standing up
+        deadline, last, changed = time.monotonic() + 120, first, 0.0
         while True:  # the recording plays once and stops on its last frame
             time.sleep(1.0)
             shot = _png(page)
+            changed = max(changed, float(np.mean(np.abs(first.astype(int) - shot.astype(int)).sum(axis=2) > 30)))
             if np.array_equal(shot, last):
                 break
             self.assertLess(time.monotonic(), deadline, "replay.html never reached its last frame")
             last = shot
+        self.assertGreater(changed, 0.002, "replay.html does not animate")
         page.evaluate(HIDE_JS, False)
         time.sleep(0.5)
         hidden = _png(page)
