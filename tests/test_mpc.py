@@ -289,6 +289,16 @@ class FallbackTest(unittest.TestCase):
         self.assertEqual(sol.cause, "bad_input")
 
 
+class BodyPlanLayoutTest(unittest.TestCase):
+    def test_behavior_of_reads_the_packed_behavior_not_t_plan(self):
+        x0, x_ref, _ = plan(0.5)
+        z3 = np.zeros(3)
+        packed = BodyPlan(x_ref, trot_schedule(N), DT, np.zeros(18), z3, z3, z3, z3, np.ones(4), np.zeros(4),
+                          np.full(4, 0.2), np.full(4, 0.2), behavior=2.0, t_plan=0.75).pack()
+        self.assertEqual(BodyPlan.behavior_of(packed), 2.0)
+        self.assertEqual(BodyPlan.behavior_of(packed), BodyPlan.unpack(packed, N).behavior)
+
+
 class MpcSystemTest(unittest.TestCase):
     def run_system(self, estimate: np.ndarray, dt: float = DT, duration: float = 0.1):
         cfg = MpcConfig()

@@ -85,7 +85,7 @@ class Wbic(LeafSystem):
         feet = feet_plan[fa:fa + 36].reshape(3, 4, 3)
         x_cmd = body_plan[self._x_at:self._x_at + COMMAND_SIZE]
         contact = body_plan[self._contact_at:self._contact_at + 4] > 0.5
-        behavior = int(round(body_plan[-2])) >= 1  # BodyPlan.pack ends with (behavior, t_plan); 2: landing
+        behavior = int(round(BodyPlan.behavior_of(body_plan))) >= 1  # 1 jumping, 2 its landing
         f_cmd = mpc_forces[:12].reshape(4, 3)
         try:
             r = s.solve(q, v, contact, x_cmd, feet[0], feet[1], feet[2], f_cmd, int(behavior))

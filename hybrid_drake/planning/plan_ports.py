@@ -71,6 +71,11 @@ class BodyPlan:
     def size(n: int) -> int:
         return n * STATE_SIZE + n * 4 + 1 + COMMAND_SIZE + 4 * 3 + 4 * 4 + 2
 
+    @staticmethod
+    def behavior_of(packed: np.ndarray) -> float:
+        """The behaviour field of a packed plan without unpacking it (the 500 Hz WBIC reads it each tick)."""
+        return float(packed[-2])  # pack() ends with (behavior, t_plan)
+
     def pack(self) -> np.ndarray:
         return np.concatenate([self.x_ref.ravel(), self.s_ref.ravel(), [self.dt], self.x_cmd, self.v_drive,
                                self.a_drive, self.v_step, self.a_step, self.contact, self.phase, self.stance_s,
