@@ -1,0 +1,40 @@
+"""The one way this project compiles numeric kernels: numba's nopython JIT, cached on disk.
+
+Why (issue 10): the 500 Hz blocks' math is hundreds of small numpy operations a tick, each 1-5 us
+of interpreter and dispatch on 3x3-to-22x22 arrays; Drake's dispatch of a Python block costs only
+about 3.5 us an event (12 trivial LeafSystems at 500 Hz: 21 ms of CPU per simulated s), so the
+cost is the Python inside the blocks. A kernel compiled here runs the same arithmetic in one call.
+
+Rules for a kernel (`@kernel`):
+- numpy arrays and floats in, arrays and floats out: it stays a plain function of the block's math,
+  testable without a Context (`fn.py_func` is the interpreted original).
+- float64 arrays, C-contiguous, of one dtype per argument, so that one compiled signature serves
+  every call: a new signature in the 500 Hz loop would compile there. Blocks call their kernels
+  once when built (`warm_up`) so that compiling, or loading from the cache, never lands in a tick.
+- IEEE arithmetic (no fastmath): NaN checks inside kernels keep their meaning. error_model
+  "numpy": a division by zero gives inf/nan, as numpy does, never an exception in a tick.
+- nogil: a kernel releases the GIL (the MPC's thread mode, the hardware's threads).
+
+`NUMBA_DISABLE_JIT=1` in the environment runs every kernel as plain Python (for debugging).
+The cache lives in `__pycache__` beside the source (numba's default); `NUMBA_CACHE_DIR` moves it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import TypeVar
+
+import numba
+
+F = TypeVar("F", bound=Callable)
+
+
+def kernel(fn: F) -> F:
+    """`fn` compiled by numba in nopython mode, cached on disk, IEEE arithmetic, GIL released."""
+    return numba.njit(cache=True, nogil=True, error_model="numpy")(fn)
+
+
+def warm_up(*calls: tuple[Callable, tuple]) -> None:
+    """Call each (kernel, args) once: compile, or load from the cache, outside the loop."""
+    for fn, args in calls:
+        fn(*args)
