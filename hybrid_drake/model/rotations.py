@@ -1,6 +1,7 @@
 """Rotations of the thesis's conventions, in one place: G_R_B from the Euler angles of Eq. 4.1
 (a scalar form for the per-tick paths, a batched one for the horizon) and from the estimator's
-(w, x, y, z) quaternion."""
+(w, x, y, z) quaternion. The scalar forms are kernels (hybrid_drake/jit.py), callable from Python
+and from other kernels (float64 arrays, or tuples of floats)."""
 
 from __future__ import annotations
 
@@ -8,7 +9,10 @@ import math
 
 import numpy as np
 
+from hybrid_drake.jit import kernel
 
+
+@kernel
 def rotation_rpy(rpy: np.ndarray) -> np.ndarray:
     """G_R_B = R_z(yaw) R_y(pitch) R_x(roll) (Eq. 4.1)."""
     cr, sr = math.cos(rpy[0]), math.sin(rpy[0])
@@ -17,7 +21,6 @@ def rotation_rpy(rpy: np.ndarray) -> np.ndarray:
     return np.array([[cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
                      [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
                      [-sp, cp * sr, cp * cr]])
-
 
 
 def rotation_rpy_batch(theta: np.ndarray) -> np.ndarray:
@@ -39,9 +42,10 @@ def rotation_rpy_batch(theta: np.ndarray) -> np.ndarray:
     return R
 
 
+@kernel
 def quaternion_to_rotation(q: np.ndarray) -> np.ndarray:
     """R_WB from a unit quaternion (w, x, y, z)."""
-    w, x, y, z = q.tolist() if isinstance(q, np.ndarray) else q  # Python floats: same IEEE products, 4x faster
+    w, x, y, z = q[0], q[1], q[2], q[3]
     return np.array([
         [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
         [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
