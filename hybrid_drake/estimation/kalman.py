@@ -12,9 +12,10 @@ measurement vector and noise live in a small measurement-model object:
   z = (p_foot - p, foot velocity relative to the body, foot height), the foot being the wheel
   centre, assumed still on the ground at height 0; no wheel rotation, no driving terms.
 
-The filter state is a plain value object (`FilterState`) passed in and returned, so the
-LeafSystem keeps it in the Context. Bad samples (non-finite values, a repeated IMU sample, a
-wheel-encoder jump) are rejected and counted; the filter then predicts without them.
+The filter state is one float64 vector (`FilterState` wraps it read-only, passed in and returned;
+the LeafSystem keeps the vector as discrete state). Bad samples (non-finite values, a repeated IMU
+sample, a wheel-encoder jump) are rejected and counted; the filter then predicts without them.
+The tick's math is kernels (kalman_kernels.py); this module packs their constants once.
 """
 
 from __future__ import annotations
@@ -25,21 +26,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from hybrid_drake.config.estimator_config import EstimatorConfig
-from hybrid_drake.estimation.contact_probability import contact_probability_scalar
-from hybrid_drake.model.contact_velocity import wheel_aware_matrix, wheel_centre_matrix
-from hybrid_drake.model.estimated_state import (
-    ANGULAR_VELOCITY_B,
-    ANGULAR_VELOCITY_G,
-    CONTACT_POINTS,
-    ESTIMATE_SIZE,
-    POSITION,
-    QUATERNION,
-    RPY,
-    VELOCITY,
-    rpy_from_rotation,
-)
+from hybrid_drake.estimation import kalman_kernels as kk
+from hybrid_drake.estimation.contact_probability import noise_gains, pack_params
+from hybrid_drake.jit import warm_up
+from hybrid_drake.model.estimated_state import ESTIMATE_SIZE
 from hybrid_drake.model.kinematics import LegConstants, LegGeometry
-from hybrid_drake.model.rotations import quaternion_to_rotation
 
 # estimator_diagnostics output: rejected sample counts by cause, then their total.
 REJECTION_CAUSES = ("non_finite", "stale_imu", "wheel_jump")
@@ -60,37 +51,98 @@ class SensorSample:
     contact_schedule: np.ndarray = field(default_factory=lambda: np.array([1.0] * 4 + [-1.0] * 4))
 
 
-@dataclass(frozen=True)
 class FilterState:
-    """Everything the filter remembers between ticks."""
+    """Everything the filter remembers between ticks: one read-only float64 vector `vec` in the layout
+    of `kalman_kernels.state_offsets(n, m)` (n states, m measurements per axis), with named views.
 
-    x: np.ndarray  # (n, 3) filter state, rows of the measurement model, one column per axis of G
-    P: np.ndarray  # (3, n, n) its covariance per axis (Eq. 4.13)
-    quaternion: np.ndarray = field(default_factory=lambda: np.array([1.0, 0.0, 0.0, 0.0]))  # last good IMU
-    gyro: np.ndarray = field(default_factory=lambda: np.zeros(3))  # last good gyro (w_B), rad/s
-    last_imu: np.ndarray | None = None  # raw last accepted IMU sample (10), for stale detection
-    last_wheel: np.ndarray | None = None  # last finite wheel positions (4), for jump detection
-    rejected: tuple[int, int, int] = (0, 0, 0)  # counts by REJECTION_CAUSES
-    initialized: bool = False
-    # Steady-state gain: K^T of the last correction, and the noise gains xi it is valid for once
-    # it has stopped changing (then P and K are held while xi stays the same).
-    gain: np.ndarray | None = None
-    gain_xi: np.ndarray | None = None
+    A value: the filter never writes into a FilterState, it makes a new one (so a Context clone
+    may share it)."""
+
+    __slots__ = ("vec", "n", "m", "_o")
+
+    def __init__(self, vec: np.ndarray, n: int, m: int):
+        vec.flags.writeable = False
+        self.vec, self.n, self.m = vec, n, m
+        self._o = kk.state_offsets(n, m)
 
     def __deepcopy__(self, memo) -> FilterState:
-        """A value: the filter never writes into a FilterState's arrays, it makes new ones. So a
-        Context clone (which deep-copies abstract state every update) may share them."""
         return self
+
+    def _meta(self, k: int) -> float:
+        return float(self.vec[self._o[8] + k])
+
+    @property
+    def x(self) -> np.ndarray:
+        """(n, 3) filter state, rows of the measurement model, one column per axis of G."""
+        return self.vec[0:3 * self.n].reshape(self.n, 3)
+
+    @property
+    def P(self) -> np.ndarray:  # noqa: N802 (the thesis's name)
+        """(3, n, n) its covariance per axis (Eq. 4.13)."""
+        return self.vec[self._o[1]:self._o[2]].reshape(3, self.n, self.n)
+
+    @property
+    def quaternion(self) -> np.ndarray:
+        """(4,) the last good IMU orientation (w, x, y, z), normalised."""
+        return self.vec[self._o[2]:self._o[2] + 4]
+
+    @property
+    def gyro(self) -> np.ndarray:
+        """(3,) the last good gyro (w_B), rad/s."""
+        return self.vec[self._o[3]:self._o[3] + 3]
+
+    @property
+    def last_imu(self) -> np.ndarray | None:
+        """(10,) the raw last accepted IMU sample (stale detection), None before one."""
+        return self.vec[self._o[4]:self._o[4] + 10] if self._meta(kk.M_HAS_IMU) else None
+
+    @property
+    def last_wheel(self) -> np.ndarray | None:
+        """(4,) the last finite wheel angles (jump detection), None before them."""
+        return self.vec[self._o[5]:self._o[5] + 4] if self._meta(kk.M_HAS_WHEEL) else None
+
+    @property
+    def gain(self) -> np.ndarray | None:
+        """(3, m, n) K^T of the last correction, None when the last tick did not correct."""
+        return self.vec[self._o[6]:self._o[7]].reshape(3, self.m, self.n) if self._meta(kk.M_HAS_GAIN) else None
+
+    @property
+    def gain_xi(self) -> np.ndarray | None:
+        """(4,) the noise gains xi the held gain is steady for (P and K held while xi stays), or None."""
+        return self.vec[self._o[7]:self._o[7] + 4] if self._meta(kk.M_HAS_GAIN_XI) else None
+
+    @property
+    def rejected(self) -> tuple[int, int, int]:
+        """Rejected sample counts by REJECTION_CAUSES."""
+        return tuple(int(self._meta(k)) for k in (kk.M_BAD, kk.M_STALE, kk.M_JUMP))
+
+    @property
+    def initialized(self) -> bool:
+        return bool(self._meta(kk.M_INITIALIZED))
 
 
 def _stack(H1: np.ndarray) -> np.ndarray:
     return np.repeat(H1[None], 3, axis=0)
 
 
+def _f64(a) -> np.ndarray:
+    """a as a writable float64 C-contiguous 1-D array (the kernels' one signature)."""
+    if type(a) is np.ndarray and a.dtype == np.float64 and a.ndim == 1 and a.flags.c_contiguous \
+            and a.flags.writeable:
+        return a
+    return np.array(a, dtype=np.float64).reshape(-1)
+
+
+def _measure(code: int, legs: LegConstants, R, w_B, q, qd, wheel_rate) -> np.ndarray:
+    Z = kk.measure_columns(code, legs.packed, np.ascontiguousarray(R, dtype=np.float64), _f64(w_B), _f64(q),
+                           _f64(qd), _f64(wheel_rate))
+    return Z.T.copy()
+
+
 class WheelAwareModel:
     """The thesis's filter: state Eq. 4.12, measurements Eq. 4.22 (per-axis rows, see KalmanEstimator)."""
 
-    variant = "wheel_aware"
+    variant, code = "wheel_aware", kk.WHEEL_AWARE
     rows = ("p", "pdot", "p_w", "pdot_w", "p_cp1", "p_cp2", "p_cp3", "p_cp4")  # x rows, one column per axis
     n, m = 8, 12  # per axis: states, measurements (p_rel x4, v_kin x4, v_drive x4)
     pairs = ((0, 1), (2, 3))  # (position, velocity) rows integrated by F (Eq. 4.19)
@@ -116,7 +168,7 @@ class WheelAwareModel:
 
     def measure(self, R, w_B, q, qd, wheel_rate) -> np.ndarray:
         """Z (m, 3): one measurement column per axis of G."""
-        return wheel_aware_matrix(self.legs, R, w_B, q, qd, wheel_rate).T
+        return _measure(self.code, self.legs, R, w_B, q, qd, wheel_rate)
 
     def initial_state(self, Z: np.ndarray) -> np.ndarray:
         x = np.zeros((self.n, 3))
@@ -131,7 +183,7 @@ class WheelAwareModel:
 class WheelCentreModel:
     """The open Mini Cheetah estimator on the wheeled robot: the wheel centre is the foot."""
 
-    variant = "baseline"
+    variant, code = "baseline", kk.BASELINE
     rows = ("p", "pdot", "p_foot1", "p_foot2", "p_foot3", "p_foot4")
     n, m = 6, 12  # per axis; measurements p_rel x4, v_rel x4, foot height x4 (z axis only)
     pairs = ((0, 1),)
@@ -153,12 +205,10 @@ class WheelCentreModel:
         self.r_leg = np.tile(np.arange(4), 3)
         self.p0 = np.array([cfg.initial_position_variance, cfg.initial_velocity_variance]
                            + [cfg.initial_contact_variance] * 4)
-        self.z = np.zeros((self.m, 3))
 
     def measure(self, R, w_B, q, qd, wheel_rate) -> np.ndarray:
-        Z = self.z.copy()
-        Z[0:8] = wheel_centre_matrix(self.legs, R, w_B, q, qd).T  # rows 8:12 stay 0: feet on the ground
-        return Z
+        """Z (m, 3); rows 8:12 are 0: the feet on the ground."""
+        return _measure(self.code, self.legs, R, w_B, q, qd, wheel_rate)
 
     def initial_state(self, Z: np.ndarray) -> np.ndarray:
         x = np.zeros((self.n, 3))
@@ -180,7 +230,8 @@ class KalmanEstimator:
     height aside, which only the z axis measures), so the filter splits exactly into three
     per-axis filters that share their structure: x is kept as (n, 3) -- x.ravel() is the
     state vector of Eq. 4.12 -- and P as (3, n, n), the per-axis blocks of Eq. 4.13 (the full
-    covariance has no cross-axis terms). Same equations, 27 times fewer flops.
+    covariance has no cross-axis terms). Same equations, 27 times fewer flops. The tick is
+    `kalman_kernels.filter_step` on the constants packed here (`kernel_constants`).
     """
 
     def __init__(self, geom: LegGeometry, config: EstimatorConfig, wheel_speed_limit: float,
@@ -192,56 +243,51 @@ class KalmanEstimator:
         self.F = np.eye(m.n)  # Eq. 4.19, per axis
         for i, j in m.pairs:
             self.F[i, j] = dt
-        self.FT = self.F.T.copy()
-        self.B = np.zeros((m.n, 1))  # Eq. 4.20, per axis
-        self.B[1] = dt
         self.H = m.H  # (3, m, n)
-        self.HT = np.ascontiguousarray(m.H.transpose(0, 2, 1))
         self.q_dt = m.q_base * dt
-        self.ix = np.arange(m.n)
-        self.iz = np.arange(m.m)
         self.max_wheel_step = wheel_speed_limit * dt + config.wheel_jump_margin_pulses * 2 * math.pi / pulses_per_rev
         self.max_wheel_speed = 1.5 * wheel_speed_limit
-        self.g = np.array([0.0, 0.0, -config.gravity])
+        cfg = np.zeros(kk.CFG_SIZE)
+        cfg[[kk.C_VARIANT, kk.C_N, kk.C_M, kk.C_DT]] = m.code, m.n, m.m, dt
+        cfg[[kk.C_MAX_STEP, kk.C_MAX_SPEED, kk.C_GRAVITY, kk.C_KAPPA, kk.C_LEAD]] = (
+            self.max_wheel_step, self.max_wheel_speed, config.gravity, config.kappa, config.output_lead_s)
+        cfg[kk.C_CONTACT:] = pack_params(config.contact)
+        self.cfg = cfg
+        self.size = kk.state_offsets(m.n, m.m)[-1]
+        self._kernel_args = (cfg, self.F, np.ascontiguousarray(self.H), self.q_dt, m.r_base.astype(float),
+                             m.p0.astype(float), m.legs.packed)
+        self._warm_up()
+
+    def _warm_up(self) -> None:
+        """Compile (or load) the tick's kernels for the argument types of the loop: a read-only prior
+        (as a Context's state and a FilterState give it), writable sensor arrays and outputs."""
+        prior = self.initial_state().vec
+        post, est, diag = np.empty(self.size), np.empty(ESTIMATE_SIZE), np.empty(4)
+        sensors = (np.array([1.0, 0, 0, 0]), np.zeros(3), np.zeros(3), np.zeros(12), np.zeros(12), np.zeros(4),
+                   np.zeros(4), np.array([1.0] * 4 + [-1.0] * 4))
+        warm_up((kk.filter_step, (*self._kernel_args, prior, *sensors, post)),
+                (kk.filter_outputs, (self.cfg, prior, est, diag)))
+
+    def step_into(self, prior: np.ndarray, imu_q, imu_w, imu_a, q, qd, wheel_pos, wheel_vel, schedule,
+                  post: np.ndarray) -> None:
+        """One tick from the state vector `prior` into `post` (float64 1-D arrays; see `step`)."""
+        kk.filter_step(*self._kernel_args, prior, imu_q, imu_w, imu_a, q, qd, wheel_pos, wheel_vel, schedule, post)
+
+    def outputs_into(self, state: np.ndarray, estimate: np.ndarray, diagnostics: np.ndarray) -> None:
+        """`estimate` and `diagnostics` of the state vector, written in place."""
+        kk.filter_outputs(self.cfg, state, estimate, diagnostics)
 
     def initial_state(self) -> FilterState:
         m = self.model
-        return FilterState(np.zeros((m.n, 3)), np.repeat(np.eye(m.n)[None], 3, axis=0))
+        vec = np.zeros(self.size)
+        o = kk.state_offsets(m.n, m.m)
+        vec[o[1]:o[2]] = np.repeat(np.eye(m.n)[None], 3, axis=0).ravel()
+        vec[o[2]] = 1.0  # identity orientation
+        return FilterState(vec, m.n, m.m)
 
-    # -- Eq. 4.9, 4.14, 4.15 ------------------------------------------------------------
     def noise_gain(self, schedule: np.ndarray) -> np.ndarray:
         """xi per leg (4,): 1 + kappa (1 - P(c | s_phi, phi)) (Eq. 4.15, the diagonal of Eq. 4.14)."""
-        xi = np.empty(4)
-        for i in range(4):
-            s, phase = float(schedule[i]), float(schedule[4 + i])
-            if not (math.isfinite(s) and math.isfinite(phase)):
-                p = 1.0
-            elif phase < 0.0:
-                p = min(1.0, max(0.0, s))
-            else:
-                p = contact_probability_scalar(s, phase, self.config.contact)
-            xi[i] = 1.0 + self.config.kappa * (1.0 - p)
-        return xi
-
-    # -- Eq. 4.16-4.18 ------------------------------------------------------------------
-    def predict(self, x: np.ndarray, P: np.ndarray, u: np.ndarray, xi: np.ndarray):
-        x = self.F @ x + self.B * u
-        P = self.F @ P @ self.FT
-        q = self.q_dt.copy()
-        q[self.model.contact_rows] *= xi  # Eq. 4.21: omega_p_cp xi
-        P[:, self.ix, self.ix] += q
-        return x, P
-
-    # -- Eq. 4.23-4.27 ------------------------------------------------------------------
-    def correct(self, x: np.ndarray, P: np.ndarray, Z: np.ndarray, xi: np.ndarray):
-        HP = self.H @ P  # (3, m, n)
-        S = HP @ self.HT  # Eq. 4.24
-        S[:, self.iz, self.iz] += self.model.r_base * xi[self.model.r_leg]
-        KT = np.linalg.solve(S, HP)  # K^T = S^-1 H P (Eq. 4.25; S and P symmetric)
-        innovation = Z.T[:, :, None] - self.H @ x.T[:, :, None]  # Eq. 4.23, (3, m, 1)
-        x = x + (KT.transpose(0, 2, 1) @ innovation)[:, :, 0].T  # Eq. 4.26
-        P = P - HP.transpose(0, 2, 1) @ KT  # Eq. 4.27
-        return x, 0.5 * (P + P.transpose(0, 2, 1)), KT
+        return noise_gains(_f64(schedule), self.cfg[kk.C_CONTACT:], self.config.kappa)
 
     def step(self, state: FilterState, s: SensorSample) -> FilterState:
         """One filter tick: validate the sample, predict with the IMU, correct with the legs and wheels.
@@ -250,73 +296,21 @@ class KalmanEstimator:
         (`non_finite`); an IMU sample bit-identical to the last accepted one (`stale_imu`); a
         wheel angle step beyond the speed limit, or a wheel speed beyond 1.5 times it
         (`wheel_jump`). Without the IMU the filter predicts at constant velocity with the last
-        good orientation; without the encoders it skips the correction.
+        good orientation; without the encoders it skips the correction. Until the first sample with
+        both, nothing is estimated. While the noise gains xi stay those of a settled gain (it
+        stopped changing), P and K are held and only the mean is updated (steady state). A state
+        that would turn non-finite is not taken (counted as `non_finite`).
         """
-        n_bad, n_stale, n_jump = state.rejected
-        imu = np.concatenate((s.imu_orientation, s.imu_angular_velocity, s.imu_linear_acceleration))
-        norm2 = float(imu[0:4] @ imu[0:4])
-        imu_ok = abs(norm2 - 1.0) < 0.02 and bool(np.isfinite(imu).all())
-        if not imu_ok:
-            n_bad += 1
-        elif state.last_imu is not None and np.array_equal(imu, state.last_imu):
-            n_stale += 1
-            imu_ok = False
-        q, qd, wheel_rate = s.leg_joint_position, s.leg_joint_velocity, s.wheel_velocity
-        enc = np.concatenate((q, qd, s.wheel_position, wheel_rate))
-        measured = bool(np.isfinite(enc).all())
-        last_wheel = state.last_wheel
-        if not measured:
-            n_bad += 1
-        else:
-            step = float(np.abs(s.wheel_position - last_wheel).max()) if last_wheel is not None else 0.0
-            if step > self.max_wheel_step or float(np.abs(wheel_rate).max()) > self.max_wheel_speed:
-                n_jump += 1
-                measured = False
-            last_wheel = enc[24:28]
-        if imu_ok:
-            quat, w_B, last_imu = imu[0:4] / math.sqrt(norm2), imu[4:7], imu
-        else:
-            quat, w_B, last_imu = state.quaternion, state.gyro, state.last_imu
-        R = quaternion_to_rotation(quat)
-        keep = (quat, w_B, last_imu, last_wheel, (n_bad, n_stale, n_jump))
-        if not state.initialized:
-            if not (imu_ok and measured):
-                return FilterState(state.x, state.P, *keep)
-            x0 = self.model.initial_state(self.model.measure(R, w_B, q, qd, wheel_rate))
-            return FilterState(x0, np.repeat(np.diag(self.model.p0)[None], 3, axis=0), *keep, initialized=True)
-        xi = self.noise_gain(s.contact_schedule)
-        u = R @ imu[7:10] + self.g if imu_ok else np.zeros(3)  # Eq. 4.16
-        gain = state.gain if measured and state.gain_xi is not None and np.array_equal(xi, state.gain_xi) else None
-        if gain is not None:  # steady state: P and K settled for these noise gains
-            x = self.F @ state.x + self.B * u
-            Z = self.model.measure(R, w_B, q, qd, wheel_rate)
-            x = x + (gain.transpose(0, 2, 1) @ (Z.T[:, :, None] - self.H @ x.T[:, :, None]))[:, :, 0].T
-            P, gain_xi = state.P, state.gain_xi
-        else:
-            x, P = self.predict(state.x, state.P, u, xi)
-            gain_xi = None
-            if measured:
-                x, P, gain = self.correct(x, P, self.model.measure(R, w_B, q, qd, wheel_rate), xi)
-                settled = state.gain is not None and np.abs(gain - state.gain).max() < 1e-9 * np.abs(gain).max()
-                gain_xi = xi if settled else None
-        if not (np.isfinite(x).all() and np.isfinite(P).all()):  # never publish a poisoned state
-            return FilterState(state.x, state.P, *keep[:4], (n_bad + 1, n_stale, n_jump), initialized=True)
-        return FilterState(x, P, *keep, initialized=True, gain=gain, gain_xi=gain_xi)
+        post = np.empty(self.size)
+        self.step_into(state.vec, _f64(s.imu_orientation), _f64(s.imu_angular_velocity),
+                       _f64(s.imu_linear_acceleration), _f64(s.leg_joint_position), _f64(s.leg_joint_velocity),
+                       _f64(s.wheel_position), _f64(s.wheel_velocity), _f64(s.contact_schedule), post)
+        return FilterState(post, self.model.n, self.model.m)
 
     def estimate(self, state: FilterState) -> np.ndarray:
         """The estimated_state vector in the layout of model/estimated_state.py."""
-        out = np.zeros(ESTIMATE_SIZE)
-        out[QUATERNION] = state.quaternion
-        R = quaternion_to_rotation(state.quaternion)
-        out[RPY] = rpy_from_rotation(R)
-        if not state.initialized:
-            return out
-        x = state.x
-        out[POSITION] = x[0] + x[1] * self.config.output_lead_s
-        out[VELOCITY] = x[1]
-        out[ANGULAR_VELOCITY_G] = R @ state.gyro
-        out[ANGULAR_VELOCITY_B] = state.gyro
-        out[CONTACT_POINTS] = self.model.contact_points(x)
+        out, diag = np.empty(ESTIMATE_SIZE), np.empty(4)
+        self.outputs_into(state.vec, out, diag)
         return out
 
     def diagnostics(self, state: FilterState) -> np.ndarray:

@@ -35,29 +35,38 @@ import math
 
 import numpy as np
 
-from hybrid_drake.model.kinematics import LegConstants, LegGeometry, wheel_centre_scalar
+from hybrid_drake.jit import kernel
+from hybrid_drake.model.kinematics import PACKED_SIZE, LegConstants, LegGeometry, wheel_centre_leg
 
 
-def _floats(a) -> list[float]:
-    """Python floats of a 1-D array (one tolist instead of a float() per indexed element)."""
-    return a.tolist() if isinstance(a, np.ndarray) else [float(v) for v in a]
+def _vec(a) -> np.ndarray:
+    """A float64 C-contiguous 1-D array of a's values (one compiled signature for the kernels)."""
+    return np.ascontiguousarray(a, dtype=np.float64).reshape(-1)
 
 
-def wheel_aware_matrix(k: LegConstants, R_WB: np.ndarray, w_B, q, qd, wheel_rate) -> np.ndarray:
-    """(3, 12) in G, columns [p_rel (4 legs) | v_kin (4) | v_drive (4)]: `wheel_aware_measurements`
-    laid out component-major for the estimator (one row per axis). q, qd: 12 values, leg-major.
+@kernel
+def rotate_columns(R: np.ndarray, body: np.ndarray) -> np.ndarray:
+    """R @ body for a (3, k) block of vectors in B: their components in G."""
+    out = np.empty_like(body)
+    for j in range(body.shape[1]):
+        x, y, z = body[0, j], body[1, j], body[2, j]
+        for a in range(3):
+            out[a, j] = R[a, 0] * x + R[a, 1] * y + R[a, 2] * z
+    return out
 
-    Plain float arithmetic per leg: four legs are too few for numpy to pay off (4x faster).
-    """
-    wx, wy, wz = _floats(w_B)
-    dx, dy, dz = (-v for v in _floats(R_WB[2]))  # gravity direction in B
-    q, qd, wheel_rate = _floats(q), _floats(qd), _floats(wheel_rate)
-    r, b = k.r, k.b
-    out = [[0.0] * 12 for _ in range(3)]
-    ox_, oy_, oz_ = out
+
+@kernel
+def wheel_aware_columns(legs: np.ndarray, R_WB: np.ndarray, w_B: np.ndarray, q: np.ndarray, qd: np.ndarray,
+                        wheel_rate: np.ndarray) -> np.ndarray:
+    """(3, 12) in G, columns [p_rel (4 legs) | v_kin (4) | v_drive (4)] (Eq. 4.4, 4.5, 4.10, 4.11): the
+    kernel of `wheel_aware_matrix`. legs: `LegConstants.packed`; q, qd: 12 values, leg-major."""
+    wx, wy, wz = w_B[0], w_B[1], w_B[2]
+    dx, dy, dz = -R_WB[2, 0], -R_WB[2, 1], -R_WB[2, 2]  # gravity direction in B
+    r, b = legs[PACKED_SIZE - 2], legs[PACKED_SIZE - 1]
+    out = np.empty((3, 12))
     for i in range(4):
-        (cx, cy, cz), (vx, vy, vz), s1, c1 = wheel_centre_scalar(k, i, q, qd)
-        qd1 = float(qd[3 * i])
+        cx, cy, cz, vx, vy, vz, s1, c1 = wheel_centre_leg(legs, i, q, qd)
+        qd1 = qd[3 * i]
         # Eq. 4.4 (body level): p_cp = c + r (0, s1, -c1) - b z; d p_cp / dt = cdot + r qdot1 (0, c1, s1)
         px, py, pz = cx, cy + r * s1, cz - r * c1 - b
         ay, az = r * qd1 * c1, r * qd1 * s1
@@ -72,30 +81,44 @@ def wheel_aware_matrix(k: LegConstants, R_WB: np.ndarray, w_B, q, qd, wheel_rate
         fx, fy, fz = n * ux + b * dx, n * uy + b * dy, n * uz + b * dz
         ex, ey, ez = px - cx - fx, py - cy - fy, pz - cz - fz  # p_cp - true contact
         # Wheel angular velocity relative to B: qdot1 x - sigma axis, sigma = spin about the leg's -y
-        sg = float(qd[3 * i + 1]) + float(qd[3 * i + 2]) + float(wheel_rate[i])
+        sg = qd[3 * i + 1] + qd[3 * i + 2] + wheel_rate[i]
         Ox, Oy, Oz = qd1, -sg * c1, -sg * s1
         # v_drive = w x (p_cp - true contact) + r qdot1 axis - Omega_rel x off (no slip at the true contact)
-        ox_[i], oy_[i], oz_[i] = px, py, pz
-        ox_[4 + i], oy_[4 + i], oz_[4 + i] = kx, ky, kz
-        ox_[8 + i] = wy * ez - wz * ey - (Oy * fz - Oz * fy)
-        oy_[8 + i] = wz * ex - wx * ez + ay - (Oz * fx - Ox * fz)
-        oz_[8 + i] = wx * ey - wy * ex + az - (Ox * fy - Oy * fx)
-    return R_WB @ np.array(out)
+        out[0, i], out[1, i], out[2, i] = px, py, pz
+        out[0, 4 + i], out[1, 4 + i], out[2, 4 + i] = kx, ky, kz
+        out[0, 8 + i] = wy * ez - wz * ey - (Oy * fz - Oz * fy)
+        out[1, 8 + i] = wz * ex - wx * ez + ay - (Oz * fx - Ox * fz)
+        out[2, 8 + i] = wx * ey - wy * ex + az - (Ox * fy - Oy * fx)
+    return rotate_columns(R_WB, out)
+
+
+@kernel
+def wheel_centre_columns(legs: np.ndarray, R_WB: np.ndarray, w_B: np.ndarray, q: np.ndarray,
+                         qd: np.ndarray) -> np.ndarray:
+    """(3, 8) in G, columns [p_rel (4 legs) | v_rel (4)]: the kernel of `wheel_centre_matrix`."""
+    wx, wy, wz = w_B[0], w_B[1], w_B[2]
+    out = np.empty((3, 8))
+    for i in range(4):
+        cx, cy, cz, vx, vy, vz, _, _ = wheel_centre_leg(legs, i, q, qd)
+        out[0, i], out[1, i], out[2, i] = cx, cy, cz
+        out[0, 4 + i] = wy * cz - wz * cy + vx
+        out[1, 4 + i] = wz * cx - wx * cz + vy
+        out[2, 4 + i] = wx * cy - wy * cx + vz
+    return rotate_columns(R_WB, out)
+
+
+def wheel_aware_matrix(k: LegConstants, R_WB: np.ndarray, w_B, q, qd, wheel_rate) -> np.ndarray:
+    """(3, 12) in G, columns [p_rel (4 legs) | v_kin (4) | v_drive (4)]: `wheel_aware_measurements`
+    laid out component-major for the estimator (one row per axis). q, qd: 12 values, leg-major.
+    Any sequences of floats; the work is `wheel_aware_columns`."""
+    return wheel_aware_columns(k.packed, np.ascontiguousarray(R_WB, dtype=np.float64), _vec(w_B), _vec(q),
+                               _vec(qd), _vec(wheel_rate))
 
 
 def wheel_centre_matrix(k: LegConstants, R_WB: np.ndarray, w_B, q, qd) -> np.ndarray:
     """(3, 8) in G, columns [p_rel (4 legs) | v_rel (4)]: `wheel_centre_measurements` component-major."""
-    wx, wy, wz = _floats(w_B)
-    q, qd = _floats(q), _floats(qd)
-    out = [[0.0] * 8 for _ in range(3)]
-    ox_, oy_, oz_ = out
-    for i in range(4):
-        (cx, cy, cz), (vx, vy, vz), _, _ = wheel_centre_scalar(k, i, q, qd)
-        ox_[i], oy_[i], oz_[i] = cx, cy, cz
-        ox_[4 + i] = wy * cz - wz * cy + vx
-        oy_[4 + i] = wz * cx - wx * cz + vy
-        oz_[4 + i] = wx * cy - wy * cx + vz
-    return R_WB @ np.array(out)
+    return wheel_centre_columns(k.packed, np.ascontiguousarray(R_WB, dtype=np.float64), _vec(w_B), _vec(q),
+                                _vec(qd))
 
 
 def wheel_aware_measurements(geom: LegGeometry, R_WB: np.ndarray, w_B: np.ndarray, q: np.ndarray,

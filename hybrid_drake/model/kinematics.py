@@ -14,6 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hybrid_drake.jit import kernel
+
 
 @dataclass(frozen=True)
 class LegGeometry:
@@ -105,29 +107,46 @@ def inverse_kinematics(geom: LegGeometry, p: np.ndarray) -> tuple[np.ndarray, np
     return np.stack([q1, q2, q3], axis=1), reachable
 
 
+# Layout of `LegConstants.packed`: per leg (hip offset x, y, z, l1, l2, l3), then r and b_end.
+LEG_STRIDE = 6
+PACKED_SIZE = 4 * LEG_STRIDE + 2
+
+
 class LegConstants:
-    """The leg geometry as plain floats, for the per-tick path (built once per estimator)."""
+    """The leg geometry packed once per estimator for the per-tick kernels: `packed` (PACKED_SIZE,)
+    float64, and the same figures as plain floats (hip, l1, l2, l3, r, b)."""
 
     def __init__(self, geom: LegGeometry):
         self.hip = [tuple(float(v) for v in row) for row in geom.hip_offsets]
         self.l1, self.l2, self.l3 = (tuple(float(v) for v in a) for a in (geom.l1, geom.l2, geom.l3))
         self.r, self.b = float(geom.r), float(geom.b_end)
+        legs = [[*self.hip[i], self.l1[i], self.l2[i], self.l3[i]] for i in range(4)]
+        self.packed = np.array([v for leg in legs for v in leg] + [self.r, self.b])
 
 
-def wheel_centre_scalar(k: LegConstants, i: int, q, qd):
-    """Wheel centre c in B and its velocity relative to B, J_c qdot (Eq. 4.4 / 4.6 with r = 0), leg i.
-
-    The scalar form of `wheel_center` and `jacobian(r=0)` for the estimator's per-tick path (plain
-    floats: four legs are too few for numpy to pay off); a test keeps the two forms equal."""
-    q1, q2, q3 = float(q[3 * i]), float(q[3 * i + 1]), float(q[3 * i + 2])
-    qd1, qd2, qd3 = float(qd[3 * i]), float(qd[3 * i + 1]), float(qd[3 * i + 2])
+@kernel
+def wheel_centre_leg(legs: np.ndarray, i: int, q: np.ndarray, qd: np.ndarray):
+    """Leg i's wheel centre c in B and its velocity relative to B, J_c qdot (Eq. 4.4 / 4.6 with
+    r = 0), with sin q1, cos q1: (cx, cy, cz, vx, vy, vz, s1, c1). legs: `LegConstants.packed`;
+    q, qd: 12 values, leg-major."""
+    q1, q2, q3 = q[3 * i], q[3 * i + 1], q[3 * i + 2]
+    qd1, qd2, qd3 = qd[3 * i], qd[3 * i + 1], qd[3 * i + 2]
     q23, qd23 = q2 + q3, qd2 + qd3
     s1, c1, s2, c2 = math.sin(q1), math.cos(q1), math.sin(q2), math.cos(q2)
     s23, c23 = math.sin(q23), math.cos(q23)
-    l1, l2, l3 = k.l1[i], k.l2[i], k.l3[i]
-    hx, hy, hz = k.hip[i]
+    o = LEG_STRIDE * i
+    hx, hy, hz, l1, l2, l3 = legs[o], legs[o + 1], legs[o + 2], legs[o + 3], legs[o + 4], legs[o + 5]
     h = l3 * c23 + l2 * c2  # leg length in the wheel plane
     hd = -(l3 * s23 * qd23 + l2 * s2 * qd2)
-    c = (l3 * s23 + l2 * s2 + hx, l1 * c1 + h * s1 + hy, l1 * s1 - h * c1 + hz)
-    v = (l3 * c23 * qd23 + l2 * c2 * qd2, (h * c1 - l1 * s1) * qd1 + hd * s1, (l1 * c1 + h * s1) * qd1 - hd * c1)
-    return c, v, s1, c1
+    return (l3 * s23 + l2 * s2 + hx, l1 * c1 + h * s1 + hy, l1 * s1 - h * c1 + hz,
+            l3 * c23 * qd23 + l2 * c2 * qd2, (h * c1 - l1 * s1) * qd1 + hd * s1, (l1 * c1 + h * s1) * qd1 - hd * c1,
+            s1, c1)
+
+
+def wheel_centre_scalar(k: LegConstants, i: int, q, qd):
+    """Wheel centre c in B and its velocity relative to B, J_c qdot (Eq. 4.4 / 4.6 with r = 0), leg i,
+    as ((cx, cy, cz), (vx, vy, vz), s1, c1): `wheel_centre_leg` from Python (q, qd: 12 values); a
+    test keeps it equal to `wheel_center` and `jacobian(r=0)`."""
+    cx, cy, cz, vx, vy, vz, s1, c1 = wheel_centre_leg(k.packed, int(i), np.ascontiguousarray(q, dtype=float),
+                                                      np.ascontiguousarray(qd, dtype=float))
+    return (cx, cy, cz), (vx, vy, vz), s1, c1

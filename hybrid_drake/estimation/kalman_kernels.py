@@ -1,0 +1,292 @@
+"""The Kalman filter's tick as kernels (hybrid_drake/jit.py): validation, prediction (Eq. 4.16-4.21),
+measurement (Eq. 4.22), correction (Eq. 4.23-4.27) with its steady-state gain, and the estimate.
+
+The filter state is one float64 vector (`state_offsets` gives its layout); `filter_step` reads the
+prior and writes the posterior into another vector, so a LeafSystem keeps both in its discrete
+state and a Python caller keeps them in `kalman.FilterState`. The constants are packed once by
+`kalman.KalmanEstimator` (`cfg` in the C_* layout, F, H, the noise figures, the leg geometry).
+
+Per axis of G: every block of F, B, H, Q and R is a multiple of I3 (the baseline's foot height
+aside, which only the z axis measures), so x is kept as (n, 3) -- x.ravel() is the state vector of
+Eq. 4.12 -- and P as (3, n, n), the per-axis blocks of Eq. 4.13 (see kalman.KalmanEstimator).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from hybrid_drake.estimation.contact_probability import noise_gains
+from hybrid_drake.jit import kernel
+from hybrid_drake.model.contact_velocity import wheel_aware_columns, wheel_centre_columns
+from hybrid_drake.model.estimated_state import (
+    ANGULAR_VELOCITY_B,
+    ANGULAR_VELOCITY_G,
+    CONTACT_POINTS,
+    POSITION,
+    QUATERNION,
+    RPY,
+    VELOCITY,
+)
+from hybrid_drake.model.rotations import quaternion_to_rotation
+
+WHEEL_AWARE, BASELINE = 0, 1  # cfg[C_VARIANT]: the measurement model
+# cfg layout: scalars, then the 8 contact-probability parameters (contact_probability.PARAM_ORDER).
+C_VARIANT, C_N, C_M, C_DT, C_MAX_STEP, C_MAX_SPEED, C_GRAVITY, C_KAPPA, C_LEAD, C_CONTACT = range(10)
+CFG_SIZE = C_CONTACT + 8
+# meta block of the state: flags (1/0) then the rejection counts by kalman.REJECTION_CAUSES.
+M_INITIALIZED, M_HAS_IMU, M_HAS_WHEEL, M_HAS_GAIN, M_HAS_GAIN_XI, M_BAD, M_STALE, M_JUMP = range(8)
+META_SIZE = 8
+# The estimate's layout (model/estimated_state.py) as plain ints for the kernels.
+E_POS, E_VEL, E_QUAT, E_RPY = POSITION.start, VELOCITY.start, QUATERNION.start, RPY.start
+E_WG, E_WB, E_CP = ANGULAR_VELOCITY_G.start, ANGULAR_VELOCITY_B.start, CONTACT_POINTS.start
+
+
+@kernel
+def state_offsets(n: int, m: int):
+    """Offsets in the state vector of x (n, 3), P (3, n, n), the last good quaternion (4) and gyro (3),
+    the last accepted IMU sample (10), the last finite wheel angles (4), the gain K^T (3, m, n), the
+    noise gains xi it is steady for (4), the meta block (META_SIZE); and the vector's size."""
+    x = 0
+    p = x + 3 * n
+    quat = p + 3 * n * n
+    gyro = quat + 4
+    imu = gyro + 3
+    wheel = imu + 10
+    gain = wheel + 4
+    gain_xi = gain + 3 * m * n
+    meta = gain_xi + 4
+    return x, p, quat, gyro, imu, wheel, gain, gain_xi, meta, meta + META_SIZE
+
+
+@kernel
+def measure_columns(variant: int, legs: np.ndarray, R: np.ndarray, w_B: np.ndarray, q: np.ndarray,
+                    qd: np.ndarray, wheel_rate: np.ndarray) -> np.ndarray:
+    """The measurement z of Eq. 4.22 as (3, 12), one row per axis of G. Wheel-aware: p_rel, v_kin,
+    v_drive of each leg; baseline: the wheel centre's p_rel and v_rel, then 0 (feet on the ground)."""
+    if variant == WHEEL_AWARE:
+        return wheel_aware_columns(legs, R, w_B, q, qd, wheel_rate)
+    out = np.zeros((3, 12))
+    out[:, 0:8] = wheel_centre_columns(legs, R, w_B, q, qd)
+    return out
+
+
+@kernel
+def _solve_spd(S: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """S^-1 B for a symmetric positive definite S (m, m) by Cholesky, B (m, k)."""
+    m, k = B.shape
+    L = np.zeros((m, m))
+    for j in range(m):
+        d = S[j, j]
+        for c in range(j):
+            d -= L[j, c] * L[j, c]
+        d = math.sqrt(d)
+        L[j, j] = d
+        for i in range(j + 1, m):
+            v = S[i, j]
+            for c in range(j):
+                v -= L[i, c] * L[j, c]
+            L[i, j] = v / d
+    X = B.copy()
+    for col in range(k):
+        for i in range(m):  # L y = b
+            v = X[i, col]
+            for c in range(i):
+                v -= L[i, c] * X[c, col]
+            X[i, col] = v / L[i, i]
+        for i in range(m - 1, -1, -1):  # L^T x = y
+            v = X[i, col]
+            for c in range(i + 1, m):
+                v -= L[c, i] * X[c, col]
+            X[i, col] = v / L[i, i]
+    return X
+
+
+@kernel
+def _all_finite(a: np.ndarray) -> bool:
+    for v in a.ravel():
+        if not math.isfinite(v):
+            return False
+    return True
+
+
+@kernel
+def filter_step(cfg: np.ndarray, F: np.ndarray, H: np.ndarray, q_dt: np.ndarray, r_base: np.ndarray,
+                p0: np.ndarray, legs: np.ndarray, prior: np.ndarray, imu_q: np.ndarray, imu_w: np.ndarray,
+                imu_a: np.ndarray, q: np.ndarray, qd: np.ndarray, wheel_pos: np.ndarray,
+                wheel_vel: np.ndarray, schedule: np.ndarray, post: np.ndarray) -> None:
+    """One filter tick from `prior` into `post` (both state vectors): validate, predict with the IMU
+    (Eq. 4.16-4.21), correct with the legs and wheels (Eq. 4.22-4.27). See KalmanEstimator.step for
+    the rejections; F (n, n) is Eq. 4.19 per axis, H (3, m, n) Eq. 4.22 per axis."""
+    n, m = int(cfg[C_N]), int(cfg[C_M])
+    ox, op, oq, og, oi, ow, ok, oxi, om, _ = state_offsets(n, m)
+    post[:] = prior
+    n_bad, n_stale, n_jump = prior[om + M_BAD], prior[om + M_STALE], prior[om + M_JUMP]
+    # -- the IMU: finite and unit, and not a repeat of the last accepted sample
+    norm2 = imu_q[0] * imu_q[0] + imu_q[1] * imu_q[1] + imu_q[2] * imu_q[2] + imu_q[3] * imu_q[3]
+    imu_ok = abs(norm2 - 1.0) < 0.02 and _all_finite(imu_q) and _all_finite(imu_w) and _all_finite(imu_a)
+    if not imu_ok:
+        n_bad += 1.0
+    elif prior[om + M_HAS_IMU] != 0.0:
+        last = prior[oi:oi + 10]
+        same = True
+        for j in range(4):
+            same = same and imu_q[j] == last[j]
+        for j in range(3):
+            same = same and imu_w[j] == last[4 + j] and imu_a[j] == last[7 + j]
+        if same:
+            n_stale += 1.0
+            imu_ok = False
+    # -- the encoders: finite, no wheel step or speed beyond what the wheels can do
+    measured = _all_finite(q) and _all_finite(qd) and _all_finite(wheel_pos) and _all_finite(wheel_vel)
+    if not measured:
+        n_bad += 1.0
+    else:
+        step, speed = 0.0, 0.0
+        for j in range(4):
+            if prior[om + M_HAS_WHEEL] != 0.0:
+                step = max(step, abs(wheel_pos[j] - prior[ow + j]))
+            speed = max(speed, abs(wheel_vel[j]))
+        if step > cfg[C_MAX_STEP] or speed > cfg[C_MAX_SPEED]:
+            n_jump += 1.0
+            measured = False
+        post[ow:ow + 4] = wheel_pos
+        post[om + M_HAS_WHEEL] = 1.0
+    if imu_ok:
+        scale = math.sqrt(norm2)
+        for j in range(4):
+            post[oq + j] = imu_q[j] / scale
+            post[oi + j] = imu_q[j]
+        for j in range(3):
+            post[og + j] = imu_w[j]
+            post[oi + 4 + j] = imu_w[j]
+            post[oi + 7 + j] = imu_a[j]
+        post[om + M_HAS_IMU] = 1.0
+    post[om + M_BAD], post[om + M_STALE], post[om + M_JUMP] = n_bad, n_stale, n_jump
+    quat, w_B = post[oq:oq + 4].copy(), post[og:og + 3].copy()
+    R = quaternion_to_rotation(quat)
+    variant, cs = int(cfg[C_VARIANT]), n - 4  # the contact rows are the last four of x
+    x = post[ox:ox + 3 * n].reshape((n, 3))
+    P = post[op:op + 3 * n * n].reshape((3, n, n))
+    if prior[om + M_INITIALIZED] == 0.0:
+        post[om + M_HAS_GAIN] = 0.0
+        post[om + M_HAS_GAIN_XI] = 0.0
+        if imu_ok and measured:  # first good sample: contact points on the ground, G's origin under the body
+            Z = measure_columns(variant, legs, R, w_B, q, qd, wheel_vel)
+            x[:] = 0.0
+            x[0, 2] = -(Z[2, 0] + Z[2, 1] + Z[2, 2] + Z[2, 3]) / 4.0
+            for i in range(4):
+                for a in range(3):
+                    x[cs + i, a] = x[0, a] + Z[a, i]
+            P[:] = 0.0
+            for a in range(3):
+                for r in range(n):
+                    P[a, r, r] = p0[r]
+            post[om + M_INITIALIZED] = 1.0
+        return
+    xi = noise_gains(schedule, cfg[C_CONTACT:C_CONTACT + 8], cfg[C_KAPPA])
+    u = np.zeros(3)  # Eq. 4.16: the acceleration in G; without the IMU, constant velocity
+    if imu_ok:
+        for a in range(3):
+            u[a] = R[a, 0] * imu_a[0] + R[a, 1] * imu_a[1] + R[a, 2] * imu_a[2]
+        u[2] -= cfg[C_GRAVITY]
+    x0 = prior[ox:ox + 3 * n].reshape((n, 3))
+    for r in range(n):  # Eq. 4.17: x = F x + B u (B: dt on the velocity row)
+        for a in range(3):
+            v = 0.0
+            for c in range(n):
+                v += F[r, c] * x0[c, a]
+            x[r, a] = v
+    for a in range(3):
+        x[1, a] += cfg[C_DT] * u[a]
+    steady = measured and prior[om + M_HAS_GAIN_XI] != 0.0
+    for i in range(4):
+        steady = steady and xi[i] == prior[oxi + i]
+    KT = post[ok:ok + 3 * m * n].reshape((3, m, n))
+    if steady:  # P and K settled for these noise gains: x += K (z - H x) with the held gain
+        Z = measure_columns(variant, legs, R, w_B, q, qd, wheel_vel)
+        _update_mean(x, KT, H, Z)
+    else:
+        P0 = prior[op:op + 3 * n * n].reshape((3, n, n))
+        for a in range(3):  # Eq. 4.18: P = F P F^T + Q, Q's contact rows scaled by xi (Eq. 4.21)
+            FP = F @ P0[a]
+            P[a] = FP @ F.T
+            for r in range(n):
+                P[a, r, r] += q_dt[r] * (xi[r - cs] if r >= cs else 1.0)
+        post[om + M_HAS_GAIN_XI] = 0.0
+        post[om + M_HAS_GAIN] = 0.0
+        if measured:
+            Z = measure_columns(variant, legs, R, w_B, q, qd, wheel_vel)
+            for a in range(3):  # Eq. 4.24-4.27 per axis
+                HP = H[a] @ P[a]
+                S = HP @ H[a].T
+                for j in range(m):
+                    S[j, j] += r_base[j] * xi[j % 4]
+                KT[a] = _solve_spd(S, HP)  # K^T = S^-1 H P (S and P symmetric)
+                Pa = P[a] - HP.T @ KT[a]
+                P[a] = 0.5 * (Pa + Pa.T)
+            _update_mean(x, KT, H, Z)
+            post[om + M_HAS_GAIN] = 1.0
+            if prior[om + M_HAS_GAIN] != 0.0:  # steady once the gain stops changing
+                KT0 = prior[ok:ok + 3 * m * n]
+                change, size = 0.0, 0.0
+                for j, v in enumerate(post[ok:ok + 3 * m * n]):
+                    change = max(change, abs(v - KT0[j]))
+                    size = max(size, abs(v))
+                if change < 1e-9 * size:
+                    post[oxi:oxi + 4] = xi
+                    post[om + M_HAS_GAIN_XI] = 1.0
+    if not (_all_finite(x) and _all_finite(P)):  # never publish a poisoned state
+        post[ox:oq] = prior[ox:oq]  # x and P as they were; the sensor memory as updated
+        post[om + M_HAS_GAIN] = 0.0
+        post[om + M_HAS_GAIN_XI] = 0.0
+        post[om + M_BAD] = n_bad + 1.0
+
+
+@kernel
+def _update_mean(x: np.ndarray, KT: np.ndarray, H: np.ndarray, Z: np.ndarray) -> None:
+    """Eq. 4.23 and 4.26 per axis: x += K (z - H x), K^T given, z as (3, m) rows per axis."""
+    n, m = x.shape[0], KT.shape[1]
+    for a in range(3):
+        y = np.empty(m)
+        for j in range(m):
+            v = Z[a, j]
+            for c in range(n):
+                v -= H[a, j, c] * x[c, a]
+            y[j] = v
+        for r in range(n):
+            v = 0.0
+            for j in range(m):
+                v += KT[a, j, r] * y[j]
+            x[r, a] += v
+
+
+@kernel
+def filter_outputs(cfg: np.ndarray, state: np.ndarray, estimate: np.ndarray, diagnostics: np.ndarray) -> None:
+    """The estimated_state vector (layout of model/estimated_state.py) and the diagnostics (rejections by
+    cause, then their total) of a state vector, written in place."""
+    n, m = int(cfg[C_N]), int(cfg[C_M])
+    ox, _, oq, og, _, _, _, _, om, _ = state_offsets(n, m)
+    estimate[:] = 0.0
+    quat = state[oq:oq + 4].copy()
+    estimate[E_QUAT:E_QUAT + 4] = quat
+    R = quaternion_to_rotation(quat)
+    estimate[E_RPY] = math.atan2(R[2, 1], R[2, 2])  # Eq. 4.1: R = Rz(yaw) Ry(pitch) Rx(roll)
+    estimate[E_RPY + 1] = math.asin(max(-1.0, min(1.0, -R[2, 0])))
+    estimate[E_RPY + 2] = math.atan2(R[1, 0], R[0, 0])
+    for j in range(3):
+        diagnostics[j] = state[om + M_BAD + j]
+    diagnostics[3] = diagnostics[0] + diagnostics[1] + diagnostics[2]
+    if state[om + M_INITIALIZED] == 0.0:
+        return
+    x = state[ox:ox + 3 * n].reshape((n, 3))
+    lead = cfg[C_LEAD]
+    wheel_aware = int(cfg[C_VARIANT]) == WHEEL_AWARE
+    for a in range(3):
+        estimate[E_POS + a] = x[0, a] + x[1, a] * lead
+        estimate[E_VEL + a] = x[1, a]
+        estimate[E_WG + a] = R[a, 0] * state[og] + R[a, 1] * state[og + 1] + R[a, 2] * state[og + 2]
+        estimate[E_WB + a] = state[og + a]
+        for i in range(4):  # wheel-aware: leg-fixed points plus the driving displacement p_w
+            estimate[E_CP + 3 * i + a] = x[4 + i, a] + x[2, a] if wheel_aware else x[2 + i, a]
