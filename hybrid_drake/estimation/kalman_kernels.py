@@ -88,18 +88,21 @@ def _solve_spd(S: np.ndarray, B: np.ndarray) -> np.ndarray:
             for c in range(j):
                 v -= L[i, c] * L[j, c]
             L[i, j] = v / d
-    X = B.copy()
-    for col in range(k):
-        for i in range(m):  # L y = b
-            v = X[i, col]
-            for c in range(i):
-                v -= L[i, c] * X[c, col]
-            X[i, col] = v / L[i, i]
-        for i in range(m - 1, -1, -1):  # L^T x = y
-            v = X[i, col]
-            for c in range(i + 1, m):
-                v -= L[c, i] * X[c, col]
-            X[i, col] = v / L[i, i]
+    X = B.copy()  # row operations on all k right-hand sides at once
+    for i in range(m):  # L Y = B
+        for c in range(i):
+            f = L[i, c]
+            for col in range(k):
+                X[i, col] -= f * X[c, col]
+        for col in range(k):
+            X[i, col] /= L[i, i]
+    for i in range(m - 1, -1, -1):  # L^T X = Y
+        for c in range(i + 1, m):
+            f = L[c, i]
+            for col in range(k):
+                X[i, col] -= f * X[c, col]
+        for col in range(k):
+            X[i, col] /= L[i, i]
     return X
 
 
@@ -209,23 +212,20 @@ def filter_step(cfg: np.ndarray, F: np.ndarray, H: np.ndarray, q_dt: np.ndarray,
         _update_mean(x, KT, H, Z)
     else:
         P0 = prior[op:op + 3 * n * n].reshape((3, n, n))
-        for a in range(3):  # Eq. 4.18: P = F P F^T + Q, Q's contact rows scaled by xi (Eq. 4.21)
-            FP = F @ P0[a]
-            P[a] = FP @ F.T
-            for r in range(n):
-                P[a, r, r] += q_dt[r] * (xi[r - cs] if r >= cs else 1.0)
+        q_proc = q_dt.copy()  # Eq. 4.21: the contact rows' process noise scaled by xi
+        for i in range(4):
+            q_proc[cs + i] *= xi[i]
+        for a in range(3):
+            _predict_covariance(F, P0[a], q_proc, P[a])
         post[om + M_HAS_GAIN_XI] = 0.0
         post[om + M_HAS_GAIN] = 0.0
         if measured:
             Z = measure_columns(variant, legs, R, w_B, q, qd, wheel_vel)
-            for a in range(3):  # Eq. 4.24-4.27 per axis
-                HP = H[a] @ P[a]
-                S = HP @ H[a].T
-                for j in range(m):
-                    S[j, j] += r_base[j] * xi[j % 4]
-                KT[a] = _solve_spd(S, HP)  # K^T = S^-1 H P (S and P symmetric)
-                Pa = P[a] - HP.T @ KT[a]
-                P[a] = 0.5 * (Pa + Pa.T)
+            r_diag = np.empty(m)
+            for j in range(m):
+                r_diag[j] = r_base[j] * xi[j % 4]
+            for a in range(3):
+                _correct_covariance(H[a], r_diag, P[a], KT[a])
             _update_mean(x, KT, H, Z)
             post[om + M_HAS_GAIN] = 1.0
             if prior[om + M_HAS_GAIN] != 0.0:  # steady once the gain stops changing
@@ -242,6 +242,77 @@ def filter_step(cfg: np.ndarray, F: np.ndarray, H: np.ndarray, q_dt: np.ndarray,
         post[om + M_HAS_GAIN] = 0.0
         post[om + M_HAS_GAIN_XI] = 0.0
         post[om + M_BAD] = n_bad + 1.0
+
+
+@kernel
+def _nonzeros(A: np.ndarray):
+    """(count per row, column indices per row) of A's non-zero entries: F and H are mostly zeros."""
+    m, n = A.shape
+    nnz = np.zeros(m, dtype=np.int64)
+    cols = np.empty((m, n), dtype=np.int64)
+    for j in range(m):
+        for k in range(n):
+            if A[j, k] != 0.0:
+                cols[j, nnz[j]] = k
+                nnz[j] += 1
+    return nnz, cols
+
+
+@kernel
+def _predict_covariance(F: np.ndarray, P0: np.ndarray, q: np.ndarray, P: np.ndarray) -> None:
+    """Eq. 4.18 for one axis: P = F P0 F^T + diag(q), written into P."""
+    n = F.shape[0]
+    nnz, cols = _nonzeros(F)
+    FP = np.zeros((n, n))
+    for r in range(n):
+        for e in range(nnz[r]):
+            k = cols[r, e]
+            f = F[r, k]
+            for c in range(n):
+                FP[r, c] += f * P0[k, c]
+    for r in range(n):
+        for c in range(n):
+            v = 0.0
+            for e in range(nnz[c]):
+                k = cols[c, e]
+                v += FP[r, k] * F[c, k]
+            P[r, c] = v
+        P[r, r] += q[r]
+
+
+@kernel
+def _correct_covariance(H: np.ndarray, r_diag: np.ndarray, P: np.ndarray, KT: np.ndarray) -> None:
+    """Eq. 4.24, 4.25 and 4.27 for one axis: S = H P H^T + R, K^T = S^-1 H P (S and P symmetric),
+    P = P - K H P, symmetrised; writes K^T (m, n) and P (n, n)."""
+    m, n = H.shape
+    nnz, cols = _nonzeros(H)
+    HP = np.zeros((m, n))
+    for j in range(m):
+        for e in range(nnz[j]):
+            k = cols[j, e]
+            h = H[j, k]
+            for c in range(n):
+                HP[j, c] += h * P[k, c]
+    S = np.empty((m, m))
+    for j in range(m):
+        for i in range(m):
+            v = 0.0
+            for e in range(nnz[i]):
+                k = cols[i, e]
+                v += HP[j, k] * H[i, k]
+            S[j, i] = v
+        S[j, j] += r_diag[j]
+    KT[:] = _solve_spd(S, HP)
+    for j in range(m):
+        for r in range(n):
+            f = HP[j, r]
+            for c in range(n):
+                P[r, c] -= f * KT[j, c]
+    for r in range(n):
+        for c in range(r + 1, n):
+            v = 0.5 * (P[r, c] + P[c, r])
+            P[r, c] = v
+            P[c, r] = v
 
 
 @kernel

@@ -15,9 +15,10 @@ Output ports (state outputs, written by the update, so no direct feedthrough):
   fault (1): 0, or 1 + the index into FAULT_CAUSES once `max_consecutive_rejections` samples in a
     row were rejected (stays set: the arbiter latches it anyway).
 
-State: one abstract value (the filter's FilterState plus a histogram of update times) and the
-two published vectors, all written by a periodic unrestricted update at rate_hz.
-Nothing mutable lives on the system.
+State: discrete only, written by a periodic discrete update at rate_hz: the filter's state vector
+(kalman.FilterState's layout), the two published vectors, the fault's run of rejections and code,
+and a histogram of the update's own time (`timing_ms`). Nothing mutable lives on the system. The
+update is two kernel calls (kalman_kernels.py) that write the new state in place.
 """
 
 from __future__ import annotations
@@ -26,15 +27,10 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
-from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import Context, DiagramBuilder, LeafSystem, OutputPort, State
+from pydrake.systems.framework import Context, DiagramBuilder, DiscreteValues, LeafSystem, OutputPort
 
 from hybrid_drake.config.estimator_config import EstimatorConfig
-from hybrid_drake.estimation.kalman import (
-    FilterState,
-    KalmanEstimator,
-    SensorSample,
-)
+from hybrid_drake.estimation.kalman import FilterState, KalmanEstimator
 from hybrid_drake.model.estimated_state import ESTIMATED_STATE_FIELDS, EstimatedState  # noqa: F401 (re-export)
 from hybrid_drake.model.robot_interface import CONTACT_SCHEDULE_SIZE, ROBOT_OUTPUTS
 from hybrid_drake.model.robot_model import RobotModel
@@ -46,17 +42,6 @@ SENSOR_PORTS = tuple(ROBOT_OUTPUTS)
 FAULT_CAUSES = ("samples_rejected",)
 
 
-@dataclass(frozen=True)
-class EstimatorContextState:
-    """The abstract state: the filter state and the histogram of its update times."""
-
-    filter: FilterState
-    timing_hist: np.ndarray  # TIMING's counts
-
-    def __deepcopy__(self, memo) -> EstimatorContextState:
-        return self  # a value (see FilterState.__deepcopy__); the histogram is replaced, never written
-
-
 class StateEstimator(LeafSystem):
     """See the module docstring for ports and state."""
 
@@ -65,52 +50,52 @@ class StateEstimator(LeafSystem):
         wheel_limit = float(np.min(robot.velocity_limits[3::4]))
         self._kf = KalmanEstimator(robot.leg_geometry, config, wheel_limit, robot.params.hall_pulses_per_rev, rate_hz)
         self.variant = config.variant
-        self._inputs = {name: self.DeclareVectorInputPort(name, size) for name, size in ROBOT_OUTPUTS.items()}
+        self._inputs = [self.DeclareVectorInputPort(name, size) for name, size in ROBOT_OUTPUTS.items()]
+        assert tuple(ROBOT_OUTPUTS) == ("imu_orientation", "imu_angular_velocity", "imu_linear_acceleration",
+                                        "leg_joint_position", "leg_joint_velocity", "wheel_position",
+                                        "wheel_velocity")  # the order of KalmanEstimator.step_into
         self._schedule = self.DeclareVectorInputPort("contact_schedule", CONTACT_SCHEDULE_SIZE)
-        initial = EstimatorContextState(self._kf.initial_state(), TIMING.empty())
-        self._state_index = self.DeclareAbstractState(AbstractValue.Make(initial))
-        # The published vectors are copies of what the filter state implies, written by the same
-        # update, so the output ports are plain state outputs (no Python call per evaluation).
-        self._estimate_index = self.DeclareDiscreteState(self._kf.estimate(initial.filter))
-        self._diagnostics_index = self.DeclareDiscreteState(self._kf.diagnostics(initial.filter))
-        # [rejected samples in a row, fault code]
-        self._fault_index = self.DeclareDiscreteState(2)
+        initial = self._kf.initial_state()
+        self._filter_index = self.DeclareDiscreteState(initial.vec.copy())
+        # The published vectors are what the filter state implies, written by the same update, so
+        # the output ports are plain state outputs (no Python call per evaluation).
+        self._estimate_index = self.DeclareDiscreteState(self._kf.estimate(initial))
+        self._diagnostics_index = self.DeclareDiscreteState(self._kf.diagnostics(initial))
+        self._run_index = self.DeclareDiscreteState(1)  # rejected samples in a row
+        self._fault_index = self.DeclareDiscreteState(1)  # fault code
+        self._timing_index = self.DeclareDiscreteState(TIMING.empty())
         self._max_rejections = config.max_consecutive_rejections
-        self.DeclarePeriodicUnrestrictedUpdateEvent(1.0 / rate_hz, offset_s, self._update)
+        self.DeclarePeriodicDiscreteUpdateEvent(1.0 / rate_hz, offset_s, self._update)
         self.DeclareStateOutputPort("estimated_state", self._estimate_index)
         self.DeclareStateOutputPort("estimator_diagnostics", self._diagnostics_index)
-        self.DeclareVectorOutputPort("fault", 1, self._calc_fault,
-                                     prerequisites_of_calc={self.discrete_state_ticket(self._fault_index)})
+        self.DeclareStateOutputPort("fault", self._fault_index)
 
-    def _read(self, context: Context) -> EstimatorContextState:
-        return context.get_abstract_state(self._state_index).get_value()
+    def filter_state(self, context: Context) -> FilterState:
+        """The filter's state in a context (a copy)."""
+        m = self._kf.model
+        return FilterState(context.get_discrete_state(self._filter_index).get_value().copy(), m.n, m.m)
 
-    def _update(self, context: Context, state: State) -> None:
+    def _update(self, context: Context, state: DiscreteValues) -> None:
         start = time.perf_counter()
-        get = {name: port.Eval(context) for name, port in self._inputs.items()}
+        sensors = [port.Eval(context) for port in self._inputs]
         schedule = self._schedule.Eval(context) if self._schedule.HasValue(context) else DEFAULT_SCHEDULE
-        sample = SensorSample(get["imu_orientation"], get["imu_angular_velocity"], get["imu_linear_acceleration"],
-                              get["leg_joint_position"], get["leg_joint_velocity"], get["wheel_position"],
-                              get["wheel_velocity"], schedule)
-        old = self._read(context)
-        new_filter = self._kf.step(old.filter, sample)
-        hist = TIMING.add(old.timing_hist, time.perf_counter() - start)
-        state.get_mutable_abstract_state(self._state_index).set_value(EstimatorContextState(new_filter, hist))
-        state.get_mutable_discrete_state(self._estimate_index).SetFromVector(self._kf.estimate(new_filter))
-        diagnostics = self._kf.diagnostics(new_filter)
-        run, code = context.get_discrete_state(self._fault_index).get_value()
-        run = run + 1 if sum(new_filter.rejected) > sum(old.filter.rejected) else 0
-        if run >= self._max_rejections:
-            code = 1
-        state.get_mutable_discrete_state(self._diagnostics_index).SetFromVector(diagnostics)
-        state.get_mutable_discrete_state(self._fault_index).SetFromVector([run, code])
-
-    def _calc_fault(self, context: Context, output) -> None:
-        output.SetAtIndex(0, context.get_discrete_state(self._fault_index).GetAtIndex(1))
+        diagnostics = state.get_mutable_value(self._diagnostics_index)
+        rejected_before = float(diagnostics[3])
+        self._kf.step_into(context.get_discrete_state(self._filter_index).get_value(), *sensors, schedule,
+                           state.get_mutable_value(self._filter_index))
+        self._kf.outputs_into(state.get_value(self._filter_index), state.get_mutable_value(self._estimate_index),
+                              diagnostics)
+        run = state.get_mutable_value(self._run_index)
+        run[0] = run[0] + 1.0 if diagnostics[3] > rejected_before else 0.0
+        if run[0] >= self._max_rejections:
+            state.get_mutable_value(self._fault_index)[0] = 1.0
+        hist = state.get_mutable_vector(self._timing_index)
+        b = TIMING.bin_of(time.perf_counter() - start)
+        hist.SetAtIndex(b, hist.GetAtIndex(b) + 1.0)
 
     def timing_ms(self, context: Context) -> list[float | None]:
         """(p50, p99) of this estimator's update time in a context, ms (the LeafSystem update, all in)."""
-        return TIMING.percentiles_ms(self._read(context).timing_hist)
+        return TIMING.percentiles_ms(context.get_discrete_state(self._timing_index).get_value())
 
 
 @dataclass
