@@ -51,9 +51,12 @@ from hybrid_drake.config.locomotion_config import AssistantConfig, PlannerConfig
 from hybrid_drake.model.estimated_state import ESTIMATE_SIZE, POSITION, RPY
 from hybrid_drake.model.kinematics import LegGeometry
 from hybrid_drake.model.rotations import rotation_rpy
+from hybrid_drake.planning.assistant_kernels import assistant_tick_k, pack_assistant_config, warm_up_assistant
 from hybrid_drake.planning.contact_planner import gait_target
+from hybrid_drake.planning.footstep_kernels import pack_leg_geometry
 from hybrid_drake.planning.footstep_planner import shoulders
 from hybrid_drake.planning.footstep_system import ASSISTANT_SIZE, measured_feet
+from hybrid_drake.planning.gait_kernels import pack_gait_config, pack_gaits
 from hybrid_drake.planning.input_modifier import MODIFIED_COMMAND_SIZE, ModifiedCommand
 from hybrid_drake.planning.plan_ports import BodyPlan
 
@@ -182,6 +185,7 @@ class DrivingAssistant(LeafSystem):
         for TrajectoryContactPlanner's input of that name.
       assistant_log (17): utilities, swing heights, phi_c, phi_cbar (4 each) and T, for logs and plots.
     State (Context only): stance targets p_hat, the low-pass filter state, held utilities, last contact.
+    The tick runs as the kernel assistant_kernels.assistant_tick_k, `assistant_tick`'s arithmetic.
     """
 
     def __init__(self, cfg: AssistantConfig, planner_cfg: PlannerConfig, geom: LegGeometry, horizon_steps: int,
@@ -189,6 +193,11 @@ class DrivingAssistant(LeafSystem):
         super().__init__()
         self._cfg, self._pcfg, self._geom, self._plain_z = cfg, planner_cfg, geom, float(plain_swing_height)
         self._n, self._dt = int(horizon_steps), 1.0 / rate_hz
+        # The kernel's arguments, packed once (issue 10).
+        self._k_args = (pack_assistant_config(cfg), pack_gait_config(planner_cfg), pack_gaits(),
+                        pack_leg_geometry(geom), float(geom.r), float(geom.b_end),
+                        np.ascontiguousarray(shoulders(geom), dtype=float))
+        warm_up_assistant(*self._k_args, self._n)
         self._est = self.DeclareVectorInputPort("estimated_state", ESTIMATE_SIZE)
         self._q_legs = self.DeclareVectorInputPort("leg_joint_position", 12)
         self._plan = self.DeclareVectorInputPort("body_plan", BodyPlan.size(self._n))
@@ -209,10 +218,9 @@ class DrivingAssistant(LeafSystem):
         est, q = self._est.Eval(context), self._q_legs.Eval(context)
         if not (np.all(np.isfinite(est)) and np.all(np.isfinite(q))):
             return  # a sensor fault: hold the last outputs (the arbiter handles the fault)
-        new, command, gait, log = assistant_tick(self._cfg, self._pcfg, self._geom,
-                                                 context.get_discrete_state(self._state).get_value(), est, q,
-                                                 self._plan.Eval(context), self._cmd.Eval(context), self._n, self._dt,
-                                                 self._plain_z)
+        new, command, gait, log = assistant_tick_k(*self._k_args, context.get_discrete_state(self._state).get_value(),
+                                                   est, q, self._plan.Eval(context), self._cmd.Eval(context), self._n,
+                                                   self._dt, self._plain_z)
         discrete_state.set_value(self._state, new)
         discrete_state.set_value(self._command, command)
         discrete_state.set_value(self._gait, gait)
