@@ -132,3 +132,18 @@ def contact_trajectory_k(gc: np.ndarray, state: np.ndarray, target: np.ndarray, 
             s_ref[k, i] = 1.0 if contact_k(s, i)[3] else 0.0
         s = advance_gait_k(gc, s, target, dt)
     return s_ref, dt
+
+
+def warm_up_gait(gc: np.ndarray, gaits: np.ndarray, n: int) -> None:
+    """Compile (or load) the gait kernels with the loop's signatures: advance_gait_k also with a
+    read-only state, a slice of Drake's discrete state as get_value() hands it over."""
+    from hybrid_drake.jit import warm_up
+
+    state = np.zeros(GAIT_STATE_SIZE)
+    state[5:], frozen = 1.0, np.array(state)
+    frozen.flags.writeable = False
+    target = gait_target_k(gc, gaits, 0.0, 0.5)
+    warm_up((gait_target_k, (gc, gaits, np.float64(1.0), np.float64(0.5))),
+            (advance_gait_k, (gc, frozen, target, 0.01)), (advance_gait_k, (gc, state, target, 0.01)),
+            (leg_phases_k, (state,)),
+            (contact_trajectory_k, (gc, state, target, n)))

@@ -24,22 +24,23 @@ from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
 from hybrid_drake.config.jump_config import JumpConfig
 from hybrid_drake.config.locomotion_config import PlannerConfig
 from hybrid_drake.model.estimated_state import ESTIMATE_SIZE, EstimatedState, initial_estimate
-from hybrid_drake.planning.contact_planner import (
-    GAIT_STATE_SIZE,
-    advance_gait,
-    contact_trajectory,
-    gait_target,
-    initial_gait_state,
-    leg_phases,
-    schedule_phase,
+from hybrid_drake.planning.contact_planner import GAIT_STATE_SIZE, initial_gait_state, schedule_phase
+from hybrid_drake.planning.gait_kernels import (
+    advance_gait_k,
+    contact_trajectory_k,
+    gait_target_k,
+    leg_phases_k,
+    pack_gait_config,
+    pack_gaits,
+    warm_up_gait,
 )
 from hybrid_drake.planning.input_modifier import MODIFIED_COMMAND_SIZE, ModifiedCommand
 from hybrid_drake.planning.jump_planner import GRAVITY, acceleration_target, jump_plan, landing_plan
 from hybrid_drake.planning.plan_ports import BodyPlan
+from hybrid_drake.planning.trajectory_kernels import state_trajectory_k
 from hybrid_drake.planning.trajectory_planner import (
     compensation,
     state_command,
-    state_trajectory,
     update_compensation,
     update_track,
     yaw_to_global,
@@ -99,7 +100,8 @@ def _lowering(jcfg: JumpConfig, state: np.ndarray, t: float) -> tuple[float, flo
 def planner_tick(cfg: PlannerConfig, n: int, default_height: float, state: np.ndarray, command: np.ndarray,
                  estimate: np.ndarray, dt_tick: float, t: float,
                  assistant_gait: np.ndarray | None = None, jcfg: JumpConfig | None = None,
-                 jump_request: np.ndarray | None = None) -> tuple[np.ndarray, BodyPlan]:
+                 jump_request: np.ndarray | None = None,
+                 packed: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[np.ndarray, BodyPlan]:
     """One tick at time t: (new planner state, BodyPlan) from the previous state, the modified
     command (yaw frame) and the estimate. The first tick starts the track at the estimate.
     assistant_gait (5, optional): the driving assistant's period T and stance fractions (Eq. 5.39, 5.40),
@@ -109,7 +111,10 @@ def planner_tick(cfg: PlannerConfig, n: int, default_height: float, state: np.nd
 
     Non-finite command entries count as zero (the arbiter handles the fault); nothing non-finite
     is produced from finite state and estimate.
+    packed: (pack_gait_config(cfg), pack_gaits()) for the gait kernels (gait_kernels.py: the arithmetic
+    of contact_planner.py), packed once by the LeafSystem; None packs them here.
     """
+    gc, gaits = (pack_gait_config(cfg), pack_gaits()) if packed is None else packed
     c = ModifiedCommand(np.nan_to_num(command))
     est = EstimatedState(estimate)
     jcfg = JumpConfig() if jcfg is None else jcfg
@@ -128,7 +133,7 @@ def planner_tick(cfg: PlannerConfig, n: int, default_height: float, state: np.nd
         c = ModifiedCommand(c[:].copy())
         c.v_step_x = c.v_step_y = c.a_step_x = c.a_step_y = c.v_yaw = c.a_yaw = 0.0
         c.gait = _STAND
-    target = gait_target(cfg, c.gait, c.gait_character)
+    target = gait_target_k(gc, gaits, c.gait, c.gait_character)
     if (not jumping and assistant_gait is not None and np.all(np.isfinite(assistant_gait))
             and assistant_gait[0] > 0.0):
         target[8], target[4:8] = assistant_gait[0], np.clip(assistant_gait[1:5], 0.0, 1.0)
@@ -141,7 +146,7 @@ def planner_tick(cfg: PlannerConfig, n: int, default_height: float, state: np.nd
         new[_GROUND] = float(np.mean(estimate[19:31].reshape(4, 3)[:, 2]))
         new[_J_SEEN] = c.jump_time  # a request made before the start is not replayed
     else:
-        new[_GAIT] = advance_gait(cfg, state[_GAIT], target, dt_tick)
+        new[_GAIT] = advance_gait_k(gc, state[_GAIT], target, dt_tick)
     v_step_y, v_drive_y = np.array([c.v_step_x, c.v_step_y]), np.array([c.v_drive_x, c.v_drive_y])
     heading = float(new[_HEADING])
     if j_phase in (_JUMP, _LAND):
@@ -161,7 +166,7 @@ def planner_tick(cfg: PlannerConfig, n: int, default_height: float, state: np.nd
         heading = float(new[_HEADING])
         new[_INTEGRAL] = update_compensation(cfg, state[_INTEGRAL], rpy_off[:2], np.array([est.roll, est.pitch]),
                                              dt_tick)
-    contact, sub, stance_s, swing_s = leg_phases(new[_GAIT])
+    contact, sub, stance_s, swing_s = leg_phases_k(new[_GAIT])
     cps = estimate[19:31].reshape(4, 3)
     # Flat ground under the rolling wheels; not while settling from a flight with the wheels maybe
     # still in the air (falling faster than 0.3 m/s).
@@ -169,7 +174,7 @@ def planner_tick(cfg: PlannerConfig, n: int, default_height: float, state: np.nd
     if contact.any() and state[_STARTED] >= 0.5 and landed:
         new[_GROUND] = float(np.mean(cps[contact > 0.5, 2]))
 
-    s_ref, dt = contact_trajectory(cfg, new[_GAIT], target, n)
+    s_ref, dt = contact_trajectory_k(gc, new[_GAIT], target, n)
     v_step, v_drive = yaw_to_global(v_step_y, heading), yaw_to_global(v_drive_y, heading)
     a_step = yaw_to_global(np.array([c.a_step_x, c.a_step_y]), heading)
     a_drive = yaw_to_global(np.array([c.a_drive_x, c.a_drive_y]), heading)
@@ -178,8 +183,8 @@ def planner_tick(cfg: PlannerConfig, n: int, default_height: float, state: np.nd
     p_pose = np.array([*new[_TRACK], new[_GROUND] + default_height + c.height_off + low])  # Eq. 5.3
     p_dot_pose = np.array([0.0, 0.0, c.height_rate + low_rate])
     comp = compensation(cfg, new[_INTEGRAL], v_step + v_drive)
-    x_ref = state_trajectory(theta_pose + comp, p_pose, rpy_rate, p_dot_pose, v_step_y + v_drive_y, heading,
-                             c.v_yaw, n, dt)
+    x_ref = state_trajectory_k(theta_pose + comp, p_pose, rpy_rate, p_dot_pose, v_step_y + v_drive_y, heading,
+                               float(c.v_yaw), n, dt)
     theta_dot = rpy_rate + np.array([0.0, 0.0, c.v_yaw])  # Eq. 5.11
     p_dot = p_dot_pose + v_step + v_drive  # Eq. 5.12
     x_cmd = state_command(theta_pose, p_pose, theta_dot, p_dot, c.a_yaw, a_step + a_drive, dt)
@@ -204,6 +209,7 @@ class TrajectoryContactPlanner(LeafSystem):
       contact_schedule (8): s_phi per leg then the sub-phase (-1 for legs that never swing), the
         estimator's input (Eq. 4.8/4.9).
     State (Context only): the planner state (planner_tick), the published body_plan and contact_schedule.
+    planner_tick runs its gait and X_ref arithmetic as kernels (gait_kernels.py, trajectory_kernels.py).
     """
 
     def __init__(self, cfg: PlannerConfig, horizon_steps: int, default_height: float, rate_hz: float,
@@ -211,6 +217,8 @@ class TrajectoryContactPlanner(LeafSystem):
         super().__init__()
         self._cfg, self._n, self._h, self._dt = cfg, int(horizon_steps), float(default_height), 1.0 / rate_hz
         self._jump = JumpConfig() if jump is None else jump
+        self._packed = (pack_gait_config(cfg), pack_gaits())  # the gait kernels' arguments, packed once
+        warm_up_gait(*self._packed, self._n)
         self._cmd = self.DeclareVectorInputPort("modified_command", MODIFIED_COMMAND_SIZE)
         self._est = self.DeclareVectorInputPort("estimated_state", ESTIMATE_SIZE)
         self._assist = self.DeclareVectorInputPort("assistant_gait", 5)
@@ -230,7 +238,8 @@ class TrajectoryContactPlanner(LeafSystem):
         assist = self._assist.Eval(context) if self._assist.HasValue(context) else None
         request = self._request.Eval(context) if self._request.HasValue(context) else None
         new, plan = planner_tick(self._cfg, self._n, self._h, prev, self._cmd.Eval(context),
-                                 self._est.Eval(context), self._dt, context.get_time(), assist, self._jump, request)
+                                 self._est.Eval(context), self._dt, context.get_time(), assist, self._jump, request,
+                                 self._packed)
         discrete_state.set_value(self._state, new)
         discrete_state.set_value(self._plan, plan.pack())
         discrete_state.set_value(self._schedule,
