@@ -7,11 +7,14 @@ estimate and has no feedback loop.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from pydrake.common.containers import namedview
 from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
 
 from hybrid_drake.config.controller_config import InputModifierConfig
+from hybrid_drake.jit import kernel, warm_up
 from hybrid_drake.planning.command_source import USER_COMMAND_SIZE, UserCommand
 
 ModifiedCommand = namedview(
@@ -112,6 +115,50 @@ def modify(cfg: InputModifierConfig, state: np.ndarray, user: np.ndarray, dt: fl
     return out[:]
 
 
+def pack_modifier_config(cfg: InputModifierConfig) -> np.ndarray:
+    """The config as `modify_k` reads it (once, in the constructor)."""
+    return np.array([cfg.beta, cfg.v_max_drive, cfg.a_max_drive, cfg.err_scale_drive, cfg.v_max_step, cfg.a_max_step,
+                     cfg.err_scale_step, cfg.v_max_yaw, cfg.a_max_yaw, cfg.err_scale_yaw, cfg.pose_rate_rpy,
+                     cfg.pose_rate_height, *cfg.max_rpy, *cfg.height_range], dtype=float)
+
+
+@kernel
+def _filter_axis(a_prev: float, v_prev: float, v_user: float, v_max: float, a_max: float, err_scale: float,
+                 beta: float, dt: float) -> tuple[float, float]:
+    """`filter_velocity` (Eq. 5.1, 5.2) of one axis, `landing_acceleration` inlined."""
+    error = min(max(v_user, -v_max), v_max) - v_prev
+    a = (1.0 - beta) * a_prev + beta * min(max(a_max * error / err_scale, -a_max), a_max)
+    if np.sign(a) * np.sign(error) >= 0.0:
+        jerk = beta * a_max / dt
+        e = abs(error) / (jerk * dt * dt)
+        m = math.floor(0.5 * (math.sqrt(1.0 + 8.0 * e) - 1.0))
+        cap = (e + 0.5 * m * (m + 1.0)) / (m + 1.0) * jerk * dt
+        a = np.sign(a) * min(abs(a), cap)
+    return a, min(max(v_prev + a * dt, -v_max), v_max)
+
+
+@kernel
+def modify_k(mc: np.ndarray, state: np.ndarray, user: np.ndarray, dt: float) -> np.ndarray:
+    """`modify` as a kernel: previous ModifiedCommand + UserCommand -> new one; mc: pack_modifier_config."""
+    out = np.zeros(23)
+    beta = mc[0]
+    for axis in range(2):  # drive (Eq. 5.1, 5.2), then step
+        out[axis], out[5 + axis] = _filter_axis(state[axis], state[5 + axis], user[3 + axis], mc[1], mc[2], mc[3],
+                                                beta, dt)
+        out[2 + axis], out[7 + axis] = _filter_axis(state[2 + axis], state[7 + axis], user[5 + axis], mc[4], mc[5],
+                                                    mc[6], beta, dt)
+    out[4], out[9] = _filter_axis(state[4], state[9], user[7], mc[7], mc[8], mc[9], beta, dt)
+    for j in range(4):  # Eq. 5.4 / 5.5: pose offsets (roll, pitch, yaw, height) at the maximum pose rate
+        if j < 3:
+            target, rate = min(max(user[10 + j], -mc[12 + j]), mc[12 + j]), mc[10]
+        else:
+            target, rate = min(max(user[13], mc[15]), mc[16]), mc[11]
+        step = min(max(target - state[10 + j], -rate * dt), rate * dt)
+        out[10 + j], out[14 + j] = state[10 + j] + step, step / dt
+    out[18], out[19], out[20], out[21], out[22] = user[1], user[2], user[0], user[8], user[9]
+    return out
+
+
 class InputModifier(LeafSystem):
     """Thesis 5.1.1 at the planner rate.
 
@@ -119,11 +166,16 @@ class InputModifier(LeafSystem):
       user_command (UserCommand layout)
     Output ports:
       modified_command (ModifiedCommand layout, yaw frame), published from discrete state.
+    The tick runs as the kernel `modify_k`, `modify`'s arithmetic, the config packed once.
     """
 
     def __init__(self, cfg: InputModifierConfig, rate_hz: float):
         super().__init__()
         self._cfg, self._dt = cfg, 1.0 / rate_hz
+        self._mc = pack_modifier_config(cfg)
+        frozen = np.zeros(MODIFIED_COMMAND_SIZE)
+        frozen.flags.writeable = False  # the state as Drake's get_value() hands it over
+        warm_up((modify_k, (self._mc, frozen, np.zeros(USER_COMMAND_SIZE), self._dt)))
         self._user = self.DeclareVectorInputPort("user_command", USER_COMMAND_SIZE)
         state = self.DeclareDiscreteState(MODIFIED_COMMAND_SIZE)
         self.DeclarePeriodicDiscreteUpdateEvent(self._dt, 0.0, self._update)
@@ -131,4 +183,4 @@ class InputModifier(LeafSystem):
 
     def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
         prev = context.get_discrete_state(0).get_value()
-        discrete_state.set_value(0, modify(self._cfg, prev, self._user.Eval(context), self._dt))
+        discrete_state.set_value(0, modify_k(self._mc, prev, self._user.Eval(context), self._dt))
