@@ -1,0 +1,205 @@
+"""The planning blocks' compiled kernels (issue 10) against their numpy originals, which the other
+planner tests check against the thesis: same numbers to rounding, over closed sequences of ticks
+(each implementation carrying its own state, so a difference would grow) and random inputs."""
+
+from __future__ import annotations
+
+import unittest
+
+import numpy as np
+
+from hybrid_drake.config.controller_config import InputModifierConfig
+from hybrid_drake.config.locomotion_config import AssistantConfig, FootstepConfig, PlannerConfig
+from hybrid_drake.model.estimated_state import EstimatedState, initial_estimate
+from hybrid_drake.model.kinematics import inverse_kinematics
+from hybrid_drake.model.robot_model import RobotModel
+from hybrid_drake.planning.assistant_kernels import assistant_tick_k, pack_assistant_config
+from hybrid_drake.planning.command_source import GAIT_NAMES, USER_COMMAND_SIZE
+from hybrid_drake.planning.contact_planner import (
+    advance_gait,
+    contact_trajectory,
+    gait_target,
+    initial_gait_state,
+    leg_phases,
+)
+from hybrid_drake.planning.driving_assistant import assistant_tick
+from hybrid_drake.planning.footstep_kernels import (
+    footstep_tick_k,
+    pack_footstep_config,
+    pack_leg_geometry,
+    touchdown_points,
+)
+from hybrid_drake.planning.footstep_planner import shoulders
+from hybrid_drake.planning.footstep_system import footstep_state_size, footstep_tick, measured_feet
+from hybrid_drake.planning.gait_kernels import (
+    advance_gait_k,
+    contact_trajectory_k,
+    gait_target_k,
+    leg_phases_k,
+    pack_gait_config,
+    pack_gaits,
+)
+from hybrid_drake.planning.input_modifier import (
+    MODIFIED_COMMAND_SIZE,
+    ModifiedCommand,
+    modify,
+    modify_k,
+    pack_modifier_config,
+)
+from hybrid_drake.planning.trajectory_contact_system import PLANNER_STATE_SIZE, planner_tick
+from hybrid_drake.planning.trajectory_kernels import state_trajectory_k
+from hybrid_drake.planning.trajectory_planner import state_trajectory
+
+N, ATOL = 10, 1e-11
+PC = PlannerConfig()
+
+
+def _command(gait: str, drive: float, step: float, yaw_rate: float, character: float = 0.5) -> np.ndarray:
+    c = ModifiedCommand(np.zeros(MODIFIED_COMMAND_SIZE))
+    c.gait, c.gait_character = GAIT_NAMES.index(gait), character
+    c.v_drive_x, c.v_step_x, c.v_yaw = drive, step, yaw_rate
+    return c[:]
+
+
+class FootstepKernelTest(unittest.TestCase):
+    @classmethod
+    def setUpClass(cls):
+        cls.geom = RobotModel.load("wheeled_mini_cheetah").leg_geometry
+        cls.p_sh = np.ascontiguousarray(shoulders(cls.geom))
+
+    def test_touchdown_points_match_measured_feet(self):
+        rng = np.random.default_rng(1)
+        legs = pack_leg_geometry(self.geom)
+        for _ in range(50):
+            est = initial_estimate()
+            est[0:3], est[10:13] = rng.uniform(-1, 1, 3), rng.uniform(-0.5, 0.5, 3)
+            q = rng.uniform(-1.5, 1.5, 12)
+            np.testing.assert_allclose(touchdown_points(legs, self.geom.r, self.geom.b_end, est, q),
+                                       measured_feet(self.geom, est, q), atol=1e-14, rtol=0.0)
+
+    def _run(self, cfg: FootstepConfig, cmd: np.ndarray, behavior: float, jump_target: np.ndarray, seed: int):
+        """Planner ticks at 80 Hz, footstep ticks at 500 Hz, an estimate that drives, turns and is
+        disturbed; the reference and the kernel each on its own state. Returns the swing ticks seen."""
+        rng = np.random.default_rng(seed)
+        fc = pack_footstep_config(cfg)
+        est = EstimatedState(initial_estimate())
+        est.z = 0.3
+        cps = self.p_sh.copy()
+        cps[:, 2] = 0.0
+        ps = np.zeros(PLANNER_STATE_SIZE)
+        ref, ker = np.zeros(footstep_state_size(N)), np.zeros(footstep_state_size(N))
+        swings, t = 0, 0.0
+        for i in range(120):
+            ps, plan = planner_tick(PC, N, 0.3, ps, cmd, est[:], 1 / 80, i / 80)
+            plan.behavior = behavior
+            vec = plan.pack()
+            for _ in range(6):
+                est[19:31] = (cps + rng.normal(0.0, 0.01, (4, 3))).ravel()
+                est[3:6], est[13:16] = rng.normal(0.0, 0.3, 3), rng.normal(0.0, 0.3, 3)
+                assist = np.concatenate([rng.uniform(0.0, 0.12, 4), rng.normal(0.0, 0.1, 12)])
+                feet = None if rng.uniform() < 0.5 else cps + rng.normal(0.0, 0.01, (4, 3))
+                ref, out_ref = footstep_tick(cfg, self.p_sh, ref, vec, est[:], assist, N, t, 1 / 500, feet, jump_target)
+                ker, out_ker = footstep_tick_k(fc, self.p_sh, ker, vec, est[:], assist, N, t, 1 / 500,
+                                               np.zeros((4, 3)) if feet is None else feet, feet is not None,
+                                               jump_target)
+                np.testing.assert_allclose(ker, ref, atol=ATOL, rtol=0.0)
+                np.testing.assert_allclose(out_ker, out_ref, atol=ATOL, rtol=0.0)
+                swings += int(np.sum(ref[40:44] < 0.5))
+                t += 1 / 500
+            est.x += 0.8 / 80
+            est.yaw += 0.3 / 80
+            cps += [0.8 / 80, 0.0, 0.0]
+        return swings
+
+    def test_trot_while_driving_and_turning(self):
+        self.assertGreater(self._run(FootstepConfig(), _command("trot", 0.8, 0.3, 0.3), 0.0, np.zeros(3), 0), 100)
+
+    def test_other_config_and_gait(self):
+        cfg = FootstepConfig(landing_from_estimate=True, landing_offset=[0.01, -0.02, 0.03], lift_shape=-1.0,
+                             land_shape=2.5, xy_finish=0.6, reanchor_distance=0.02)
+        self.assertGreater(self._run(cfg, _command("walk", 0.5, 0.2, -0.4), 0.0, np.zeros(3), 1), 100)
+
+    def test_jump_flight_and_landing(self):
+        for behavior in (1.0, 2.0):
+            self.assertGreater(self._run(FootstepConfig(), _command("pronk", 1.0, 0.0, 0.0), behavior,
+                                         np.array([0.02, -0.01, 0.12]), 2), 100)
+
+
+class GaitAndTrajectoryKernelTest(unittest.TestCase):
+    def test_gait_kernels_match_contact_planner(self):
+        rng = np.random.default_rng(3)
+        cfg = PlannerConfig(character_stretch=0.2)
+        gc, gaits = pack_gait_config(cfg), pack_gaits()
+        for index in [*range(len(GAIT_NAMES)), -1.0, len(GAIT_NAMES), 2.4, np.nan, np.inf]:
+            for character in (0.0, 0.3, 0.5, 1.0, np.nan):
+                np.testing.assert_array_equal(gait_target_k(gc, gaits, float(index), character),
+                                              gait_target(cfg, index, character))
+        for _ in range(300):
+            a, b = rng.choice(GAIT_NAMES, 2)
+            target = gait_target(cfg, GAIT_NAMES.index(b), rng.uniform())
+            state = initial_gait_state(gait_target(cfg, GAIT_NAMES.index(a), rng.uniform()))
+            state[0] = rng.uniform()
+            for _ in range(int(rng.integers(1, 40))):
+                dt = rng.uniform(0.002, 0.05)
+                nxt = advance_gait(cfg, state, target, dt)
+                np.testing.assert_allclose(advance_gait_k(gc, state, target, dt), nxt, atol=1e-15, rtol=0.0)
+                state = nxt
+            for got, want in zip(leg_phases_k(state), leg_phases(state), strict=True):
+                np.testing.assert_allclose(got, want, atol=1e-15, rtol=0.0)
+            s_ref, dt = contact_trajectory_k(gc, state, target, N)
+            want, want_dt = contact_trajectory(cfg, state, target, N)
+            np.testing.assert_array_equal(s_ref, want)
+            self.assertEqual(dt, want_dt)
+
+    def test_state_trajectory_kernel(self):
+        rng = np.random.default_rng(4)
+        for yaw_rate in (0.0, 1e-12, 0.7, -1.3):
+            args = (rng.normal(0, 0.3, 3), rng.normal(0, 1, 3), rng.normal(0, 0.2, 3), rng.normal(0, 0.2, 3),
+                    rng.normal(0, 1, 2), float(rng.uniform(-3, 3)), yaw_rate, 12, 0.035)
+            np.testing.assert_allclose(state_trajectory_k(*args), state_trajectory(*args), atol=1e-13, rtol=0.0)
+
+
+class AssistantAndModifierKernelTest(unittest.TestCase):
+    def test_assistant_kernel_matches_assistant_tick(self):
+        robot = RobotModel.load("wheeled_mini_cheetah")
+        geom = robot.leg_geometry
+        p_sh = np.ascontiguousarray(shoulders(geom))
+        rng = np.random.default_rng(5)
+        for cfg in (AssistantConfig(), AssistantConfig(period_rule="printed", turn_feedforward=False, k_p=0.7)):
+            k_args = (pack_assistant_config(cfg), pack_gait_config(PC), pack_gaits(), pack_leg_geometry(geom),
+                      geom.r, geom.b_end, p_sh)
+            est = EstimatedState(initial_estimate())
+            est.z = 0.3
+            ps = np.zeros(PLANNER_STATE_SIZE)
+            ref, ker = np.zeros(33), np.zeros(33)
+            stand = p_sh.copy()
+            stand[:, 2] = -0.3
+            q0 = inverse_kinematics(geom, stand - geom.hip_offsets)[0].ravel()
+            for i in range(160):
+                step = 0.3 if 60 <= i < 80 else 0.0  # the plain gait while stepping
+                cmd = _command("trot" if i % 50 < 40 else "walk", 0.8, step, 0.5 * np.sin(i / 20), rng.uniform())
+                ps, plan = planner_tick(PC, N, 0.3, ps, cmd, est[:], 1 / 80, i / 80)
+                est[10:13], est[0:2] = rng.normal(0.0, 0.05, 3), est[0:2] + [0.01, 0.0]
+                q = q0 + rng.normal(0.0, 0.05, 12)
+                vec = plan.pack()
+                ref, *out_ref = assistant_tick(cfg, PC, geom, ref, est[:], q, vec, cmd, N, 1 / 80, 0.06)
+                ker, *out_ker = assistant_tick_k(*k_args, ker, est[:], q, vec, cmd, N, 1 / 80, 0.06)
+                np.testing.assert_allclose(ker, ref, atol=ATOL, rtol=0.0)
+                for got, want in zip(out_ker, out_ref, strict=True):
+                    np.testing.assert_allclose(got, want, atol=ATOL, rtol=0.0)
+            self.assertLess(ref[25:29].min(), 0.99)  # some utility fell: the error paths ran
+
+    def test_modifier_kernel_matches_modify(self):
+        rng = np.random.default_rng(6)
+        cfg = InputModifierConfig()
+        mc = pack_modifier_config(cfg)
+        ref = ker = np.zeros(MODIFIED_COMMAND_SIZE)
+        for i in range(2000):
+            if i % 37 == 0:  # steps, reversals and values beyond every limit
+                user = rng.uniform(-5.0, 5.0, USER_COMMAND_SIZE)
+            ref, ker = modify(cfg, ref, user, 1 / 80), modify_k(mc, ker, user, 1 / 80)
+            np.testing.assert_allclose(ker, ref, atol=1e-14, rtol=0.0)
+
+
+if __name__ == "__main__":
+    unittest.main()
