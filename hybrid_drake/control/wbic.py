@@ -1,16 +1,19 @@
-"""Whole-body impulse control (thesis 3.2.1, 5.5) as plain numpy: `WbicSolver.solve` maps the robot
-state, the state command (Eq. 5.8), the feet command (Eq. 5.31-5.33) and the MPC's forces to leg
-joint q, qdot, tau and the refined reaction forces. No Context; the LeafSystem is wbic_system.py.
+"""Whole-body impulse control (thesis 3.2.1, 5.5): `WbicSolver` maps the robot state, the state
+command (Eq. 5.8), the feet command (Eq. 5.31-5.33) and the MPC's forces to leg joint q, qdot, tau
+and the refined reaction forces. No Context; the LeafSystem is wbic_system.py.
 
-One tick:
+One tick (`WbicSolver.tick`; `solve` is the same returning a `WbicResult`):
 1. pinocchio quantities (wbic_tasks.WholeBodyModel): A (with rotor armature and wheel masses),
-   b + g, contact Jacobian J_c of the stance wheels, task Jacobians;
-2. A = L L^T once (Cholesky); A^-1 from it, used by every dynamically consistent inverse;
-3. kinematic pass, Eq. 3.12/3.13 with N_0 = I - J_c^+ J_c (Eq. 3.16) and the tasks body
-   orientation, body position, swing feet (all swing feet are one task: they do not overlap);
-4. dynamic pass, Eq. 3.14/3.17 with J-bar = A^-1 J^T (J A^-1 J^T)^+, task accelerations Eq. 3.18;
-5. relaxation QP, Eq. 3.19 (wbic_qp.py); on failure the MPC's forces are kept unrefined;
-6. torques, Eq. 3.20, with the base relaxation recomputed from the dynamics rows so tau_f = 0.
+   b + g, contact Jacobian J_c of the stance wheels, task Jacobians (kernels around pinocchio);
+2. the tasks, body orientation, body position, swing feet (all swing feet are one task: they do not
+   overlap), stacked row-wise with their accelerations of Eq. 3.18 (wbic_tasks.stack_tasks);
+3. kinematic pass, Eq. 3.12/3.13 with N_0 = I - J_c^+ J_c (Eq. 3.16) (wbic_passes.py);
+4. A = L L^T (Cholesky), A^-1 = L^-T L^-1 for every dynamically consistent inverse; dynamic pass,
+   Eq. 3.14/3.17 with J-bar = A^-1 J^T (J A^-1 J^T)^+;
+5. relaxation QP, Eq. 3.19 (wbic_qp.py, OSQP updated in place); on failure the MPC's forces are kept;
+6. torques, Eq. 3.20, with the base relaxation recomputed from the dynamics rows so tau_f = 0
+   (a Cholesky solve of the 6 x 6 base block).
+Steps 3-4 and 6 are kernels (hybrid_drake/jit.py) working in arrays allocated here once.
 
 Every pseudo-inverse is one symmetric eigen-decomposition of the small k x k product
 J W J^T (k <= 12), thresholded at `pinv_threshold` on the singular values of J.
@@ -21,29 +24,26 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import pinocchio as pin
-from scipy.linalg import lapack
 
 from hybrid_drake.config.locomotion_config import WbicConfig
-from hybrid_drake.control.wbic_qp import N_BASE, ReactionForceQp
-from hybrid_drake.control.wbic_tasks import WholeBodyModel, euler_to_angular, rotation_from_rpy
+from hybrid_drake.control.wbic_linalg import cholesky_solve_into, pinv_t_into, spd_inverse_into
+from hybrid_drake.control.wbic_passes import Work, dynamic_pass_into, kinematic_pass_into
+from hybrid_drake.control.wbic_qp import N_BASE, ReactionForceQp, qp_data_into
+from hybrid_drake.control.wbic_tasks import MAX_TASK_ROWS, WholeBodyModel, configuration_into, stack_tasks
+from hybrid_drake.jit import kernel, warm_up
 from hybrid_drake.model.robot_model import RobotModel
 
-_LOWER: dict[int, tuple[np.ndarray, np.ndarray]] = {}  # strict lower-triangle indices per size
+OK, QP_FAILED, NON_FINITE = 0, 1, 2  # `WbicSolver.tick` outcomes
 
 
 def spd_inverse(A: np.ndarray) -> np.ndarray:
-    """A^-1 of a symmetric positive definite matrix from its Cholesky factor (LAPACK potrf/potri).
+    """A^-1 of a symmetric positive definite matrix from its Cholesky factor (wbic_linalg).
     Raises np.linalg.LinAlgError when A is not positive definite."""
-    c, info = lapack.dpotrf(A.T)  # A symmetric: A.T is the Fortran-ordered view, no copy
-    if info != 0:
-        raise np.linalg.LinAlgError(f"mass matrix not positive definite (potrf info {info})")
-    inv, info = lapack.dpotri(c, overwrite_c=1)
-    if info != 0:
-        raise np.linalg.LinAlgError(f"potri info {info}")
-    n = inv.shape[0]
-    lower = _LOWER.get(n) or _LOWER.setdefault(n, np.tril_indices(n, -1))
-    inv[lower] = inv.T[lower]
+    A = np.ascontiguousarray(A, dtype=float)
+    n = A.shape[0]
+    L, X, inv = np.empty((n, n)), np.empty((n, n)), np.empty((n, n))
+    if not spd_inverse_into(A, L, X, inv):
+        raise np.linalg.LinAlgError("matrix not positive definite")
     return inv
 
 
@@ -51,11 +51,12 @@ def weighted_pinv(J: np.ndarray, Winv: np.ndarray | None, threshold: float) -> n
     """W^-1 J^T (J W^-1 J^T)^+ with singular values of J (sqrt of the eigenvalues) below
     `threshold` dropped: the SVD-based pseudo-inverse for W = I (Eq. 3.12), the dynamically
     consistent inverse J-bar for W = A (Eq. 3.14). One eigh of a k x k matrix, no SVD of k x n."""
-    WJt = J.T if Winv is None else Winv @ J.T
-    lam, V, _ = lapack.dsyevd(J @ WJt)  # LAPACK directly: np.linalg.eigh's wrapper costs 3x the work
-    keep = lam > threshold * threshold
-    Vk = V[:, keep]
-    return WJt @ (Vk / lam[keep]) @ Vk.T
+    J = np.ascontiguousarray(J, dtype=float)
+    k, n = J.shape
+    W = np.eye(n) if Winv is None else np.ascontiguousarray(Winv, dtype=float)
+    PT = np.empty((k, n))
+    pinv_t_into(J, W, Winv is not None, threshold, np.empty((k, n)), np.empty((k, k)), PT)
+    return PT.T
 
 
 @dataclass
@@ -85,124 +86,244 @@ class Task:
     acc: np.ndarray
 
 
+@kernel
+def _all_finite(a: np.ndarray) -> bool:
+    for x in a.ravel():
+        if not np.isfinite(x):
+            return False
+    return True
+
+
+@kernel
+def all_finite_inputs(a: np.ndarray, b: np.ndarray, c: np.ndarray, d: np.ndarray, e: np.ndarray, f: np.ndarray,
+                      g: np.ndarray) -> bool:
+    """Every entry of seven vectors finite (the LeafSystem's inputs), without joining them."""
+    return (_all_finite(a) and _all_finite(b) and _all_finite(c) and _all_finite(d) and _all_finite(e)
+            and _all_finite(f) and _all_finite(g))
+
+
+@kernel
+def wbic_passes(M: np.ndarray, h: np.ndarray, Jc_all: np.ndarray, dc_all: np.ndarray, contact: np.ndarray,
+                f_cmd: np.ndarray, T_J: np.ndarray, T_drift: np.ndarray, T_err: np.ndarray, T_vel: np.ndarray,
+                T_acc: np.ndarray, bounds: np.ndarray, n_tasks: int, S: np.ndarray, threshold: float,
+                N: np.ndarray, Js: np.ndarray, Jpre: np.ndarray, PT: np.ndarray, WJ: np.ndarray, G: np.ndarray,
+                Pm: np.ndarray, NP: np.ndarray, r: np.ndarray, t: np.ndarray, L: np.ndarray, X: np.ndarray,
+                Ainv: np.ndarray, Jc: np.ndarray, dc: np.ndarray, f: np.ndarray, dq: np.ndarray, qd: np.ndarray,
+                qdd: np.ndarray, rhs: np.ndarray) -> int:
+    """Steps 3-4 of the module docstring and the right side of Eq. 3.19's equality rows
+    rhs = J_cf^T f_cmd - S_f (A qddot_cmd + b + g). Stacks the stance legs' rows into Jc, dc, f (leg
+    order). Returns n_c, or -1 when an input is not finite or A is not positive definite."""
+    rows = bounds[n_tasks]
+    if not (_all_finite(M) and _all_finite(h) and _all_finite(Jc_all) and _all_finite(dc_all)
+            and _all_finite(T_J[:rows]) and _all_finite(T_drift[:rows]) and _all_finite(T_err[:rows])
+            and _all_finite(T_vel[:rows]) and _all_finite(T_acc[:rows])):
+        return -1
+    nc = 0
+    for i in range(4):
+        if contact[i] > 0.5:
+            for k in range(3):
+                Jc[3 * nc + k] = Jc_all[i, k]
+                dc[3 * nc + k] = dc_all[i, k]
+                f[3 * nc + k] = f_cmd[i, k]
+            nc += 1
+    nc3 = 3 * nc
+    kinematic_pass_into(Jc[:nc3], T_J, T_err, T_vel, bounds, n_tasks, S, threshold, N, Js, Jpre, PT, WJ, G,
+                        Pm, NP, r, t, dq, qd)
+    if not spd_inverse_into(M, L, X, Ainv):
+        return -1
+    dynamic_pass_into(Ainv, Jc[:nc3], dc[:nc3], T_J, T_drift, T_acc, bounds, n_tasks, threshold, N, Js, Jpre,
+                      PT, WJ, G, Pm, NP, r, t, qdd)
+    _base_residual(M, h, Jc[:nc3], f[:nc3], qdd, rhs)
+    return nc
+
+
+@kernel
+def _base_residual(M: np.ndarray, h: np.ndarray, Jc: np.ndarray, f: np.ndarray, qdd: np.ndarray,
+                   out: np.ndarray) -> None:
+    """J_cf^T f - S_f (A qddot + b + g): the floating-base rows of Eq. 3.11's residual (6,)."""
+    n = M.shape[0]
+    for r in range(N_BASE):
+        s = 0.0
+        for a in range(Jc.shape[0]):
+            s += Jc[a, r] * f[a]
+        d = 0.0
+        for j in range(n):
+            d += M[r, j] * qdd[j]
+        out[r] = s - (d + h[r])
+
+
+@kernel
+def wbic_torques(M: np.ndarray, h: np.ndarray, Jc: np.ndarray, f: np.ndarray, x: np.ndarray, refined: bool,
+                 qdd: np.ndarray, q: np.ndarray, dq: np.ndarray, qd: np.ndarray, contact: np.ndarray,
+                 iq_leg: np.ndarray, iv_leg: np.ndarray, A6: np.ndarray, L6: np.ndarray, rhs: np.ndarray,
+                 delta: np.ndarray, tau: np.ndarray, out: np.ndarray) -> bool:
+    """Step 6: f += delta_fr when the QP `refined` them (x = (delta_f, delta_fr)); the base
+    relaxation from the dynamics rows themselves, A_ff delta_f = J_cf^T f - S_f (A qdd + b + g)
+    (exact whatever the QP's tolerance; in flight it relaxes the base completely); tau of Eq. 3.20,
+    A qdd + b + g - J_c^T f. out (48): leg q_cmd = q + delta_q, qdot_cmd, tau, forces (4, 3) in G.
+    False when A_ff is not positive definite or out is not finite."""
+    n = M.shape[0]
+    nc3 = Jc.shape[0]
+    if refined:
+        for a in range(nc3):
+            f[a] += x[N_BASE + a]
+    _base_residual(M, h, Jc, f, qdd, rhs)
+    A6[:, :] = M[:N_BASE, :N_BASE]
+    if not cholesky_solve_into(A6, rhs, L6, delta):
+        return False
+    for r in range(N_BASE):
+        qdd[r] += delta[r]
+    for i in range(n):
+        s = 0.0
+        for j in range(n):
+            s += M[i, j] * qdd[j]
+        jf = 0.0
+        for a in range(nc3):
+            jf += Jc[a, i] * f[a]
+        tau[i] = s + h[i] - jf
+    for k in range(12):
+        out[k] = q[iq_leg[k]] + dq[iv_leg[k]]
+        out[12 + k] = qd[iv_leg[k]]
+        out[24 + k] = tau[iv_leg[k]]
+    at = 0
+    for i in range(4):
+        for k in range(3):
+            if contact[i] > 0.5:
+                out[36 + 3 * i + k] = f[at + k]
+            else:
+                out[36 + 3 * i + k] = 0.0
+        if contact[i] > 0.5:
+            at += 3
+    return _all_finite(out)
+
+
 class WbicSolver:
     """Eq. 3.11-3.20 for one robot. Holds only constants and scratch (pinocchio data, the OSQP
-    problems per number of contacts, built here once); no state survives a `solve`."""
+    problems per number of contacts, the kernels' arrays, built here once); no state survives a tick."""
 
     def __init__(self, robot: RobotModel, cfg: WbicConfig):
         self.cfg = cfg
         self.wb = WholeBodyModel(robot)
         nv = self.wb.nv
-        self._eye = np.eye(nv)
         # Kinematic-pass column scale (wheel_motion_scale): wheels roll instead of the legs sweeping.
         self._scale = np.ones(nv)
         self._scale[self.wb.v_wheel] = cfg.wheel_motion_scale
         self._qps = {n: ReactionForceQp(n, cfg.mu, cfg.f_max, cfg.qp_eps, cfg.qp_max_iter) for n in range(1, 5)}
-        self._gains = {}
+        self._gains = {}  # (6, 3) per behaviour: kp, kd of orientation, position, feet (Eq. 3.18)
         for behavior in (0, 1):
             kp_pos = np.array(cfg.kp_position, dtype=float)
             if behavior == 1:
                 kp_pos[2] = cfg.kp_position_z_jump
-            self._gains[behavior] = (np.array(cfg.kp_orientation), np.array(cfg.kd_orientation), kp_pos,
-                                     np.array(cfg.kd_position), np.array(cfg.kp_foot), np.array(cfg.kd_foot))
+            self._gains[behavior] = np.array([cfg.kp_orientation, cfg.kd_orientation, kp_pos, cfg.kd_position,
+                                              cfg.kp_foot, cfg.kd_foot], dtype=float)
         self._weights = {0: (cfg.floating_base_weight, cfg.reaction_force_weight),
                          1: (cfg.floating_base_weight_jump, cfg.reaction_force_weight)}
+        rows = MAX_TASK_ROWS
+        self._T = tuple(np.zeros((rows, nv)) if i == 0 else np.zeros(rows) for i in range(5))  # J, drift, err, vel, acc
+        self._bounds = np.zeros(4, dtype=np.int64)
+        self._Rs = np.zeros((2, 3, 3))
+        self._work = Work(nv, rows)
+        self._L, self._X, self.Ainv = np.zeros((nv, nv)), np.zeros((nv, nv)), np.zeros((nv, nv))
+        self._Jc, self._dc, self._f = np.zeros((12, nv)), np.zeros(12), np.zeros(12)
+        self.dq, self.qd_cmd, self.qdd, self.tau = (np.zeros(nv) for _ in range(4))
+        self._rhs, self._delta = np.zeros(N_BASE), np.zeros(N_BASE)
+        self._A6, self._L6 = np.zeros((N_BASE, N_BASE)), np.zeros((N_BASE, N_BASE))
+        self._x0 = np.zeros(N_BASE + 12)
+        self.out = np.zeros(48)
+        warm_up((_all_finite, (self.out,)), (all_finite_inputs, (self.out,) * 7))
+        # Every kernel once (standing, trot and flight contacts), so no compile lands in a tick.
+        wb = self.wb
+        est = np.zeros(31)
+        est[2], est[6] = robot.params.default_height, 1.0
+        configuration_into(est, np.tile(robot.params.rest_pose, 4).astype(float), np.zeros(12), np.zeros(4),
+                           wb._q0, wb.q_leg, wb.v_leg, wb.v_wheel, wb.q, wb.v)
+        z43, x_cmd = np.zeros((4, 3)), np.zeros(18)
+        for contact in (np.ones(4), np.array([1.0, 0.0, 0.0, 1.0]), np.zeros(4)):
+            self.tick(wb.q, wb.v, contact, x_cmd, z43, z43, z43, np.outer(contact, [0.0, 0.0, 30.0]), 0)
+
+    def _stack(self, v: np.ndarray, contact: np.ndarray, x_cmd: np.ndarray, feet_p: np.ndarray,
+               feet_v: np.ndarray, feet_a: np.ndarray, behavior: int) -> int:
+        wb = self.wb
+        return stack_tasks(wb.R, wb.p_base, wb.w_B, wb.v_G, v, contact, x_cmd, feet_p, feet_v, feet_a,
+                           self._gains[behavior], wb._Jf, wb._df, wb._p, self._Rs, *self._T, self._bounds)
 
     def tasks(self, v: np.ndarray, contact: np.ndarray, x_cmd: np.ndarray, feet_p: np.ndarray,
               feet_v: np.ndarray, feet_a: np.ndarray, behavior: int) -> list[Task]:
         """Body orientation, body position and swing-feet tasks in priority order (5.5), with the
-        accelerations of Eq. 3.18. Call after `self.wb.update`."""
-        wb = self.wb
-        kp_o, kd_o, kp_p, kd_p, kp_f, kd_f = self._gains[behavior]
-        w_des, wd_des = euler_to_angular(x_cmd[0:3], x_cmd[6:9], x_cmd[12:15])
-        e_o = pin.log3(rotation_from_rpy(x_cmd[0:3]) @ wb.R.T)  # rotation error in G
-        J_o = wb.orientation_jacobian()
-        out = [Task(J_o, np.zeros(3), e_o, w_des, wd_des + kp_o * e_o + kd_o * (w_des - wb.w_B))]
-        J_p, d_p = wb.position_jacobian(v)
-        e_p = x_cmd[3:6] - wb.p_base
-        out.append(Task(J_p, d_p, e_p, x_cmd[9:12], x_cmd[15:18] + kp_p * e_p + kd_p * (x_cmd[9:12] - wb.v_G)))
-        swing = [i for i in range(4) if not contact[i]]
-        if swing:  # all swing feet in one task, stacked leg by leg
-            J, d = wb.foot_jacobians(swing)
-            e = feet_p[swing] - wb.contact_points(swing)
-            vel = feet_v[swing]
-            acc = feet_a[swing] + kp_f * e + kd_f * (vel - wb.foot_velocities(swing, v))
-            out.append(Task(J, d, e.ravel(), vel.ravel(), acc.ravel()))
-        return out
+        accelerations of Eq. 3.18 (copies). Call after `self.wb.update`."""
+        args = [np.ascontiguousarray(a, dtype=float) for a in (v, contact, x_cmd, feet_p, feet_v, feet_a)]
+        n = self._stack(*args, behavior)
+        b = self._bounds
+        return [Task(*(a[b[t]:b[t + 1]].copy() for a in (self._T[0], self._T[1], self._T[2], self._T[3],
+                                                           self._T[4]))) for t in range(n)]
+
+    @staticmethod
+    def _stacked(tasks: list[Task]) -> tuple[np.ndarray, ...]:
+        bounds = np.cumsum([0] + [len(t.err) for t in tasks]).astype(np.int64)
+        return tuple(np.ascontiguousarray(np.concatenate([getattr(t, k) for t in tasks]), dtype=float)
+                     for k in ("J", "drift", "err", "vel", "acc")) + (bounds,)
 
     def kinematic_pass(self, Jc: np.ndarray | None, tasks: list[Task]) -> tuple[np.ndarray, np.ndarray]:
-        """(delta_q, qdot_cmd) of Eq. 3.12/3.13 from N_0 = I - J_c^+ J_c (Eq. 3.15-3.17), in the
-        coordinates scaled by `wheel_motion_scale` (qdot = S z): a weighted minimum-norm solution."""
-        S, thr = self._scale, self.cfg.pinv_threshold
-        N = self._eye.copy()
-        if Jc is not None:
-            Jcs = Jc * S
-            N -= weighted_pinv(Jcs, None, thr) @ Jcs
-        dq = np.zeros_like(S)
-        qd = np.zeros_like(S)
-        for t in tasks:
-            Js = t.J * S
-            Jpre = Js @ N
-            Jpinv = weighted_pinv(Jpre, None, thr)
-            dq += Jpinv @ (t.err - Js @ dq)
-            qd += Jpinv @ (t.vel - Js @ qd)
-            N -= (N @ Jpinv) @ Jpre
-        return S * dq, S * qd
+        """(delta_q, qdot_cmd) of Eq. 3.12/3.13 (wbic_passes.kinematic_pass_into), new arrays."""
+        nv = self.wb.nv
+        Jc = np.zeros((0, nv)) if Jc is None else np.ascontiguousarray(Jc, dtype=float)
+        J, _, err, vel, _, bounds = self._stacked(tasks)
+        dq, qd = np.zeros(nv), np.zeros(nv)
+        kinematic_pass_into(Jc, J, err, vel, bounds, len(tasks), self._scale, self.cfg.pinv_threshold,
+                            *self._work.args(), dq, qd)
+        return dq, qd
 
     def dynamic_pass(self, Ainv: np.ndarray, Jc: np.ndarray | None, dc: np.ndarray | None,
                      v: np.ndarray, tasks: list[Task]) -> np.ndarray:
-        """qddot_cmd of Eq. 3.14/3.17 with dynamically consistent inverses (A^-1 from Cholesky)."""
-        thr = self.cfg.pinv_threshold
-        N = self._eye.copy()
-        qdd = np.zeros(self.wb.nv)
-        if Jc is not None:
-            Jbar = weighted_pinv(Jc, Ainv, thr)
-            qdd = Jbar @ -dc
-            N -= Jbar @ Jc
-        for t in tasks:
-            Jpre = t.J @ N
-            Jbar = weighted_pinv(Jpre, Ainv, thr)
-            qdd += Jbar @ (t.acc - t.drift - t.J @ qdd)
-            N -= (N @ Jbar) @ Jpre
+        """qddot_cmd of Eq. 3.14/3.17 (wbic_passes.dynamic_pass_into), a new array."""
+        nv = self.wb.nv
+        Jc = np.zeros((0, nv)) if Jc is None else np.ascontiguousarray(Jc, dtype=float)
+        dc = np.zeros(0) if dc is None else np.ascontiguousarray(dc, dtype=float)
+        J, drift, _, _, acc, bounds = self._stacked(tasks)
+        qdd = np.zeros(nv)
+        dynamic_pass_into(np.ascontiguousarray(Ainv, dtype=float), Jc, dc, J, drift, acc, bounds, len(tasks),
+                          self.cfg.pinv_threshold, *self._work.args(), qdd)
         return qdd
 
-    def solve(self, q: np.ndarray, v: np.ndarray, contact: np.ndarray, x_cmd: np.ndarray, feet_p: np.ndarray,
-              feet_v: np.ndarray, feet_a: np.ndarray, f_cmd: np.ndarray, behavior: int = 0) -> WbicResult:
-        """One WBIC tick (Eq. 3.11-3.20). q, v: pinocchio vectors (`WholeBodyModel.configuration`);
-        contact (4): planned contact now; x_cmd (18): Eq. 5.8 in G; feet_p/v/a (4, 3): Eq. 5.31-5.33
-        in G; f_cmd (4, 3): the MPC's forces in G; behavior 0 driving-stepping, 1 driving-jumping."""
-        wb = self.wb
+    def tick(self, q: np.ndarray, v: np.ndarray, contact: np.ndarray, x_cmd: np.ndarray, feet_p: np.ndarray,
+             feet_v: np.ndarray, feet_a: np.ndarray, f_cmd: np.ndarray, behavior: int) -> int:
+        """One WBIC tick (Eq. 3.11-3.20) into `self.out` (48: leg q, qdot, tau, forces (4, 3) in G),
+        and self.qdd, self.tau (all nv rows of Eq. 3.20). Float64 C-ordered arguments: q, v pinocchio
+        vectors; contact (4) > 0.5 in contact; x_cmd (18) Eq. 5.8 in G; feet_p/v/a (4, 3) Eq. 5.31-5.33
+        in G; f_cmd (4, 3) the MPC's forces in G; behavior 0 driving-stepping, 1 driving-jumping.
+        Returns OK, QP_FAILED (the MPC's forces used unrefined) or NON_FINITE (out not to be used)."""
+        wb, w, T = self.wb, self._work, self._T
         wb.update(q, v)
-        stance = [i for i in range(4) if contact[i]]
-        nc = len(stance)
-        Jc = dc = None
-        if nc:
-            Jc, dc = wb.contact_jacobians(stance)
-        tasks = self.tasks(v, contact, x_cmd, feet_p, feet_v, feet_a, behavior)
-        dq, qd_cmd = self.kinematic_pass(Jc, tasks)
-        A, h = wb.M, wb.h
-        Ainv = spd_inverse(A)
-        qdd = self.dynamic_pass(Ainv, Jc, dc, v, tasks)
-        # Eq. 3.19: the floating-base rows of Eq. 3.11 with relaxations.
-        f = np.zeros(3 * nc)
-        if nc:
-            f = np.asarray(f_cmd, dtype=float)[stance].ravel()
-        Jcf_T = Jc[:, :N_BASE].T if nc else np.zeros((N_BASE, 0))
-        rhs = Jcf_T @ f - (A[:N_BASE] @ qdd + h[:N_BASE])
-        ok = True
+        n_tasks = self._stack(v, contact, x_cmd, feet_p, feet_v, feet_a, behavior)
+        nc = wbic_passes(wb.M, wb.h, wb._Jc, wb._dc, contact, f_cmd, *T, self._bounds, n_tasks, self._scale,
+                         self.cfg.pinv_threshold, *w.args(), self._L, self._X, self.Ainv, self._Jc, self._dc,
+                         self._f, self.dq, self.qd_cmd, self.qdd, self._rhs)
+        if nc < 0:
+            return NON_FINITE
+        Jc, f = self._Jc[:3 * nc], self._f[:3 * nc]
+        x, ok = self._x0, True
         if nc:
             qp = self._qps[nc]
             qp.set_weights(*self._weights[behavior])
-            _, dfr, ok = qp.solve(A[:N_BASE, :N_BASE], Jcf_T, rhs, f)
-            f = f + dfr
-        # Base relaxation from the dynamics rows themselves (exact, whatever the QP's tolerance):
-        # A_ff delta_f = J_cf^T f - S_f (A qdd + b + g); in flight this relaxes the base completely.
-        rhs = Jcf_T @ f - (A[:N_BASE] @ qdd + h[:N_BASE])
-        qdd = qdd.copy()
-        qdd[:N_BASE] += np.linalg.solve(A[:N_BASE, :N_BASE], rhs)
-        tau = A @ qdd + h - (Jc.T @ f if nc else 0.0)  # Eq. 3.20
-        forces = np.zeros((4, 3))
-        if nc:
-            forces[stance] = f.reshape(nc, 3)
-        lv, lq = wb.v_leg, wb.q_leg
-        return WbicResult(q[lq] + dq[lv], qd_cmd[lv], tau[lv], forces, ok, qdd, tau)
+            qp_data_into(wb.M, Jc, self._rhs, f, *qp.data_args())
+            solution = qp.solve_prepared()
+            ok = solution is not None
+            if ok:
+                x = solution
+        finite = wbic_torques(wb.M, wb.h, Jc, f, x, nc > 0 and ok, self.qdd, q, self.dq, self.qd_cmd, contact,
+                              wb.q_leg, wb.v_leg, self._A6, self._L6, self._rhs, self._delta, self.tau, self.out)
+        if not finite:
+            return NON_FINITE
+        return OK if ok else QP_FAILED
+
+    def solve(self, q: np.ndarray, v: np.ndarray, contact: np.ndarray, x_cmd: np.ndarray, feet_p: np.ndarray,
+              feet_v: np.ndarray, feet_a: np.ndarray, f_cmd: np.ndarray, behavior: int = 0) -> WbicResult:
+        """`tick` with any array-likes, returning a `WbicResult` (copies). Raises np.linalg.LinAlgError
+        when the tick's numbers are not finite (or A not positive definite)."""
+        args = [np.ascontiguousarray(a, dtype=float) for a in (q, v, contact, x_cmd, feet_p, feet_v, feet_a, f_cmd)]
+        code = self.tick(*args, behavior)
+        if code == NON_FINITE:
+            raise np.linalg.LinAlgError("WBIC tick not finite (or mass matrix not positive definite)")
+        o = self.out
+        return WbicResult(o[0:12].copy(), o[12:24].copy(), o[24:36].copy(), o[36:48].reshape(4, 3).copy(),
+                          code == OK, self.qdd.copy(), self.tau.copy())

@@ -17,6 +17,8 @@ import numpy as np
 import osqp
 import scipy.sparse as sp
 
+from hybrid_drake.jit import kernel
+
 N_BASE = 6
 INFINITY = 1e30  # OSQP_INFTY: the bound OSQP treats as none
 SOLVED = int(osqp.SolverStatus.OSQP_SOLVED)
@@ -25,6 +27,30 @@ SOLVED = int(osqp.SolverStatus.OSQP_SOLVED)
 def friction_rows(mu: float) -> np.ndarray:
     """W of one contact (5, 3): four pyramid faces (<= 0) and the normal force row (Eq. 3.19)."""
     return np.array([[1.0, 0.0, -mu], [-1.0, 0.0, -mu], [0.0, 1.0, -mu], [0.0, -1.0, -mu], [0.0, 0.0, 1.0]])
+
+
+@kernel
+def qp_data_into(A: np.ndarray, Jc: np.ndarray, rhs: np.ndarray, f: np.ndarray, W: np.ndarray, w_lo: np.ndarray,
+                 w_hi: np.ndarray, at_A: np.ndarray, at_J: np.ndarray, Ax: np.ndarray, lo: np.ndarray,
+                 hi: np.ndarray) -> None:
+    """Eq. 3.19's data in place, by index sets: the dynamics entries of the constraint matrix's CSC
+    values, [A_ff, -J_cf^T] column by column (A_ff = A[:6, :6], J_cf = Jc[:, :6] of the 3 n_c stance
+    rows), and the bounds: rhs on the dynamics rows, w_lo - W f <= W delta_fr <= w_hi - W f."""
+    for c in range(N_BASE):
+        for r in range(N_BASE):
+            Ax[at_A[c * N_BASE + r]] = A[r, c]
+    for a in range(Jc.shape[0]):
+        for r in range(N_BASE):
+            Ax[at_J[a * N_BASE + r]] = -Jc[a, r]
+    for r in range(N_BASE):
+        lo[r] = rhs[r]
+        hi[r] = rhs[r]
+    for i in range(W.shape[0]):
+        s = 0.0
+        for j in range(W.shape[1]):
+            s += W[i, j] * f[j]
+        lo[N_BASE + i] = w_lo[i] - s
+        hi[N_BASE + i] = w_hi[i] - s
 
 
 class ReactionForceQp:
@@ -42,8 +68,8 @@ class ReactionForceQp:
         n = N_BASE + 3 * n_contacts
         m = N_BASE + 5 * n_contacts
         self.W = np.kron(np.eye(n_contacts), friction_rows(mu))  # (5 n_c, 3 n_c)
-        self.w_lo = np.tile([-INFINITY] * 4 + [0.0], n_contacts)
-        self.w_hi = np.tile([0.0] * 4 + [f_max], n_contacts)
+        self.w_lo = np.tile([-INFINITY] * 4 + [0.0], n_contacts).astype(float)
+        self.w_hi = np.tile([0.0] * 4 + [f_max], n_contacts).astype(float)
         dense = np.zeros((m, n))
         dense[:N_BASE, :] = 1.0  # pattern placeholders, overwritten by every update
         dense[N_BASE:, N_BASE:] = self.W
@@ -58,8 +84,8 @@ class ReactionForceQp:
         # CSC order are [A_ff, -J_cf^T] read column by column: A_ff's columns, then -J_cf's rows.
         assert np.array_equal(ri[dyn], np.tile(np.arange(N_BASE), n))
         assert np.array_equal(ci[dyn], np.repeat(np.arange(n), N_BASE))
-        at = np.flatnonzero(dyn)
-        self._at_A, self._at_J = at[:N_BASE * N_BASE], at[N_BASE * N_BASE:]
+        at = np.flatnonzero(dyn).astype(np.int64)
+        self._at_A, self._at_J = at[:N_BASE * N_BASE].copy(), at[N_BASE * N_BASE:].copy()
         self._Ax = A.data.copy()
         self._weights = (1.0, 1.0)
         self._px = np.ones(N_BASE + 3 * n_contacts)
@@ -82,16 +108,24 @@ class ReactionForceQp:
         if self._prob is not None:
             self._solver.update_data_mat(P_x=self._px, P_i=None, A_x=None, A_i=None)
 
+    def data_args(self) -> tuple[np.ndarray, ...]:
+        """(W, w_lo, w_hi, at_A, at_J, Ax, l, u): what `qp_data_into` reads and fills for this problem."""
+        return self.W, self.w_lo, self.w_hi, self._at_A, self._at_J, self._Ax, self.l, self.u
+
     def solve(self, A_ff: np.ndarray, Jcf_T: np.ndarray, rhs: np.ndarray,
               f_cmd: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool]:
         """A_ff (6, 6), J_cf^T (6, 3 n_c), the equality's right side (6,), f_cmd (3 n_c,) in G."""
-        self._Ax[self._at_A] = A_ff.T.ravel()  # column-major, as the CSC data
-        self._Ax[self._at_J] = -Jcf_T.T.ravel()
-        wf = self.W @ f_cmd
-        self.l[:N_BASE] = rhs
-        self.u[:N_BASE] = rhs
-        self.l[N_BASE:] = self.w_lo - wf
-        self.u[N_BASE:] = self.w_hi - wf
+        qp_data_into(np.ascontiguousarray(A_ff, dtype=float), np.ascontiguousarray(np.transpose(Jcf_T), dtype=float),
+                     np.ascontiguousarray(rhs, dtype=float), np.ascontiguousarray(f_cmd, dtype=float),
+                     *self.data_args())
+        x = self.solve_prepared()
+        if x is None:
+            return np.zeros(N_BASE), np.zeros(3 * self.nc), False
+        return x[:N_BASE], x[N_BASE:], True
+
+    def solve_prepared(self) -> np.ndarray | None:
+        """Solves with the data `qp_data_into` wrote; the solution x = (delta_f, delta_fr), or None
+        when OSQP did not solve it (or gave a non-finite x)."""
         if self._prob is None:
             self._A.data[:] = self._Ax
             self._prob = osqp.OSQP()
@@ -105,7 +139,6 @@ class ReactionForceQp:
             self._solver.update_data_mat(P_x=None, P_i=None, A_x=self._Ax, A_i=None)
         self._solver.solve()
         x = self._solver.solution.x
-        ok = self._solver.info.status_val == SOLVED and x is not None and bool(np.isfinite(x).all())
-        if not ok:
-            return np.zeros(N_BASE), np.zeros(3 * self.nc), False
-        return x[:N_BASE], x[N_BASE:], True
+        if self._solver.info.status_val != SOLVED or x is None or not np.isfinite(x).all():
+            return None
+        return x

@@ -26,7 +26,8 @@ import numpy as np
 from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
 
 from hybrid_drake.config.locomotion_config import WbicConfig
-from hybrid_drake.control.wbic import WbicSolver
+from hybrid_drake.control.wbic import NON_FINITE, OK, WbicSolver, all_finite_inputs
+from hybrid_drake.control.wbic_tasks import configuration_into
 from hybrid_drake.model.estimated_state import ESTIMATE_SIZE
 from hybrid_drake.model.robot_model import RobotModel
 from hybrid_drake.model.tick_timing import TickHistogram
@@ -75,26 +76,26 @@ class Wbic(LeafSystem):
 
     def compute(self, body_plan: np.ndarray, feet_plan: np.ndarray, mpc_forces: np.ndarray, est: np.ndarray,
                 q_leg: np.ndarray, qd_leg: np.ndarray, wheel_rate: np.ndarray) -> tuple[np.ndarray | None, int]:
-        """(wbic_command (48) or None, fault code) from the port values; no Context."""
-        inputs = (body_plan, feet_plan, mpc_forces, est, q_leg, qd_leg, wheel_rate)
-        if not np.isfinite(np.concatenate(inputs)).all():  # one check instead of seven
+        """(wbic_command (48) or None, fault code) from the port values (float64 vectors); no Context.
+        The command is the solver's own array, valid until the next call."""
+        if not all_finite_inputs(body_plan, feet_plan, mpc_forces, est, q_leg, qd_leg, wheel_rate):
             return None, 1 + FAULT_CAUSES.index("non_finite")
         s = self.solver
-        q, v = s.wb.configuration(est, q_leg, qd_leg, wheel_rate)
+        wb = s.wb
+        configuration_into(est, q_leg, qd_leg, wheel_rate, wb._q0, wb.q_leg, wb.v_leg, wb.v_wheel, wb.q, wb.v)
         fa = self._feet_at
         feet = feet_plan[fa:fa + 36].reshape(3, 4, 3)
         x_cmd = body_plan[self._x_at:self._x_at + COMMAND_SIZE]
-        contact = body_plan[self._contact_at:self._contact_at + 4] > 0.5
+        contact = body_plan[self._contact_at:self._contact_at + 4]  # > 0.5: in contact
         behavior = int(round(BodyPlan.behavior_of(body_plan))) >= 1  # 1 jumping, 2 its landing
         f_cmd = mpc_forces[:12].reshape(4, 3)
         try:
-            r = s.solve(q, v, contact, x_cmd, feet[0], feet[1], feet[2], f_cmd, int(behavior))
-        except np.linalg.LinAlgError:
+            code = s.tick(wb.q, wb.v, contact, x_cmd, feet[0], feet[1], feet[2], f_cmd, int(behavior))
+        except np.linalg.LinAlgError:  # an eigen-decomposition that did not converge
+            code = NON_FINITE
+        if code == NON_FINITE:  # non-finite numbers, or a mass matrix that is not positive definite
             return None, 1 + FAULT_CAUSES.index("non_finite")
-        out = np.concatenate([r.q_leg, r.qd_leg, r.tau_leg, r.forces.ravel()])
-        if not np.all(np.isfinite(out)):
-            return None, 1 + FAULT_CAUSES.index("non_finite")
-        return out, 0 if r.qp_ok else 1 + FAULT_CAUSES.index("qp_failed")
+        return s.out, 0 if code == OK else 1 + FAULT_CAUSES.index("qp_failed")
 
     def _update(self, context: Context, state: DiscreteValues) -> None:
         start = time.perf_counter()

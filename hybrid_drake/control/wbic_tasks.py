@@ -1,6 +1,8 @@
 """The WBIC's robot quantities from pinocchio (thesis 3.2.1, 4.1, 4.2): configuration from the
 `estimated_state` contract and the encoders, mass matrix, bias forces, contact and foot
-Jacobians with their drift terms, and the body-task Jacobians. Numpy in, numpy out.
+Jacobians with their drift terms, and the tasks of Eq. 3.18 stacked row-wise. pinocchio computes
+the kinematics and dynamics; the arithmetic around it is kernels (hybrid_drake/jit.py) writing
+into arrays held by `WholeBodyModel` (scratch of one tick: nothing survives into the next).
 
 Generalised coordinates are pinocchio's (free flyer + 16 joints, nv = 22): base velocity is
 (v, omega) in B, joints in pinocchio's order (FL, FR, HL, HR); `WholeBodyModel` maps our leg
@@ -22,66 +24,137 @@ import math
 import numpy as np
 import pinocchio as pin
 
-from hybrid_drake.model.estimated_state import ANGULAR_VELOCITY_B, POSITION, QUATERNION, VELOCITY
+from hybrid_drake.control.wbic_linalg import log3_into
+from hybrid_drake.jit import kernel, warm_up
 from hybrid_drake.model.robot_model import RobotModel
+from hybrid_drake.model.rotations import quaternion_to_rotation, rotation_rpy
 
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+MAX_TASK_ROWS = 18  # orientation 3 + position 3 + up to four swing feet 12
 
 
-def skew(v: np.ndarray) -> np.ndarray:
-    """[v]x, so that skew(a) @ b = a x b."""
-    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+@kernel
+def configuration_into(est: np.ndarray, q_leg: np.ndarray, qd_leg: np.ndarray, wheel_rate: np.ndarray,
+                       q0: np.ndarray, iq_leg: np.ndarray, iv_leg: np.ndarray, iv_wheel: np.ndarray,
+                       q: np.ndarray, v: np.ndarray) -> None:
+    """pinocchio (q, v) from `estimated_state` (31: p, v in G, quaternion (w, x, y, z), ..., omega in B)
+    and the encoders (leg 12 + 12, wheel rates 4); q0 is the neutral configuration (wheels at 0)."""
+    q[:] = q0
+    qw, qx, qy, qz = est[6], est[7], est[8], est[9]
+    n = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+    qw, qx, qy, qz = qw / n, qx / n, qy / n, qz / n
+    q[0], q[1], q[2] = est[0], est[1], est[2]
+    q[3], q[4], q[5], q[6] = qx, qy, qz, qw  # pinocchio stores (x, y, z, w)
+    for k in range(12):
+        q[iq_leg[k]] = q_leg[k]
+    v[:] = 0.0
+    R = quaternion_to_rotation((qw, qx, qy, qz))
+    for i in range(3):  # the free flyer's linear velocity is in B: R^T v_G
+        v[i] = R[0, i] * est[3] + R[1, i] * est[4] + R[2, i] * est[5]
+        v[3 + i] = est[16 + i]
+    for k in range(12):
+        v[iv_leg[k]] = qd_leg[k]
+    for k in range(4):
+        v[iv_wheel[k]] = wheel_rate[k]
 
 
-def cross(a, b) -> np.ndarray:
-    """a x b of 3-vectors with float arithmetic (np.cross costs ~15 us of axis handling per call)."""
-    a0, a1, a2 = float(a[0]), float(a[1]), float(a[2])
-    b0, b1, b2 = float(b[0]), float(b[1]), float(b[2])
-    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
+@kernel
+def _cross_into(a: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:
+    a0, a1, a2, b0, b1, b2 = a[0], a[1], a[2], b[0], b[1], b[2]
+    out[0], out[1], out[2] = a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
 
 
-def batch_cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Row-wise a x b of (n, 3) arrays."""
-    out = np.empty(a.shape)
-    out[:, 0] = a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1]
-    out[:, 1] = a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2]
-    out[:, 2] = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
-    return out
+@kernel
+def legs_into(R: np.ndarray, v: np.ndarray, Jw: np.ndarray, acc: np.ndarray, c: np.ndarray, R_a: np.ndarray,
+              r: float, b: float, iv_abad: np.ndarray, w_B: np.ndarray, tmp: np.ndarray, Jc: np.ndarray,
+              dc: np.ndarray, Jf: np.ndarray, df: np.ndarray, p: np.ndarray) -> None:
+    """Both points of the four legs (Eq. 4.4, 4.6 in G) from the wheel frames' LWA Jacobians Jw (4, 6, nv),
+    classical accelerations at qddot = 0 acc (4, 6: linear, angular), centres c (4, 3) and the abad
+    links' rotations R_a (4, 3, 3): contact Jc (4, 3, nv) with drift dc (4, 3), foot Jf, df, and p_cp (4, 3).
+    w_B: the body rate in G (R omega_B); tmp (12, 3) scratch."""
+    nv = v.shape[0]
+    d_r, d_b, off, x_a, w_a, qx = tmp[0], tmp[1], tmp[2], tmp[3], tmp[4], tmp[5]
+    a_lin, a_ang, w_w, t0, t1, t2 = tmp[6], tmp[7], tmp[8], tmp[9], tmp[10], tmp[11]
+    for i in range(4):
+        qd1 = v[iv_abad[i]]
+        for k in range(3):
+            x_a[k] = R_a[i, k, 0]  # abad axis in G
+            d_r[k] = R_a[i, k, 2] * -r  # r R_abad (0, 0, -1): Eq. 4.4's r term in G
+            d_b[k] = R[k, 2] * -b  # -b_end z_B
+            off[k] = d_r[k] + d_b[k]
+            qx[k] = qd1 * x_a[k]
+            w_a[k] = w_B[k] + qx[k]  # the abad link turns with the body and about its axis
+            a_lin[k] = acc[i, k]
+            a_ang[k] = acc[i, 3 + k]
+            s = 0.0
+            for j in range(nv):
+                s += Jw[i, 3 + k, j] * v[j]
+            w_w[k] = s
+        # Contact (tire material point at p_cp): v = v_c + w_wheel x off; drift with off's own rate:
+        # a_c + alpha x off + w_wheel x (w_a x d_r + w_B x d_b).
+        _cross_into(w_a, d_r, t0)  # wa_dr
+        _cross_into(w_B, d_b, t1)  # wb_db
+        for k in range(3):
+            t2[k] = t0[k] + t1[k]
+        _cross_into(w_w, t2, t2)
+        _cross_into(a_ang, off, w_w)  # w_w is free now: alpha x off
+        for k in range(3):
+            dc[i, k] = a_lin[k] + w_w[k] + t2[k]
+            p[i, k] = c[i, k] + off[k]
+        for j in range(nv):  # Jc = J_lin - [off]x J_ang
+            j0, j1, j2 = Jw[i, 3, j], Jw[i, 4, j], Jw[i, 5, j]
+            Jc[i, 0, j] = Jw[i, 0, j] - (-off[2] * j1 + off[1] * j2)
+            Jc[i, 1, j] = Jw[i, 1, j] - (off[2] * j0 - off[0] * j2)
+            Jc[i, 2, j] = Jw[i, 2, j] - (-off[1] * j0 + off[0] * j1)
+            for k in range(3):
+                Jf[i, k, j] = Jw[i, k, j]
+        # Foot (p_cp as a leg point): v = v_c + w_abad x d_r + w_B x d_b, w_abad = R w_B + x_a qd1.
+        for k in range(3):  # [off]x R on the base's angular columns
+            r0, r1, r2 = R[0, k], R[1, k], R[2, k]
+            Jf[i, 0, 3 + k] -= -off[2] * r1 + off[1] * r2
+            Jf[i, 1, 3 + k] -= off[2] * r0 - off[0] * r2
+            Jf[i, 2, 3 + k] -= -off[1] * r0 + off[0] * r1
+        _cross_into(d_r, x_a, w_w)  # dr_xa
+        for k in range(3):
+            Jf[i, k, iv_abad[i]] -= w_w[k]
+        # Drift: a_c + (w_B x qd1 x_a) x d_r + w_a x (w_a x d_r) + w_B x (w_B x d_b).
+        _cross_into(w_B, qx, w_w)  # alpha_a
+        _cross_into(w_w, d_r, a_ang)
+        _cross_into(w_a, t0, w_w)
+        _cross_into(w_B, t1, t2)
+        for k in range(3):
+            df[i, k] = a_lin[k] + a_ang[k] + w_w[k] + t2[k]
 
 
-def batch_skew(a: np.ndarray) -> np.ndarray:
-    """(n, 3, 3) of [a_k]x."""
-    S = np.zeros((a.shape[0], 3, 3))
-    S[:, 0, 1], S[:, 0, 2], S[:, 1, 2] = -a[:, 2], a[:, 1], -a[:, 0]
-    S[:, 1, 0], S[:, 2, 0], S[:, 2, 1] = a[:, 2], -a[:, 1], a[:, 0]
-    return S
-
-
-def rotation_from_rpy(rpy: np.ndarray) -> np.ndarray:
-    """G_R_B = Rz(yaw) Ry(pitch) Rx(roll) (Eq. 4.1)."""
-    return pin.rpy.rpyToMatrix(float(rpy[0]), float(rpy[1]), float(rpy[2]))
-
-
-def euler_to_angular(rpy: np.ndarray, rpy_dot: np.ndarray, rpy_ddot: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+@kernel
+def euler_to_angular_into(rpy: np.ndarray, rpy_dot: np.ndarray, rpy_ddot: np.ndarray, w: np.ndarray,
+                          wd: np.ndarray) -> None:
     """Angular velocity and acceleration in G from Euler angles of Eq. 4.1 and their rates:
     omega = E(theta) theta_dot, omega_dot = E theta_ddot + E_dot theta_dot. The state command of
     Eq. 5.8 carries Euler rates; the orientation task of Eq. 3.18 works on omega."""
-    _, th, ps = (float(a) for a in rpy)
-    pd, td, yd = (float(a) for a in rpy_dot)
-    pdd, tdd, ydd = (float(a) for a in rpy_ddot)
+    th, ps = rpy[1], rpy[2]
+    pd, td, yd = rpy_dot[0], rpy_dot[1], rpy_dot[2]
+    pdd, tdd, ydd = rpy_ddot[0], rpy_ddot[1], rpy_ddot[2]
     st, ct, sp, cp = math.sin(th), math.cos(th), math.sin(ps), math.cos(ps)
-    w = np.array([cp * ct * pd - sp * td, sp * ct * pd + cp * td, -st * pd + yd])
-    wd = np.array([cp * ct * pdd - sp * tdd + pd * (-sp * ct * yd - cp * st * td) - cp * yd * td,
-                   sp * ct * pdd + cp * tdd + pd * (cp * ct * yd - sp * st * td) - sp * yd * td,
-                   -st * pdd + ydd - ct * td * pd])
+    w[0], w[1], w[2] = cp * ct * pd - sp * td, sp * ct * pd + cp * td, -st * pd + yd
+    wd[0] = cp * ct * pdd - sp * tdd + pd * (-sp * ct * yd - cp * st * td) - cp * yd * td
+    wd[1] = sp * ct * pdd + cp * tdd + pd * (cp * ct * yd - sp * st * td) - sp * yd * td
+    wd[2] = -st * pdd + ydd - ct * td * pd
+
+
+def euler_to_angular(rpy: np.ndarray, rpy_dot: np.ndarray, rpy_ddot: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """`euler_to_angular_into` returning (omega, omega_dot) in G."""
+    w, wd = np.empty(3), np.empty(3)
+    euler_to_angular_into(np.asarray(rpy, float), np.asarray(rpy_dot, float), np.asarray(rpy_ddot, float), w, wd)
     return w, wd
 
 
 class WholeBodyModel:
     """pinocchio model and data of the robot with our index maps; one per WBIC (data is scratch).
 
-    `update(q, v)` computes everything of one tick; the accessors then read it. All Jacobians are
-    (3, nv) in G (LOCAL_WORLD_ALIGNED), all drifts (J_dot v) (3,) in G.
+    `update(q, v)` computes everything of one tick into this object's arrays; the accessors then
+    read them (views, valid until the next update). All Jacobians are (3, nv) in G
+    (LOCAL_WORLD_ALIGNED), all drifts (J_dot v) (3,) in G.
     """
 
     def __init__(self, robot: RobotModel):
@@ -89,15 +162,12 @@ class WholeBodyModel:
         self.model, self.data = m, m.createData()
         self.nq, self.nv = m.nq, m.nv
         joints = [m.joints[m.getJointId(n)] for n in robot.joint_names]  # FR, FL, HR, HL x abad, hip, knee, wheel
-        self.v_joint = np.array([j.idx_v for j in joints])
-        self.q_joint = np.array([j.idx_q for j in joints])
-        self.v_leg = self.v_joint.reshape(4, 4)[:, :3].ravel()  # (12,) legs' joint velocity indices
-        self.q_leg = self.q_joint.reshape(4, 4)[:, :3].ravel()
-        self.v_wheel = self.v_joint[3::4]
-        self.v_abad = self.v_joint[0::4]
-        self._leg_rows = np.arange(4)
-        self._zeros43 = np.zeros((4, 3))
-        self._lower = np.tril_indices(m.nv, -1)
+        self.v_joint = np.array([j.idx_v for j in joints], dtype=np.int64)
+        self.q_joint = np.array([j.idx_q for j in joints], dtype=np.int64)
+        self.v_leg = np.ascontiguousarray(self.v_joint.reshape(4, 4)[:, :3].ravel())  # (12,) legs' v indices
+        self.q_leg = np.ascontiguousarray(self.q_joint.reshape(4, 4)[:, :3].ravel())
+        self.v_wheel = np.ascontiguousarray(self.v_joint[3::4])
+        self.v_abad = np.ascontiguousarray(self.v_joint[0::4])
         self.q_wheel = self.q_joint[3::4]  # cos index; sin follows
         legs, (abad, _, _, wheel) = robot.legs, robot.params.joint_suffixes
         self.f_wheel = [m.getFrameId(f"{leg}_{wheel}_link") for leg in legs]
@@ -106,25 +176,26 @@ class WholeBodyModel:
         self.r, self.b = float(geom.r), float(geom.b_end)
         self._q0 = pin.neutral(m)
         self._zero = np.zeros(m.nv)
-        self.R = np.eye(3)
-        self.M = np.eye(m.nv)
-        self.h = np.zeros(m.nv)
+        nv = m.nv
+        self.R, self.p_base, self.w_B, self.v_G = np.eye(3), np.zeros(3), np.zeros(3), np.zeros(3)
+        self.M, self.h = np.eye(nv), np.zeros(nv)
+        self._Jw, self._acc = np.zeros((4, 6, nv)), np.zeros((4, 6))
+        self._c, self._R_a = np.zeros((4, 3)), np.zeros((4, 3, 3))
+        self._Jc, self._dc = np.zeros((4, 3, nv)), np.zeros((4, 3))
+        self._Jf, self._df = np.zeros((4, 3, nv)), np.zeros((4, 3))
+        self._p, self._tmp = np.zeros((4, 3)), np.zeros((12, 3))
+        self.q, self.v = self._q0.copy(), np.zeros(nv)  # the tick's configuration (`configuration_into`)
+        warm_up((configuration_into, (np.r_[np.zeros(6), 1.0, np.zeros(24)], np.zeros(12), np.zeros(12),
+                                      np.zeros(4), self._q0, self.q_leg, self.v_leg, self.v_wheel, self.q, self.v)))
+        self.update(self.q, self.v)
 
     def configuration(self, est: np.ndarray, q_leg: np.ndarray, qd_leg: np.ndarray,
                       wheel_rate: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """pinocchio (q, v) from `estimated_state` (31) and the encoders (leg 12 + 12, wheel rates 4)."""
-        q = self._q0.copy()
-        qw, qx, qy, qz = est[QUATERNION]
-        n = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
-        q[0:3] = est[POSITION]
-        q[3:7] = (qx / n, qy / n, qz / n, qw / n)  # pinocchio stores (x, y, z, w)
-        q[self.q_leg] = q_leg
-        v = np.zeros(self.nv)
-        R = pin.Quaternion(qw / n, qx / n, qy / n, qz / n).toRotationMatrix()
-        v[0:3] = R.T @ est[VELOCITY]  # the free flyer's linear velocity is in B
-        v[3:6] = est[ANGULAR_VELOCITY_B]
-        v[self.v_leg] = qd_leg
-        v[self.v_wheel] = wheel_rate
+        """pinocchio (q, v), new arrays, from `estimated_state` (31) and the encoders (leg 12 + 12,
+        wheel rates 4). The 500 Hz path uses `configuration_into` on `self.q`, `self.v`."""
+        q, v = np.empty(self.nq), np.empty(self.nv)
+        configuration_into(*(np.ascontiguousarray(a, dtype=float) for a in (est, q_leg, qd_leg, wheel_rate)),
+                           self._q0, self.q_leg, self.v_leg, self.v_wheel, q, v)
         return q, v
 
     def update(self, q: np.ndarray, v: np.ndarray) -> None:
@@ -133,49 +204,20 @@ class WholeBodyModel:
         pin.forwardKinematics(m, d, q, v, self._zero)
         pin.computeJointJacobians(m, d)  # uses the placements just computed
         pin.updateFramePlacements(m, d)
-        self.R = d.oMi[1].rotation.copy()
-        self.p_base = d.oMi[1].translation.copy()
-        self.w_B = self.R @ v[3:6]
-        self.v_G = self.R @ v[0:3]
-        self._legs_batch(v)
-        # CRBA fills the upper triangle; the solves below want the full matrix (rotor armature included).
-        M = pin.crba(m, d, q).copy()
-        M[self._lower] = M.T[self._lower]
-        self.M = M
-        self.h = pin.nonLinearEffects(m, d, q, v).copy()  # b + g of Eq. 3.11
-
-    def _legs_batch(self, v: np.ndarray) -> None:
-        """Both points of all four legs at once (batched: per-leg numpy calls cost 4x as much)."""
-        m, d, R, w_B = self.model, self.data, self.R, self.w_B
-        Jw = np.array([pin.getFrameJacobian(m, d, f, LWA) for f in self.f_wheel])  # (4, 6, nv)
-        acc = [pin.getFrameClassicalAcceleration(m, d, f, LWA) for f in self.f_wheel]  # at qddot = 0
-        a_lin = np.array([a.linear for a in acc])
-        a_ang = np.array([a.angular for a in acc])
-        c = np.array([d.oMf[f].translation for f in self.f_wheel])
-        R_a = np.array([d.oMf[f].rotation for f in self.f_abad])
-        x_a = R_a[:, :, 0]  # abad axes in G
-        d_r = R_a[:, :, 2] * -self.r  # r R_abad (0, 0, -1): Eq. 4.4's r term in G
-        d_b = self._zeros43 + R[:, 2] * -self.b  # -b_end z_B
-        off = d_r + d_b
-        w_w = Jw[:, 3:] @ v
-        qd1 = v[self.v_abad][:, None]
-        wB = self._zeros43 + w_B
-        w_a = wB + qd1 * x_a  # the abad link turns with the body and about its axis
-        # All cross products in two batched calls (each call costs the same for 4 or 20 rows).
-        c1 = batch_cross(np.concatenate((a_ang, w_a, wB, d_r, wB)), np.concatenate((off, d_r, d_b, x_a, qd1 * x_a)))
-        ang_off, wa_dr, wb_db, dr_xa, alpha_a = c1[0:4], c1[4:8], c1[8:12], c1[12:16], c1[16:20]
-        c2 = batch_cross(np.concatenate((w_w, alpha_a, w_a, wB)), np.concatenate((wa_dr + wb_db, d_r, wa_dr, wb_db)))
-        S = batch_skew(off)
-        # Contact (tire material point at p_cp): v = v_c + w_wheel x off; drift with off's own rate.
-        self._Jc = Jw[:, :3] - S @ Jw[:, 3:]
-        self._dc = a_lin + ang_off + c2[0:4]
-        # Foot (p_cp as a leg point): v = v_c + w_abad x d_r + w_B x d_b, w_abad = R w_B + x_a qd1.
-        Jf = Jw[:, :3].copy()
-        Jf[:, :, 3:6] -= S @ R
-        Jf[self._leg_rows, :, self.v_abad] -= dr_xa
-        self._Jf = Jf
-        self._df = a_lin + c2[4:8] + c2[8:12] + c2[12:16]
-        self._p = c + off
+        base = d.oMi[1]
+        self.R[:] = base.rotation
+        self.p_base[:] = base.translation
+        Jw, acc, c, R_a, oMf = self._Jw, self._acc, self._c, self._R_a, d.oMf
+        for i, (fw, fa) in enumerate(zip(self.f_wheel, self.f_abad, strict=True)):
+            Jw[i] = pin.getFrameJacobian(m, d, fw, LWA)
+            acc[i] = pin.getFrameClassicalAcceleration(m, d, fw, LWA).vector  # at qddot = 0
+            c[i] = oMf[fw].translation
+            R_a[i] = oMf[fa].rotation
+        # CRBA fills the upper triangle (rotor armature included); nle is b + g of Eq. 3.11.
+        finish_update(pin.crba(m, d, q), pin.nonLinearEffects(m, d, q, v), v, self.R, self.M, self.h,
+                      self.w_B, self.v_G)
+        legs_into(self.R, v, Jw, acc, c, R_a, self.r, self.b, self.v_abad, self.w_B, self._tmp, self._Jc,
+                  self._dc, self._Jf, self._df, self._p)
 
     def contact_point(self, i: int) -> np.ndarray:
         """p_cp of leg i in G (Eq. 4.4 mapped to G)."""
@@ -193,27 +235,89 @@ class WholeBodyModel:
         """`contact_jacobian` of several legs stacked: (3 n, nv), (3 n,)."""
         return self._Jc[legs].reshape(-1, self.nv), self._dc[legs].ravel()
 
-    def foot_jacobians(self, legs: list[int]) -> tuple[np.ndarray, np.ndarray]:
-        """`foot_jacobian` of several legs stacked: (3 n, nv), (3 n,)."""
-        return self._Jf[legs].reshape(-1, self.nv), self._df[legs].ravel()
-
-    def foot_velocities(self, legs: list[int], v: np.ndarray) -> np.ndarray:
-        """J_foot v of several legs, (n, 3); one product per leg, as the per-leg task had it
-        (a stacked product may round differently)."""
-        return np.array([self._Jf[i] @ v for i in legs])
-
     def foot_jacobian(self, i: int) -> tuple[np.ndarray, np.ndarray]:
         """(J (3, nv), J_dot v (3,)) of p_cp as a point of the leg: the swing-foot task (Eq. 4.6 in G)."""
         return self._Jf[i], self._df[i]
 
-    def orientation_jacobian(self) -> np.ndarray:
-        """omega in G = R omega_B: (3, nv); its drift is zero."""
-        J = np.zeros((3, self.nv))
-        J[:, 3:6] = self.R
-        return J
+    def foot_jacobians(self, legs: list[int]) -> tuple[np.ndarray, np.ndarray]:
+        """`foot_jacobian` of several legs stacked: (3 n, nv), (3 n,)."""
+        return self._Jf[legs].reshape(-1, self.nv), self._df[legs].ravel()
 
-    def position_jacobian(self, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(J, J_dot v) of the body origin in G: p_dot = R v_B, p_ddot = R (v_B_dot + w_B x v_B)."""
-        J = np.zeros((3, self.nv))
-        J[:, 0:3] = self.R
-        return J, self.R @ cross(v[3:6], v[0:3])
+
+@kernel
+def finish_update(M_upper: np.ndarray, nle: np.ndarray, v: np.ndarray, R: np.ndarray, M: np.ndarray,
+                  h: np.ndarray, w_B: np.ndarray, v_G: np.ndarray) -> None:
+    """M full from CRBA's upper triangle, h = b + g, and the body's rate and velocity in G."""
+    n = M.shape[0]
+    for i in range(n):
+        h[i] = nle[i]
+        for j in range(i, n):
+            M[i, j] = M_upper[i, j]
+            M[j, i] = M_upper[i, j]
+    for k in range(3):
+        w_B[k] = R[k, 0] * v[3] + R[k, 1] * v[4] + R[k, 2] * v[5]
+        v_G[k] = R[k, 0] * v[0] + R[k, 1] * v[1] + R[k, 2] * v[2]
+
+
+@kernel
+def stack_tasks(R: np.ndarray, p_base: np.ndarray, w_B: np.ndarray, v_G: np.ndarray, v: np.ndarray,
+                contact: np.ndarray, x_cmd: np.ndarray, feet_p: np.ndarray, feet_v: np.ndarray,
+                feet_a: np.ndarray, gains: np.ndarray, Jf: np.ndarray, df: np.ndarray, p: np.ndarray,
+                Rs: np.ndarray, T_J: np.ndarray, T_drift: np.ndarray, T_err: np.ndarray, T_vel: np.ndarray,
+                T_acc: np.ndarray, bounds: np.ndarray) -> int:
+    """The tasks of thesis 5.5 in priority order, rows stacked into T_* (MAX_TASK_ROWS, ...): body
+    orientation (rotation error in G, omega from the Euler rates), body position, all swing feet in
+    one task (they do not overlap), with the commanded accelerations of Eq. 3.18
+    acc = a_des + kp e + kd (v_des - v). gains (6, 3): kp, kd of orientation, position, foot.
+    Task t is rows bounds[t]:bounds[t + 1]; returns the number of tasks (2, or 3 with a swing foot).
+    Rs (2, 3, 3): scratch."""
+    nv = v.shape[0]
+    rows = 6
+    for i in range(4):
+        if not contact[i] > 0.5:
+            rows += 3
+    T_J[:rows] = 0.0
+    T_drift[:3] = 0.0
+    # Orientation: omega in G = R omega_B; error log(R_cmd R^T) in G.
+    R_cmd = rotation_rpy(x_cmd[0:3])
+    for a in range(3):
+        for b in range(3):
+            Rs[0, a, b] = R_cmd[a, 0] * R[b, 0] + R_cmd[a, 1] * R[b, 1] + R_cmd[a, 2] * R[b, 2]
+    log3_into(Rs[0], Rs[1], T_err[0:3])
+    euler_to_angular_into(x_cmd[0:3], x_cmd[6:9], x_cmd[12:15], T_vel[0:3], T_acc[0:3])
+    for k in range(3):
+        T_J[k, 3:6] = R[k]
+        T_J[3 + k, 0:3] = R[k]
+        e = T_err[k]
+        T_acc[k] = T_acc[k] + gains[0, k] * e + gains[1, k] * (T_vel[k] - w_B[k])
+        # Position: p_dot = R v_B, p_ddot = R (v_B_dot + w_B x v_B).
+        e = x_cmd[3 + k] - p_base[k]
+        T_err[3 + k] = e
+        T_vel[3 + k] = x_cmd[9 + k]
+        T_acc[3 + k] = x_cmd[15 + k] + gains[2, k] * e + gains[3, k] * (x_cmd[9 + k] - v_G[k])
+    wv0 = v[4] * v[2] - v[5] * v[1]
+    wv1 = v[5] * v[0] - v[3] * v[2]
+    wv2 = v[3] * v[1] - v[4] * v[0]
+    for k in range(3):
+        T_drift[3 + k] = R[k, 0] * wv0 + R[k, 1] * wv1 + R[k, 2] * wv2
+    bounds[0], bounds[1], bounds[2] = 0, 3, 6
+    if rows == 6:
+        return 2
+    at = 6
+    for i in range(4):
+        if contact[i] > 0.5:
+            continue
+        for k in range(3):
+            s = 0.0
+            for j in range(nv):
+                T_J[at + k, j] = Jf[i, k, j]
+                s += Jf[i, k, j] * v[j]
+            e = feet_p[i, k] - p[i, k]
+            T_drift[at + k] = df[i, k]
+            T_err[at + k] = e
+            T_vel[at + k] = feet_v[i, k]
+            T_acc[at + k] = feet_a[i, k] + gains[4, k] * e + gains[5, k] * (feet_v[i, k] - s)
+        at += 3
+    bounds[3] = at
+    return 3
+
