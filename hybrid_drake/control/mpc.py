@@ -38,6 +38,7 @@ from pydrake.solvers import MathematicalProgram, OsqpSolver, SolverOptions
 
 from hybrid_drake.config.locomotion_config import MpcConfig
 from hybrid_drake.control import mpc_dynamics as dyn
+from hybrid_drake.control import mpc_kernels as mk
 from hybrid_drake.model.robot_model import RobotModel
 from hybrid_drake.model.whole_body import BodyModel, WholeBodyModel
 
@@ -134,6 +135,9 @@ class _PatternProgram:
         self.columns = [np.flatnonzero(np.repeat(mask[k], 3)) for k in range(n)]
         self.kept = np.flatnonzero(np.repeat(mask.ravel(), 3))  # indices into the (N*12) force vector
         self.n_u = len(self.kept)
+        # The same column map for the kernels (mpc_kernels.condense): column within the step, step starts.
+        self.cols = np.ascontiguousarray(self.kept % dyn.NU, dtype=np.int64)
+        self.offsets = np.cumsum([0] + [len(c) for c in self.columns]).astype(np.int64)
         self.Su = np.zeros((n, dyn.NX, self.n_u))
         self.prog = MathematicalProgram()
         self.u = self.prog.NewContinuousVariables(self.n_u, "f")
@@ -149,7 +153,8 @@ class MpcSolver:
     def __init__(self, robot: RobotModel, config: MpcConfig):
         self.config = config
         self.horizon = config.horizon_steps
-        self.whole_body = WholeBodyModel(robot, self.horizon)
+        self.whole_body = WholeBodyModel(robot, self.horizon)  # the pinocchio reference; masses
+        self._kernel = mk.WholeBodyKernel(robot)  # what `dynamics` runs: the same model, compiled
         self.q_weights = np.array(list(config.state_weights) + [0.0])
         self._solver = OsqpSolver()
         self._options = SolverOptions()
@@ -176,7 +181,18 @@ class MpcSolver:
 
     def dynamics(self, x0: np.ndarray, x_ref: np.ndarray, p_ref: np.ndarray, s_ref: np.ndarray,
                  dt: float) -> tuple[BodyModel, np.ndarray, np.ndarray]:
-        """Whole-body model (5.4.1) and the discrete (Ad, Bd) of every step (Eq. 5.43-5.52)."""
+        """Whole-body model (5.4.1) and the discrete (Ad, Bd) of every step (Eq. 5.43-5.52), by the
+        kernels of mpc_kernels.py (`dynamics_reference` is the same by numpy and pinocchio)."""
+        theta = np.vstack([x0[None, dyn.THETA], x_ref[:-1, dyn.THETA]])
+        p_ref = np.ascontiguousarray(p_ref, dtype=float)
+        R, q, ok, mass, com, inertia = mk.whole_body(theta, p_ref, np.ascontiguousarray(s_ref, dtype=float),
+                                                     *self._kernel.constants())
+        Ad, Bd = mk.discrete_dynamics(theta, R, inertia, com, mass, p_ref, float(dt))
+        return BodyModel(mass, com, inertia, q, ok > 0.5, R), Ad, Bd
+
+    def dynamics_reference(self, x0: np.ndarray, x_ref: np.ndarray, p_ref: np.ndarray, s_ref: np.ndarray,
+                           dt: float) -> tuple[BodyModel, np.ndarray, np.ndarray]:
+        """`dynamics` by model/whole_body.py (pinocchio) and mpc_dynamics.py (numpy): the cross-check."""
         theta = np.vstack([x0[None, dyn.THETA], x_ref[:-1, dyn.THETA]])
         model = self.whole_body.compute(theta, p_ref, s_ref)
         r = dyn.moment_arms(model.R, p_ref, model.com)
@@ -194,6 +210,7 @@ class MpcSolver:
         if not (dt > 0.0 and np.isfinite(dt) and np.isfinite(x0).all() and np.isfinite(x_ref).all()
                 and np.isfinite(p_ref).all() and np.isfinite(s_ref).all()):
             return MpcSolution(zeros, np.zeros((n, dyn.NX)), "bad_input", None, {})
+        x0 = np.ascontiguousarray(x0, dtype=float)
         x_ref13 = np.hstack([x_ref, np.full((n, 1), dyn.GRAVITY_STATE)])
         # Rows marked -1 lie past a jump's shrinking horizon (5.1.2, planning/jump_planner.py): the QP
         # is solved over the m rows before them only; the dropped rows' forces are zero.
@@ -205,17 +222,17 @@ class MpcSolver:
         if m < n:
             Ad, Bd, x_ref13, s_in = Ad[:m], Bd[:m], x_ref13[:m], s_in[:m]
         prog = self.program(s_in)
-        Su, free = condense(Ad, Bd, x0, prog.columns, prog.Su)
+        free = mk.condense(Ad, Bd, x0, prog.cols, prog.offsets, prog.Su)
+        Su = prog.Su
         if m < n:
             return self._solve_short(prog, Su, free, x_ref13, model, n, t0, t1)
         times = {"model_ms": (t1 - t0) * 1e3}
         if prog.n_u == 0:  # in flight for the whole horizon: nothing to choose
             times.update(condense_ms=(time.perf_counter() - t1) * 1e3, solve_ms=0.0)
             return MpcSolution(zeros, free, None, model, times)
-        H, g = qp_cost(Su, free, x_ref13, self.q_weights, self.config.force_weight)
-        scale = 1.0 / float(np.max(np.diag(H)))  # same minimiser; keeps OSQP's tolerances meaningful
-        H *= scale
-        g *= scale
+        # The cost of Eq. 3.9 scaled by 1 / max(diag H): the same minimiser, and OSQP's tolerances stay
+        # meaningful (mpc_kernels.qp_cost; `qp_cost` above is the same in numpy).
+        H, g, _ = mk.qp_cost(Su, free, x_ref13, self.q_weights, float(self.config.force_weight), prog.offsets)
         t2 = time.perf_counter()
         prog.cost.evaluator().UpdateCoefficients(H, g, 0.0, True)
         result = self._solver.Solve(prog.prog, None, self._options)
@@ -228,9 +245,7 @@ class MpcSolver:
             return MpcSolution(zeros, free, "non_finite_solution", model, times)
         forces = np.zeros(n * 12)
         forces[prog.kept] = U
-        x_pred = free + np.einsum("nij,j->ni", Su, U)
-        return MpcSolution(forces.reshape(n, 4, 3), x_pred, None, model, times)
-
+        return MpcSolution(forces.reshape(n, 4, 3), mk.predict(Su, free, U), None, model, times)
 
     def _solve_short(self, prog: _PatternProgram, Su: np.ndarray, free: np.ndarray, x_ref13: np.ndarray,
                      model: BodyModel, n: int, t0: float, t1: float) -> MpcSolution:
@@ -243,10 +258,9 @@ class MpcSolver:
         if prog.n_u == 0:
             times.update(condense_ms=(time.perf_counter() - t1) * 1e3, solve_ms=0.0)
             return MpcSolution(forces.reshape(n, 4, 3), x_pred, None, model, times)
-        H, g = qp_cost(Su, free, x_ref13, self.q_weights, self.config.force_weight)
-        scale = 1.0 / float(np.max(np.diag(H)))
+        H, g, _ = mk.qp_cost(Su, free, x_ref13, self.q_weights, float(self.config.force_weight), prog.offsets)
         t2 = time.perf_counter()
-        prog.cost.evaluator().UpdateCoefficients(H * scale, g * scale, 0.0, True)
+        prog.cost.evaluator().UpdateCoefficients(H, g, 0.0, True)
         result = self._solver.Solve(prog.prog, None, self._options)
         times.update(condense_ms=(t2 - t1) * 1e3, solve_ms=(time.perf_counter() - t2) * 1e3)
         if not result.is_success():
@@ -255,7 +269,7 @@ class MpcSolver:
         if not np.isfinite(U).all():
             return MpcSolution(forces.reshape(n, 4, 3), x_pred, "non_finite_solution", model, times)
         forces[prog.kept] = U
-        pred = free + np.einsum("nij,j->ni", Su, U)
+        pred = mk.predict(Su, free, U)
         x_pred = np.vstack([pred, np.repeat(pred[-1:], n - m, axis=0)])
         return MpcSolution(forces.reshape(n, 4, 3), x_pred, None, model, times)
 
