@@ -13,14 +13,21 @@ sent it. Policy, per tick:
   * otherwise stand/hold;
   * if the hold command itself is bad, damping: hold the measured joint angles, zero velocity
     and torque. The published command is always finite and within limits.
+The hold command is read (and checked) only on the ticks that may use it: every tick but those in
+locomotion past the hand-over blend. So stand/hold, which computes its command when it is read,
+does no work while the locomotion controller drives (issue 10); a fault switches back at once, to
+the command stand/hold's last tick gives.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
+
+from hybrid_drake.jit import kernel, warm_up
 
 from hybrid_drake.model.robot_interface import CONTACT_SCHEDULE_SIZE, N_JOINTS
 from hybrid_drake.model.robot_model import RobotModel
@@ -69,6 +76,33 @@ def check_command(desired: np.ndarray, tau: np.ndarray, q_lo: np.ndarray, q_hi: 
     if (q < q_lo - tol).any() or (q > q_hi + tol).any() or (np.abs(v) > v_max + tol).any() \
             or (np.abs(tau) > tau_max + tol).any():
         return 2
+    return 0
+
+
+@kernel
+def check_command_kernel(desired: np.ndarray, tau: np.ndarray, gains: np.ndarray, q_lo: np.ndarray,
+                         q_hi: np.ndarray, v_max: np.ndarray, tau_max: np.ndarray, kp_max: float,
+                         kd_max: float) -> int:
+    """`check_command` with gains, compiled: 0 fine, 1 non-finite, 2 out of limits (the same checks in
+    the same order: any non-finite entry of desired/tau, then of the gains, before any limit)."""
+    n = tau.shape[0]
+    for x in desired:
+        if not math.isfinite(x):
+            return 1
+    for x in tau:
+        if not math.isfinite(x):
+            return 1
+    for x in gains:
+        if not math.isfinite(x):
+            return 1
+    for i in range(gains.shape[0]):
+        if gains[i] < 0.0 or gains[i] > (kp_max if i < n else kd_max):
+            return 2
+    tol = 1e-9
+    for i in range(n):
+        q, v = desired[i], desired[n + i]
+        if q < q_lo[i] - tol or q > q_hi[i] + tol or abs(v) > v_max[i] + tol or abs(tau[i]) > tau_max[i] + tol:
+            return 2
     return 0
 
 
@@ -150,6 +184,10 @@ class CommandArbiter(LeafSystem):
         self._entered = self.DeclareDiscreteState([np.inf])  # when locomotion was last entered, s
         self._faults = self.DeclareDiscreteState(2 * len(blocks))
         self.DeclarePeriodicDiscreteUpdateEvent(1.0 / rate_hz, offset_s, self._update)
+        self._limits = tuple(np.ascontiguousarray(a, dtype=float) for a in (self._q_lo, self._q_hi, self._v_max,
+                                                                              self._tau_max))
+        ok = np.zeros(N_JOINTS)
+        warm_up((check_command_kernel, (np.zeros(2 * N_JOINTS), ok, np.zeros(2 * N_JOINTS), *self._limits, *GAIN_MAX)))
         self.DeclareStateOutputPort("joint_desired_state", self._desired)
         self.DeclareStateOutputPort("joint_feedforward_torque", self._ff)
         self.DeclareStateOutputPort("joint_gains", self._gains)
@@ -168,6 +206,11 @@ class CommandArbiter(LeafSystem):
             return None
         return tuple(port.Eval(context) for port in ports)
 
+    def _check(self, candidate: tuple[np.ndarray, ...]) -> int:
+        """`check_command` of a candidate (desired, tau, schedule, gains), by its kernel."""
+        desired, tau, _, gains = candidate
+        return int(check_command_kernel(desired, tau, gains, *self._limits, *GAIN_MAX))
+
     def _update(self, context: Context, state: DiscreteValues) -> None:
         t = context.get_time()
         faults = context.get_discrete_state(self._faults).get_value().copy()
@@ -177,21 +220,28 @@ class CommandArbiter(LeafSystem):
             code = port.Eval(context)[0]
             self._latch(faults, block, int(code) if np.isfinite(code) and code >= 0 else 1, t)
         latched = {b: int(faults[2 * i]) for i, b in enumerate(self.fault_table.blocks)}
-        hold = self._candidate(context, "hold")
-        hold_code = check_command(hold[0], hold[1], self._q_lo, self._q_hi, self._v_max, self._tau_max, hold[3])
-        self._latch(faults, "stand_hold", hold_code and self._n_own["stand_hold"] + hold_code, t)
         loco = self._candidate(context, "locomotion")
         if loco is not None:
-            code = check_command(loco[0], loco[1], self._q_lo, self._q_hi, self._v_max, self._tau_max, loco[3])
+            code = self._check(loco)
             self._latch(faults, "locomotion", code and self._n_own["locomotion"] + code, t)
             latched["locomotion"] = int(faults[2 * self.fault_table.blocks.index("locomotion")])
-        mode = choose_mode(loco is not None, t >= self._stand_up_s, latched, hold_code == 0)
+        stood_up = t >= self._stand_up_s
+        was_loco = context.get_discrete_state(self._mode).GetAtIndex(0) == 1
         entered = context.get_discrete_state(self._entered).GetAtIndex(0)
-        if mode == 1 and context.get_discrete_state(self._mode).GetAtIndex(0) != 1:
+        if choose_mode(loco is not None, stood_up, latched, True) == 1 and not was_loco:
             entered = t
+        blending = self._handover_s > 0.0 and t - entered < self._handover_s
+        # The hold command matters unless locomotion is chosen past the blend (choose_mode picks
+        # locomotion whatever hold_ok is): only then is it left unread.
+        hold, hold_code = None, 0
+        if choose_mode(loco is not None, stood_up, latched, True) != 1 or blending:
+            hold = self._candidate(context, "hold")
+            hold_code = self._check(hold)
+            self._latch(faults, "stand_hold", hold_code and self._n_own["stand_hold"] + hold_code, t)
+        mode = choose_mode(loco is not None, stood_up, latched, hold_code == 0)
         if mode == 1:
             desired, tau, schedule, gains = loco
-            if self._handover_s > 0.0 and t - entered < self._handover_s and hold_code == 0:
+            if blending and hold_code == 0:
                 desired, tau, gains = blend((hold[0], hold[1], hold[3]), (loco[0], loco[1], loco[3]),
                                             (t - entered) / self._handover_s)
         elif mode == 0:

@@ -6,6 +6,13 @@ actuator PD); this block sends desired joint states and feed-forward torques.
 The wheels run the ODrive's velocity loop: a D gain, a velocity integrator and a torque
 feed-forward. The integrator is the drive's position term on the wheel's desired angle, the
 integral of its desired rate, which this block keeps in its state (with anti-windup).
+
+Work only when it is used (issue 10): each tick's update keeps the state exact (the ramp, the wheel
+integrator, and the tick's time and command as `sample`), cheaply; the command itself (`targets`:
+IK, Jacobians, limits) is computed from that state only when a reader evaluates the output ports.
+The arbiter reads them only while it uses stand/hold (standing up, a fault, the hand-over blend),
+so while the locomotion controller drives nothing is computed, and whenever the arbiter switches
+back the output is what the tick computed before (the same function of the same state).
 """
 
 from __future__ import annotations
@@ -14,9 +21,11 @@ import math
 import sys
 
 import numpy as np
-from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import BasicVector, Context, DiscreteValues, LeafSystem, ValueProducer
 
 from hybrid_drake.config.controller_config import JointGains, StandHoldConfig, WheelConfig
+from hybrid_drake.jit import kernel, warm_up
 from hybrid_drake.model import kinematics
 from hybrid_drake.model.contact_velocity import rolling_radius
 from hybrid_drake.model.robot_interface import N_JOINTS
@@ -25,6 +34,7 @@ from hybrid_drake.planning.input_modifier import MODIFIED_COMMAND_SIZE, Modified
 
 GRAVITY = 9.81
 RAMP_SIZE = 39  # see StandHold.__init__
+V_DRIVE_X, V_YAW, HEIGHT_OFF = (ModifiedCommand.get_fields().index(f) for f in ("v_drive_x", "v_yaw", "height_off"))
 
 
 def smoothstep(s: float) -> tuple[float, float]:
@@ -85,6 +95,29 @@ def gravity_feedforward(geom: kinematics.LegGeometry, q: np.ndarray, mass: float
     return -np.einsum("lij,i->lj", kinematics.jacobian(geom, q), f_ground)
 
 
+@kernel
+def hold_wheel_step(holding: bool, ramp: np.ndarray, v_drive_x: float, v_yaw: float, wheel_y: np.ndarray,
+                    r: float, b_end: float, v_max: np.ndarray, q_prev: np.ndarray, q_meas: np.ndarray, dt: float,
+                    limit: float) -> np.ndarray:
+    """One tick of the wheel integrator with the desired wheel rates `StandHold.targets` sends (a kernel
+    of `wheel_speeds` over `rolling_radius` at the goal's abad angles, then `limit_command`'s clamp,
+    then `integrate_wheel`): rates zero while standing up (`holding` False); non-finite command
+    entries count as 0 as in `targets`. v_max: the four wheels' velocity limits."""
+    vx = v_drive_x if math.isfinite(v_drive_x) else 0.0
+    wz = v_yaw if math.isfinite(v_yaw) else 0.0
+    out = np.empty(4)
+    for i in range(4):
+        v = 0.0
+        if holding:
+            v = -(vx - wz * wheel_y[i]) / (r + b_end * math.cos(ramp[15 + 3 * i] + 0.0))
+            v = v if math.isfinite(v) else 0.0
+            v = min(max(v, -v_max[i]), v_max[i])
+        q = q_prev[i] + v * dt
+        ref = q_meas[i] if math.isfinite(q_meas[i]) else q
+        out[i] = min(max(q, ref - limit), ref + limit)
+    return out
+
+
 class StandHold(LeafSystem):
     """Stand up from wherever the legs are, then hold the default pose and drive.
 
@@ -99,6 +132,8 @@ class StandHold(LeafSystem):
       joint_gains (32): the drives' kp (16) then kd (16) this behaviour wants: gains.kp_leg/kd_leg,
         wheels kp = wheel.ki (the velocity integrator) and kd = gains.kd_wheel.
     Every output is finite and within the URDF's position, velocity and effort limits.
+    The desired state and torque are computed on demand from the state (module docstring): reading
+    them costs the command's math, not reading them costs nothing.
     """
 
     def __init__(self, robot: RobotModel, cfg: StandHoldConfig, rate_hz: float, wheel: WheelConfig | None = None,
@@ -128,18 +163,32 @@ class StandHold(LeafSystem):
         # goal pose and its feed-forward change only with the height command, so they are
         # computed when it changes and kept here rather than every tick.
         self._ramp = self.DeclareDiscreteState(RAMP_SIZE)
-        # Until the first tick, command the resting pose (what the robot starts in), not zeros.
-        desired = self.DeclareDiscreteState(np.concatenate([self._q_safe, np.zeros(N_JOINTS)]))
-        ff = self.DeclareDiscreteState(N_JOINTS)
+        # The last tick's time and command, from which the outputs are computed; NaN time: no tick yet.
+        self._sample = self.DeclareDiscreteState(np.concatenate([[np.nan], np.zeros(MODIFIED_COMMAND_SIZE)]))
         self._wheel_q = self.DeclareDiscreteState(4)  # desired wheel angles (integral of the rates)
         self.DeclarePeriodicDiscreteUpdateEvent(self._dt, offset_s, self._update)
-        self.DeclareStateOutputPort("joint_desired_state", desired)
-        self.DeclareStateOutputPort("joint_feedforward_torque", ff)
+        # Until the first tick, command the resting pose (what the robot starts in), not zeros.
+        self._initial = np.concatenate([self._q_safe, np.zeros(N_JOINTS), np.zeros(N_JOINTS)])
+        size = 3 * N_JOINTS
+        self._command = self.DeclareCacheEntry(
+            "joint command (desired state, feed-forward torque)",
+            ValueProducer(allocate=lambda: AbstractValue.Make(BasicVector(size)), calc=self._calc_command),
+            {self.xd_ticket()})
+        self.DeclareVectorOutputPort("joint_desired_state", 2 * N_JOINTS,
+                                     lambda c, out: out.SetFromVector(self._command_of(c)[:2 * N_JOINTS]),
+                                     {self.xd_ticket()})
+        self.DeclareVectorOutputPort("joint_feedforward_torque", N_JOINTS,
+                                     lambda c, out: out.SetFromVector(self._command_of(c)[2 * N_JOINTS:]),
+                                     {self.xd_ticket()})
         all_contact = self.DeclareDiscreteState(np.array([1.0] * 4 + [-1.0] * 4))  # never updated
         self.DeclareStateOutputPort("contact_schedule", all_contact)
         kp, kd = (gains or JointGains()).per_joint(len(robot.legs))
         kp = [self._wheel.ki if i % 4 == 3 else g for i, g in enumerate(kp)]
         self.DeclareStateOutputPort("joint_gains", self.DeclareDiscreteState(np.array(kp + kd, dtype=float)))
+        self._wheel_consts = (np.ascontiguousarray(self._wheel_y, dtype=float), float(self._geom.r),
+                              float(self._geom.b_end), np.ascontiguousarray(self._v_max[3::4], dtype=float))
+        warm_up((hold_wheel_step, (True, np.zeros(RAMP_SIZE), 0.0, 0.0, *self._wheel_consts, np.zeros(4),
+                                   np.zeros(4), self._dt, 1.0)))
 
     def start_ramp(self, t: float, q_measured: np.ndarray, cmd: np.ndarray) -> np.ndarray:
         """The ramp state for a stand-up starting at t from the measured leg angles."""
@@ -153,7 +202,7 @@ class StandHold(LeafSystem):
     def update_goal(self, ramp: np.ndarray, cmd: np.ndarray) -> np.ndarray:
         """Ramp state with the goal pose (IK of the stance at the commanded height) and its
         gravity feed-forward; unchanged when the height command has not changed."""
-        height = self._h_def + nan_to_num_scalar(ModifiedCommand(cmd).height_off)
+        height = self._h_def + nan_to_num_scalar(cmd[HEIGHT_OFF])
         if ramp[14] == height:
             return ramp
         stance = np.stack([np.zeros(4), self._geom.l1, np.full(4, -height)], axis=1)
@@ -194,18 +243,36 @@ class StandHold(LeafSystem):
         return desired, tau_all
 
     def _update(self, context: Context, state: DiscreteValues) -> None:
-        ramp = context.get_discrete_state(0).get_value()
+        """The tick: ramp state, wheel integrator and the sample the outputs are computed from."""
+        t = context.get_time()
+        ramp = context.get_discrete_state(self._ramp).get_value()
         cmd = self._cmd.Eval(context)
         if ramp[0] == 0.0:
-            new = self.start_ramp(context.get_time(), self._q_meas.Eval(context), cmd)
+            new = self.start_ramp(t, self._q_meas.Eval(context), cmd)
         else:
             new = self.update_goal(ramp, cmd)
         if new is not ramp:
-            state.set_value(0, new)
-        desired, tau = self.targets(context.get_time(), new, cmd)
-        wheel_q = integrate_wheel(context.get_discrete_state(self._wheel_q).get_value(), desired[16 + 3::4],
+            state.set_value(self._ramp, new)
+        holding = smoothstep((t - new[1]) / self._cfg.stand_up_duration)[0] >= 1.0  # as in `targets`
+        wheel_q = hold_wheel_step(holding, new, float(cmd[V_DRIVE_X]), float(cmd[V_YAW]), *self._wheel_consts,
+                                  context.get_discrete_state(self._wheel_q).get_value(),
                                   self._wheel_meas.Eval(context), self._dt, self._wheel.integrator_limit)
-        desired[3:16:4] = wheel_q
-        state.set_value(1, desired)
-        state.set_value(2, tau)
+        sample = np.empty(1 + MODIFIED_COMMAND_SIZE)
+        sample[0], sample[1:] = t, cmd
+        state.set_value(self._sample, sample)
         state.set_value(self._wheel_q, wheel_q)
+
+    def _command_of(self, context: Context) -> np.ndarray:
+        return self._command.Eval(context).get_value()
+
+    def _calc_command(self, context: Context, value: AbstractValue) -> None:
+        """desired (32) and torque (16) of the last tick: `targets` at its time and command, the wheel
+        angles from the integrator; the resting pose before the first tick."""
+        sample = context.get_discrete_state(self._sample).get_value()
+        if np.isnan(sample[0]):
+            value.get_mutable_value().SetFromVector(self._initial)
+            return
+        ramp = context.get_discrete_state(self._ramp).get_value()
+        desired, tau = self.targets(float(sample[0]), ramp, sample[1:])
+        desired[3:16:4] = context.get_discrete_state(self._wheel_q).get_value()
+        value.get_mutable_value().SetFromVector(np.concatenate([desired, tau]))
