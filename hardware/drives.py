@@ -12,8 +12,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hybrid_drake.hardware import frame_kernels as fk
 from hybrid_drake.hardware import mini_cheetah_motor as mc
 from hybrid_drake.hardware import odrive
+from hybrid_drake.hardware.can_io import RxFrame
 from hybrid_drake.hardware.config import HardwareConfig, JointConfig
 from hybrid_drake.hardware.errors import MalformedFrame
 
@@ -56,6 +58,37 @@ class Drives:
             if j.driver == "odrive" else None
             for i, j in enumerate(self.joints)
         ]
+        # The tick's frames in batches (frame_kernels): the configuration as arrays, once.
+        self.direction = np.array([float(j.direction) for j in self.joints])
+        self.gear = np.array([float(j.gear_ratio) for j in self.joints])
+        self.zero = np.array([float(j.zero_offset) for j in self.joints])
+        self.legs = np.flatnonzero(~self.is_wheel)
+        self.wheels = np.flatnonzero(self.is_wheel)
+        self.range_rows = np.zeros((16, 10))
+        for i in self.legs:
+            r = self.ranges[i]
+            self.range_rows[i] = (r.p_min, r.p_max, r.v_min, r.v_max, r.kp_min, r.kp_max, r.kd_min, r.kd_max,
+                                  r.t_min, r.t_max)
+        self._leg_ranges = np.ascontiguousarray(self.range_rows[self.legs])
+        self._wheel_lim = np.array([[self.axis_limits[i].vel_limit, self.axis_limits[i].torque_limit]
+                                    for i in self.wheels]).reshape(-1, 2)
+        self._leg_fields = np.zeros((len(self.legs), 5))
+        self._leg_bytes = np.zeros((len(self.legs), 8), np.uint8)
+        self.codec = {c: odrive.SignalTable(c) for c in (odrive.Cmd.SET_INPUT_VEL, odrive.Cmd.GET_ENCODER_ESTIMATES,
+                                                          odrive.Cmd.HEARTBEAT)}
+        self._vel = self.codec[odrive.Cmd.SET_INPUT_VEL]
+        self._vel_values = np.zeros(len(self._vel.index))
+        self._vel_slots = (self._vel.index["Input_Vel"], self._vel.index["Input_Torque_FF"])
+        self._wheel_bytes = np.zeros(self._vel.length, np.uint8)
+        self._leg_meta = [(self.joints[i].bus, self.joints[i].id) for i in self.legs]
+        self._wheel_meta = [(self.joints[i].bus, odrive.arbitration_id(self.joints[i].id, odrive.Cmd.SET_INPUT_VEL))
+                            for i in self.wheels]
+        enc, hb = self.codec[odrive.Cmd.GET_ENCODER_ESTIMATES], self.codec[odrive.Cmd.HEARTBEAT]
+        self._enc_slots = (enc.index["Pos_Estimate"], enc.index["Vel_Estimate"])
+        self._hb_slots = (hb.index["Axis_Error"], hb.index["Axis_State"])
+        self._sig_out = np.zeros(8)
+        self._host = cfg.host_id
+        fk.warm()
 
     # --- joint <-> drive units -------------------------------------------------------------
     def to_motor(self, i: int, q: float, v: float, tau: float, kp: float, kd: float):
@@ -70,20 +103,35 @@ class Drives:
 
     # --- host -> drives ---------------------------------------------------------------------
     def command_frames(self, q, v, tau, kp, kd) -> tuple[list[Frame], int]:
-        """One frame per drive from joint-side arrays of 16 (already limited); returns the
-        frames and how many fields the protocol ranges had to clamp (0 when the config's
-        limits fit the ranges, which `check_ranges` verifies)."""
-        frames: list[Frame] = []
-        clamped = 0
-        for i, j in enumerate(self.joints):
-            p_m, v_m, t_m, kp_m, kd_m = self.to_motor(i, q[i], v[i], tau[i], kp[i], kd[i])
-            if j.driver == "mini_cheetah":
-                data, c = mc.pack_command(mc.MotorCommand(p_m, v_m, kp_m, kd_m, t_m), self.ranges[i])
-                frames.append((j.bus, j.id, data))
-            else:
-                arb, data, c = odrive.set_input_vel(j.id, v_m / TWO_PI, t_m, self.axis_limits[i])
-                frames.append((j.bus, arb, data))
-            clamped += c
+        """One frame per drive (config order) from joint-side arrays of 16 (already limited); returns the frames and how many fields the protocol ranges had to clamp (0 when
+        the config's limits fit the ranges, which `check_ranges` verifies). The bytes are
+        mini_cheetah_motor.pack_command's and odrive.set_input_vel's (frame_kernels, compiled);
+        a non-finite value raises ValueError, as theirs do."""
+        d, g, lg = self.direction, self.gear, self.legs
+        f = self._leg_fields
+        f[:, 0] = (d * g * (np.asarray(q, float) - self.zero))[lg]
+        f[:, 1] = (d * g * np.asarray(v, float))[lg]
+        f[:, 2] = (np.asarray(kp, float) / g**2)[lg]
+        f[:, 3] = (np.asarray(kd, float) / g**2)[lg]
+        f[:, 4] = (d * np.asarray(tau, float) / g)[lg]
+        clamped = fk.mc_pack_commands(f, self._leg_ranges, self._leg_bytes)
+        if clamped < 0:
+            raise ValueError("non-finite field in a leg command")
+        rows = self._leg_bytes.tobytes()
+        frames: list[Frame] = [None] * 16  # type: ignore[list-item]
+        for k, i in enumerate(lg):
+            frames[i] = (*self._leg_meta[k], rows[8 * k:8 * k + 8])
+        vals, (kv, kt) = self._vel_values, self._vel_slots
+        for k, i in enumerate(self.wheels):
+            vel = d[i] * g[i] * v[i] / TWO_PI
+            t_m = d[i] * tau[i] / g[i]
+            if not (math.isfinite(vel) and math.isfinite(t_m)):
+                raise ValueError(f"non-finite set-point {vel}, {t_m}")
+            vlim, tlim = self._wheel_lim[k]
+            vals[kv], vals[kt] = min(max(vel, -vlim), vlim), min(max(t_m, -tlim), tlim)
+            clamped += int(vals[kv] != vel) + int(vals[kt] != t_m)
+            fk.le_pack(self._vel.table, vals, self._wheel_bytes)
+            frames[i] = (*self._wheel_meta[k], self._wheel_bytes.tobytes())
         return frames, clamped
 
     def enter_frames(self, wheel_kd: np.ndarray, only: set[int] | None = None) -> list[Frame]:
@@ -151,6 +199,67 @@ class Drives:
         if arb_id in mc_table:
             return None  # a command to one of our motors seen on the bus
         raise MalformedFrame(f"unknown frame id 0x{arb_id:03X} on {bus}")
+
+    def decode_batch(self, bus: str, frames: list[RxFrame]) -> tuple[list[int], list[float], list[float],
+                                                                     list[AxisStatus], int]:
+        """What `decode` makes of each frame of one bus, a batch at a time: joint indices, positions
+        and velocities of the readings (arrival order), the axis statuses, and how many frames were
+        malformed. Leg replies are unpacked by one compiled call, ODrive frames through the DBC's
+        signal tables; other frames go through `decode`."""
+        mc_table = self._mc_by_bus.get(bus, {})
+        od_table = self._od_by_bus.get(bus, {})
+        joints: list[int] = []
+        q: list[float] = []
+        v: list[float] = []
+        statuses: list[AxisStatus] = []
+        malformed = 0
+        legs: list[int] = []
+        leg_data: list[bytes] = []
+        out = self._sig_out
+        for arb, data, remote, bad in frames:
+            if bad:
+                malformed += 1
+                continue
+            if mc_table and arb == self._host and not remote:
+                i = mc_table.get(data[0]) if len(data) == mc.REPLY_LENGTH else None
+                if i is None:
+                    malformed += 1
+                else:
+                    legs.append(i)
+                    leg_data.append(data)
+                continue
+            node, cmd = arb >> odrive.NODE_SHIFT, arb & odrive.CMD_MASK
+            i = od_table.get(node)
+            table = self.codec.get(cmd) if i is not None and not remote else None
+            if table is not None and cmd != odrive.Cmd.SET_INPUT_VEL:
+                if len(data) != table.length or not fk.le_unpack(table.table, np.frombuffer(data, np.uint8), out):
+                    malformed += 1
+                elif cmd == odrive.Cmd.GET_ENCODER_ESTIMATES:
+                    joints.append(i)
+                    q.append(self.direction[i] * out[self._enc_slots[0]] * TWO_PI / self.gear[i] + self.zero[i])
+                    v.append(self.direction[i] * out[self._enc_slots[1]] * TWO_PI / self.gear[i])
+                else:
+                    statuses.append(AxisStatus(i, int(out[self._hb_slots[0]]), int(out[self._hb_slots[1]])))
+                continue
+            try:
+                r = self.decode(bus, arb, data, remote)
+            except MalformedFrame:
+                malformed += 1
+                continue
+            if isinstance(r, JointReading):
+                joints.append(r.joint), q.append(r.position), v.append(r.velocity)
+            elif isinstance(r, AxisStatus):
+                statuses.append(r)
+        if legs:
+            idx = np.array(legs)
+            raw = np.frombuffer(b"".join(leg_data), np.uint8).reshape(-1, mc.REPLY_LENGTH)
+            pvt = np.empty((len(legs), 3))
+            fk.mc_unpack_replies(raw, np.ascontiguousarray(self.range_rows[idx]), pvt)
+            d, g = self.direction[idx], self.gear[idx]
+            joints += legs
+            q += (d * pvt[:, 0] / g + self.zero[idx]).tolist()
+            v += (d * pvt[:, 1] / g).tolist()
+        return joints, q, v, statuses, malformed
 
     def check_ranges(self, q_lo, q_hi, v_max, tau_max, kp, kd_max) -> list[str]:
         """Joints whose limits do not fit their drive's field ranges (so a limited command

@@ -20,6 +20,7 @@ from importlib import resources
 from typing import Any
 
 import cantools
+import numpy as np
 
 from hybrid_drake.hardware.errors import MalformedFrame
 
@@ -81,6 +82,23 @@ class OdriveFrame:
 def database() -> cantools.database.can.Database:
     path = resources.files("hybrid_drake.hardware") / "odrive_cansimple.dbc"
     return cantools.database.load_string(path.read_text(), database_format="dbc")
+
+
+class SignalTable:
+    """One message's signal layout, read once from the DBC through cantools' API, for the compiled
+    codec of the 500 Hz path (frame_kernels.le_pack / le_unpack): rows (start bit, length, signed,
+    float, scale, offset) in the DBC's signal order."""
+
+    def __init__(self, cmd: Cmd):
+        msg = database().get_message_by_frame_id(int(cmd))
+        for s in msg.signals:
+            if s.byte_order != "little_endian" or s.length > 32 or (s.is_float and s.length != 32):
+                raise ValueError(f"{msg.name}.{s.name}: the compiled codec handles little-endian signals of "
+                                 f"at most 32 bits (floats of 32) only")
+        self.cmd, self.length = cmd, msg.length
+        self.index = {s.name: k for k, s in enumerate(msg.signals)}
+        self.table = np.array([[s.start, s.length, float(s.is_signed), float(s.is_float), s.scale, s.offset]
+                               for s in msg.signals], dtype=float).reshape(-1, 6)
 
 
 def arbitration_id(node_id: int, cmd: Cmd) -> int:

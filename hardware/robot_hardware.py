@@ -18,9 +18,9 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import Context, LeafSystem, State
 
 from hybrid_drake.hardware import odrive
+from hybrid_drake.hardware.can_io import recv_batch, send_batch
 from hybrid_drake.hardware.config import HardwareConfig
 from hybrid_drake.hardware.drives import AxisStatus, Drives, Frame, JointReading
-from hybrid_drake.hardware.errors import MalformedFrame
 from hybrid_drake.hardware.imu import ImuDriver, ImuSample
 from hybrid_drake.hardware.safety import (
     Fault,
@@ -75,14 +75,14 @@ class Status:
 
 
 def send_frames(buses: dict[str, can.BusABC], frames: list[Frame]) -> tuple[int, int]:
-    """Sends frames; returns (sent, failed)."""
-    sent = failed = 0
+    """Sends frames, a batch per bus in their order (can_io); returns (sent, failed)."""
+    per_bus: dict[str, list[tuple[int, bytes]]] = {}
     for bus, arb, data in frames:
-        try:
-            buses[bus].send(can.Message(arbitration_id=arb, data=data, is_extended_id=False), timeout=0.0)
-            sent += 1
-        except can.CanError:
-            failed += 1
+        per_bus.setdefault(bus, []).append((arb, data))
+    sent = failed = 0
+    for bus, batch in per_bus.items():
+        s, f = send_batch(buses[bus], batch)
+        sent, failed = sent + s, failed + f
     return sent, failed
 
 
@@ -124,6 +124,15 @@ class RobotHardware(LeafSystem):
         self._wheel = np.flatnonzero(self.drives.is_wheel)
         self._leg_slot = {int(i): k for k, i in enumerate(self._leg)}
         self._wheel_slot = {int(i): k for k, i in enumerate(self._wheel)}
+        # Where each joint's position and velocity sit in the sensor vector (batched stores).
+        self._pos_at = np.zeros(16, int)
+        self._vel_at = np.zeros(16, int)
+        for i, k in self._leg_slot.items():
+            self._pos_at[i] = SLICES["leg_joint_position"].start + k
+            self._vel_at[i] = SLICES["leg_joint_velocity"].start + k
+        for i, k in self._wheel_slot.items():
+            self._pos_at[i] = SLICES["wheel_position"].start + k
+            self._vel_at[i] = SLICES["wheel_velocity"].start + k
         self._desired = self.DeclareVectorInputPort("joint_desired_state", ROBOT_INPUTS["joint_desired_state"])
         self._ff = self.DeclareVectorInputPort("joint_feedforward_torque", ROBOT_INPUTS["joint_feedforward_torque"])
         self._gains = self.DeclareVectorInputPort("joint_gains", 32)
@@ -306,24 +315,18 @@ class RobotHardware(LeafSystem):
 
     def _receive(self, st: Status, t: float, sensors: np.ndarray, heard: np.ndarray, cnt: np.ndarray) -> None:
         for name, bus in self._buses.items():
-            while True:
-                msg = bus.recv(0.0)
-                if msg is None:
-                    break
-                cnt[C["frames_received"]] += 1
-                if msg.is_error_frame or msg.is_extended_id:
-                    cnt[C["malformed"]] += 1
-                    continue
-                try:
-                    r = self.drives.decode(name, msg.arbitration_id, bytes(msg.data), msg.is_remote_frame)
-                except MalformedFrame:
-                    cnt[C["malformed"]] += 1
-                    continue
-                if isinstance(r, JointReading):
-                    self._store(sensors, r)
-                    heard[r.joint] = t
-                elif isinstance(r, AxisStatus):
-                    self._axis_status(st, t, r)
+            frames = recv_batch(bus)
+            if not frames:
+                continue
+            cnt[C["frames_received"]] += len(frames)
+            joints, q, v, statuses, malformed = self.drives.decode_batch(name, frames)
+            cnt[C["malformed"]] += malformed
+            if joints:
+                sensors[self._pos_at[joints]] = q
+                sensors[self._vel_at[joints]] = v
+                heard[joints] = t
+            for a in statuses:
+                self._axis_status(st, t, a)
 
     def _axis_status(self, st: Status, t: float, a: AxisStatus) -> None:
         joint = self._names[a.joint]

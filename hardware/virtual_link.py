@@ -8,15 +8,33 @@ index in the config). Each side listens only to the other's port, as on a real b
 listens to both. With `interface: socketcan` (a `vcan` device per bus, where the kernel has them)
 the kernel's own bus semantics do the same.
 
+Batches (issue 15): a multicast datagram costs 6-40 us of kernel time, several times a frame's
+own work, and that is an artefact of the emulation (a socketcan write on the robot is a few us).
+`send_batch` puts the frames one side sends to one bus in one period into one datagram: a msgpack
+array of python-can's own message maps (`pack_message`); a single frame stays exactly python-can's
+datagram. `recv_batch` reads every pending datagram without select or a can.Message per frame.
+`recv`/`send` (can.Message) stay for everyone else and understand batches.
+
 `LinkSpec` is everything both processes need to open their ends (picklable, small).
 """
 
 from __future__ import annotations
 
+import os
 import random
+import select
+import socket
+from collections import deque
 from dataclasses import dataclass, field
 
 import can
+import msgpack
+from can.interfaces.udp_multicast.utils import pack_message
+
+from hybrid_drake.hardware.can_io import RxFrame
+
+MAX_DATAGRAM = 4096  # python-can's receive buffer; a batch of 16 frames is ~3 kB
+_PACKER = msgpack.Packer(use_bin_type=True)
 
 PORT_RANGE = (20000, 60000)  # base ports are drawn from here, one per run (parallel runs do not meet)
 
@@ -45,21 +63,99 @@ def new_link_spec(virtual_cfg, buses: list[str]) -> LinkSpec:
 
 class LinkBus:
     """One side of one bus: receives from one socket, sends on another (see the module docstring).
-    Has the `recv`/`send`/`shutdown` of a python-can bus, which is all the callers use."""
+    Has the `recv`/`send`/`shutdown` of a python-can bus, which is all the callers use, and the
+    batched `recv_batch`/`send_batch` of can_io."""
 
-    def __init__(self, rx: can.BusABC, tx: can.BusABC | None):
+    def __init__(self, rx: can.BusABC, tx: can.BusABC | None, dest: tuple[str, int] | None = None):
         self._rx, self._tx = rx, tx
+        self._pending: deque[RxFrame] = deque()
+        # udp_multicast: our own handles on python-can's sockets (dup'ed: python-can keeps its own)
+        self._rx_sock = self._tx_sock = None
+        if dest is not None:
+            self._rx_sock = socket.socket(fileno=os.dup(rx.fileno()))
+            self._rx_sock.setblocking(False)
+            if tx is not None:
+                self._tx_sock = socket.socket(fileno=os.dup(tx.fileno()))
+                self._tx_sock.setblocking(False)
+        self._dest = dest
+
+    def recv_batch(self) -> list[RxFrame]:
+        """Every frame pending, without blocking."""
+        if self._rx_sock is None:
+            out = list(self._pending)
+            self._pending.clear()
+            while (msg := self._rx.recv(0.0)) is not None:
+                out.append((msg.arbitration_id, bytes(msg.data), msg.is_remote_frame,
+                            msg.is_extended_id or msg.is_error_frame or msg.is_fd))
+            return out
+        out = list(self._pending)
+        self._pending.clear()
+        try:
+            while True:
+                _unpack_into(self._rx_sock.recv(MAX_DATAGRAM), out)
+        except (BlockingIOError, InterruptedError):
+            pass
+        except OSError:  # closed
+            pass
+        return out
+
+    def send_batch(self, frames: list[tuple[int, bytes]]) -> None:
+        """All `frames` (id, data; standard ids) in one datagram (socketcan: one write each)."""
+        if not frames:
+            return
+        if self._tx_sock is None:
+            for arb, data in frames:
+                self.send(can.Message(arbitration_id=arb, data=data, is_extended_id=False), 0.0)
+            return
+        packed = [pack_message(can.Message(arbitration_id=arb, data=data, is_extended_id=False, check=False))
+                  for arb, data in frames]
+        blob = packed[0] if len(packed) == 1 else _PACKER.pack_array_header(len(packed)) + b"".join(packed)
+        try:
+            self._tx_sock.sendto(blob, self._dest)
+        except OSError as err:  # a full buffer, as a python-can send with timeout 0 would raise
+            raise can.CanOperationError(f"failed to send via socket: {err}") from err
 
     def recv(self, timeout: float | None = None) -> can.Message | None:
-        return self._rx.recv(timeout)
+        if self._rx_sock is None and not self._pending:
+            return self._rx.recv(timeout)
+        if not self._pending:
+            if timeout != 0.0 and self._rx_sock is not None:
+                select.select([self._rx_sock], [], [], timeout)
+            self._pending.extend(self.recv_batch())
+        if not self._pending:
+            return None
+        arb, data, remote, bad = self._pending.popleft()
+        return can.Message(arbitration_id=arb, data=data, is_remote_frame=remote, is_extended_id=False,
+                           is_error_frame=bad, check=False)
 
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
-        (self._tx or self._rx).send(msg, timeout)
+        if self._tx_sock is not None and not (msg.is_extended_id or msg.is_remote_frame or msg.is_error_frame):
+            self.send_batch([(msg.arbitration_id, bytes(msg.data))])
+        else:
+            (self._tx or self._rx).send(msg, timeout)
 
     def shutdown(self) -> None:
+        for sock in (self._rx_sock, self._tx_sock):
+            if sock is not None:
+                sock.close()
         self._rx.shutdown()
         if self._tx is not None:
             self._tx.shutdown()
+
+
+def _unpack_into(datagram: bytes, out: list[RxFrame]) -> None:
+    """python-can's message map(s) of one datagram as RxFrames (a frame we cannot read: flagged bad)."""
+    try:
+        obj = msgpack.unpackb(datagram, raw=False)
+    except Exception:  # noqa: BLE001 (msgpack raises several types): garbage on the link
+        out.append((-1, b"", False, True))
+        return
+    for m in obj if isinstance(obj, list) else (obj,):
+        try:
+            out.append((m["arbitration_id"], bytes(m["data"]), m["is_remote_frame"],
+                        m["is_extended_id"] or m["is_error_frame"] or m["is_fd"]))
+        except (KeyError, TypeError):
+            out.append((-1, b"", False, True))
 
 
 def _udp(spec: LinkSpec, port: int) -> can.BusABC:
@@ -76,11 +172,12 @@ def open_side(spec: LinkSpec, side: str) -> dict[str, LinkBus]:
                 continue
             down, up = spec.ports(name)
             if side == "host":
-                out[name] = LinkBus(_udp(spec, up), _udp(spec, down))
+                out[name] = LinkBus(_udp(spec, up), _udp(spec, down), (spec.group, down))
             elif side == "robot":
-                out[name] = LinkBus(_udp(spec, down), _udp(spec, up))
+                out[name] = LinkBus(_udp(spec, down), _udp(spec, up), (spec.group, up))
             else:
-                out[name] = _Both(_udp(spec, down), _udp(spec, up))
+                out[name] = _Both(LinkBus(_udp(spec, down), None, (spec.group, down)),
+                                  LinkBus(_udp(spec, up), None, (spec.group, up)))
     except BaseException:
         for b in out.values():
             b.shutdown()
@@ -88,11 +185,24 @@ def open_side(spec: LinkSpec, side: str) -> dict[str, LinkBus]:
     return out
 
 
-class _Both(LinkBus):
+class _Both:
     """A listener on both directions of a bus (tests: every frame anyone sent)."""
 
+    def __init__(self, down: LinkBus, up: LinkBus):
+        self._down, self._up = down, up
+
     def recv(self, timeout: float | None = None) -> can.Message | None:
-        return self._rx.recv(0.0) or self._tx.recv(timeout)
+        return self._down.recv(0.0) or self._up.recv(timeout)
+
+    def recv_batch(self) -> list[RxFrame]:
+        return self._down.recv_batch() + self._up.recv_batch()
 
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
         raise can.CanOperationError("a sniffer does not send")
+
+    def send_batch(self, frames: list[tuple[int, bytes]]) -> None:
+        raise can.CanOperationError("a sniffer does not send")
+
+    def shutdown(self) -> None:
+        self._down.shutdown()
+        self._up.shutdown()
