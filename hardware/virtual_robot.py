@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-import math
 
 import can
 import numpy as np
@@ -23,12 +22,15 @@ from pydrake.systems.framework import Context, DiagramBuilder, LeafSystem, State
 from hybrid_drake.config.controller_config import load_controller_config
 from hybrid_drake.config.scenario import PlantConfig
 from hybrid_drake.config.sensors_config import SensorsConfig
+from hybrid_drake.hardware import frame_kernels as fk
 from hybrid_drake.hardware import mini_cheetah_motor as mc
 from hybrid_drake.hardware import odrive
+from hybrid_drake.hardware.can_io import recv_batch, send_batch
 from hybrid_drake.hardware.config import HardwareConfig
 from hybrid_drake.hardware.drives import TWO_PI, Drives
 from hybrid_drake.hardware.errors import MalformedFrame
 from hybrid_drake.hardware.imu import ImuSample, SimulatedImu, body_to_imu, mounting_rotation
+from hybrid_drake.jit import kernel, warm_up
 from hybrid_drake.model.robot_model import RobotModel
 from hybrid_drake.sim.plant import (
     add_plant,
@@ -38,6 +40,33 @@ from hybrid_drake.sim.plant import (
     set_friction,
     set_joint_gains,
 )
+
+
+@kernel
+def drive_outputs(q: np.ndarray, v: np.ndarray, active: np.ndarray, q_d: np.ndarray, v_d: np.ndarray,
+                  tau_ff: np.ndarray, kp: np.ndarray, kd: np.ndarray, kp_plant: np.ndarray, kd_plant: np.ndarray,
+                  desired: np.ndarray, actuation: np.ndarray) -> None:
+    """What the plant's fixed-gain PD (kp_plant, kd_plant) needs so that it acts as each drive's PD
+    with the gains its frames carried: set-points desired (q then v) and feed-forward actuation; a
+    joint without a plant gain gets that term as actuation. Inactive drives: no torque."""
+    n = q.shape[0]
+    for i in range(n):
+        if active[i] < 0.5:
+            desired[i], desired[n + i], actuation[i] = q[i], v[i], 0.0
+            continue
+        extra = tau_ff[i]
+        if kp_plant[i] > 0.0:
+            desired[i] = q[i] + kp[i] / kp_plant[i] * (q_d[i] - q[i])
+        else:
+            desired[i] = q[i]
+            extra += kp[i] * (q_d[i] - q[i])
+        if kd_plant[i] > 0.0:
+            desired[n + i] = v[i] + kd[i] / kd_plant[i] * (v_d[i] - v[i])
+        else:
+            desired[n + i] = v[i]
+            extra += kd[i] * (v_d[i] - v[i])
+        actuation[i] = extra
+
 
 AXIS_ERROR_ESTOP = 0x4000  # flag the emulated ODrive raises on Estop (cleared by Clear_Errors)
 AXIS_ERROR_WATCHDOG = 0x800  # WATCHDOG_TIMER_EXPIRED: no frame within the axis watchdog timeout
@@ -82,6 +111,20 @@ class DriveStates:
 _ARRAYS = ("active", "q", "v", "tau", "kp", "kd", "wheel_kd", "axis_error", "silent", "last_rx", "timeout_at")
 
 
+class _LazyRng:
+    """np.random.default_rng((seed, tick)), built at its first use: most steps draw nothing."""
+
+    __slots__ = ("_key", "_rng")
+
+    def __init__(self, seed: int, tick: int):
+        self._key, self._rng = (seed, tick), None
+
+    def __getattr__(self, name: str):
+        if self._rng is None:
+            self._rng = np.random.default_rng(self._key)
+        return getattr(self._rng, name)
+
+
 class EmulatedDrives(LeafSystem):
     """The 16 drives' firmware between the virtual buses and the plant.
 
@@ -108,6 +151,21 @@ class EmulatedDrives(LeafSystem):
         self._mc = {(j.bus, j.id): i for i, j in enumerate(drives.joints) if j.driver == "mini_cheetah"}
         self._od = {(j.bus, j.id): i for i, j in enumerate(drives.joints) if j.driver == "odrive"}
         self._wheels = np.flatnonzero(drives.is_wheel)
+        # The per-step frame work in batches (frame_kernels), from the configuration once.
+        self._mc_ids = np.array([float(j.id) for j in drives.joints])
+        self._bus_of = [j.bus for j in drives.joints]
+        enc = drives.codec[odrive.Cmd.GET_ENCODER_ESTIMATES]
+        self._enc = enc
+        self._enc_slots = (enc.index["Pos_Estimate"], enc.index["Vel_Estimate"])
+        self._enc_arb = [odrive.arbitration_id(drives.joints[i].id, odrive.Cmd.GET_ENCODER_ESTIMATES)
+                         for i in self._wheels]
+        self._vel = drives.codec[odrive.Cmd.SET_INPUT_VEL]
+        self._vel_slots = (self._vel.index["Input_Vel"], self._vel.index["Input_Torque_FF"])
+        self._sig = np.zeros(8)
+        self._sig_bytes = np.zeros(8, np.uint8)
+        self._kpP, self._kdP = np.ascontiguousarray(kp_plant, float), np.ascontiguousarray(kd_plant, float)
+        z = np.zeros(16)
+        warm_up((drive_outputs, (z, z, z, z, z, z, z, z, z, z, np.zeros(32), z)))
         self._x = self.DeclareVectorInputPort("plant_state", nx)
         self._imu_ports = [self.DeclareVectorInputPort(n, k) for n, k in
                            (("imu_orientation", 4), ("imu_angular_velocity", 3), ("imu_linear_acceleration", 3))]
@@ -131,47 +189,51 @@ class EmulatedDrives(LeafSystem):
         tau = s.kp * (s.q - q) + kd * (s.v - v) + s.tau
         return np.where(s.active, np.clip(tau, -self._effort, self._effort), 0.0)
 
-    def _calc_desired(self, context: Context, out) -> None:
+    def _outputs(self, context: Context) -> tuple[np.ndarray, np.ndarray]:
         s = context.get_abstract_state(self._state).get_value()
         q, v = self._qv(context)
         kd = np.where(self.drives.is_wheel, s.wheel_kd, s.kd)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            qd = q + np.where(self._kpP > 0, s.kp / self._kpP, 0.0) * (s.q - q)
-            vd = v + np.where(self._kdP > 0, kd / self._kdP, 0.0) * (s.v - v)
-        out.SetFromVector(np.concatenate([np.where(s.active, qd, q), np.where(s.active, vd, v)]))
+        desired, actuation = np.empty(32), np.empty(16)
+        drive_outputs(q, v, s.active.astype(float), s.q, s.v, s.tau, s.kp, kd, self._kpP, self._kdP, desired,
+                      actuation)
+        return desired, actuation
+
+    def _calc_desired(self, context: Context, out) -> None:
+        out.SetFromVector(self._outputs(context)[0])
 
     def _calc_actuation(self, context: Context, out) -> None:
-        s = context.get_abstract_state(self._state).get_value()
-        q, v = self._qv(context)
-        kd = np.where(self.drives.is_wheel, s.wheel_kd, s.kd)
-        extra = np.where(self._kpP > 0, 0.0, s.kp * (s.q - q)) + np.where(self._kdP > 0, 0.0, kd * (s.v - v))
-        out.SetFromVector(np.where(s.active, s.tau + extra, 0.0))
+        out.SetFromVector(self._outputs(context)[1])
 
     # --- the firmware's loop -----------------------------------------------------------------
     def _update(self, context: Context, state: State) -> None:
         t = context.get_time()
         s: DriveStates = state.get_mutable_abstract_state(self._state).get_mutable_value()
         s.tick += 1
-        rng = np.random.default_rng((self.v_cfg.seed, s.tick))
+        rng = _LazyRng(self.v_cfg.seed, s.tick)  # seeded by the step: deterministic, no state of its own
         q, v = self._qv(context)
         tau = None
+        legs: list[int] = []  # leg frames of this step, in arrival order: each gets a reply
         for name, bus in self._buses.items():
-            while (msg := bus.recv(0.0)) is not None:
+            for arb, data, remote, bad in recv_batch(bus):
                 s.received += 1
                 if tau is None:
                     tau = self.torque(s, q, v)  # at the frame's arrival, before it changes anything
                 try:
-                    self._handle(s, t, name, msg, q, v, tau, rng)
+                    if bad:
+                        raise MalformedFrame("not a standard data frame")
+                    i = self._mc.get((name, arb))
+                    if i is not None:
+                        self._handle_leg(s, t, i, data)
+                        legs.append(i)
+                    else:
+                        self._handle_odrive(s, t, name, arb, data, remote, v)
                 except MalformedFrame:
                     s.malformed += 1
+        if legs:
+            self._leg_replies(s, t, np.array(legs), q, v, tau, rng)
         if t + 1e-9 >= s.next_encoder:
             s.next_encoder = t + 1e-3 * self.v_cfg.encoder_rate_ms
-            for i in self._wheels:
-                j = self.drives.joints[i]
-                p_m, v_m, _, _, _ = self.drives.to_motor(int(i), q[i], v[i], 0.0, 0.0, 0.0)
-                turns = math.floor(p_m / TWO_PI * self._hall) / self._hall  # Hall counts
-                vel = v_m / TWO_PI + rng.normal(0.0, self.v_cfg.velocity_noise) / TWO_PI
-                self._reply(s, t, int(i), j.bus, *odrive.encoder_estimates(j.id, turns, vel), rng)
+            self._encoder_estimates(s, t, q, v, rng)
         if t + 1e-9 >= s.next_heartbeat:
             s.next_heartbeat = t + 1e-3 * self.v_cfg.heartbeat_rate_ms
             for i in self._wheels:
@@ -186,17 +248,53 @@ class EmulatedDrives(LeafSystem):
                 # The real IMU reports in its own, mounted, axes; the host's driver turns them back.
                 self._imu.push(sample if self._R_BI is None else body_to_imu(sample, self._R_BI))
         self._timeouts(s, t)
-        due = [m for m in s.queue if m[0] <= t + 1e-9]
-        if due:
+        if s.queue and s.queue[0][0] <= t + 1e-9:
+            due = [m for m in s.queue if m[0] <= t + 1e-9]
             s.queue = [m for m in s.queue if m[0] > t + 1e-9]
+            per_bus: dict[str, list[tuple[int, bytes]]] = {}
             for _, bus, arb, data in due:
-                self._buses[bus].send(can.Message(arbitration_id=arb, data=data, is_extended_id=False))
-                s.replies += 1
+                per_bus.setdefault(bus, []).append((arb, data))
+            for bus, frames in per_bus.items():  # one batch per bus and step (can_io)
+                sent, _ = send_batch(self._buses[bus], frames)
+                s.replies += sent
+
+    def _leg_replies(self, s: DriveStates, t: float, idx: np.ndarray, q, v, tau, rng) -> None:
+        """Every leg frame's reply: the measured joint (with noise) in motor units, packed by one call."""
+        vn = self.v_cfg
+        noise = rng.normal(0.0, 1.0, (len(idx), 3)) * (vn.position_noise, vn.velocity_noise, vn.torque_noise)
+        dr = self.drives
+        d, g = dr.direction[idx], dr.gear[idx]
+        fields = np.empty((len(idx), 3))
+        fields[:, 0] = d * g * (q[idx] + noise[:, 0] - dr.zero[idx])
+        fields[:, 1] = d * g * (v[idx] + noise[:, 1])
+        fields[:, 2] = d * (tau[idx] + noise[:, 2]) / g
+        out = np.empty((len(idx), mc.REPLY_LENGTH), np.uint8)
+        s.clamped += fk.mc_pack_replies(self._mc_ids[idx], fields, np.ascontiguousarray(dr.range_rows[idx]), out)
+        rows = out.tobytes()
+        for k, i in enumerate(idx):
+            self._reply(s, t, int(i), self._bus_of[i], self.cfg.host_id, rows[6 * k:6 * k + 6], rng)
+
+    def _encoder_estimates(self, s: DriveStates, t: float, q, v, rng) -> None:
+        """The ODrives' cyclic Get_Encoder_Estimates: Hall-count positions, noisy velocities (turns)."""
+        w, dr = self._wheels, self.drives
+        p_m = dr.direction[w] * dr.gear[w] * (q[w] - dr.zero[w])
+        v_m = dr.direction[w] * dr.gear[w] * v[w]
+        turns = np.floor(p_m / TWO_PI * self._hall) / self._hall  # Hall counts
+        vel = (v_m + rng.normal(0.0, self.v_cfg.velocity_noise, len(w))) / TWO_PI
+        kp, kv = self._enc_slots
+        for k, i in enumerate(w):
+            self._sig[kp], self._sig[kv] = turns[k], vel[k]
+            fk.le_pack(self._enc.table, self._sig, self._sig_bytes)
+            self._reply(s, t, int(i), self._bus_of[i], self._enc_arb[k], self._sig_bytes[:self._enc.length].tobytes(),
+                        rng)
 
     def _timeouts(self, s: DriveStates, t: float) -> None:
         """The firmwares' own timeouts (SafetyConfig documents them): an ODrive axis goes idle
         with WATCHDOG_TIMER_EXPIRED; a Mini Cheetah controller zeroes its commands (limp)."""
         sc = self.cfg.safety
+        shortest = min(sc.odrive_watchdog_timeout, sc.mini_cheetah_can_timeout or np.inf)
+        if not np.any(t - s.last_rx[s.active] > shortest):  # every drive heard lately: nothing times out
+            return
         for i in np.flatnonzero(s.active & np.isinf(s.timeout_at)):
             if self.drives.is_wheel[i]:
                 if t - s.last_rx[i] > sc.odrive_watchdog_timeout:
@@ -220,42 +318,45 @@ class EmulatedDrives(LeafSystem):
             s.mode_changes.append((t, self.drives.joints[i].joint, active))
         s.active[i] = active
 
-    def _handle(self, s: DriveStates, t: float, bus: str, msg: can.Message, q, v, tau_all, rng) -> None:
-        arb = msg.arbitration_id
-        if (bus, arb) in self._mc:
-            i = self._mc[(bus, arb)]
-            kind = mc.classify_command(bytes(msg.data))
-            if kind is mc.FrameKind.ENTER_MOTOR_MODE:
-                self._set_active(s, t, i, True)
-                s.kp[i] = s.kd[i] = s.tau[i] = s.v[i] = 0.0
-                s.last_rx[i], s.timeout_at[i] = t, np.inf
-            elif kind is mc.FrameKind.EXIT_MOTOR_MODE:
-                self._set_active(s, t, i, False)
-            elif kind is mc.FrameKind.COMMAND and s.active[i]:
-                s.last_rx[i], s.timeout_at[i] = t, np.inf
-                c = mc.unpack_command(bytes(msg.data), self.drives.ranges[i])
-                j = self.drives.joints[i]
-                d, g = j.direction, j.gear_ratio
-                s.q[i] = d * c.position / g + j.zero_offset
-                s.v[i], s.tau[i] = d * c.velocity / g, d * c.torque_ff * g
-                s.kp[i], s.kd[i] = c.kp * g**2, c.kd * g**2
-            tau = tau_all[i]
-            vn = self.v_cfg
-            p_m, v_m, t_m, _, _ = self.drives.to_motor(i, q[i] + rng.normal(0.0, vn.position_noise),
-                                                       v[i] + rng.normal(0.0, vn.velocity_noise),
-                                                       tau + rng.normal(0.0, vn.torque_noise), 0.0, 0.0)
-            data, c = mc.pack_reply(mc.MotorReply(self.drives.joints[i].id, p_m, v_m, t_m), self.drives.ranges[i])
-            s.clamped += c
-            self._reply(s, t, i, bus, self.cfg.host_id, data, rng)
-            return
-        node, _ = odrive.split_id(arb)
+    def _handle_leg(self, s: DriveStates, t: float, i: int, data: bytes) -> None:
+        """A Mini Cheetah controller's receipt of one frame (its reply is _leg_replies')."""
+        if len(data) != mc.COMMAND_LENGTH:
+            raise MalformedFrame(f"command frame has {len(data)} bytes, expected {mc.COMMAND_LENGTH}")
+        if data == mc.ENTER_MOTOR_MODE:
+            self._set_active(s, t, i, True)
+            s.kp[i] = s.kd[i] = s.tau[i] = s.v[i] = 0.0
+            s.last_rx[i], s.timeout_at[i] = t, np.inf
+        elif data == mc.EXIT_MOTOR_MODE:
+            self._set_active(s, t, i, False)
+        elif data != mc.SET_ZERO and s.active[i]:
+            s.last_rx[i], s.timeout_at[i] = t, np.inf
+            c = self._sig[:5].reshape(1, 5)
+            fk.mc_unpack_commands(np.frombuffer(data, np.uint8).reshape(1, 8), self.drives.range_rows[i:i + 1], c)
+            pos, vel, kp, kd, tff = c[0]
+            j = self.drives.joints[i]
+            d, g = j.direction, j.gear_ratio
+            s.q[i] = d * pos / g + j.zero_offset
+            s.v[i], s.tau[i] = d * vel / g, d * tff * g
+            s.kp[i], s.kd[i] = kp * g**2, kd * g**2
+
+    def _handle_odrive(self, s: DriveStates, t: float, bus: str, arb: int, data: bytes, remote: bool, v) -> None:
+        node = arb >> odrive.NODE_SHIFT
         i = self._od.get((bus, node))
         if i is None:
             return  # a frame for someone else (our own replies are not echoed back)
-        f = odrive.decode(arb, bytes(msg.data), msg.is_remote_frame)
-        s.last_rx[i] = t  # any frame to the axis feeds its watchdog
         j = self.drives.joints[i]
         d, g = j.direction, j.gear_ratio
+        if arb & odrive.CMD_MASK == odrive.Cmd.SET_INPUT_VEL and not remote:  # every tick: the DBC's table
+            if len(data) != self._vel.length or not fk.le_unpack(self._vel.table, np.frombuffer(data, np.uint8),
+                                                                  self._sig):
+                raise MalformedFrame("Set_Input_Vel: wrong length or a non-finite value")
+            s.last_rx[i] = t
+            if s.active[i]:
+                s.v[i] = d * self._sig[self._vel_slots[0]] * TWO_PI / g
+                s.tau[i] = d * self._sig[self._vel_slots[1]] * g
+            return
+        f = odrive.decode(arb, data, remote)
+        s.last_rx[i] = t  # any frame to the axis feeds its watchdog
         if f.cmd is odrive.Cmd.SET_AXIS_STATE:
             closed = f.signals["Axis_Requested_State"] == odrive.AxisState.CLOSED_LOOP_CONTROL
             self._set_active(s, t, i, closed and s.axis_error[i] == 0)
@@ -264,9 +365,6 @@ class EmulatedDrives(LeafSystem):
             s.v[i] = s.tau[i] = 0.0
         elif f.cmd is odrive.Cmd.SET_VEL_GAINS:
             s.wheel_kd[i] = f.signals["Vel_Gain"] * g**2 / TWO_PI
-        elif f.cmd is odrive.Cmd.SET_INPUT_VEL and s.active[i]:
-            s.v[i] = d * f.signals["Input_Vel"] * TWO_PI / g
-            s.tau[i] = d * f.signals["Input_Torque_FF"] * g
         elif f.cmd is odrive.Cmd.SET_INPUT_TORQUE and s.active[i]:
             s.v[i], s.tau[i] = v[i], d * f.signals["Input_Torque"] * g
         elif f.cmd is odrive.Cmd.ESTOP:
@@ -352,8 +450,7 @@ class VirtualRobot:
 
     def send_garbage(self, bus: str, frames: list[tuple[int, bytes]]) -> None:
         """Fault injection: frames no drive would send, onto `bus` towards the host."""
-        for arb, data in frames:
-            self.buses[bus].send(can.Message(arbitration_id=arb, data=data, is_extended_id=False))
+        send_batch(self.buses[bus], list(frames))
 
     def summary(self) -> dict:
         """The run summary's `virtual` section."""
