@@ -104,7 +104,8 @@ class Drives:
     # --- host -> drives ---------------------------------------------------------------------
     def command_frames(self, q, v, tau, kp, kd) -> tuple[list[Frame], int]:
         """One frame per drive (config order) from joint-side arrays of 16 (already limited);
-        returns the frames and how many fields the protocol ranges had to clamp (0 when the config's limits fit the ranges, which `check_ranges` verifies). The bytes are
+        returns the frames and how many fields the protocol ranges had to clamp (0 when the
+        config's limits fit the ranges, which `check_ranges` verifies). The bytes are
         mini_cheetah_motor.pack_command's and odrive.set_input_vel's (frame_kernels, compiled);
         a non-finite value raises ValueError, as theirs do."""
         d, g, lg = self.direction, self.gear, self.legs

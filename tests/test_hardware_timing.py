@@ -75,25 +75,39 @@ class TickFiguresTest(unittest.TestCase):
 
 
 class StallTest(unittest.TestCase):
-    def test_an_injected_stall_trips_the_deadline_watchdog_on_the_robots_clock(self):
-        """The loop against the robot in its own process (Drake's own pacing, as on the robot);
-        from t = 1 s every tick takes 10 ms more than its 2 ms period. A tick counts as late here
-        when it starts more than 3 periods (6 ms) late: the stall makes every tick that late, while the
-        hold loop's own jitter on this machine (p99 about 3 ms) does not, 50 times in a row."""
-        cfg = patient(max_missed_deadlines=50, deadline_slack=3.0)
+    # The robot's clock at a fifth of real time: each 2 ms period has 10 ms of the loop clock,
+    # five times what the hold loop's tick needs even on half a loaded core, so the loop's own
+    # lateness never builds up; the loop clock leaves out the lock-step robot's computation
+    # (session.LoopClock), as on the robot, where it runs elsewhere.
+    RATE = 0.2
+    SLACK = 20.0  # periods: a tick is late when it starts more than 40 ms (4 of its periods) late
+    MISSES = 5  # in a row: 5 ticks each 40 ms late, at least 200 ms of stall
+    STALL = 0.100  # s slept in each of the stalled ticks: 2.5 times the slack
+    STALLED = 12  # ticks from t = 1 s
+
+    def test_an_injected_stall_trips_the_deadline_watchdog_and_the_loop_damps_and_shuts_down(self):
+        """From t = 1 s, 12 ticks each take 100 ms more; the watchdog must trip on the 5th (a
+        loaded machine's hiccup of 40 ms five ticks in a row, with 8 ms to catch up in each, is
+        not a stall's signature: a trip before 1 s fails this test), then the loop damps for
+        `shutdown_damping` and takes every drive out of motor mode."""
+        cfg = patient(max_missed_deadlines=self.MISSES, deadline_slack=self.SLACK)
+        stalled = []
 
         def on_tick(t, run):
-            if t >= 1.0 and abs((t % 0.002) - 0.00075) < 1e-7:  # once a period, after its last stage
-                time.sleep(0.010)
+            if t >= 1.0 and len(stalled) < self.STALLED and abs((t % 0.002) - 0.00075) < 1e-7:
+                stalled.append(t)  # once a period, after its last stage
+                time.sleep(self.STALL)
 
-        s = run_session(cfg, "virtual", 2.5, on_tick=on_tick)
+        s = run_session(cfg, "virtual-lockstep", 1.7, realtime_rate=self.RATE, on_tick=on_tick)
         first = s["faults"][0]
-        self.assertIn("deadlines in a row", first["cause"])
-        if first["t"] < 1.0:  # 50 late ticks in a row before the stall: the watchdog did trip, on load
-            self.skipTest(f"the machine's load tripped the deadline watchdog before the stall: {first}")
-        self.assertLess(first["t"], 1.0 + 55 * 0.012 + 0.1)  # 50 late ticks of 12 ms, and slack
-        self.assertGreaterEqual(s["timing"]["deadline_misses"], 50)
-        self.assertEqual((s["loop"]["final_mode"], s["stop"]["exit_code"]), ("OFF", 1))
+        self.assertIn(f"loop missed {self.MISSES} deadlines in a row", first["cause"])
+        self.assertGreaterEqual(first["t"], stalled[0], s["faults"])  # not before the stall
+        self.assertLessEqual(first["t"], stalled[0] + (self.MISSES + 1) * 0.002 + 1e-9, s["faults"])
+        self.assertGreaterEqual(s["timing"]["deadline_misses"], self.MISSES)
+        self.assertEqual((s["loop"]["final_mode"], s["stop"]["kind"], s["stop"]["exit_code"]), ("OFF", "fault", 1))
+        self.assertGreaterEqual(s["loop"]["duration_s"], first["t"] + cfg.safety.shutdown_damping - 0.002)
+        self.assertEqual(s["virtual"]["active_drives"], [])
+
 
 if __name__ == "__main__":
     unittest.main()
