@@ -1,0 +1,166 @@
+"""The compiled frame work (hardware/frame_kernels.py) against its independent references: the
+hand-packed Mini Cheetah protocol (mini_cheetah_motor.py) and cantools' own encode/decode of the
+DBC, bit for bit; and Drives' batched paths against its per-frame ones."""
+
+from __future__ import annotations
+
+import unittest
+
+import numpy as np
+
+from hybrid_drake.hardware import frame_kernels as fk
+from hybrid_drake.hardware import mini_cheetah_motor as mc
+from hybrid_drake.hardware import odrive
+from hybrid_drake.hardware.config import bundled_config_path, load_hardware_config
+from hybrid_drake.hardware.drives import TWO_PI, AxisStatus, Drives, JointReading
+
+R = mc.MotorRanges()
+ROW = np.array([[R.p_min, R.p_max, R.v_min, R.v_max, R.kp_min, R.kp_max, R.kd_min, R.kd_max, R.t_min, R.t_max]])
+CFG = load_hardware_config(bundled_config_path())
+
+
+def spans(n: int, rng) -> np.ndarray:
+    """Values across and beyond each command field's range (clamping exercised), edges included."""
+    lo, hi = ROW[0, 0::2], ROW[0, 1::2]
+    x = rng.uniform(lo - 0.2 * (hi - lo), hi + 0.2 * (hi - lo), (n, 5))
+    x[:5] = np.array([lo, hi, lo, hi, hi])  # edges; every field at its maximum (the special frames' bytes)
+    return x
+
+
+class MiniCheetahKernelTest(unittest.TestCase):
+    def test_command_frames_match_the_hand_packed_protocol(self):
+        x = spans(400, np.random.default_rng(1))
+        out = np.zeros((len(x), 8), np.uint8)
+        clamped = fk.mc_pack_commands(x, np.repeat(ROW, len(x), 0), out)
+        total = 0
+        for k, row in enumerate(x):
+            data, c = mc.pack_command(mc.MotorCommand(row[0], row[1], row[2], row[3], row[4]), R)
+            self.assertEqual(bytes(out[k]), data, row)
+            total += c
+        self.assertEqual(clamped, total)
+        back = np.zeros((len(x), 5))
+        fk.mc_unpack_commands(out, np.repeat(ROW, len(x), 0), back)
+        for k in range(len(x)):
+            ref = mc.unpack_command(bytes(out[k]), R)
+            np.testing.assert_array_equal(back[k], [ref.position, ref.velocity, ref.kp, ref.kd, ref.torque_ff])
+
+    def test_reply_frames_match_the_hand_packed_protocol(self):
+        rng = np.random.default_rng(2)
+        x = spans(300, rng)[:, [0, 1, 4]]
+        ids = rng.integers(0, 256, len(x)).astype(float)
+        out = np.zeros((len(x), 6), np.uint8)
+        clamped = fk.mc_pack_replies(ids, x, np.repeat(ROW, len(x), 0), out)
+        total = 0
+        for k, (p, v, t) in enumerate(x):
+            data, c = mc.pack_reply(mc.MotorReply(int(ids[k]), p, v, t), R)
+            self.assertEqual(bytes(out[k]), data)
+            total += c
+        self.assertEqual(clamped, total)
+        back = np.zeros((len(x), 3))
+        fk.mc_unpack_replies(out, np.repeat(ROW, len(x), 0), back)
+        for k in range(len(x)):
+            ref = mc.unpack_reply(bytes(out[k]), R)
+            np.testing.assert_array_equal(back[k], [ref.position, ref.velocity, ref.torque])
+
+    def test_a_non_finite_field_packs_nothing(self):
+        x = np.zeros((2, 5))
+        x[1, 3] = np.nan
+        self.assertEqual(fk.mc_pack_commands(x, np.repeat(ROW, 2, 0), np.zeros((2, 8), np.uint8)), -1)
+
+
+class SignalTableTest(unittest.TestCase):
+    def test_packing_and_unpacking_match_cantools(self):
+        rng = np.random.default_rng(3)
+        db = odrive.database()
+        for cmd in (odrive.Cmd.SET_INPUT_VEL, odrive.Cmd.GET_ENCODER_ESTIMATES, odrive.Cmd.HEARTBEAT,
+                    odrive.Cmd.SET_VEL_GAINS, odrive.Cmd.SET_AXIS_STATE, odrive.Cmd.SET_INPUT_TORQUE):
+            table = odrive.SignalTable(cmd)
+            msg = db.get_message_by_frame_id(int(cmd))
+            for _ in range(200):
+                values = {}
+                for s in msg.signals:
+                    if s.is_float:
+                        values[s.name] = float(rng.normal(0.0, 10.0) * 10.0 ** rng.integers(-3, 4))
+                    else:
+                        values[s.name] = int(rng.integers(0, 2 ** s.length))
+                vec = np.array([values[s.name] for s in msg.signals], float)
+                out = np.zeros(table.length, np.uint8)
+                self.assertTrue(fk.le_pack(table.table, vec, out))
+                ref = bytes(msg.encode(values, strict=True))
+                self.assertEqual(bytes(out), ref, (msg.name, values))
+                got = np.zeros(len(vec))
+                self.assertTrue(fk.le_unpack(table.table, out, got))
+                dec = msg.decode(ref, decode_choices=False)
+                np.testing.assert_array_equal(got, [float(dec[s.name]) for s in msg.signals])
+
+    def test_a_non_finite_float_is_refused_both_ways(self):
+        table = odrive.SignalTable(odrive.Cmd.GET_ENCODER_ESTIMATES)
+        self.assertFalse(fk.le_pack(table.table, np.array([np.inf, 0.0]), np.zeros(8, np.uint8)))
+        nan = np.frombuffer(np.array([np.nan, 1.0], "<f4").tobytes(), np.uint8).copy()
+        self.assertFalse(fk.le_unpack(table.table, nan, np.zeros(2)))
+
+
+class DrivesBatchTest(unittest.TestCase):
+    def test_batched_decode_agrees_with_per_frame_decode(self):
+        drives = Drives(CFG)
+        rng = np.random.default_rng(4)
+        per_bus: dict[str, list] = {}
+        for i, j in enumerate(drives.joints):
+            if j.driver == "mini_cheetah":
+                data, _ = mc.pack_reply(mc.MotorReply(j.id, rng.uniform(-3, 3), rng.uniform(-9, 9), 1.0),
+                                        drives.ranges[i])
+                per_bus.setdefault(j.bus, []).append((CFG.host_id, data, False, False))
+            else:
+                per_bus.setdefault(j.bus, []).append((*odrive.encoder_estimates(j.id, 0.3 * i, -1.5), False, False))
+                per_bus[j.bus].append((*odrive.heartbeat(j.id, 0x800, odrive.AxisState.IDLE), False, False))
+        per_bus[drives.joints[0].bus] += [(CFG.host_id, b"\x01\x02", False, False),  # short reply
+                                          (0x7FF, b"", False, False),  # unknown id
+                                          (1, bytes(8), False, True)]  # an extended / error frame
+        for bus, frames in per_bus.items():
+            joints, q, v, statuses, malformed = drives.decode_batch(bus, frames)
+            want, want_status, want_bad = {}, [], 0
+            for arb, data, remote, bad in frames:
+                try:
+                    if bad:
+                        raise odrive.MalformedFrame("bad")
+                    r = drives.decode(bus, arb, data, remote)
+                except odrive.MalformedFrame:
+                    want_bad += 1
+                    continue
+                if isinstance(r, JointReading):
+                    want[r.joint] = (r.position, r.velocity)
+                elif isinstance(r, AxisStatus):
+                    want_status.append(r)
+            self.assertEqual(malformed, want_bad, bus)
+            self.assertEqual(statuses, want_status)
+            self.assertEqual(sorted(joints), sorted(want))
+            for i, qi, vi in zip(joints, q, v, strict=True):
+                self.assertAlmostEqual(qi, want[i][0], places=12)
+                self.assertAlmostEqual(vi, want[i][1], places=12)
+
+    def test_command_frames_are_the_protocol_modules_frames(self):
+        lim_v, lim_t = np.full(16, 30.0), np.full(16, 20.0)
+        drives = Drives(CFG, lim_v, lim_t)
+        rng = np.random.default_rng(5)
+        q, v, tau = rng.uniform(-1, 1, 16), rng.uniform(-40, 40, 16), rng.uniform(-25, 25, 16)
+        kp, kd = rng.uniform(0, 50, 16), rng.uniform(0, 2, 16)
+        frames, clamped = drives.command_frames(q, v, tau, kp, kd)
+        total = 0
+        for i, j in enumerate(drives.joints):
+            p_m, v_m, t_m, kp_m, kd_m = drives.to_motor(i, q[i], v[i], tau[i], kp[i], kd[i])
+            if j.driver == "mini_cheetah":
+                data, c = mc.pack_command(mc.MotorCommand(p_m, v_m, kp_m, kd_m, t_m), drives.ranges[i])
+                self.assertEqual(frames[i], (j.bus, j.id, data))
+            else:
+                arb, data, c = odrive.set_input_vel(j.id, v_m / TWO_PI, t_m, drives.axis_limits[i])
+                self.assertEqual(frames[i], (j.bus, arb, data))
+            total += c
+        self.assertEqual(clamped, total)
+        self.assertGreater(total, 0)  # the limits above are exceeded on purpose
+        v[3] = np.nan
+        with self.assertRaises(ValueError):
+            drives.command_frames(q, v, tau, kp, kd)
+
+
+if __name__ == "__main__":
+    unittest.main()
