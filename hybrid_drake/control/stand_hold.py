@@ -96,25 +96,29 @@ def gravity_feedforward(geom: kinematics.LegGeometry, q: np.ndarray, mass: float
 
 
 @kernel
-def hold_wheel_step(holding: bool, ramp: np.ndarray, v_drive_x: float, v_yaw: float, wheel_y: np.ndarray,
-                    r: float, b_end: float, v_max: np.ndarray, q_prev: np.ndarray, q_meas: np.ndarray, dt: float,
-                    limit: float) -> np.ndarray:
-    """One tick of the wheel integrator with the desired wheel rates `StandHold.targets` sends (a kernel
-    of `wheel_speeds` over `rolling_radius` at the goal's abad angles, then `limit_command`'s clamp,
-    then `integrate_wheel`): rates zero while standing up (`holding` False); non-finite command
-    entries count as 0 as in `targets`. v_max: the four wheels' velocity limits."""
-    vx = v_drive_x if math.isfinite(v_drive_x) else 0.0
-    wz = v_yaw if math.isfinite(v_yaw) else 0.0
-    out = np.empty(4)
+def hold_tick(holding: bool, t: float, ramp: np.ndarray, cmd: np.ndarray, consts: np.ndarray, sample: np.ndarray,
+              q_meas: np.ndarray) -> np.ndarray:
+    """The next `sample` (t, cmd, wheel angles (4)): one tick of the wheel integrator with the desired
+    wheel rates `StandHold.targets` sends, i.e. `wheel_speeds` over `rolling_radius` at the goal's
+    abad angles, `limit_command`'s clamp, then `integrate_wheel`. Rates are zero while standing up
+    (`holding` False); non-finite command entries count as 0, as in `targets`. consts: wheel_y (4),
+    r, b_end, the wheels' velocity limits (4), dt, the integrator limit."""
+    n_cmd = cmd.shape[0]
+    out = np.empty(1 + n_cmd + 4)
+    out[0] = t
+    out[1:1 + n_cmd] = cmd
+    vx = cmd[V_DRIVE_X] if math.isfinite(cmd[V_DRIVE_X]) else 0.0
+    wz = cmd[V_YAW] if math.isfinite(cmd[V_YAW]) else 0.0
+    r, b_end, dt, limit = consts[4], consts[5], consts[10], consts[11]
     for i in range(4):
         v = 0.0
         if holding:
-            v = -(vx - wz * wheel_y[i]) / (r + b_end * math.cos(ramp[15 + 3 * i] + 0.0))
+            v = -(vx - wz * consts[i]) / (r + b_end * math.cos(ramp[15 + 3 * i] + 0.0))
             v = v if math.isfinite(v) else 0.0
-            v = min(max(v, -v_max[i]), v_max[i])
-        q = q_prev[i] + v * dt
+            v = min(max(v, -consts[6 + i]), consts[6 + i])
+        q = sample[1 + n_cmd + i] + v * dt
         ref = q_meas[i] if math.isfinite(q_meas[i]) else q
-        out[i] = min(max(q, ref - limit), ref + limit)
+        out[1 + n_cmd + i] = min(max(q, ref - limit), ref + limit)
     return out
 
 
@@ -163,9 +167,10 @@ class StandHold(LeafSystem):
         # goal pose and its feed-forward change only with the height command, so they are
         # computed when it changes and kept here rather than every tick.
         self._ramp = self.DeclareDiscreteState(RAMP_SIZE)
-        # The last tick's time and command, from which the outputs are computed; NaN time: no tick yet.
-        self._sample = self.DeclareDiscreteState(np.concatenate([[np.nan], np.zeros(MODIFIED_COMMAND_SIZE)]))
-        self._wheel_q = self.DeclareDiscreteState(4)  # desired wheel angles (integral of the rates)
+        # The last tick's time (NaN: no tick yet) and command, from which the outputs are computed, and
+        # the desired wheel angles (the integral of the desired rates).
+        self._sample = self.DeclareDiscreteState(np.concatenate([[np.nan], np.zeros(MODIFIED_COMMAND_SIZE + 4)]))
+        self._wheel_q = slice(1 + MODIFIED_COMMAND_SIZE, 1 + MODIFIED_COMMAND_SIZE + 4)
         self.DeclarePeriodicDiscreteUpdateEvent(self._dt, offset_s, self._update)
         # Until the first tick, command the resting pose (what the robot starts in), not zeros.
         self._initial = np.concatenate([self._q_safe, np.zeros(N_JOINTS), np.zeros(N_JOINTS)])
@@ -185,10 +190,10 @@ class StandHold(LeafSystem):
         kp, kd = (gains or JointGains()).per_joint(len(robot.legs))
         kp = [self._wheel.ki if i % 4 == 3 else g for i, g in enumerate(kp)]
         self.DeclareStateOutputPort("joint_gains", self.DeclareDiscreteState(np.array(kp + kd, dtype=float)))
-        self._wheel_consts = (np.ascontiguousarray(self._wheel_y, dtype=float), float(self._geom.r),
-                              float(self._geom.b_end), np.ascontiguousarray(self._v_max[3::4], dtype=float))
-        warm_up((hold_wheel_step, (True, np.zeros(RAMP_SIZE), 0.0, 0.0, *self._wheel_consts, np.zeros(4),
-                                   np.zeros(4), self._dt, 1.0)))
+        self._tick_consts = np.concatenate([self._wheel_y, [self._geom.r, self._geom.b_end], self._v_max[3::4],
+                                            [self._dt, self._wheel.integrator_limit]]).astype(float)
+        warm_up((hold_tick, (True, 0.0, np.zeros(RAMP_SIZE), np.zeros(MODIFIED_COMMAND_SIZE), self._tick_consts,
+                             np.zeros(1 + MODIFIED_COMMAND_SIZE + 4), np.zeros(4))))
 
     def start_ramp(self, t: float, q_measured: np.ndarray, cmd: np.ndarray) -> np.ndarray:
         """The ramp state for a stand-up starting at t from the measured leg angles."""
@@ -254,13 +259,9 @@ class StandHold(LeafSystem):
         if new is not ramp:
             state.set_value(self._ramp, new)
         holding = smoothstep((t - new[1]) / self._cfg.stand_up_duration)[0] >= 1.0  # as in `targets`
-        wheel_q = hold_wheel_step(holding, new, float(cmd[V_DRIVE_X]), float(cmd[V_YAW]), *self._wheel_consts,
-                                  context.get_discrete_state(self._wheel_q).get_value(),
-                                  self._wheel_meas.Eval(context), self._dt, self._wheel.integrator_limit)
-        sample = np.empty(1 + MODIFIED_COMMAND_SIZE)
-        sample[0], sample[1:] = t, cmd
-        state.set_value(self._sample, sample)
-        state.set_value(self._wheel_q, wheel_q)
+        sample = context.get_discrete_state(self._sample).get_value()
+        state.set_value(self._sample, hold_tick(holding, t, new, cmd, self._tick_consts, sample,
+                                                self._wheel_meas.Eval(context)))
 
     def _command_of(self, context: Context) -> np.ndarray:
         return self._command.Eval(context).get_value()
@@ -273,6 +274,6 @@ class StandHold(LeafSystem):
             value.get_mutable_value().SetFromVector(self._initial)
             return
         ramp = context.get_discrete_state(self._ramp).get_value()
-        desired, tau = self.targets(float(sample[0]), ramp, sample[1:])
-        desired[3:16:4] = context.get_discrete_state(self._wheel_q).get_value()
+        desired, tau = self.targets(float(sample[0]), ramp, sample[1:1 + MODIFIED_COMMAND_SIZE])
+        desired[3:16:4] = sample[self._wheel_q]
         value.get_mutable_value().SetFromVector(np.concatenate([desired, tau]))
