@@ -192,8 +192,13 @@ class StandHold(LeafSystem):
         self.DeclareStateOutputPort("joint_gains", self.DeclareDiscreteState(np.array(kp + kd, dtype=float)))
         self._tick_consts = np.concatenate([self._wheel_y, [self._geom.r, self._geom.b_end], self._v_max[3::4],
                                             [self._dt, self._wheel.integrator_limit]]).astype(float)
-        warm_up((hold_tick, (True, 0.0, np.zeros(RAMP_SIZE), np.zeros(MODIFIED_COMMAND_SIZE), self._tick_consts,
-                             np.zeros(1 + MODIFIED_COMMAND_SIZE + 4), np.zeros(4))))
+        # The Context's state arrays reach the kernel read-only (numba types them apart): warm those up too.
+        ramp_rw, sample_rw = np.zeros(RAMP_SIZE), np.zeros(1 + MODIFIED_COMMAND_SIZE + 4)
+        ramp_ro, sample_ro = ramp_rw.copy(), sample_rw.copy()
+        ramp_ro.flags.writeable = sample_ro.flags.writeable = False
+        warm_up(*((hold_tick, (True, 0.0, ramp, np.zeros(MODIFIED_COMMAND_SIZE), self._tick_consts, sample,
+                               np.zeros(4))) for ramp, sample in ((ramp_rw, sample_rw), (ramp_rw, sample_ro),
+                                                                  (ramp_ro, sample_ro))))
 
     def start_ramp(self, t: float, q_measured: np.ndarray, cmd: np.ndarray) -> np.ndarray:
         """The ramp state for a stand-up starting at t from the measured leg angles."""
