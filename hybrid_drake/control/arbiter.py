@@ -161,6 +161,7 @@ class CommandArbiter(LeafSystem):
         causes = tuple(tuple(fault_sources.get(b, ())) + (COMMAND_CAUSES if b in COMMAND_SOURCES else ())
                        for b in blocks)
         self.fault_table = FaultTable(blocks, causes)
+        self._block_index = {b: i for i, b in enumerate(blocks)}
         self._n_own = {b: len(fault_sources.get(b, ())) for b in blocks}  # command causes follow the block's own
         self._cmd = self.DeclareVectorInputPort("modified_command", MODIFIED_COMMAND_SIZE)
         self._cand = {}
@@ -194,10 +195,13 @@ class CommandArbiter(LeafSystem):
         self.DeclareStateOutputPort("controller_mode", self._mode)
         self.DeclareStateOutputPort("faults", self._faults)
 
-    def _latch(self, faults: np.ndarray, block: str, code: int, t: float) -> None:
-        i = self.fault_table.blocks.index(block)
+    def _latch(self, faults: np.ndarray, block: str, code: int, t: float) -> bool:
+        """Latches the block's first fault; True if this call latched one."""
+        i = self._block_index[block]
         if code > 0 and faults[2 * i] == 0:
             faults[2 * i], faults[2 * i + 1] = code, t
+            return True
+        return False
 
     def _candidate(self, context: Context, source: str):
         ports = self._cand[source]
@@ -213,31 +217,32 @@ class CommandArbiter(LeafSystem):
     def _update(self, context: Context, state: DiscreteValues) -> None:
         t = context.get_time()
         faults = context.get_discrete_state(self._faults).get_value().copy()
+        faults_changed = False
         for block, port in self._fault_in.items():
             if not port.HasValue(context):  # a block left out of this diagram reports nothing
                 continue
             code = port.Eval(context)[0]
-            self._latch(faults, block, int(code) if np.isfinite(code) and code >= 0 else 1, t)
+            faults_changed |= self._latch(faults, block, int(code) if math.isfinite(code) and code >= 0 else 1, t)
         latched = {b: int(faults[2 * i]) for i, b in enumerate(self.fault_table.blocks)}
         loco = self._candidate(context, "locomotion")
         if loco is not None:
             code = self._check(loco)
-            self._latch(faults, "locomotion", code and self._n_own["locomotion"] + code, t)
-            latched["locomotion"] = int(faults[2 * self.fault_table.blocks.index("locomotion")])
+            faults_changed |= self._latch(faults, "locomotion", code and self._n_own["locomotion"] + code, t)
+            latched["locomotion"] = int(faults[2 * self._block_index["locomotion"]])
         stood_up = t >= self._stand_up_s
         was_loco = context.get_discrete_state(self._mode).GetAtIndex(0) == 1
         entered = context.get_discrete_state(self._entered).GetAtIndex(0)
-        if choose_mode(loco is not None, stood_up, latched, True) == 1 and not was_loco:
+        to_loco = choose_mode(loco is not None, stood_up, latched, True) == 1  # whatever hold_ok is
+        if to_loco and not was_loco:
             entered = t
         blending = self._handover_s > 0.0 and t - entered < self._handover_s
-        # The hold command matters unless locomotion is chosen past the blend (choose_mode picks
-        # locomotion whatever hold_ok is): only then is it left unread.
+        # The hold command matters unless locomotion is chosen past the blend: only then is it left unread.
         hold, hold_code = None, 0
-        if choose_mode(loco is not None, stood_up, latched, True) != 1 or blending:
+        if not to_loco or blending:
             hold = self._candidate(context, "hold")
             hold_code = self._check(hold)
-            self._latch(faults, "stand_hold", hold_code and self._n_own["stand_hold"] + hold_code, t)
-        mode = choose_mode(loco is not None, stood_up, latched, hold_code == 0)
+            faults_changed |= self._latch(faults, "stand_hold", hold_code and self._n_own["stand_hold"] + hold_code, t)
+        mode = 1 if to_loco else choose_mode(loco is not None, stood_up, latched, hold_code == 0)
         if mode == 1:
             desired, tau, schedule, gains = loco
             if blending and hold_code == 0:
@@ -251,10 +256,15 @@ class CommandArbiter(LeafSystem):
             schedule = np.array([1.0] * 4 + [-1.0] * 4)
             kd = hold[3][N_JOINTS:]
             gains = np.concatenate([np.zeros(N_JOINTS), np.where(np.isfinite(kd), np.clip(kd, 0.0, GAIN_MAX[1]), 0.0)])
+        # `state` holds a copy of the current values on entry (Drake's discrete update): the mode, the
+        # entry time and the fault table change rarely, so they are written only when they do.
         state.set_value(self._desired, desired)
         state.set_value(self._ff, tau)
         state.set_value(self._gains, gains)
         state.set_value(self._schedule, schedule)
-        state.set_value(self._mode, [float(mode)])
-        state.set_value(self._entered, [entered])
-        state.set_value(self._faults, faults)
+        if mode != context.get_discrete_state(self._mode).GetAtIndex(0):
+            state.set_value(self._mode, [float(mode)])
+        if entered != context.get_discrete_state(self._entered).GetAtIndex(0):
+            state.set_value(self._entered, [entered])
+        if faults_changed:
+            state.set_value(self._faults, faults)
