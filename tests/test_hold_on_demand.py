@@ -55,7 +55,7 @@ def eager_reference(hold: StandHold, until: float) -> tuple[np.ndarray, np.ndarr
             break
         ramp = hold.start_ramp(t, np.tile(ROBOT.params.rest_pose, 4), cmd) if ramp is None \
             else hold.update_goal(ramp, cmd)
-        desired, tau = hold.targets(t, ramp, cmd)
+        desired, tau = hold.targets_reference(t, ramp, cmd)
         measured = WHEEL_AMPLITUDE * np.sin(WHEEL_FREQUENCY * t) * np.ones(4)
         wheel_q = integrate_wheel(wheel_q, desired[16 + 3::4], measured, dt, WheelConfig().integrator_limit)
         desired[3:16:4] = wheel_q
@@ -97,6 +97,32 @@ class HoldOnDemandTest(unittest.TestCase):
         np.testing.assert_array_equal(desired[:16].reshape(4, 4)[:, :3].ravel(), np.tile(ROBOT.params.rest_pose, 4))
         np.testing.assert_array_equal(desired[16:], 0.0)
         np.testing.assert_array_equal(hold.GetOutputPort("joint_feedforward_torque").Eval(ctx), 0.0)
+
+
+class TargetsKernelTest(unittest.TestCase):
+    def test_kernel_equals_the_numpy_reference(self):
+        """`targets` (kernel) against `targets_reference` (numpy, kinematics.jacobian): standing up, holding,
+        changing height, driving and turning, bad commands, both feed-forwards off."""
+        rng = np.random.default_rng(8)
+        rest = np.tile(ROBOT.params.rest_pose, 4)
+        holds = [StandHold(ROBOT, StandHoldConfig(), RATE, WheelConfig()),
+                 StandHold(ROBOT, StandHoldConfig(gravity_feedforward=False), RATE, WheelConfig(feedforward=False))]
+        for i in range(300):
+            hold = holds[i % 2]
+            cmd = ModifiedCommand(np.zeros(MODIFIED_COMMAND_SIZE))
+            cmd.v_drive_x, cmd.v_yaw = rng.uniform(-3.0, 3.0), rng.uniform(-2.0, 2.0)
+            cmd.height_off, cmd.height_rate = rng.uniform(-0.08, 0.05), rng.choice([0.0, rng.uniform(-0.3, 0.3)])
+            c = cmd[:]
+            if i % 11 == 0:
+                c[rng.integers(0, MODIFIED_COMMAND_SIZE)] = rng.choice([np.nan, np.inf])
+            if i % 13 == 0:
+                c[5] = 1e6  # a wheel rate past its limit
+            ramp = hold.start_ramp(0.0, rest + rng.uniform(-0.2, 0.2, 12), c)
+            t = rng.choice([0.0, rng.uniform(0.0, 1.0), 1.0, rng.uniform(1.0, 5.0)])
+            desired, tau = hold.targets(t, ramp, c)
+            ref_desired, ref_tau = hold.targets_reference(t, ramp, c)
+            np.testing.assert_allclose(desired, ref_desired, rtol=1e-12, atol=1e-12, err_msg=str(i))
+            np.testing.assert_allclose(tau, ref_tau, rtol=1e-12, atol=1e-12, err_msg=str(i))
 
 
 class CountingSource(LeafSystem):

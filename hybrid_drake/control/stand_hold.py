@@ -34,7 +34,8 @@ from hybrid_drake.planning.input_modifier import MODIFIED_COMMAND_SIZE, Modified
 
 GRAVITY = 9.81
 RAMP_SIZE = 39  # see StandHold.__init__
-V_DRIVE_X, V_YAW, HEIGHT_OFF = (ModifiedCommand.get_fields().index(f) for f in ("v_drive_x", "v_yaw", "height_off"))
+V_DRIVE_X, V_YAW, HEIGHT_OFF, HEIGHT_RATE = (ModifiedCommand.get_fields().index(f)
+                                             for f in ("v_drive_x", "v_yaw", "height_off", "height_rate"))
 
 
 def smoothstep(s: float) -> tuple[float, float]:
@@ -122,6 +123,67 @@ def hold_tick(holding: bool, t: float, ramp: np.ndarray, cmd: np.ndarray, consts
     return out
 
 
+@kernel
+def hold_targets(s: float, ds: float, ramp: np.ndarray, cmd: np.ndarray, legs: np.ndarray, limits: np.ndarray,
+                 scalars: np.ndarray) -> np.ndarray:
+    """`StandHold.targets_reference` compiled: desired (32) then torque (16), for the smoothstep value
+    s and slope ds (`smoothstep`, computed by the caller so that the stand-up's end is decided by one
+    function). legs (4, 5): l1, l2, l3, wheel lateral position, wheel damping (0 without the wheel
+    feed-forward); limits (5, 16): q_lo, q_hi, v_max, tau_max, q_safe; scalars: stand-up duration,
+    m g / 4, 1 if the gravity feed-forward is on, r, b_end. The stance Jacobian is Eq. 4.6 as
+    model/kinematics.py `jacobian` has it; the wheel rates `wheel_speeds` over `rolling_radius`."""
+    duration, fz, ff_on, r, b_end = scalars[0], scalars[1], scalars[2], scalars[3], scalars[4]
+    vx = cmd[V_DRIVE_X] if math.isfinite(cmd[V_DRIVE_X]) else 0.0
+    wz = cmd[V_YAW] if math.isfinite(cmd[V_YAW]) else 0.0
+    h_rate = cmd[HEIGHT_RATE] if math.isfinite(cmd[HEIGHT_RATE]) else 0.0
+    out = np.empty(48)
+    J = np.empty((3, 3))
+    rhs = np.zeros(3)
+    holding = s >= 1.0
+    for leg in range(4):
+        l1, l2, l3 = legs[leg, 0], legs[leg, 1], legs[leg, 2]
+        q = np.empty(3)
+        v = np.zeros(3)
+        for j in range(3):
+            q_start, q_goal = ramp[2 + 3 * leg + j], ramp[15 + 3 * leg + j]
+            if holding:
+                q[j] = q_goal
+            else:
+                q[j] = q_start + s * (q_goal - q_start)
+                v[j] = ds / duration * (q_goal - q_start)
+        s1, c1, s2, c2 = math.sin(q[0]), math.cos(q[0]), math.sin(q[1]), math.cos(q[1])
+        s23, c23 = math.sin(q[1] + q[2]), math.cos(q[1] + q[2])
+        h = l3 * c23 + l2 * c2 + r
+        dh2, dh3 = -l3 * s23 - l2 * s2, -l3 * s23
+        J[0, 0], J[0, 1], J[0, 2] = 0.0, l3 * c23 + l2 * c2, l3 * c23
+        J[1, 0], J[1, 1], J[1, 2] = -l1 * s1 + h * c1, dh2 * s1, dh3 * s1
+        J[2, 0], J[2, 1], J[2, 2] = l1 * c1 + h * s1, -dh2 * c1, -dh3 * c1
+        wheel_v = 0.0
+        tau = np.zeros(3)
+        if holding:
+            for j in range(3):
+                tau[j] = ramp[27 + 3 * leg + j]
+            if h_rate != 0.0:  # joint rates from the pose rate through the stance Jacobian
+                rhs[2] = -h_rate
+                v = np.linalg.solve(J, rhs)
+            wheel_v = -(vx - wz * legs[leg, 3]) / (r + b_end * math.cos(q[0] + 0.0))
+        elif ff_on > 0.5:  # tau = -J^T f for f = (0, 0, m g / 4)
+            for j in range(3):
+                tau[j] = -(J[0, j] * 0.0 + J[1, j] * 0.0 + J[2, j] * fz)
+        for j in range(4):  # limit_command: non-finite -> safe value, then the limits
+            i = 4 * leg + j
+            qi = q[j] if j < 3 else 0.0
+            vi = v[j] if j < 3 else wheel_v
+            ti = tau[j] if j < 3 else legs[leg, 4] * wheel_v
+            qi = qi if math.isfinite(qi) else limits[4, i]
+            vi = vi if math.isfinite(vi) else 0.0
+            ti = ti if math.isfinite(ti) else 0.0
+            out[i] = min(max(qi, limits[0, i]), limits[1, i])
+            out[16 + i] = min(max(vi, -limits[2, i]), limits[2, i])
+            out[32 + i] = min(max(ti, -limits[3, i]), limits[3, i])
+    return out
+
+
 class StandHold(LeafSystem):
     """Stand up from wherever the legs are, then hold the default pose and drive.
 
@@ -190,15 +252,25 @@ class StandHold(LeafSystem):
         kp, kd = (gains or JointGains()).per_joint(len(robot.legs))
         kp = [self._wheel.ki if i % 4 == 3 else g for i, g in enumerate(kp)]
         self.DeclareStateOutputPort("joint_gains", self.DeclareDiscreteState(np.array(kp + kd, dtype=float)))
+        self._target_consts = (
+            np.ascontiguousarray(np.column_stack([self._geom.l1, self._geom.l2, self._geom.l3, self._wheel_y,
+                                                  self._wheel_damping]), dtype=float),
+            np.ascontiguousarray(np.stack([self._q_lo, self._q_hi, self._v_max, self._tau_max, self._q_safe]),
+                                 dtype=float),
+            np.array([cfg.stand_up_duration, self._mass * GRAVITY / 4.0, float(cfg.gravity_feedforward), self._geom.r,
+                      self._geom.b_end]))
         self._tick_consts = np.concatenate([self._wheel_y, [self._geom.r, self._geom.b_end], self._v_max[3::4],
                                             [self._dt, self._wheel.integrator_limit]]).astype(float)
-        # The Context's state arrays reach the kernel read-only (numba types them apart): warm those up too.
+        # The Context's state arrays reach the kernels read-only (numba types them apart): warm those up too.
         ramp_rw, sample_rw = np.zeros(RAMP_SIZE), np.zeros(1 + MODIFIED_COMMAND_SIZE + 4)
         ramp_ro, sample_ro = ramp_rw.copy(), sample_rw.copy()
         ramp_ro.flags.writeable = sample_ro.flags.writeable = False
-        warm_up(*((hold_tick, (True, 0.0, ramp, np.zeros(MODIFIED_COMMAND_SIZE), self._tick_consts, sample,
-                               np.zeros(4))) for ramp, sample in ((ramp_rw, sample_rw), (ramp_rw, sample_ro),
-                                                                  (ramp_ro, sample_ro))))
+        cmd_rw, cmd_ro = np.zeros(MODIFIED_COMMAND_SIZE), sample_ro[1:1 + MODIFIED_COMMAND_SIZE]
+        calls = [(hold_tick, (True, 0.0, ramp, cmd_rw, self._tick_consts, sample, np.zeros(4)))
+                 for ramp, sample in ((ramp_rw, sample_rw), (ramp_rw, sample_ro), (ramp_ro, sample_ro))]
+        calls += [(hold_targets, (1.0, 0.0, ramp, cmd, *self._target_consts))
+                  for ramp in (ramp_rw, ramp_ro) for cmd in (cmd_rw, cmd_ro)]
+        warm_up(*calls)
 
     def start_ramp(self, t: float, q_measured: np.ndarray, cmd: np.ndarray) -> np.ndarray:
         """The ramp state for a stand-up starting at t from the measured leg angles."""
@@ -229,7 +301,14 @@ class StandHold(LeafSystem):
 
     def targets(self, t: float, ramp: np.ndarray, cmd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(joint_desired_state (32), joint_feedforward_torque (16)) at time t for a ramp state
-        from `start_ramp` / `update_goal`; no Context needed."""
+        from `start_ramp` / `update_goal`; no Context needed. By the kernel `hold_targets`;
+        `targets_reference` is the same in numpy."""
+        s, ds = smoothstep((t - ramp[1]) / self._cfg.stand_up_duration)
+        out = hold_targets(s, ds, ramp, cmd, *self._target_consts)
+        return out[:32], out[32:]
+
+    def targets_reference(self, t: float, ramp: np.ndarray, cmd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """`targets` by numpy and model/kinematics.py (the cross-check of the kernel)."""
         c = ModifiedCommand(np.where(np.isfinite(cmd), cmd, 0.0))
         q_start, q_goal = ramp[2:14].reshape(4, 3), ramp[15:27].reshape(4, 3)
         s, ds = smoothstep((t - ramp[1]) / self._cfg.stand_up_duration)
