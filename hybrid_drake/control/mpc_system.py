@@ -11,8 +11,10 @@ Output ports (state outputs, written by the periodic update, so no direct feedth
   fault (1): 0 ok, else 1 + the index into mpc.FAULT_CAUSES of this tick's failure (the arbiter latches).
 
 State: discrete [mpc_forces], [fault], [memory: last good forces (12), have-good flag, failed ticks in a
-row] and an abstract histogram of this block's update times (`timing_ms`), all written by a periodic
-unrestricted update at mpc_hz starting at offset_s. The MpcSolver on the system holds the whole-body
+row] and [a histogram of this block's update times (`timing_ms`)], all written by a periodic
+unrestricted update at mpc_hz starting at offset_s. (The histogram is discrete state rather than an
+abstract value: the unrestricted update copies the whole state each tick, and a Python value is
+deep-copied, ~0.1 ms a tick for its 2000 bins.) The MpcSolver on the system holds the whole-body
 model's constants and the per-contact-pattern programs: a cache of a pure function (see control/mpc.py:
 every coefficient is overwritten before each solve and OSQP starts cold), so it is not Context state.
 A plan with dt = 0 is the planner's initial output: the block then holds stance forces without a fault.
@@ -24,7 +26,6 @@ import logging
 import time
 
 import numpy as np
-from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import Context, LeafSystem, State
 
 from hybrid_drake.config.locomotion_config import MpcConfig
@@ -52,7 +53,7 @@ class Mpc(LeafSystem):
         self._forces_index = self.DeclareDiscreteState(MPC_FORCES_SIZE)
         self._fault_index = self.DeclareDiscreteState(1)
         self._memory_index = self.DeclareDiscreteState(MEMORY_SIZE)
-        self._timing_index = self.DeclareAbstractState(AbstractValue.Make(TIMING.empty()))
+        self._timing_index = self.DeclareDiscreteState(TIMING.empty())
         self.DeclarePeriodicUnrestrictedUpdateEvent(1.0 / rate_hz, offset_s, self._update)
         self.DeclareStateOutputPort("mpc_forces", self._forces_index)
         self.DeclareStateOutputPort("fault", self._fault_index)
@@ -88,8 +89,8 @@ class Mpc(LeafSystem):
         state.get_mutable_discrete_state(self._forces_index).SetFromVector(forces)
         state.get_mutable_discrete_state(self._fault_index).SetFromVector([float(code)])
         state.get_mutable_discrete_state(self._memory_index).SetFromVector(memory)
-        hist = TIMING.add(context.get_abstract_state(self._timing_index).get_value(), time.perf_counter() - start)
-        state.get_mutable_abstract_state(self._timing_index).set_value(hist)
+        hist = TIMING.add(context.get_discrete_state(self._timing_index).get_value(), time.perf_counter() - start)
+        state.get_mutable_discrete_state(self._timing_index).SetFromVector(hist)
 
     def _mass(self, contact: np.ndarray) -> float:
         """Effective mass for the legs in contact now (total mass if the plan is not finite)."""
@@ -99,4 +100,4 @@ class Mpc(LeafSystem):
 
     def timing_ms(self, context: Context) -> list[float | None]:
         """(p50, p99) of this block's update time in a context, ms (the LeafSystem update, all in)."""
-        return TIMING.percentiles_ms(context.get_abstract_state(self._timing_index).get_value())
+        return TIMING.percentiles_ms(context.get_discrete_state(self._timing_index).get_value())
