@@ -4,7 +4,10 @@ One tick (`MpcSolver.solve`): the whole-body model of 5.4.1 at every step of the
 (model/whole_body.py), the rigid-body dynamics of Eq. 5.47/5.48 linearised about the planned
 orientations and discretised exactly (control/mpc_dynamics.py), condensing (Eq. 3.7) into the QP of
 Eq. 3.8/3.9 with only the stance legs' forces as variables, the friction pyramid and force bounds
-of Eq. 5.49, and a solve by OSQP through Drake's solver interface.
+of Eq. 5.49, and a solve by OSQP through Drake's solver interface. The per-tick arithmetic (whole-body
+model, dynamics, condensing, cost, prediction) runs in the compiled kernels of control/mpc_kernels.py;
+`condense`, `qp_cost` and `MpcSolver.dynamics_reference` below are the same in numpy and pinocchio,
+the readable form and the tests' cross-check.
 
 Indexing: step k = 0..N-1 of the horizon takes u_k from x_k to x_{k+1}; x_0 is the estimate and
 X_ref rows are x_1..x_N (plan_ports.BodyPlan). Step k uses S_ref[k] and P_ref[k] and is linearised
