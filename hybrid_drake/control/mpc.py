@@ -114,6 +114,12 @@ def initial_state(estimate_rpy: np.ndarray, position: np.ndarray, omega_G: np.nd
     return x0
 
 
+def _kernel_array(a: np.ndarray) -> np.ndarray:
+    """float64, C-contiguous and writeable (numba compiles a read-only array as a new signature), copied
+    only if it is not already."""
+    return np.require(a, dtype=float, requirements=("C", "W"))
+
+
 @dataclass
 class MpcSolution:
     """One tick's result. forces (N, 4, 3) in G, zero on swing legs; x_pred (N, 13) the predicted
@@ -187,8 +193,8 @@ class MpcSolver:
         """Whole-body model (5.4.1) and the discrete (Ad, Bd) of every step (Eq. 5.43-5.52), by the
         kernels of mpc_kernels.py (`dynamics_reference` is the same by numpy and pinocchio)."""
         theta = np.vstack([x0[None, dyn.THETA], x_ref[:-1, dyn.THETA]])
-        p_ref = np.ascontiguousarray(p_ref, dtype=float)
-        R, q, ok, mass, com, inertia = mk.whole_body(theta, p_ref, np.ascontiguousarray(s_ref, dtype=float),
+        p_ref = _kernel_array(p_ref)
+        R, q, ok, mass, com, inertia = mk.whole_body(theta, p_ref, _kernel_array(s_ref),
                                                      *self._kernel.constants())
         Ad, Bd = mk.discrete_dynamics(theta, R, inertia, com, mass, p_ref, float(dt))
         return BodyModel(mass, com, inertia, q, ok > 0.5, R), Ad, Bd
@@ -213,7 +219,7 @@ class MpcSolver:
         if not (dt > 0.0 and np.isfinite(dt) and np.isfinite(x0).all() and np.isfinite(x_ref).all()
                 and np.isfinite(p_ref).all() and np.isfinite(s_ref).all()):
             return MpcSolution(zeros, np.zeros((n, dyn.NX)), "bad_input", None, {})
-        x0 = np.ascontiguousarray(x0, dtype=float)
+        x0 = _kernel_array(x0)
         x_ref13 = np.hstack([x_ref, np.full((n, 1), dyn.GRAVITY_STATE)])
         # Rows marked -1 lie past a jump's shrinking horizon (5.1.2, planning/jump_planner.py): the QP
         # is solved over the m rows before them only; the dropped rows' forces are zero.
