@@ -4,7 +4,10 @@ One tick (`MpcSolver.solve`): the whole-body model of 5.4.1 at every step of the
 (model/whole_body.py), the rigid-body dynamics of Eq. 5.47/5.48 linearised about the planned
 orientations and discretised exactly (control/mpc_dynamics.py), condensing (Eq. 3.7) into the QP of
 Eq. 3.8/3.9 with only the stance legs' forces as variables, the friction pyramid and force bounds
-of Eq. 5.49, and a solve by OSQP through Drake's solver interface.
+of Eq. 5.49, and a solve by OSQP through Drake's solver interface. The per-tick arithmetic (whole-body
+model, dynamics, condensing, cost, prediction) runs in the compiled kernels of control/mpc_kernels.py;
+`condense`, `qp_cost` and `MpcSolver.dynamics_reference` below are the same in numpy and pinocchio,
+the readable form and the tests' cross-check.
 
 Indexing: step k = 0..N-1 of the horizon takes u_k from x_k to x_{k+1}; x_0 is the estimate and
 X_ref rows are x_1..x_N (plan_ports.BodyPlan). Step k uses S_ref[k] and P_ref[k] and is linearised
@@ -111,6 +114,12 @@ def initial_state(estimate_rpy: np.ndarray, position: np.ndarray, omega_G: np.nd
     return x0
 
 
+def _kernel_array(a: np.ndarray) -> np.ndarray:
+    """float64, C-contiguous and writeable (numba compiles a read-only array as a new signature), copied
+    only if it is not already."""
+    return np.require(a, dtype=float, requirements=("C", "W"))
+
+
 @dataclass
 class MpcSolution:
     """One tick's result. forces (N, 4, 3) in G, zero on swing legs; x_pred (N, 13) the predicted
@@ -184,8 +193,8 @@ class MpcSolver:
         """Whole-body model (5.4.1) and the discrete (Ad, Bd) of every step (Eq. 5.43-5.52), by the
         kernels of mpc_kernels.py (`dynamics_reference` is the same by numpy and pinocchio)."""
         theta = np.vstack([x0[None, dyn.THETA], x_ref[:-1, dyn.THETA]])
-        p_ref = np.ascontiguousarray(p_ref, dtype=float)
-        R, q, ok, mass, com, inertia = mk.whole_body(theta, p_ref, np.ascontiguousarray(s_ref, dtype=float),
+        p_ref = _kernel_array(p_ref)
+        R, q, ok, mass, com, inertia = mk.whole_body(theta, p_ref, _kernel_array(s_ref),
                                                      *self._kernel.constants())
         Ad, Bd = mk.discrete_dynamics(theta, R, inertia, com, mass, p_ref, float(dt))
         return BodyModel(mass, com, inertia, q, ok > 0.5, R), Ad, Bd
@@ -210,7 +219,7 @@ class MpcSolver:
         if not (dt > 0.0 and np.isfinite(dt) and np.isfinite(x0).all() and np.isfinite(x_ref).all()
                 and np.isfinite(p_ref).all() and np.isfinite(s_ref).all()):
             return MpcSolution(zeros, np.zeros((n, dyn.NX)), "bad_input", None, {})
-        x0 = np.ascontiguousarray(x0, dtype=float)
+        x0 = _kernel_array(x0)
         x_ref13 = np.hstack([x_ref, np.full((n, 1), dyn.GRAVITY_STATE)])
         # Rows marked -1 lie past a jump's shrinking horizon (5.1.2, planning/jump_planner.py): the QP
         # is solved over the m rows before them only; the dropped rows' forces are zero.
