@@ -6,7 +6,7 @@ import unittest
 
 import numpy as np
 
-from hybrid_drake.sim.drive_gains import DriveGains, rescale_desired
+from hybrid_drake.sim.drive_gains import DriveGains, rescale_desired, rescale_desired_into
 
 
 class RescaleTest(unittest.TestCase):
@@ -27,6 +27,18 @@ class RescaleTest(unittest.TestCase):
         desired = np.arange(8, dtype=float)
         out = rescale_desired(desired, np.concatenate([K, D]), np.full(n, 0.3), np.full(n, -0.2), K, D)
         np.testing.assert_allclose(out, desired, atol=1e-12)
+
+    def test_kernel_reads_the_state_and_gives_the_same_bits(self):
+        """The LeafSystem's kernel (joints picked out of the plant's state) against the numpy form."""
+        rng = np.random.default_rng(12)
+        n, nx = 16, 73
+        q_index, v_index = rng.permutation(nx)[:n], rng.permutation(nx)[:n]
+        for _ in range(20):
+            Kp, Kd = rng.uniform(1, 80, n), rng.uniform(0.1, 3, n)
+            desired, gains, x = rng.normal(size=2 * n), rng.uniform(0, 80, 2 * n), rng.normal(size=nx)
+            out = np.empty(2 * n)
+            rescale_desired_into(desired, gains, x, q_index, v_index, Kp, Kd, out)
+            np.testing.assert_array_equal(out, rescale_desired(desired, gains, x[q_index], x[v_index], Kp, Kd))
 
     def test_zero_plant_gain_is_refused(self):
         with self.assertRaises(ValueError):

@@ -18,7 +18,8 @@ from hybrid_drake.config.typed_yaml import ConfigError
 from hybrid_drake.diagrams.simulation import build_simulation
 from hybrid_drake.model.robot_model import RobotModel
 from hybrid_drake.sim.plant import add_plant, add_sensors, initial_state
-from hybrid_drake.sim.sensors import JointEncoders
+from hybrid_drake.sim.sensors import JointEncoders, WheelEncoders, joint_encoder_sample, wheel_encoder_sample
+from hybrid_drake.sim.wheel_pll import pll_step
 
 SCENARIO = """
 name: sensors
@@ -81,6 +82,33 @@ class JointEncoderTest(unittest.TestCase):
         simulator.Initialize()
         error = noisy.GetOutputPort("leg_joint_position").Eval(simulator.get_context()) - x
         self.assertTrue(0.0 < np.abs(error).max() < 0.005)
+
+
+class EncoderKernelTest(unittest.TestCase):
+    def test_joint_encoder_kernel_is_the_numpy_formula(self):
+        rng = np.random.default_rng(8)
+        x, qi, vi = rng.normal(size=40), rng.permutation(40)[:12], rng.permutation(40)[:12]
+        q_noise, v_noise = rng.normal(size=(5, 12)) * 1e-3, rng.normal(size=(5, 12)) * 1e-2
+        q, v = np.empty(12), np.empty(12)
+        joint_encoder_sample(x, qi, vi, q_noise, v_noise, 3, 0.01, q, v)
+        np.testing.assert_array_equal(q, np.floor((x[qi] + q_noise[3]) / 0.01) * 0.01)
+        np.testing.assert_array_equal(v, x[vi] + v_noise[3])
+        joint_encoder_sample(x, qi, vi, np.zeros((0, 12)), v_noise, 3, 0.0, q, v)  # no noise, no quantisation
+        np.testing.assert_array_equal(q, x[qi])
+
+    def test_wheel_encoder_kernel_is_counts_and_the_pll(self):
+        rng = np.random.default_rng(9)
+        x, qi, count = rng.normal(size=40) * 10, rng.permutation(40)[:4], 2 * np.pi / 84
+        pll = rng.normal(size=8)
+        out, q, v = np.empty(8), np.empty(4), np.empty(4)
+        wheel_encoder_sample(x, qi, count, pll, 100.0, 0.002, out, q, v)
+        measured = np.floor(x[qi] / count) * count
+        pos, vel = pll_step.py_func(pll[:4], pll[4:], measured, 100.0, 0.002)  # the interpreted numpy original
+        np.testing.assert_array_equal(q, measured)
+        np.testing.assert_array_equal(out, np.concatenate([pos, vel]))
+        np.testing.assert_array_equal(v, vel)
+        enc = WheelEncoders(0.002, qi, 40, 84, 100.0)
+        np.testing.assert_array_equal(enc.quantise(x[qi]), measured)
 
 
 class PllStabilityTest(unittest.TestCase):

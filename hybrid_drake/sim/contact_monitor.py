@@ -3,7 +3,6 @@ the swing count (metrics `swings`) and for the obstacle checks."""
 
 from __future__ import annotations
 
-import numpy as np
 from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
 
 from hybrid_drake.model.robot_model import RobotModel
@@ -21,8 +20,12 @@ class ContactMonitor(LeafSystem):
 
     def __init__(self, plant, robot: RobotModel, period: float):
         super().__init__()
-        self._wheel_bodies = [int(plant.GetBodyByName(f"{n}_link").index()) for n in robot.wheel_joint_names]
+        wheel_bodies = [int(plant.GetBodyByName(f"{n}_link").index()) for n in robot.wheel_joint_names]
         self._world = int(plant.world_body().index())
+        # Per body index: its wheel (0-3) or -1; a list lookup is the cheapest per contact pair.
+        self._wheel_of = [-1] * plant.num_bodies()
+        for wheel, body in enumerate(wheel_bodies):
+            self._wheel_of[body] = wheel
         self._results = self.DeclareAbstractInputPort(
             "contact_results", plant.get_contact_results_output_port().Allocate())
         state = self.DeclareDiscreteState(5)
@@ -31,13 +34,14 @@ class ContactMonitor(LeafSystem):
 
     def _update(self, context: Context, state: DiscreteValues) -> None:
         results = self._results.Eval(context)
-        touching = np.zeros(5)
+        touching = [0.0] * 5
+        wheel_of, world = self._wheel_of, self._world
         for i in range(results.num_point_pair_contacts()):
             info = results.point_pair_contact_info(i)
-            bodies = (int(info.bodyA_index()), int(info.bodyB_index()))
-            for body in bodies:
-                if body in self._wheel_bodies:
-                    touching[self._wheel_bodies.index(body)] = 1.0
-            if self._world in bodies:
+            a, b = int(info.bodyA_index()), int(info.bodyB_index())
+            for body in (a, b):
+                if wheel_of[body] >= 0:
+                    touching[wheel_of[body]] = 1.0
+            if a == world or b == world:
                 touching[4] = 1.0
         state.set_value(0, touching)

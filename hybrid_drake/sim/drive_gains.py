@@ -17,6 +17,8 @@ from __future__ import annotations
 import numpy as np
 from pydrake.systems.framework import BasicVector, Context, LeafSystem
 
+from hybrid_drake.jit import kernel, warm_up
+
 
 def rescale_desired(desired: np.ndarray, gains: np.ndarray, q: np.ndarray, v: np.ndarray,
                     plant_kp: np.ndarray, plant_kd: np.ndarray) -> np.ndarray:
@@ -25,6 +27,17 @@ def rescale_desired(desired: np.ndarray, gains: np.ndarray, q: np.ndarray, v: np
     kp, kd = gains[:n], gains[n:]
     q_d, v_d = desired[:n], desired[n:]
     return np.concatenate([q + kp / plant_kp * (q_d - q), v + kd / plant_kd * (v_d - v)])
+
+
+@kernel
+def rescale_desired_into(desired: np.ndarray, gains: np.ndarray, x: np.ndarray, q_index: np.ndarray,
+                         v_index: np.ndarray, plant_kp: np.ndarray, plant_kd: np.ndarray, out: np.ndarray) -> None:
+    """`rescale_desired` with q = x[q_index], v = x[v_index] read from the plant's state, written into out."""
+    n = q_index.shape[0]
+    for i in range(n):
+        q, v = x[q_index[i]], x[v_index[i]]
+        out[i] = q + gains[i] / plant_kp[i] * (desired[i] - q)
+        out[n + i] = v + gains[n + i] / plant_kd[i] * (desired[n + i] - v)
 
 
 class DriveGains(LeafSystem):
@@ -42,14 +55,15 @@ class DriveGains(LeafSystem):
         self._kp, self._kd = np.asarray(plant_kp, float), np.asarray(plant_kd, float)
         if np.any(self._kp <= 0.0) or np.any(self._kd <= 0.0):
             raise ValueError("every drive needs Kp > 0 and Kd > 0 in the plant to rescale commanded gains")
-        self._qi, self._vi = np.asarray(q_index), np.asarray(v_index)
+        self._qi, self._vi = np.asarray(q_index, dtype=np.int64), np.asarray(v_index, dtype=np.int64)
         n = len(self._qi)
+        warm_up((rescale_desired_into, (np.zeros(2 * n), np.ones(2 * n), np.zeros(nx), self._qi, self._vi, self._kp,
+                                        self._kd, np.zeros(2 * n))))
         self._desired = self.DeclareVectorInputPort("joint_desired_state", 2 * n)
         self._gains = self.DeclareVectorInputPort("joint_gains", 2 * n)
         self._state = self.DeclareVectorInputPort("plant_state", nx)
         self.DeclareVectorOutputPort("plant_desired_state", 2 * n, self._calc)
 
     def _calc(self, context: Context, output: BasicVector) -> None:
-        x = self._state.Eval(context)
-        output.SetFromVector(rescale_desired(self._desired.Eval(context), self._gains.Eval(context),
-                                             x[self._qi], x[self._vi], self._kp, self._kd))
+        rescale_desired_into(self._desired.Eval(context), self._gains.Eval(context), self._state.Eval(context),
+                             self._qi, self._vi, self._kp, self._kd, output.get_mutable_value())

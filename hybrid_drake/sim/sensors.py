@@ -15,6 +15,7 @@ from pydrake.math import RigidTransform
 from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
 
 from hybrid_drake.config.sensors_config import ImuNoise, JointEncoderNoise
+from hybrid_drake.jit import kernel, warm_up
 from hybrid_drake.sim.wheel_pll import pll_step
 
 NOISE_TABLE = 4096  # samples of unit white noise per sensor channel, drawn once from the seed
@@ -24,6 +25,54 @@ def noise_table(seed: int, salt: int, channels: int) -> np.ndarray:
     """Unit Gaussian noise, (NOISE_TABLE, channels): constant configuration, indexed by the tick in
     the Context, so a run is reproducible and costs no RNG per tick."""
     return np.random.default_rng((seed, salt)).standard_normal((NOISE_TABLE, channels))
+
+
+@kernel
+def imu_sample(gyro: np.ndarray, accel: np.ndarray, bias: np.ndarray, noise: np.ndarray, row: int,
+               gyro_out: np.ndarray, accel_out: np.ndarray) -> None:
+    """Measured = true + bias + white noise (noise row `row` of the table; bias: gyro then accel)."""
+    for i in range(3):
+        gyro_out[i] = gyro[i] + bias[i] + noise[row, i]
+        accel_out[i] = accel[i] + bias[3 + i] + noise[row, 3 + i]
+
+
+@kernel
+def joint_encoder_sample(x: np.ndarray, q_index: np.ndarray, v_index: np.ndarray, q_noise: np.ndarray,
+                         v_noise: np.ndarray, row: int, resolution: float, q_out: np.ndarray,
+                         v_out: np.ndarray) -> None:
+    """q = x[q_index] (+ noise when q_noise has rows), floored to whole counts of `resolution` when it
+    is > 0; v = x[v_index] + noise."""
+    for i in range(q_index.shape[0]):
+        q = x[q_index[i]]
+        if q_noise.shape[0] > 0:
+            q = q + q_noise[row, i]
+        if resolution > 0.0:
+            q = np.floor(q / resolution) * resolution
+        q_out[i] = q
+    for i in range(v_index.shape[0]):
+        v_out[i] = x[v_index[i]] + v_noise[row, i]
+
+
+@kernel
+def quantise(angle: np.ndarray, count: float) -> np.ndarray:
+    """Encoder angle: whole counts of `count` rad below the true angle."""
+    return np.floor(angle / count) * count
+
+
+@kernel
+def wheel_encoder_sample(x: np.ndarray, q_index: np.ndarray, count: float, pll: np.ndarray, bandwidth: float,
+                         dt: float, pll_out: np.ndarray, q_out: np.ndarray, v_out: np.ndarray) -> None:
+    """Hall counts of x[q_index] and one step of the PLL on them (pll: position (4), velocity (4))."""
+    n = q_index.shape[0]
+    angle = np.empty(n)
+    for i in range(n):
+        angle[i] = x[q_index[i]]
+    measured = quantise(angle, count)
+    pos, vel = pll_step(pll[:n].copy(), pll[n:].copy(), measured, bandwidth, dt)
+    pll_out[:n] = pos
+    pll_out[n:] = vel
+    q_out[:] = measured
+    v_out[:] = vel
 
 
 class BodyPoseSelector(LeafSystem):
@@ -60,7 +109,8 @@ class Imu(LeafSystem):
     def __init__(self, period: float, seed: int, cfg: ImuNoise):
         super().__init__()
         self._noise = noise_table(seed, 1, 6) * np.repeat([cfg.gyro_noise, cfg.accel_noise], 3)
-        self._gyro_bias, self._accel_bias = np.array(cfg.gyro_bias), np.array(cfg.accel_bias)
+        self._bias = np.array(list(cfg.gyro_bias) + list(cfg.accel_bias), dtype=np.float64)
+        warm_up((imu_sample, (np.zeros(3), np.zeros(3), self._bias, self._noise, 0, np.zeros(3), np.zeros(3))))
         self._pose = self.DeclareAbstractInputPort("X_WB", AbstractValue.Make(RigidTransform()))
         self._gyro = self.DeclareVectorInputPort("angular_velocity", 3)
         self._accel = self.DeclareVectorInputPort("linear_acceleration", 3)
@@ -75,12 +125,12 @@ class Imu(LeafSystem):
         self.DeclareStateOutputPort("imu_linear_acceleration", accel)
 
     def _update(self, context: Context, state: DiscreteValues) -> None:
-        tick = int(context.get_discrete_state(0).get_value()[0])
-        noise = self._noise[tick % NOISE_TABLE]
-        state.set_value(0, [tick + 1.0])
+        tick = state.get_mutable_value(0)  # the update's state starts as the Context's
+        row = int(tick[0]) % NOISE_TABLE
+        tick[0] += 1.0
         state.set_value(1, self._pose.Eval(context).rotation().ToQuaternion().wxyz())
-        state.set_value(2, self._gyro.Eval(context) + self._gyro_bias + noise[:3])
-        state.set_value(3, self._accel.Eval(context) + self._accel_bias + noise[3:])
+        imu_sample(self._gyro.Eval(context), self._accel.Eval(context), self._bias, self._noise, row,
+                   state.get_mutable_value(2), state.get_mutable_value(3))
 
 
 class JointEncoders(LeafSystem):
@@ -95,11 +145,15 @@ class JointEncoders(LeafSystem):
     def __init__(self, period: float, q_index: np.ndarray, v_index: np.ndarray, nx: int,
                  seed: int, cfg: JointEncoderNoise):
         super().__init__()
-        self._q_index, self._v_index = np.asarray(q_index), np.asarray(v_index)
+        self._q_index, self._v_index = np.asarray(q_index, dtype=np.int64), np.asarray(v_index, dtype=np.int64)
         # Own salts per channel kind, so enabling position noise leaves the velocity draws as they were.
         self._noise = noise_table(seed, 2, len(v_index)) * cfg.velocity_noise
-        self._q_noise = noise_table(seed, 3, len(q_index)) * cfg.position_noise if cfg.position_noise else None
-        self._resolution = cfg.position_resolution
+        # No position noise: a table of no rows (the kernel then adds nothing).
+        self._q_noise = (noise_table(seed, 3, len(q_index)) * cfg.position_noise if cfg.position_noise
+                         else np.zeros((0, len(q_index))))
+        self._resolution = float(cfg.position_resolution)
+        warm_up((joint_encoder_sample, (np.zeros(nx), self._q_index, self._v_index, self._q_noise, self._noise, 0,
+                                        self._resolution, np.zeros(len(q_index)), np.zeros(len(v_index)))))
         self._x = self.DeclareVectorInputPort("plant_state", nx)
         self._tick = self.DeclareDiscreteState(1)
         q = self.DeclareDiscreteState(len(q_index))
@@ -110,16 +164,11 @@ class JointEncoders(LeafSystem):
         self.DeclareStateOutputPort("leg_joint_velocity", v)
 
     def _update(self, context: Context, state: DiscreteValues) -> None:
-        tick = int(context.get_discrete_state(0).get_value()[0])
-        x = self._x.Eval(context)
-        state.set_value(0, [tick + 1.0])
-        q = x[self._q_index]
-        if self._q_noise is not None:
-            q = q + self._q_noise[tick % NOISE_TABLE]
-        if self._resolution > 0.0:
-            q = np.floor(q / self._resolution) * self._resolution
-        state.set_value(1, q)
-        state.set_value(2, x[self._v_index] + self._noise[tick % NOISE_TABLE])
+        tick = state.get_mutable_value(0)  # the update's state starts as the Context's
+        row = int(tick[0]) % NOISE_TABLE
+        tick[0] += 1.0
+        joint_encoder_sample(self._x.Eval(context), self._q_index, self._v_index, self._q_noise, self._noise, row,
+                             self._resolution, state.get_mutable_value(1), state.get_mutable_value(2))
 
 
 class WheelEncoders(LeafSystem):
@@ -136,9 +185,15 @@ class WheelEncoders(LeafSystem):
 
     def __init__(self, period: float, q_index: np.ndarray, nx: int, pulses_per_rev: int, pll_bandwidth: float):
         super().__init__()
-        self._q_index = np.asarray(q_index)
+        self._q_index = np.asarray(q_index, dtype=np.int64)
         self._count = 2.0 * np.pi / pulses_per_rev
-        self._bandwidth, self._dt = pll_bandwidth, period
+        self._bandwidth, self._dt = float(pll_bandwidth), float(period)
+        n = len(self._q_index)
+        pll = np.zeros(2 * n)
+        pll.flags.writeable = False  # as a Context's state reads
+        warm_up((wheel_encoder_sample, (np.zeros(nx), self._q_index, self._count, pll, self._bandwidth,
+                                        self._dt, np.zeros(2 * n), np.zeros(n), np.zeros(n))),
+                (quantise, (np.zeros(n), self._count)))
         self._x = self.DeclareVectorInputPort("plant_state", nx)
         self._pll = self.DeclareDiscreteState(8)  # PLL position (4), velocity (4)
         q = self.DeclareDiscreteState(4)
@@ -149,7 +204,7 @@ class WheelEncoders(LeafSystem):
         self.DeclareStateOutputPort("wheel_velocity", v)
 
     def quantise(self, angle: np.ndarray) -> np.ndarray:
-        return np.floor(angle / self._count) * self._count
+        return quantise(np.ascontiguousarray(angle, dtype=np.float64), self._count)
 
     def _initialize(self, context: Context, state: DiscreteValues) -> None:
         measured = self.quantise(self._x.Eval(context)[self._q_index])
@@ -158,9 +213,6 @@ class WheelEncoders(LeafSystem):
         state.set_value(2, np.zeros(4))
 
     def _update(self, context: Context, state: DiscreteValues) -> None:
-        measured = self.quantise(self._x.Eval(context)[self._q_index])
-        pll = context.get_discrete_state(0).get_value()
-        pos, vel = pll_step(pll[:4], pll[4:], measured, self._bandwidth, self._dt)
-        state.set_value(0, np.concatenate([pos, vel]))
-        state.set_value(1, measured)
-        state.set_value(2, vel)
+        pll = context.get_discrete_state(0).get_value()  # read-only, as warmed up
+        wheel_encoder_sample(self._x.Eval(context), self._q_index, self._count, pll, self._bandwidth, self._dt,
+                             state.get_mutable_value(0), state.get_mutable_value(1), state.get_mutable_value(2))

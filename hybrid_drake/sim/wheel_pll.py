@@ -8,7 +8,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from hybrid_drake.jit import kernel
 
+
+@kernel
 def pll_step(pos: np.ndarray, vel: np.ndarray, measured: np.ndarray, bandwidth: float, dt: float
              ) -> tuple[np.ndarray, np.ndarray]:
     """One PLL step: gains kp = 2 bw, ki = kp^2 / 4 (critically damped). Returns (pos, vel)."""

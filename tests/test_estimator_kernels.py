@@ -1,0 +1,114 @@
+"""The estimator's kernels (estimation/kalman_kernels.py) against independent sources: numpy's solver,
+scipy's erf, Drake's Euler angles, and the filter's stated behaviour on a poisoned state."""
+
+from __future__ import annotations
+
+import math
+import unittest
+
+import numpy as np
+from pydrake.common.eigen_geometry import Quaternion
+from pydrake.math import RollPitchYaw, RotationMatrix
+from synthetic_driving import drive_straight
+
+from hybrid_drake.config.estimator_config import ContactProbabilityParams, EstimatorConfig
+from hybrid_drake.estimation import kalman_kernels as kk
+from hybrid_drake.estimation.contact_probability import contact_probability, noise_gains, pack_params
+from hybrid_drake.estimation.kalman import FilterState, KalmanEstimator
+from hybrid_drake.model.estimated_state import CONTACT_POINTS, POSITION, QUATERNION, RPY, VELOCITY
+from hybrid_drake.model.robot_model import RobotModel
+
+ROBOT = RobotModel.load("wheeled_mini_cheetah")
+WHEEL_LIMIT = float(np.min(ROBOT.velocity_limits[3::4]))
+
+
+def make(variant: str = "wheel_aware", **kw) -> KalmanEstimator:
+    return KalmanEstimator(ROBOT.leg_geometry, EstimatorConfig(variant=variant, **kw), WHEEL_LIMIT,
+                           ROBOT.params.hall_pulses_per_rev)
+
+
+class SolveTest(unittest.TestCase):
+    def test_cholesky_solve_matches_numpy(self):
+        rng = np.random.default_rng(1)
+        for m, k in ((12, 8), (12, 6), (3, 1)):
+            A = rng.normal(size=(m, m))
+            S = A @ A.T + 0.1 * np.eye(m)
+            B = rng.normal(size=(m, k))
+            np.testing.assert_allclose(kk._solve_spd(S, B), np.linalg.solve(S, B), rtol=1e-9, atol=1e-10)
+
+    def test_covariance_steps_match_the_dense_equations(self):
+        """Eq. 4.18 and 4.24-4.27 for one axis, written with numpy's dense matrices."""
+        kf = make()
+        rng = np.random.default_rng(2)
+        A = rng.normal(size=(8, 8))
+        P0 = A @ A.T + np.eye(8)
+        q = rng.uniform(0.01, 1.0, 8)
+        P = np.empty((8, 8))
+        kk._predict_covariance(kf.F, P0, q, P)
+        np.testing.assert_allclose(P, kf.F @ P0 @ kf.F.T + np.diag(q), rtol=1e-12)
+        H, r = kf.H[0], rng.uniform(0.01, 1.0, 12)
+        KT = np.empty((12, 8))
+        Pc = P.copy()
+        kk._correct_covariance(H, r, Pc, KT)
+        K = P @ H.T @ np.linalg.inv(H @ P @ H.T + np.diag(r))
+        np.testing.assert_allclose(KT, K.T, rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(Pc, (np.eye(8) - K @ H) @ P, rtol=1e-9, atol=1e-12)
+        np.testing.assert_array_equal(Pc, Pc.T)
+
+
+class NoiseGainTest(unittest.TestCase):
+    def test_matches_the_vector_probability(self):
+        params = ContactProbabilityParams(mu_c0=0.1, sigma_s1=0.08)
+        rng = np.random.default_rng(3)
+        for _ in range(50):
+            s, phase = rng.integers(0, 2, 4).astype(float), rng.uniform(0, 1, 4)
+            xi = noise_gains(np.concatenate([s, phase]), pack_params(params), 120.0)
+            np.testing.assert_allclose(xi, 1.0 + 120.0 * (1.0 - contact_probability(s, phase, params)), atol=1e-9)
+
+    def test_no_phase_and_non_finite_entries(self):
+        schedule = np.array([0.3, 2.0, np.nan, 1.0, -1.0, -1.0, 0.5, np.inf])
+        xi = noise_gains(schedule, pack_params(ContactProbabilityParams()), 10.0)
+        np.testing.assert_allclose(xi, [1.0 + 10.0 * 0.7, 1.0, 1.0, 1.0])
+
+
+class OutputsTest(unittest.TestCase):
+    def test_estimate_layout_against_drake_and_the_state(self):
+        kf = make(output_lead_s=0.01)
+        state = kf.initial_state()
+        for s in drive_straight(ROBOT, speed=1.0, duration=0.2, ramp_s=0.1, yaw=0.3).samples:
+            state = kf.step(state, s)
+        est = kf.estimate(state)
+        self.assertGreater(abs(est[RPY][2]), 0.1)  # the robot has turned: the angles mean something
+        np.testing.assert_allclose(est[RPY], RollPitchYaw(RotationMatrix(Quaternion(est[QUATERNION]))).vector(),
+                                   atol=1e-12)
+        np.testing.assert_allclose(est[POSITION], state.x[0] + 0.01 * state.x[1], atol=1e-15)
+        np.testing.assert_allclose(est[VELOCITY], state.x[1], atol=0.0)
+        np.testing.assert_allclose(est[CONTACT_POINTS], (state.x[4:8] + state.x[2]).ravel(), atol=1e-15)
+
+
+class PoisonedStateTest(unittest.TestCase):
+    def test_a_non_finite_result_keeps_the_state_and_counts(self):
+        """A prediction that overflows is not taken: x and P stay, `non_finite` counts one, no gain."""
+        samples = drive_straight(ROBOT, speed=0.5, duration=0.2, ramp_s=0.1).samples
+        for variant in ("wheel_aware", "baseline"):
+            kf = make(variant)
+            state = kf.initial_state()
+            for s in samples[:-1]:
+                state = kf.step(state, s)
+            vec = state.vec.copy()
+            vec[0] = vec[3] = 1.797e308  # x[0, 0] and x[1, 0]: the next p = p + dt v overflows
+            state = FilterState(vec, kf.model.n, kf.model.m)
+            after = kf.step(state, samples[-1])
+            self.assertEqual(after.rejected, (1, 0, 0), variant)
+            np.testing.assert_array_equal(after.x, state.x)
+            np.testing.assert_array_equal(after.P, state.P)
+            self.assertIsNone(after.gain)
+            self.assertIsNone(after.gain_xi)
+            self.assertTrue(after.initialized)
+            self.assertTrue(np.isfinite(kf.estimate(after)[QUATERNION]).all())
+            self.assertFalse(after.vec.flags.writeable)  # a value: never written after the step
+            self.assertTrue(math.isfinite(kf.diagnostics(after)[3]))
+
+
+if __name__ == "__main__":
+    unittest.main()
