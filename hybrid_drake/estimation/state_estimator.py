@@ -15,10 +15,13 @@ Output ports (state outputs, written by the update, so no direct feedthrough):
   fault (1): 0, or 1 + the index into FAULT_CAUSES once `max_consecutive_rejections` samples in a
     row were rejected (stays set: the arbiter latches it anyway).
 
-State: discrete only, written by a periodic discrete update at rate_hz: the filter's state vector
-(kalman.FilterState's layout), the two published vectors, the fault's run of rejections and code,
-and a histogram of the update's own time (`timing_ms`). Nothing mutable lives on the system. The
-update is two kernel calls (kalman_kernels.py) that write the new state in place.
+State: discrete vectors only, written by a periodic unrestricted update at rate_hz: the filter's
+state vector (kalman.FilterState's layout), the two published vectors, the fault's run of
+rejections and code, and a histogram of the update's own time (`timing_ms`). Nothing mutable lives
+on the system. The update is two kernel calls (kalman_kernels.py) that write the new state in
+place. Unrestricted, not discrete: Drake applies unrestricted updates before the discrete ones of
+the same instant, so a block updating at the estimator's time (stagger 0) reads this tick's
+estimate, not the last one (test_controller_contract's latency tests).
 """
 
 from __future__ import annotations
@@ -27,7 +30,7 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
-from pydrake.systems.framework import Context, DiagramBuilder, DiscreteValues, LeafSystem, OutputPort
+from pydrake.systems.framework import Context, DiagramBuilder, LeafSystem, OutputPort, State
 
 from hybrid_drake.config.estimator_config import EstimatorConfig
 from hybrid_drake.estimation.kalman import FilterState, KalmanEstimator
@@ -65,7 +68,7 @@ class StateEstimator(LeafSystem):
         self._fault_index = self.DeclareDiscreteState(1)  # fault code
         self._timing_index = self.DeclareDiscreteState(TIMING.empty())
         self._max_rejections = config.max_consecutive_rejections
-        self.DeclarePeriodicDiscreteUpdateEvent(1.0 / rate_hz, offset_s, self._update)
+        self.DeclarePeriodicUnrestrictedUpdateEvent(1.0 / rate_hz, offset_s, self._update)
         self.DeclareStateOutputPort("estimated_state", self._estimate_index)
         self.DeclareStateOutputPort("estimator_diagnostics", self._diagnostics_index)
         self.DeclareStateOutputPort("fault", self._fault_index)
@@ -75,8 +78,9 @@ class StateEstimator(LeafSystem):
         m = self._kf.model
         return FilterState(context.get_discrete_state(self._filter_index).get_value().copy(), m.n, m.m)
 
-    def _update(self, context: Context, state: DiscreteValues) -> None:
+    def _update(self, context: Context, full_state: State) -> None:
         start = time.perf_counter()
+        state = full_state.get_mutable_discrete_state()  # starts as the Context's
         sensors = [port.Eval(context) for port in self._inputs]
         schedule = self._schedule.Eval(context) if self._schedule.HasValue(context) else DEFAULT_SCHEDULE
         diagnostics = state.get_mutable_value(self._diagnostics_index)
