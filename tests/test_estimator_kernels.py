@@ -112,3 +112,32 @@ class PoisonedStateTest(unittest.TestCase):
 
 if __name__ == "__main__":
     unittest.main()
+
+
+class LeafSystemStateTest(unittest.TestCase):
+    def test_context_state_is_the_python_filter_step_for_step(self):
+        """The LeafSystem's in-place update of its discrete state gives the same bits as `step`."""
+        from pydrake.systems.analysis import Simulator
+        from pydrake.systems.framework import DiagramBuilder
+        from pydrake.systems.primitives import ConstantVectorSource
+
+        from hybrid_drake.estimation.state_estimator import add_estimators
+        from hybrid_drake.model.robot_interface import ROBOT_OUTPUTS
+
+        s = drive_straight(ROBOT, speed=0.5, duration=0.05, ramp_s=0.02).samples[-1]
+        builder = DiagramBuilder()
+        sensors = {k: builder.AddSystem(ConstantVectorSource(getattr(s, k))).get_output_port() for k in ROBOT_OUTPUTS}
+        schedule = builder.AddSystem(ConstantVectorSource(np.array([1, 0, 0, 1, 0.3, 0.6, 0.6, 0.3]))).get_output_port()
+        est = add_estimators(builder, ROBOT, EstimatorConfig(), sensors, schedule, shadow=False).selected
+        simulator = Simulator(builder.Build())
+        simulator.AdvanceTo(0.02)  # ticks at 0, 2, ..., 18 ms
+        context = est.GetMyContextFromRoot(simulator.get_context())
+        kf = make()
+        state = kf.initial_state()
+        sample = type(s)(**{**vars(s), "contact_schedule": np.array([1, 0, 0, 1, 0.3, 0.6, 0.6, 0.3])})
+        for _ in range(10):
+            state = kf.step(state, sample)
+        self.assertEqual(est.filter_state(context).rejected, state.rejected)
+        np.testing.assert_array_equal(est.filter_state(context).vec, state.vec)
+        np.testing.assert_array_equal(est.GetOutputPort("estimated_state").Eval(context), kf.estimate(state))
+        self.assertEqual(state.rejected, (0, 9, 0))  # constant sources: every IMU sample after the first repeats

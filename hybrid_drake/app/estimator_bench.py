@@ -18,7 +18,7 @@ from hybrid_drake.estimation.kalman import KalmanEstimator, SensorSample
 from hybrid_drake.model.robot_interface import ROBOT_OUTPUTS
 from hybrid_drake.model.robot_model import RobotModel
 
-TARGET_P50_MS = 0.1
+TARGET_P50_MS = 0.08  # issue 10: under 0.08 ms a tick in every contact pattern
 
 
 def trot_schedule(t: float, period: float = 0.4) -> np.ndarray:
