@@ -1,4 +1,4 @@
-"""The state estimator's Kalman filter (thesis 4.3.3), pure numpy, two measurement models.
+"""The state estimator's Kalman filter (thesis 4.3.3), two measurement models.
 
 One linear KF (prediction Eq. 4.16-4.21, correction Eq. 4.23-4.27) whose state layout,
 measurement vector and noise live in a small measurement-model object:
@@ -170,14 +170,6 @@ class WheelAwareModel:
         """Z (m, 3): one measurement column per axis of G."""
         return _measure(self.code, self.legs, R, w_B, q, qd, wheel_rate)
 
-    def initial_state(self, Z: np.ndarray) -> np.ndarray:
-        x = np.zeros((self.n, 3))
-        x[0, 2] = -Z[0:4, 2].mean()  # contact points on the ground, G's origin under the body
-        x[4:8] = x[0] + Z[0:4]
-        return x
-
-    def contact_points(self, x: np.ndarray) -> np.ndarray:
-        return (x[4:8] + x[2]).ravel()
 
 
 class WheelCentreModel:
@@ -210,14 +202,6 @@ class WheelCentreModel:
         """Z (m, 3); rows 8:12 are 0: the feet on the ground."""
         return _measure(self.code, self.legs, R, w_B, q, qd, wheel_rate)
 
-    def initial_state(self, Z: np.ndarray) -> np.ndarray:
-        x = np.zeros((self.n, 3))
-        x[0, 2] = -Z[0:4, 2].mean()
-        x[2:6] = x[0] + Z[0:4]
-        return x
-
-    def contact_points(self, x: np.ndarray) -> np.ndarray:
-        return x[2:6].ravel()
 
 
 MODELS = {"wheel_aware": WheelAwareModel, "baseline": WheelCentreModel}
@@ -240,6 +224,8 @@ class KalmanEstimator:
         self.model = MODELS[config.variant](geom, config)
         self.dt = 1.0 / rate_hz
         m, dt = self.model, self.dt
+        # The kernels' layout: the contact rows are the last four of x, measurement row j is leg j % 4.
+        assert m.contact_rows == slice(m.n - 4, m.n) and (m.r_leg == np.arange(m.m) % 4).all()
         self.F = np.eye(m.n)  # Eq. 4.19, per axis
         for i, j in m.pairs:
             self.F[i, j] = dt
