@@ -10,6 +10,7 @@ PD sees so that, at the sample, the torque is the commanded one:
 It reads the joint state the way the drive's own encoder does (the plant's state), every plant
 step. SAP applies the PD implicitly at the next state, which adds Kp dt of damping and Kd dt of
 apparent inertia to each joint: small next to the joints' own (documented in the README).
+The output is one kernel call (`rescale_desired_into`) per plant step.
 """
 
 from __future__ import annotations

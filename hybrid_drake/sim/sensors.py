@@ -5,6 +5,8 @@ gyroscope (C++), the encoders read joint positions and velocities from the plant
 Noise is seeded from the scenario and drawn from a counter in the Context, so a run is
 reproducible and a Simulator can be re-initialised. The error figures are the scenario's
 `sensors:` section (config/sensors_config.py), passed in by sim/plant.py add_sensors.
+The per-tick arithmetic is kernels (hybrid_drake/jit.py) writing into the update's state; what is
+left in Python is Drake's port reads (and, for the IMU, the pose's quaternion).
 """
 
 from __future__ import annotations
