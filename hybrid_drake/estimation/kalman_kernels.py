@@ -107,6 +107,16 @@ def _solve_spd(S: np.ndarray, B: np.ndarray) -> np.ndarray:
 
 
 @kernel
+def _same(A: np.ndarray, B: np.ndarray) -> bool:
+    """A and B equal entry for entry (same shape)."""
+    a, b = A.ravel(), B.ravel()
+    for i in range(a.shape[0]):
+        if a[i] != b[i]:
+            return False
+    return True
+
+
+@kernel
 def _all_finite(a: np.ndarray) -> bool:
     for v in a.ravel():
         if not math.isfinite(v):
@@ -215,8 +225,16 @@ def filter_step(cfg: np.ndarray, F: np.ndarray, H: np.ndarray, q_dt: np.ndarray,
         q_proc = q_dt.copy()  # Eq. 4.21: the contact rows' process noise scaled by xi
         for i in range(4):
             q_proc[cs + i] *= xi[i]
+        # The axes share F, Q and R (and, but for the baseline's foot height on z, H): an axis whose
+        # prior P is bit for bit the previous axis's gets that axis's results, the same bits.
+        shared = np.zeros(3, dtype=np.bool_)
+        for a in range(1, 3):
+            shared[a] = _same(P0[a], P0[a - 1])
         for a in range(3):
-            _predict_covariance(F, P0[a], q_proc, P[a])
+            if shared[a]:
+                P[a] = P[a - 1]
+            else:
+                _predict_covariance(F, P0[a], q_proc, P[a])
         post[om + M_HAS_GAIN_XI] = 0.0
         post[om + M_HAS_GAIN] = 0.0
         if measured:
@@ -225,7 +243,11 @@ def filter_step(cfg: np.ndarray, F: np.ndarray, H: np.ndarray, q_dt: np.ndarray,
             for j in range(m):
                 r_diag[j] = r_base[j] * xi[j % 4]
             for a in range(3):
-                _correct_covariance(H[a], r_diag, P[a], KT[a])
+                if shared[a] and _same(H[a], H[a - 1]):
+                    P[a] = P[a - 1]
+                    KT[a] = KT[a - 1]
+                else:
+                    _correct_covariance(H[a], r_diag, P[a], KT[a])
             _update_mean(x, KT, H, Z)
             post[om + M_HAS_GAIN] = 1.0
             if prior[om + M_HAS_GAIN] != 0.0:  # steady once the gain stops changing
