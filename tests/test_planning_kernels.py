@@ -25,6 +25,7 @@ from hybrid_drake.planning.contact_planner import (
 from hybrid_drake.planning.driving_assistant import assistant_tick
 from hybrid_drake.planning.footstep_kernels import (
     footstep_tick_k,
+    footstep_update_k,
     pack_footstep_config,
     pack_leg_geometry,
     touchdown_points,
@@ -76,6 +77,23 @@ class FootstepKernelTest(unittest.TestCase):
             q = rng.uniform(-1.5, 1.5, 12)
             np.testing.assert_allclose(touchdown_points(legs, self.geom.r, self.geom.b_end, est, q),
                                        measured_feet(self.geom, est, q), atol=1e-14, rtol=0.0)
+
+    def test_update_kernel_takes_the_feet_from_finite_encoders(self):
+        legs, fc, cfg = pack_leg_geometry(self.geom), pack_footstep_config(FootstepConfig()), FootstepConfig()
+        est = initial_estimate()
+        est[2], est[19:31] = 0.3, (self.p_sh - [0.0, 0.0, self.p_sh[0, 2]]).ravel()
+        _, plan = planner_tick(PC, N, 0.3, np.zeros(PLANNER_STATE_SIZE), _command("trot", 0.5, 0.0, 0.0), est, 0.0125,
+                               0.0)
+        vec, state, assist = plan.pack(), np.zeros(footstep_state_size(N)), np.full(16, 0.05)
+        q = np.random.default_rng(7).uniform(-1.0, 1.0, 12)
+        bad = q.copy()
+        bad[4] = np.nan
+        for angles, has_q, feet in ((q, True, measured_feet(self.geom, est, q)), (bad, True, None), (q, False, None)):
+            got = footstep_update_k(fc, self.p_sh, legs, self.geom.r, self.geom.b_end, state, vec, est, assist,
+                                    angles, has_q, N, 0.01, 0.002, np.zeros(3))
+            want = footstep_tick(cfg, self.p_sh, state, vec, est, assist, N, 0.01, 0.002, feet)
+            for g, w in zip(got, want, strict=True):
+                np.testing.assert_allclose(g, w, atol=1e-14, rtol=0.0)
 
     def _run(self, cfg: FootstepConfig, cmd: np.ndarray, behavior: float, jump_target: np.ndarray, seed: int):
         """Planner ticks at 80 Hz, footstep ticks at 500 Hz, an estimate that drives, turns and is

@@ -368,6 +368,19 @@ def footstep_tick_k(fc: np.ndarray, p_sh: np.ndarray, state: np.ndarray, plan: n
     return s, out
 
 
+@kernel
+def footstep_update_k(fc: np.ndarray, p_sh: np.ndarray, legs: np.ndarray, r: float, b_end: float, state: np.ndarray,
+                      plan: np.ndarray, est: np.ndarray, assist: np.ndarray, q: np.ndarray, has_q: bool, n: int,
+                      t: float, dt_tick: float, jump_target: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The FootstepPlanner's update in one call: the measured feet from the encoders q (12) if has_q and
+    every angle is finite (`touchdown_points`), else the estimate's contact points; then `footstep_tick_k`."""
+    finite = has_q
+    for v in q:
+        finite = finite and np.isfinite(v)
+    feet = touchdown_points(legs, r, b_end, est, q) if finite else np.zeros((4, 3))
+    return footstep_tick_k(fc, p_sh, state, plan, est, assist, n, t, dt_tick, feet, finite, jump_target)
+
+
 def warm_up_footstep(fc: np.ndarray, p_sh: np.ndarray, n: int, legs: np.ndarray, r: float, b_end: float) -> None:
     """Compile (or load) the footstep kernels with the signatures of the 500 Hz loop."""
     from hybrid_drake.jit import warm_up
@@ -377,6 +390,5 @@ def warm_up_footstep(fc: np.ndarray, p_sh: np.ndarray, n: int, legs: np.ndarray,
     est, plan = np.zeros(ESTIMATE_SIZE), np.zeros(BodyPlan.size(n))
     state = np.zeros(_S_P_REF + 12 * n)
     state.flags.writeable = False  # as Drake's discrete state get_value() hands it over (one signature)
-    warm_up((touchdown_points, (legs, r, b_end, est, np.zeros(12))),
-            (footstep_tick_k, (fc, p_sh, state, plan, est, np.zeros(16), n, 0.0, 0.002, np.zeros((4, 3)), True,
-                               np.zeros(3))))
+    warm_up((footstep_update_k, (fc, p_sh, legs, r, b_end, state, plan, est, np.zeros(16), np.zeros(12), True, n, 0.0,
+                                 0.002, np.zeros(3))))

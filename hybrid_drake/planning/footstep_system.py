@@ -31,10 +31,9 @@ from hybrid_drake.model.estimated_state import (
 from hybrid_drake.model.kinematics import LegGeometry, touchdown_point
 from hybrid_drake.model.rotations import rotation_rpy
 from hybrid_drake.planning.footstep_kernels import (
-    footstep_tick_k,
+    footstep_update_k,
     pack_footstep_config,
     pack_leg_geometry,
-    touchdown_points,
     warm_up_footstep,
 )
 from hybrid_drake.planning.footstep_planner import (
@@ -144,7 +143,7 @@ class FootstepPlanner(LeafSystem):
       feet_plan (FeetPlan.size(N)): P_ref (R frame), the feet command p, p_dot, p_ddot in G, z_apex.
     State (Context only): stance anchors, lift-off points, landing targets, ground heights, last
     contact, the cached P_ref and the published feet_plan.
-    The tick runs as the kernel footstep_kernels.footstep_tick_k, `footstep_tick`'s arithmetic.
+    The update runs as the kernel footstep_kernels.footstep_update_k: `measured_feet` and `footstep_tick`.
     """
 
     def __init__(self, cfg: FootstepConfig, geom: LegGeometry, horizon_steps: int, rate_hz: float,
@@ -153,9 +152,9 @@ class FootstepPlanner(LeafSystem):
         self._cfg, self._n, self._dt = cfg, int(horizon_steps), 1.0 / rate_hz
         self._jump_target = np.zeros(3) if jump_target is None else np.array(jump_target, dtype=float)
         self._p_sh, self._geom = np.ascontiguousarray(shoulders(geom), dtype=float), geom
-        # The kernels' arguments, packed once (issue 10): config, leg geometry, an unused feet array.
+        # The kernels' arguments, packed once (issue 10): config, leg geometry, encoders when unconnected.
         self._fc, self._legs = pack_footstep_config(cfg), pack_leg_geometry(geom)
-        self._r, self._b_end, self._no_feet = float(geom.r), float(geom.b_end), np.zeros((4, 3))
+        self._r, self._b_end, self._no_q = float(geom.r), float(geom.b_end), np.zeros(12)
         warm_up_footstep(self._fc, self._p_sh, self._n, self._legs, self._r, self._b_end)
         self._default_assist = np.concatenate([np.full(4, cfg.swing_height), np.zeros(12)])
         self._plan = self.DeclareVectorInputPort("body_plan", BodyPlan.size(self._n))
@@ -170,13 +169,10 @@ class FootstepPlanner(LeafSystem):
     def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
         assist = self._assist.Eval(context) if self._assist.HasValue(context) else self._default_assist
         est = self._est.Eval(context)
-        feet, has_feet = self._no_feet, False
-        if self._q_legs.HasValue(context):
-            q = self._q_legs.Eval(context)
-            if np.all(np.isfinite(q)):
-                feet, has_feet = touchdown_points(self._legs, self._r, self._b_end, est, q), True
-        new, out = footstep_tick_k(self._fc, self._p_sh, context.get_discrete_state(self._state).get_value(),
-                                   self._plan.Eval(context), est, assist, self._n, context.get_time(), self._dt, feet,
-                                   has_feet, self._jump_target)
+        has_q = self._q_legs.HasValue(context)
+        q = self._q_legs.Eval(context) if has_q else self._no_q
+        new, out = footstep_update_k(self._fc, self._p_sh, self._legs, self._r, self._b_end,
+                                     context.get_discrete_state(self._state).get_value(), self._plan.Eval(context), est,
+                                     assist, q, has_q, self._n, context.get_time(), self._dt, self._jump_target)
         discrete_state.set_value(self._state, new)
         discrete_state.set_value(self._out, out)
