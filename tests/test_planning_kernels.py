@@ -21,6 +21,7 @@ from hybrid_drake.planning.contact_planner import (
     gait_target,
     initial_gait_state,
     leg_phases,
+    schedule_phase,
 )
 from hybrid_drake.planning.driving_assistant import assistant_tick
 from hybrid_drake.planning.footstep_kernels import (
@@ -47,9 +48,22 @@ from hybrid_drake.planning.input_modifier import (
     modify_k,
     pack_modifier_config,
 )
+from hybrid_drake.planning.plan_ports import BodyPlan
 from hybrid_drake.planning.trajectory_contact_system import PLANNER_STATE_SIZE, planner_tick
-from hybrid_drake.planning.trajectory_kernels import state_trajectory_k
-from hybrid_drake.planning.trajectory_planner import state_trajectory
+from hybrid_drake.planning.trajectory_kernels import (
+    contact_schedule_k,
+    driving_plan_k,
+    pack_track_config,
+    state_trajectory_k,
+)
+from hybrid_drake.planning.trajectory_planner import (
+    compensation,
+    state_command,
+    state_trajectory,
+    update_compensation,
+    update_track,
+    yaw_to_global,
+)
 
 N, ATOL = 10, 1e-11
 PC = PlannerConfig()
@@ -175,6 +189,64 @@ class GaitAndTrajectoryKernelTest(unittest.TestCase):
             args = (rng.normal(0, 0.3, 3), rng.normal(0, 1, 3), rng.normal(0, 0.2, 3), rng.normal(0, 0.2, 3),
                     rng.normal(0, 1, 2), float(rng.uniform(-3, 3)), yaw_rate, 12, 0.035)
             np.testing.assert_allclose(state_trajectory_k(*args), state_trajectory(*args), atol=1e-13, rtol=0.0)
+
+
+    def test_driving_plan_kernel_matches_the_numpy_planner(self):
+        """driving_plan_k against planner_tick's driving-stepping tail written with trajectory_planner.py's
+        and contact_planner.py's numpy functions (as planner_tick was before the kernels)."""
+        rng = np.random.default_rng(8)
+        cfg = PlannerConfig(track_distance=0.05, track_angle=0.05, comp_gain=3.0)
+        gc, pk = pack_gait_config(cfg), pack_track_config(cfg)
+        for i in range(300):
+            target = gait_target(cfg, GAIT_NAMES.index(rng.choice(GAIT_NAMES)), rng.uniform())
+            state = np.zeros(PLANNER_STATE_SIZE)
+            state[0] = float(i % 10 != 0)
+            state[1:7] = rng.normal(0.0, 0.1, 6)
+            state[7:17] = advance_gait(cfg, initial_gait_state(target), target, rng.uniform(0.0, 0.4))
+            new = state.copy()
+            new[1:7] += rng.normal(0.0, 0.01, 6)
+            c = ModifiedCommand(rng.normal(0.0, 0.5, MODIFIED_COMMAND_SIZE))
+            est = rng.normal(0.0, 0.3, 31)
+            low, low_rate = -rng.uniform(0.0, 0.05), rng.normal()
+            settling, n = bool(i % 3 == 0), int(rng.integers(4, 16))
+            got_state, got = driving_plan_k(pk, gc, state, new, c[:], est, target, 0.3, low, low_rate, n, 0.0125,
+                                            0.5, settling, 0.0)
+            want_state, want = _reference_driving_plan(cfg, state, new, c, est, target, 0.3, low, low_rate, n,
+                                                       0.0125, 0.5, settling)
+            np.testing.assert_allclose(got_state, want_state, atol=1e-13, rtol=0.0)
+            np.testing.assert_allclose(got, want.pack(), atol=1e-13, rtol=0.0)
+            np.testing.assert_array_equal(contact_schedule_k(got, n), np.concatenate(
+                [want.contact, schedule_phase(want.contact, want.phase, want.swing_s)]))
+
+
+def _reference_driving_plan(cfg, state, new, c, est, target, height, low, low_rate, n, dt_tick, t, settling):
+    new = new.copy()
+    heading = float(new[3])
+    rpy_off = np.array([c.roll_off, c.pitch_off, c.yaw_off])
+    v_step_y, v_drive_y = np.array([c.v_step_x, c.v_step_y]), np.array([c.v_drive_x, c.v_drive_y])
+    if state[0] >= 0.5:
+        v_g = yaw_to_global(v_step_y, heading) + yaw_to_global(v_drive_y, heading)
+        new[1:3], new[3] = update_track(cfg, state[1:3], heading, v_g[:2], c.v_yaw, est[0:2], est[12], c.yaw_off,
+                                        dt_tick)
+        heading = float(new[3])
+        new[4:6] = update_compensation(cfg, state[4:6], rpy_off[:2], est[10:12], dt_tick)
+    contact, sub, stance_s, swing_s = leg_phases(new[7:17])
+    if contact.any() and state[0] >= 0.5 and (not settling or abs(est[5]) < 0.3):
+        new[6] = np.mean(est[19:31].reshape(4, 3)[contact > 0.5, 2])
+    s_ref, dt = contact_trajectory(cfg, new[7:17], target, n)
+    v_step, v_drive = yaw_to_global(v_step_y, heading), yaw_to_global(v_drive_y, heading)
+    a_step = yaw_to_global(np.array([c.a_step_x, c.a_step_y]), heading)
+    a_drive = yaw_to_global(np.array([c.a_drive_x, c.a_drive_y]), heading)
+    theta_pose = rpy_off + np.array([0.0, 0.0, heading])
+    p_pose = np.array([*new[1:3], new[6] + height + c.height_off + low])
+    p_dot_pose = np.array([0.0, 0.0, c.height_rate + low_rate])
+    rpy_rate = np.array([c.roll_rate, c.pitch_rate, c.yaw_off_rate])
+    x_ref = state_trajectory(theta_pose + compensation(cfg, new[4:6], v_step + v_drive), p_pose, rpy_rate, p_dot_pose,
+                             v_step_y + v_drive_y, heading, c.v_yaw, n, dt)
+    theta_dot, p_dot = rpy_rate + np.array([0.0, 0.0, c.v_yaw]), p_dot_pose + v_step + v_drive
+    x_cmd = state_command(theta_pose, p_pose, theta_dot, p_dot, c.a_yaw, a_step + a_drive, dt)
+    return new, BodyPlan(x_ref, s_ref, dt, x_cmd, v_drive, a_drive, v_step, a_step, contact, sub, stance_s, swing_s,
+                         0.0, t)
 
 
 class AssistantAndModifierKernelTest(unittest.TestCase):

@@ -24,12 +24,10 @@ from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
 from hybrid_drake.config.jump_config import JumpConfig
 from hybrid_drake.config.locomotion_config import PlannerConfig
 from hybrid_drake.model.estimated_state import ESTIMATE_SIZE, EstimatedState, initial_estimate
-from hybrid_drake.planning.contact_planner import GAIT_STATE_SIZE, initial_gait_state, schedule_phase
+from hybrid_drake.planning.contact_planner import GAIT_STATE_SIZE, initial_gait_state
 from hybrid_drake.planning.gait_kernels import (
     advance_gait_k,
-    contact_trajectory_k,
     gait_target_k,
-    leg_phases_k,
     pack_gait_config,
     pack_gaits,
     warm_up_gait,
@@ -37,14 +35,13 @@ from hybrid_drake.planning.gait_kernels import (
 from hybrid_drake.planning.input_modifier import MODIFIED_COMMAND_SIZE, ModifiedCommand
 from hybrid_drake.planning.jump_planner import GRAVITY, acceleration_target, jump_plan, landing_plan
 from hybrid_drake.planning.plan_ports import BodyPlan
-from hybrid_drake.planning.trajectory_kernels import state_trajectory_k
-from hybrid_drake.planning.trajectory_planner import (
-    compensation,
-    state_command,
-    update_compensation,
-    update_track,
-    yaw_to_global,
+from hybrid_drake.planning.trajectory_kernels import (
+    contact_schedule_k,
+    driving_plan_k,
+    pack_track_config,
+    warm_up_planner,
 )
+from hybrid_drake.planning.trajectory_planner import yaw_to_global
 
 _STARTED, _TRACK, _HEADING, _INTEGRAL, _GROUND, _GAIT = 0, slice(1, 3), 3, slice(4, 6), 6, slice(7, 17)
 _J_PHASE, _J_T0, _J_SEEN, _J_H, _J_HCMD, _J_YAW, _J_VZ = 17, 18, 19, 20, 21, 22, 23
@@ -100,9 +97,25 @@ def _lowering(jcfg: JumpConfig, state: np.ndarray, t: float) -> tuple[float, flo
 def planner_tick(cfg: PlannerConfig, n: int, default_height: float, state: np.ndarray, command: np.ndarray,
                  estimate: np.ndarray, dt_tick: float, t: float,
                  assistant_gait: np.ndarray | None = None, jcfg: JumpConfig | None = None,
-                 jump_request: np.ndarray | None = None,
-                 packed: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[np.ndarray, BodyPlan]:
-    """One tick at time t: (new planner state, BodyPlan) from the previous state, the modified
+                 jump_request: np.ndarray | None = None) -> tuple[np.ndarray, BodyPlan]:
+    """`planner_tick_packed` with the plan as a BodyPlan."""
+    new, plan = planner_tick_packed(cfg, n, default_height, state, command, estimate, dt_tick, t, assistant_gait, jcfg,
+                                    jump_request)
+    return new, BodyPlan.unpack(plan, n)
+
+
+def pack_planner_config(cfg: PlannerConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """planner_tick_packed's `packed`: the gait config, the gait table and the track config as kernel arrays."""
+    return pack_gait_config(cfg), pack_gaits(), pack_track_config(cfg)
+
+
+def planner_tick_packed(cfg: PlannerConfig, n: int, default_height: float, state: np.ndarray, command: np.ndarray,
+                        estimate: np.ndarray, dt_tick: float, t: float,
+                        assistant_gait: np.ndarray | None = None, jcfg: JumpConfig | None = None,
+                        jump_request: np.ndarray | None = None,
+                        packed: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+                        ) -> tuple[np.ndarray, np.ndarray]:
+    """One tick at time t: (new planner state, packed BodyPlan) from the previous state, the modified
     command (yaw frame) and the estimate. The first tick starts the track at the estimate.
     assistant_gait (5, optional): the driving assistant's period T and stance fractions (Eq. 5.39, 5.40),
     which replace the gait's own; the phase stays continuous (advance_gait changes its rate only).
@@ -111,10 +124,11 @@ def planner_tick(cfg: PlannerConfig, n: int, default_height: float, state: np.nd
 
     Non-finite command entries count as zero (the arbiter handles the fault); nothing non-finite
     is produced from finite state and estimate.
-    packed: (pack_gait_config(cfg), pack_gaits()) for the gait kernels (gait_kernels.py: the arithmetic
-    of contact_planner.py), packed once by the LeafSystem; None packs them here.
+    packed: `pack_planner_config(cfg)` for the kernels (gait_kernels.py, trajectory_kernels.py: the
+    arithmetic of contact_planner.py and trajectory_planner.py), packed once by the LeafSystem; None packs
+    them here.
     """
-    gc, gaits = (pack_gait_config(cfg), pack_gaits()) if packed is None else packed
+    gc, gaits, pk = pack_planner_config(cfg) if packed is None else packed
     c = ModifiedCommand(np.nan_to_num(command))
     est = EstimatedState(estimate)
     jcfg = JumpConfig() if jcfg is None else jcfg
@@ -138,8 +152,6 @@ def planner_tick(cfg: PlannerConfig, n: int, default_height: float, state: np.nd
             and assistant_gait[0] > 0.0):
         target[8], target[4:8] = assistant_gait[0], np.clip(assistant_gait[1:5], 0.0, 1.0)
     p_est, yaw_est = np.array([est.x, est.y]), float(est.yaw)
-    rpy_off = np.array([c.roll_off, c.pitch_off, c.yaw_off])
-    rpy_rate = np.array([c.roll_rate, c.pitch_rate, c.yaw_off_rate])
     if state[_STARTED] < 0.5:
         new[_STARTED], new[_TRACK], new[_HEADING] = 1.0, p_est, yaw_est - c.yaw_off
         new[_INTEGRAL], new[_GAIT] = 0.0, initial_gait_state(target)
@@ -147,9 +159,9 @@ def planner_tick(cfg: PlannerConfig, n: int, default_height: float, state: np.nd
         new[_J_SEEN] = c.jump_time  # a request made before the start is not replayed
     else:
         new[_GAIT] = advance_gait_k(gc, state[_GAIT], target, dt_tick)
-    v_step_y, v_drive_y = np.array([c.v_step_x, c.v_step_y]), np.array([c.v_drive_x, c.v_drive_y])
     heading = float(new[_HEADING])
     if j_phase in (_JUMP, _LAND):
+        v_drive_y = np.array([c.v_drive_x, c.v_drive_y])
         v_drive, a_drive = yaw_to_global(v_drive_y, heading), yaw_to_global(np.array([c.a_drive_x, c.a_drive_y]),
                                                                             heading)
         if j_phase == _JUMP:
@@ -158,39 +170,10 @@ def planner_tick(cfg: PlannerConfig, n: int, default_height: float, state: np.nd
         else:
             plan = landing_plan(jcfg, n, estimate, t - new[_J_T0], float(new[_J_YAW]), v_drive, a_drive, t)
         new[_TRACK] = p_est  # the track follows the estimate through the flight (Eq. 5.20 plans from it)
-        return new, plan
-    if state[_STARTED] >= 0.5:
-        v_g = yaw_to_global(v_step_y, heading) + yaw_to_global(v_drive_y, heading)
-        new[_TRACK], new[_HEADING] = update_track(cfg, state[_TRACK], heading, v_g[:2], c.v_yaw, p_est, yaw_est,
-                                                  c.yaw_off, dt_tick)
-        heading = float(new[_HEADING])
-        new[_INTEGRAL] = update_compensation(cfg, state[_INTEGRAL], rpy_off[:2], np.array([est.roll, est.pitch]),
-                                             dt_tick)
-    contact, sub, stance_s, swing_s = leg_phases_k(new[_GAIT])
-    cps = estimate[19:31].reshape(4, 3)
-    # Flat ground under the rolling wheels; not while settling from a flight with the wheels maybe
-    # still in the air (falling faster than 0.3 m/s).
-    landed = j_phase != _SETTLE or abs(float(est.vz)) < 0.3
-    if contact.any() and state[_STARTED] >= 0.5 and landed:
-        new[_GROUND] = float(np.mean(cps[contact > 0.5, 2]))
-
-    s_ref, dt = contact_trajectory_k(gc, new[_GAIT], target, n)
-    v_step, v_drive = yaw_to_global(v_step_y, heading), yaw_to_global(v_drive_y, heading)
-    a_step = yaw_to_global(np.array([c.a_step_x, c.a_step_y]), heading)
-    a_drive = yaw_to_global(np.array([c.a_drive_x, c.a_drive_y]), heading)
-    theta_pose = rpy_off + np.array([0.0, 0.0, heading])  # Eq. 5.3 with theta_def = 0, on the track heading
+        return new, plan.pack()
     low, low_rate = _lowering(jcfg, new, t)  # the jump's lowered default pose (5.1.2)
-    p_pose = np.array([*new[_TRACK], new[_GROUND] + default_height + c.height_off + low])  # Eq. 5.3
-    p_dot_pose = np.array([0.0, 0.0, c.height_rate + low_rate])
-    comp = compensation(cfg, new[_INTEGRAL], v_step + v_drive)
-    x_ref = state_trajectory_k(theta_pose + comp, p_pose, rpy_rate, p_dot_pose, v_step_y + v_drive_y, heading,
-                               float(c.v_yaw), n, dt)
-    theta_dot = rpy_rate + np.array([0.0, 0.0, c.v_yaw])  # Eq. 5.11
-    p_dot = p_dot_pose + v_step + v_drive  # Eq. 5.12
-    x_cmd = state_command(theta_pose, p_pose, theta_dot, p_dot, c.a_yaw, a_step + a_drive, dt)
-    plan = BodyPlan(x_ref, s_ref, dt, x_cmd, v_drive, a_drive, v_step, a_step, contact, sub, stance_s, swing_s,
-                    1.0 if jumping else 0.0, float(t))
-    return new, plan
+    return driving_plan_k(pk, gc, state, new, c[:], estimate, target, default_height, float(low), float(low_rate), n,
+                          dt_tick, float(t), j_phase == _SETTLE, 1.0 if jumping else 0.0)
 
 
 class TrajectoryContactPlanner(LeafSystem):
@@ -217,17 +200,19 @@ class TrajectoryContactPlanner(LeafSystem):
         super().__init__()
         self._cfg, self._n, self._h, self._dt = cfg, int(horizon_steps), float(default_height), 1.0 / rate_hz
         self._jump = JumpConfig() if jump is None else jump
-        self._packed = (pack_gait_config(cfg), pack_gaits())  # the gait kernels' arguments, packed once
-        warm_up_gait(*self._packed, self._n)
+        self._packed = pack_planner_config(cfg)  # the kernels' arguments, packed once
+        warm_up_gait(*self._packed[:2], self._n)
+        warm_up_planner(*self._packed, self._n)
         self._cmd = self.DeclareVectorInputPort("modified_command", MODIFIED_COMMAND_SIZE)
         self._est = self.DeclareVectorInputPort("estimated_state", ESTIMATE_SIZE)
         self._assist = self.DeclareVectorInputPort("assistant_gait", 5)
         self._request = self.DeclareVectorInputPort("jump_request", 2)
         self._state = self.DeclareDiscreteState(PLANNER_STATE_SIZE)
         # Until the first tick: a stand plan at the origin (finite, dt > 0), so readers need no special case.
-        _, plan = planner_tick(cfg, self._n, self._h, np.zeros(PLANNER_STATE_SIZE), np.zeros(MODIFIED_COMMAND_SIZE),
-                               initial_estimate(), self._dt, 0.0)
-        self._plan = self.DeclareDiscreteState(plan.pack())
+        _, plan = planner_tick_packed(cfg, self._n, self._h, np.zeros(PLANNER_STATE_SIZE),
+                                      np.zeros(MODIFIED_COMMAND_SIZE), initial_estimate(), self._dt, 0.0,
+                                      packed=self._packed)
+        self._plan = self.DeclareDiscreteState(plan)
         self._schedule = self.DeclareDiscreteState(np.concatenate([np.ones(4), -np.ones(4)]))
         self.DeclarePeriodicDiscreteUpdateEvent(self._dt, offset_s, self._update)
         self.DeclareStateOutputPort("body_plan", self._plan)
@@ -237,11 +222,9 @@ class TrajectoryContactPlanner(LeafSystem):
         prev = context.get_discrete_state(self._state).get_value()
         assist = self._assist.Eval(context) if self._assist.HasValue(context) else None
         request = self._request.Eval(context) if self._request.HasValue(context) else None
-        new, plan = planner_tick(self._cfg, self._n, self._h, prev, self._cmd.Eval(context),
-                                 self._est.Eval(context), self._dt, context.get_time(), assist, self._jump, request,
-                                 self._packed)
+        new, plan = planner_tick_packed(self._cfg, self._n, self._h, prev, self._cmd.Eval(context),
+                                        self._est.Eval(context), self._dt, context.get_time(), assist, self._jump,
+                                        request, self._packed)
         discrete_state.set_value(self._state, new)
-        discrete_state.set_value(self._plan, plan.pack())
-        discrete_state.set_value(self._schedule,
-                                 np.concatenate([plan.contact, schedule_phase(plan.contact, plan.phase,
-                                                                              plan.swing_s)]))
+        discrete_state.set_value(self._plan, plan)
+        discrete_state.set_value(self._schedule, contact_schedule_k(plan, self._n))
