@@ -1,7 +1,8 @@
 """The trajectory planner's driving-stepping plan (thesis 5.1.2, Eq. 5.9-5.15) as compiled kernels
-(hybrid_drake/jit.py, issue 10): the arithmetic of trajectory_planner.py and of the driving-stepping
-part of trajectory_contact_system.planner_tick, which stay the reference the tests hold these to
-(tests/test_planning_kernels.py). PlannerConfig's values packed once by `pack_track_config`."""
+(hybrid_drake/jit.py, issue 10), which trajectory_contact_system.planner_tick calls: the arithmetic of
+trajectory_planner.py's numpy functions, the reference the tests hold these to (tests/
+test_planning_kernels.py rebuilds planner_tick's driving-stepping part from them). PlannerConfig's
+values packed once by `pack_track_config`."""
 
 from __future__ import annotations
 
