@@ -83,37 +83,45 @@ class RobotFiguresTest(unittest.TestCase):
         np.testing.assert_array_equal(np.sign(self.robot.leg_geometry.l1), [-1, 1, -1, 1])
 
 
-def tire_ground_contact(robot: RobotModel, q_leg: np.ndarray, depth: float):
-    """Places the robot so Eq. 4.4's touch-down point of every leg sits `depth` below z = 0 and
-    returns, per leg, (penetration depth, contact point) that Drake computes for the tire."""
-    diagram, plant, scene_graph = build_scene(robot)
-    context = diagram.CreateDefaultContext()
-    pc = plant.GetMyMutableContextFromRoot(context)
-    q = np.tile(q_leg, (4, 1))
-    q[[0, 2], 0] *= -1  # mirror the abad roll on the right legs so every wheel tilts alike
-    p_cp = kinematics.touchdown_point(robot.leg_geometry, q) + robot.leg_geometry.hip_offsets
-    for name, angle in zip(robot.leg_joint_names, q.ravel(), strict=True):
-        plant.GetJointByName(name).set_angle(pc, angle)
-    for name in robot.wheel_joint_names:
-        plant.GetJointByName(name).set_angle(pc, 0.37)  # an arbitrary spin
-    # Body level; per leg the height differs with roll, so test legs one at a time.
-    results = []
-    ground = plant.GetCollisionGeometriesForBody(plant.GetBodyByName("ground"))[0]
-    for leg in range(4):
-        z = -p_cp[leg, 2] - depth
-        plant.SetFreeBodyPose(pc, plant.GetBodyByName("body"), RigidTransform([0.0, 0.0, z]))
-        query = scene_graph.get_query_output_port().Eval(scene_graph.GetMyContextFromRoot(context))
-        wheel = plant.GetBodyByName(f"{robot.legs[leg]}_wheel_link")
-        tire = plant.GetCollisionGeometriesForBody(wheel)[0]
-        pairs = [pp for pp in query.ComputePointPairPenetration()
-                 if {tire, ground} == {pp.id_A, pp.id_B}]
-        if not pairs:
-            results.append((0.0, None, p_cp[leg] + [0.0, 0.0, z]))
-            continue
-        pp = pairs[0]
-        mid = 0.5 * (pp.p_WCa + pp.p_WCb)
-        results.append((pp.depth, mid, p_cp[leg] + [0.0, 0.0, z]))
-    return results
+class TireScene:
+    """The scene built once, for placing the robot and asking Drake where its tires touch the ground."""
+
+    def __init__(self, robot: RobotModel):
+        self.robot = robot
+        self.diagram, self.plant, self.scene_graph = build_scene(robot)
+        self.context = self.diagram.CreateDefaultContext()
+        self.ground = self.plant.GetCollisionGeometriesForBody(self.plant.GetBodyByName("ground"))[0]
+
+    def contact(self, q_leg: np.ndarray, depth: float, spin: float = 0.37):
+        """Places the robot so Eq. 4.4's touch-down point of every leg sits `depth` below z = 0, each
+        wheel turned by `spin`, and returns per leg (penetration depth, contact point, Eq. 4.4's
+        point) of the tire's deepest geometry (its lowest point) with the ground."""
+        robot, plant = self.robot, self.plant
+        pc = plant.GetMyMutableContextFromRoot(self.context)
+        q = np.tile(q_leg, (4, 1))
+        q[[0, 2], 0] *= -1  # mirror the abad roll on the right legs so every wheel tilts alike
+        p_cp = kinematics.touchdown_point(robot.leg_geometry, q) + robot.leg_geometry.hip_offsets
+        for name, angle in zip(robot.leg_joint_names, q.ravel(), strict=True):
+            plant.GetJointByName(name).set_angle(pc, angle)
+        for name in robot.wheel_joint_names:
+            plant.GetJointByName(name).set_angle(pc, spin)
+        # Body level; per leg the height differs with roll, so test legs one at a time.
+        results = []
+        for leg in range(4):
+            z = -p_cp[leg, 2] - depth
+            plant.SetFreeBodyPose(pc, plant.GetBodyByName("body"), RigidTransform([0.0, 0.0, z]))
+            query = self.scene_graph.get_query_output_port().Eval(self.scene_graph.GetMyContextFromRoot(self.context))
+            wheel = plant.GetBodyByName(f"{robot.legs[leg]}_wheel_link")
+            tire = set(plant.GetCollisionGeometriesForBody(wheel))
+            pairs = [pp for pp in query.ComputePointPairPenetration()
+                     if self.ground in (pp.id_A, pp.id_B) and tire & {pp.id_A, pp.id_B}]
+            expected = p_cp[leg] + [0.0, 0.0, z]
+            if not pairs:
+                results.append((0.0, None, expected))
+                continue
+            pp = max(pairs, key=lambda pp: pp.depth)
+            results.append((pp.depth, 0.5 * (pp.p_WCa + pp.p_WCb), expected))
+        return results
 
 
 def load_generator(robot: RobotModel):
@@ -144,28 +152,80 @@ class TireSourceTest(unittest.TestCase):
         torus = np.stack([rho * np.cos(u), b * np.sin(v), rho * np.sin(u)], axis=-1).reshape(-1, 3)
         self.assertEqual(tire_of_mesh(torus), (a, b))
 
+    def test_spheroid_error_against_a_brute_force_torus(self):
+        # generate.py's closed-form lowest points against the lowest vertex of a dense torus and of a
+        # dense spheroid, each sampled independently of the formulas.
+        gen = load_generator(RobotModel.load(ROBOT))
+        c = gen.tire_spheroid_axis()
+        r, b = gen.A_END - gen.B_END, gen.B_END
+        u, v = np.meshgrid(np.linspace(-0.3, 0.3, 1201), np.linspace(-np.pi, np.pi, 2001))
+        rho = r + b * np.cos(v)
+        torus = np.stack([rho * np.sin(u), b * np.sin(v), -rho * np.cos(u)], axis=-1).reshape(-1, 3)
+        lat = np.linspace(-np.pi / 2, np.pi / 2, 2001)
+        lon = np.linspace(-0.3, 0.3, 1201)
+        la, lo = np.meshgrid(lat, lon)
+        spheroid = np.stack([gen.A_END * np.cos(la) * np.sin(lo), c * np.sin(la),
+                             -gen.A_END * np.cos(la) * np.cos(lo)], axis=-1).reshape(-1, 3)
+        for tilt in (0.0, 0.3, 0.8):
+            down = np.array([0.0, np.sin(tilt), -np.cos(tilt)])
+            low = [pts[np.argmax(pts @ down)] for pts in (torus, spheroid)]
+            self.assertAlmostEqual(float(np.linalg.norm(low[1] - low[0])), gen.torus_spheroid_error(c, tilt),
+                                   delta=3e-5, msg=f"tilt {tilt}")
+
 
 class TireContactPointTest(unittest.TestCase):
     """The tire collision geometry touches flat ground where Eq. 4.4 puts the contact point."""
 
     DEPTH = 5e-4  # m, push the Eq. 4.4 point this far into the ground and measure
 
+    @classmethod
+    def setUpClass(cls):
+        cls.robot = RobotModel.load(ROBOT)
+        cls.scene = TireScene(cls.robot)
+        q_stance, _ = kinematics.inverse_kinematics(cls.robot.leg_geometry, cls.robot.default_stance())
+        cls.hip, cls.knee = q_stance[1, 1], q_stance[1, 2]
+        lo, hi = cls.robot.leg_position_limits
+        cls.rolls = (lo[1, 0], hi[1, 0])
+
     def test_contact_point_over_the_abad_range(self):
-        robot = RobotModel.load(ROBOT)
-        lo, hi = robot.leg_position_limits
-        worst_depth, worst_xy = 0.0, 0.0
-        for roll in np.linspace(lo[1, 0], hi[1, 0], 9):
-            q_stance, _ = kinematics.inverse_kinematics(robot.leg_geometry, robot.default_stance())
-            q_leg = np.array([roll, q_stance[1, 1], q_stance[1, 2]])
-            for depth, mid, p_expected in tire_ground_contact(robot, q_leg, self.DEPTH):
-                self.assertIsNotNone(mid, f"no tire contact at abad {roll:.2f}")
-                worst_depth = max(worst_depth, abs(depth - self.DEPTH))
-                worst_xy = max(worst_xy, float(np.linalg.norm(mid[:2] - p_expected[:2])))
-        # Polygonal hull of the torus (96 segments): sag a_end (1 - cos(pi / 96)) = 0.03 mm,
-        # along-track offset up to a_end sin(pi / 96) = 1.6 mm. README states the figures.
-        print(f"\ntire vs Eq. 4.4: depth error {worst_depth * 1e3:.3f} mm, contact xy offset {worst_xy * 1e3:.2f} mm")
-        self.assertLess(worst_depth, 1e-4)
-        self.assertLess(worst_xy, 2.5e-3)
+        # 0.01 rad steps over the whole abad range.
+        worst_depth, worst_xy, worst = self.sweep(np.arange(self.rolls[0], self.rolls[1] + 1e-9, 0.01), [0.37])
+        # The spheroid fitted to the torus (generate.py tire_spheroid_axis): over the abad range its
+        # lowest point is at most 0.995 mm from the torus's (0.44 mm in height, 0.95 mm across the
+        # track), the largest at the joint limits. README states the figures. Issue 10: within 1 mm.
+        print(f"\ntire vs Eq. 4.4 over roll: depth error {worst_depth * 1e3:.3f} mm, "
+              f"contact xy offset {worst_xy * 1e3:.3f} mm, distance {worst * 1e3:.3f} mm")
+        self.assertLess(worst_depth, 0.45e-3)
+        self.assertLess(worst, 1e-3)
+
+    def test_contact_point_over_a_wheel_revolution(self):
+        # The spheroid is round about the spin axis: turning the wheel moves neither the lowest point
+        # nor where it touches. Issue 10 asks 0.5 mm over a revolution; the 96-segment convex hull of
+        # the torus erred by 0.03 mm in height and 1.6 mm along the track.
+        spins = np.linspace(0.0, 2 * np.pi, 37)[:-1] + 0.013
+        for roll in (self.rolls[0], -0.4, -0.1, 0.0, 0.23, 0.55, self.rolls[1]):
+            rows = [self.scene.contact(np.array([roll, self.hip, self.knee]), self.DEPTH, s) for s in spins]
+            depth = np.array([[r[0] for r in row] for row in rows])
+            point = np.array([[r[1] for r in row] for row in rows])
+            spread_depth, spread_point = float(np.ptp(depth, axis=0).max()), float(np.ptp(point, axis=0).max())
+            print(f"\nabad {roll:+.2f} over a wheel turn: spread of depth {spread_depth * 1e3:.5f} mm, "
+                  f"of the contact point {spread_point * 1e3:.5f} mm")
+            self.assertLess(spread_depth, 1e-6, f"height moves over a turn at abad {roll:.2f}")
+            self.assertLess(spread_point, 1e-6, f"contact point moves over a turn at abad {roll:.2f}")
+
+    def sweep(self, rolls, spins):
+        """Worst |depth error|, contact xy offset and their hypotenuse from Eq. 4.4 over rolls x spins."""
+        worst_depth, worst_xy, worst = 0.0, 0.0, 0.0
+        for roll in rolls:
+            for spin in spins:
+                for depth, mid, p_expected in self.scene.contact(np.array([roll, self.hip, self.knee]),
+                                                                 self.DEPTH, spin):
+                    self.assertIsNotNone(mid, f"no tire contact at abad {roll:.3f}, wheel {spin:.3f}")
+                    xy = float(np.linalg.norm(mid[:2] - p_expected[:2]))
+                    worst_depth = max(worst_depth, abs(depth - self.DEPTH))
+                    worst_xy = max(worst_xy, xy)
+                    worst = max(worst, float(np.hypot(xy, depth - self.DEPTH)))
+        return worst_depth, worst_xy, worst
 
 
 if __name__ == "__main__":

@@ -20,7 +20,7 @@ from hybrid_drake.config.typed_yaml import ConfigError, load_file
 from hybrid_drake.model.kinematics import LegGeometry
 
 DRAKE_NS = "{http://drake.mit.edu}"
-TIRE_DIGITS = 6  # a_end, b_end read to 1 um: generate.py writes the discs to 0.1 um
+TIRE_DIGITS = 6  # a_end, b_end read to 1 um: generate.py writes the mesh to 0.1 um
 
 
 @dataclass
@@ -68,7 +68,13 @@ class RobotModel:
         folder = robot_dir(name)
         params = load_file(RobotParams, folder / "params.yaml")
         urdf = folder / params.urdf
-        model = pin.buildModelFromUrdf(str(urdf), pin.JointModelFreeFlyer())
+        # Pinocchio needs the kinematics and inertias only; the collision geometry is Drake's (the tire
+        # is a drake:ellipsoid, which urdfdom does not know and would complain about on every load).
+        root = ET.parse(urdf).getroot()
+        for link in root.iter("link"):
+            for collision in link.findall("collision"):
+                link.remove(collision)
+        model = pin.buildModelFromXML(ET.tostring(root, encoding="unicode"), pin.JointModelFreeFlyer())
         _set_armature(model, urdf)
         return cls(name, folder, params, model)
 
@@ -127,7 +133,7 @@ class RobotModel:
 
     @cached_property
     def tire(self) -> tuple[float, float]:
-        """(a_end, b_end) of Figure 4.3, m, from the wheels' collision discs (see `tire_of_discs`):
+        """(a_end, b_end) of Figure 4.3, m, from the wheels' tire torus and collision spheroid (`_tire_of_link`):
         the controller's tire is the one the simulation rolls on."""
         wheel = self.params.joint_suffixes[3]
         root = ET.parse(self.urdf_path).getroot()
@@ -188,43 +194,48 @@ def _set_armature(model: pin.Model, urdf: Path) -> None:
         model.armature[model.joints[jid].idx_v] = float(rotor.get("value")) * float(gear.get("value")) ** 2
 
 
-def tire_of_discs(discs: np.ndarray) -> tuple[float, float]:
-    """(a_end, b_end) of Figure 4.3 from a tire of coaxial discs, rows (offset along the spin axis,
-    radius), each a section of the torus (tube radius b_end around a circle of radius
-    a_end - b_end): a_end the largest radius, b_end the largest offset (the rim edge's disc).
-    Raises ValueError unless every disc lies on that torus to 1 um."""
-    y, rho = discs[:, 0], discs[:, 1]
-    a_end = round(float(rho.max()), TIRE_DIGITS)
-    b_end = round(float(np.abs(y).max()), TIRE_DIGITS)
-    off = np.abs(np.hypot(rho - (a_end - b_end), y) - b_end)
-    if off.max() > 10.0**-TIRE_DIGITS:
-        raise ValueError(f"disc {int(off.argmax())} lies {off.max() * 1e3:.4f} mm off the torus "
-                         f"a_end {a_end}, b_end {b_end}")
+def tire_of_mesh(vertices: np.ndarray) -> tuple[float, float]:
+    """(a_end, b_end) of a tire mesh in its wheel frame (spin axis y): a_end the largest radius
+    about the axis, b_end the half width along it. For the torus of Figure 4.3 (tube radius
+    b_end around a circle of radius a_end - b_end) these are exactly the figure's two radii."""
+    a_end = round(float(np.hypot(vertices[:, 0], vertices[:, 2]).max()), TIRE_DIGITS)
+    b_end = round(float(np.abs(vertices[:, 1]).max()), TIRE_DIGITS)
     return a_end, b_end
 
 
+def _at_wheel_frame(element: ET.Element) -> bool:
+    origin = element.find("origin")
+    return origin is None or all(float(x) == 0.0 for key in ("xyz", "rpy") for x in origin.get(key, "").split())
+
+
 def _tire_of_link(link: ET.Element, urdf: Path) -> tuple[float, float]:
-    """The wheel link's collision cylinders (the tire discs, generate.py `tire_collisions`): each
-    coaxial with the spin axis y, at the wheel frame but for its offset along y."""
+    """The torus of the wheel link's visual mesh (generate.py `wheel_obj`), checked against its
+    collision spheroid (generate.py `tire_collision`): same radius a_end in the wheel plane, half
+    width along the axle between b_end and a_end."""
     name = link.get("name")
-    discs = []
-    for c in link.iter("collision"):
-        cyl = c.find("geometry/cylinder")
-        if cyl is None:
-            raise ConfigError(urdf, f"link {name}", "the tire's collision geometry must be discs (cylinders)")
-        origin = c.find("origin")
-        xyz = [float(x) for x in (origin.get("xyz", "0 0 0") if origin is not None else "0 0 0").split()]
-        rpy = [float(x) for x in (origin.get("rpy", "0 0 0") if origin is not None else "0 0 0").split()]
-        if xyz[0] != 0.0 or xyz[2] != 0.0 or abs(abs(rpy[0]) - np.pi / 2) > 1e-9 or rpy[1:] != [0.0, 0.0]:
-            raise ConfigError(urdf, f"link {name}", "a tire disc must be coaxial with the wheel's spin axis y "
-                                                    "(origin xyz '0 y 0', rpy 'pi/2 0 0')")
-        discs.append((xyz[1], float(cyl.get("radius"))))
-    if len(discs) < 2:
-        raise ConfigError(urdf, f"link {name}", "a wheel link needs its tire: two or more collision discs")
-    try:
-        a_end, b_end = tire_of_discs(np.array(discs))
-    except ValueError as err:
-        raise ConfigError(urdf, f"link {name}", f"the tire discs are not one torus: {err}") from None
+    meshes = [v for v in link.iter("visual") if v.find("geometry/mesh") is not None]
+    if len(meshes) != 1 or not _at_wheel_frame(meshes[0]):
+        raise ConfigError(urdf, f"link {name}", "a wheel link needs one visual mesh, the tire torus, at the wheel "
+                                                "frame")
+    mesh = meshes[0].find("geometry/mesh")
+    if mesh.get("scale", "1 1 1").split() != ["1", "1", "1"]:
+        raise ConfigError(urdf, f"link {name}", "the tire mesh must be unscaled")
+    path = urdf.parent / mesh.get("filename")
+    if not path.is_file():
+        raise ConfigError(urdf, f"link {name}", f"tire mesh {mesh.get('filename')} not found beside the URDF")
+    rows = [line.split()[1:4] for line in path.read_text().splitlines() if line.startswith("v ")]
+    a_end, b_end = tire_of_mesh(np.array(rows, dtype=float))
     if not 0.0 < b_end <= a_end:
-        raise ConfigError(urdf, f"link {name}", f"a tire needs 0 < b_end <= a_end (Figure 4.3), got {a_end}, {b_end}")
+        raise ConfigError(path, "v", f"a tire needs 0 < b_end <= a_end (Figure 4.3), got {a_end}, {b_end}")
+    collisions = list(link.iter("collision"))
+    spheroid = collisions[0].find(f"geometry/{DRAKE_NS}ellipsoid") if len(collisions) == 1 else None
+    if spheroid is None or not _at_wheel_frame(collisions[0]):
+        raise ConfigError(urdf, f"link {name}", "a wheel link needs one collision geometry, the tire spheroid "
+                                                "(drake:ellipsoid) at the wheel frame")
+    ax, ay, az = (float(spheroid.get(k)) for k in ("a", "b", "c"))
+    tol = 10.0**-TIRE_DIGITS
+    if abs(ax - a_end) > tol or abs(az - a_end) > tol or not b_end <= ay <= a_end:
+        raise ConfigError(urdf, f"link {name}", f"the tire spheroid ({ax}, {ay}, {az}) must have semi-axes a_end "
+                                                f"{a_end} in the wheel plane (x, z) and one in [b_end {b_end}, a_end] "
+                                                "along the axle y")
     return a_end, b_end

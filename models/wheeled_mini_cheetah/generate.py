@@ -8,27 +8,25 @@ figure names its source (see README.md beside this file).
 from __future__ import annotations
 
 import math
+from functools import cache
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 
 TOTAL_MASS = 12.5  # kg, thesis ch. 6 / 4.1
-# Tire geometry of Figure 4.3, written only into the tire's collision discs, its visual wheel.obj
-# and the wheel inertia: the controller reads a_end and b_end back from the discs (RobotModel.tire).
+# Tire geometry of Figure 4.3, written only into the visual torus wheel.obj, the collision spheroid
+# fitted to it and the wheel inertia: the controller reads a_end and b_end back from the wheel link
+# (RobotModel.tire).
 A_END = 0.05  # wheel radius, thesis 4.2
 B_END = 0.02  # tire (rim rounding) radius: thesis leaves it open; 40 mm wide tire
-# Tire collision: a stack of thin discs (Drake cylinders, coaxial with the wheel), each the torus's
-# section at one tube angle v (radius a_end - b_end + b_end cos v, at b_end sin v along the axle).
-# Each disc is round, so the tire rolls without the polygon's bumps; over flat ground the lowest
-# disc rim is the torus's lowest point to within the sampling of v. Chosen: fine spacing 0.1 rad
-# over |v| <= 0.9 (the abad range +-0.8 plus body roll), so a roll lands at most 0.05 rad from a
-# disc (height error b_end (1 - cos 0.05) = 0.025 mm, lateral b_end sin 0.05 = 1.0 mm); coarse
-# discs out to the rim edge (v = +-pi/2: radius a_end - b_end, b_end off-centre) keep the width.
-# Measured cost and errors: README.md.
-TIRE_FINE_V = 0.9  # rad
-TIRE_FINE_STEP = 0.15  # rad
-TIRE_COARSE_V = (math.pi / 2,)  # rad
-TIRE_DISC_LENGTH = 1e-4  # m, thin: its rim corners sit 0.05 mm either side of the section
+# Tire collision: one Drake ellipsoid, a spheroid about the spin axis y with the wheel's radius
+# a_end in the wheel plane, so it rolls round (no polygon bumps) and costs what a sphere costs
+# (issue 10: the 1632-vertex convex hull was about 150 ms of CPU per simulated second). Its half
+# width along the axle, `tire_spheroid_axis()`, is fitted to the torus of Figure 4.3 so that its
+# lowest point over flat ground stays closest to the torus's over the abad range. Measured cost
+# and errors: README.md.
+TIRE_FIT_SAMPLES = 801  # tilts over the abad range for the fit
+
 
 # Cheetah-Software buildMiniCheetah (reference/mini_cheetah.md)
 BODY_BOX = (0.38, 0.098, 0.10)
@@ -140,7 +138,7 @@ def _leg(leg, front, side):
     out.append(f'  <link name="{leg}_wheel_link">\n'
                + _inertial(WHEEL_MASS, (0, 0, 0), i_tr, 0, 0, i_spin, 0, i_tr)
                + '    <visual><geometry><mesh filename="wheel.obj"/></geometry></visual>\n'
-               + tire_collisions(leg) + "  </link>\n")
+               + tire_collision(leg) + "  </link>\n")
     for j in ("abad", "hip", "knee"):
         out.append(_transmission(f"{leg}_{j}", GEAR[j], ROTOR_INERTIA))
     out.append(_transmission(f"{leg}_wheel", 1.0, 0.0))
@@ -163,23 +161,47 @@ def urdf() -> str:
     return head + "".join(_leg(leg, f, s) for leg, (f, s) in LEGS.items()) + "</robot>\n"
 
 
-def tire_tube_angles() -> list[float]:
-    """Tube angles v of the tire discs, rad: fine over |v| <= TIRE_FINE_V, then coarse to the rim."""
-    n = round(2 * TIRE_FINE_V / TIRE_FINE_STEP)
-    fine = [-TIRE_FINE_V + k * TIRE_FINE_STEP for k in range(n + 1)]
-    return sorted([-v for v in TIRE_COARSE_V] + fine + list(TIRE_COARSE_V))
+def torus_spheroid_error(c: float, tilt: float) -> float:
+    """Distance between the lowest points over flat ground of the torus of Figure 4.3 and of the
+    spheroid (semi-axes a_end, c, a_end; axis y) with the wheel tilted by `tilt` (m).
 
-
-def tire_collisions(leg: str) -> str:
-    """The tire of Figure 4.3 as coaxial discs on the torus (see TIRE_FINE_V): Drake cylinders,
-    axis along the wheel's spin axis y (URDF cylinders lie along z: roll by pi/2)."""
+    In the wheel frame, with d the downward unit vector, the torus's lowest point is
+    -(a_end - b_end) e_z + b_end d (its centre circle's lowest point plus the tube radius) and the
+    spheroid's is D^2 d / |D d|, D = diag(a_end, c, a_end) (its support point)."""
     r = A_END - B_END
-    out = []
-    for k, v in enumerate(tire_tube_angles()):
-        rho, y = r + B_END * math.cos(v), round(B_END * math.sin(v), 7) + 0.0  # no "-0.0000000"
-        out.append(f'    <collision name="{leg}_tire_{k}"><origin xyz="0 {y:.7f} 0" rpy="1.5707963267949 0 0"/>'
-                   f'<geometry><cylinder radius="{rho:.7f}" length="{TIRE_DISC_LENGTH:g}"/></geometry></collision>\n')
-    return "".join(out)
+    dz, dy = -math.cos(tilt), math.sin(tilt)
+    h = math.hypot(A_END * dz, c * dy)
+    ez = A_END**2 * dz / h - (-r + B_END * dz)
+    ey = c**2 * dy / h - B_END * dy
+    return math.hypot(ez, ey)
+
+
+@cache
+def tire_spheroid_axis() -> float:
+    """Half width c of the collision spheroid along the spin axis: the c in [b_end, a_end] that
+    minimises the largest `torus_spheroid_error` over the abad range LIMITS["abad"] (golden section;
+    the largest error is unimodal in c)."""
+    top = max(abs(v) for v in LIMITS["abad"])
+    tilts = [top * k / (TIRE_FIT_SAMPLES - 1) for k in range(TIRE_FIT_SAMPLES)]
+
+    def worst(c: float) -> float:
+        return max(torus_spheroid_error(c, t) for t in tilts)
+
+    lo, hi = B_END, A_END
+    g = (math.sqrt(5) - 1) / 2
+    for _ in range(60):
+        m1, m2 = hi - g * (hi - lo), lo + g * (hi - lo)
+        if worst(m1) < worst(m2):
+            hi = m2
+        else:
+            lo = m1
+    return 0.5 * (lo + hi)
+
+
+def tire_collision(leg: str) -> str:
+    """The tire's collision geometry: the spheroid of `tire_spheroid_axis`, at the wheel frame."""
+    return (f'    <collision name="{leg}_tire"><geometry><drake:ellipsoid a="{A_END:.7f}" '
+            f'b="{tire_spheroid_axis():.7f}" c="{A_END:.7f}"/></geometry></collision>\n')
 
 
 def wheel_obj(n_around: int = 96, n_tube: int = 32) -> str:

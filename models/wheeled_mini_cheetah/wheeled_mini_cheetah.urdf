@@ -73,21 +73,7 @@
       <inertia ixx="0.000242667" ixy="0" ixz="0" iyy="0.0004" iyz="0" izz="0.000242667"/>
     </inertial>
     <visual><geometry><mesh filename="wheel.obj"/></geometry></visual>
-    <collision name="FR_tire_0"><origin xyz="0 -0.0200000 0" rpy="1.5707963267949 0 0"/><geometry><cylinder radius="0.0300000" length="0.0001"/></geometry></collision>
-    <collision name="FR_tire_1"><origin xyz="0 -0.0156665 0" rpy="1.5707963267949 0 0"/><geometry><cylinder radius="0.0424322" length="0.0001"/></geometry></collision>
-    <collision name="FR_tire_2"><origin xyz="0 -0.0136328 0" rpy="1.5707963267949 0 0"/><geometry><cylinder radius="0.0446338" length="0.0001"/></geometry></collision>
-    <collision name="FR_tire_3"><origin xyz="0 -0.0112928 0" rpy="1.5707963267949 0 0"/><geometry><cylinder radius="0.0465067" length="0.0001"/></geometry></collision>
-    <collision name="FR_tire_4"><origin xyz="0 -0.0086993 0" rpy="1.5707963267949 0 0"/><geometry><cylinder radius="0.0480089" length="0.0001"/></geometry></collision>
-    <collision name="FR_tire_5"><origin xyz="0 -0.0059104 0" rpy="1.5707963267949 0 0"/><geometry><cylinder radius="0.0491067" length="0.0001"/></geometry></collision>
-    <collision name="FR_tire_6"><origin xyz="0 -0.0029888 0" rpy="1.5707963267949 0 0"/><geometry><cylinder radius="0.0497754" length="0.0001"/></geometry></collision>
-    <collision name="FR_tire_7"><origin xyz="0 0.0000000 0" rpy="1.5707963267949 0 0"/><geometry><cylinder radius="0.0500000" length="0.0001"/></geometry></collision>
-    <collision name="FR_tire_8"><origin xyz="0 0.0029888 0" rpy="1.5707963267949 0 0"/><geometry><cylinder radius="0.0497754" length="0.0001"/></geometry></collision>
-    <collision name="FR_tire_9"><origin xyz="0 0.0059104 0" rpy="1.5707963267949 0 0"/><geometry><cylinder radius="0.0491067" length="0.0001"/></geometry></collision>
-    <collision name="FR_tire_10"><origin xyz="0 0.0086993 0" rpy="1.5707963267949 0 0"/><geometry><cylinder radius="0.0480089" length="0.0001"/></geometry></collision>
-    <collision name="FR_tire_11"><origin xyz="0 0.0112928 0" rpy="1.5707963267949 0 0"/><geometry><cylinder radius="0.0465067" length="0.0001"/></geometry></collision>
-    <collision name="FR_tire_12"><origin xyz="0 0.0136328 0" rpy="1.5707963267949 0 0"/><geometry><cylinder radius="0.0446338" length="0.0001"/></geometry></collision>
-    <collision name="FR_tire_13"><origin xyz="0 0.0156665 0" rpy="1.5707963267949 0 0"/><geometry><cylinder radius="0.0424322" length="0.0001"/></geometry></collision>
-    <collision name="FR_tire_14"><origin xyz="0 0.0200000 0" rpy="1.5707963267949 0 0"/><geometry><cylinder radius="0.0300000" length="0.0001"/></geometry></collision>
+    <collision name="FR_tire"><geometry><drake:ellipsoid a="0.0500000" b="0.0288041" c="0.0500000"/></geometry></collision>
   </link>
   <transmission name="FR_abad_transmission">
     <type>transmission_interface/SimpleTransmission</type>
@@ -184,21 +170,7 @@
       <inertia ixx="0.000242667" ixy="0" ixz="0" iyy="0.0004" iyz="0" izz="0.000242667"/>
     </inertial>
     <visual><geometry><mesh filename="wheel.obj"/></geometry></visual>
-    <collision name="FL_tire_0"><origin xyz="0 -0.0200000 0" rpy="1.5707963267949 0 0"/><geometry><cylinder radius="0.0300000" length="0.0001"/></geometry></collision>
-    <collision name="FL_tire_1"><origin xyz="0 -0.0156665 0" rpy="1.5707963267949 0 0"/><geometry><cylinder radius="0.0424322" length="0.0001"/></geometry></collision>
-    <collision name="FL_tire_2"><origin xyz="0 -0.0136328 0" rpy="1.5707963267949 0 0"/><geometry><cylinder radius="0.0446338" length="0.0001"/></geometry></collision>
-    <collision name="FL_tire_3"><origin xyz="0 -0.0112928 0" rpy="1.5707963267949 0 0"/><geometry><cylinder radius="0.0465067" length="0.0001"/></geometry></collision>
-    <collision name="FL_tire_4"><origin xyz="0 -0.0086993 0" rpy="1.5707963267949 0 0"/><geometry><cylinder radius="0.0480089" length="0.0001"/></geometry></collision>
-    <collision name="FL_tire_5"><origin xyz="0 -0.0059104 0" rpy="1.5707963267949 0 0"/><geometry><cylinder radius="0.0491067" length="0.0001"/></geometry></collision>
-    <collision name="FL_tire_6"><origin xyz="0 -0.0029888 0" rpy="1.5707963267949 0 0"/><geometry><cylinder radius="0.0497754" length="0.0001"/></geometry></collision>
-    <collision name="FL_tire_7"><origin xyz="0 0.0000000 0" rpy="1.5707963267949 0 0"/><geometry><cylinder radius="0.0500000" length="0.0001"/></geometry></collision>
-    <collision name="FL_tire_8"><origin xyz="0 0.0029888 0" rpy="1.5707963267949 0 0"/><geometry><cylinder radius="0.0497754" length="0.0001"/></geometry></collision>
-    <collision name="FL_tire_9"><origin xyz="0 0.0059104 0" rpy="1.5707963267949 0 0"/><geometry><cylinder radius="0.0491067" length="0.0001"/></geometry></collision>
-    <collision name="FL_tire_10"><origin xyz="0 0.0086993 0" rpy="1.5707963267949 0 0"/><geometry><cylinder radius="0.0480089" length="0.0001"/></geometry></collision>
-    <collision name="FL_tire_11"><origin xyz="0 0.0112928 0" rpy="1.5707963267949 0 0"/><geometry><cylinder radius="0.0465067" length="0.0001"/></geometry></collision>
-    <collision name="FL_tire_12"><origin xyz="0 0.0136328 0" rpy="1.5707963267949 0 0"/><geometry><cylinder radius="0.0446338" length="0.0001"/></geometry></collision>
-    <collision name="FL_tire_13"><origin xyz="0 0.0156665 0" rpy="1.5707963267949 0 0"/><geometry><cylinder radius="0.0424322" length="0.0001"/></geometry></collision>
-    <collision name="FL_tire_14"><origin xyz="0 0.0200000 0" rpy="1.5707963267949 0 0"/><geometry><cylinder radius="0.0300000" length="0.0001"/></geometry></collision>
+    <collision name="FL_tire"><geometry><drake:ellipsoid a="0.0500000" b="0.0288041" c="0.0500000"/></geometry></collision>
   </link>
   <transmission name="FL_abad_transmission">
     <type>transmission_interface/SimpleTransmission</type>
@@ -295,21 +267,7 @@
       <inertia ixx="0.000242667" ixy="0" ixz="0" iyy="0.0004" iyz="0" izz="0.000242667"/>
     </inertial>
     <visual><geometry><mesh filename="wheel.obj"/></geometry></visual>
-    <collision name="HR_tire_0"><origin xyz="0 -0.0200000 0" rpy="1.5707963267949 0 0"/><geometry><cylinder radius="0.0300000" length="0.0001"/></geometry></collision>
-    <collision name="HR_tire_1"><origin xyz="0 -0.0156665 0" rpy="1.5707963267949 0 0"/><geometry><cylinder radius="0.0424322" length="0.0001"/></geometry></collision>
-    <collision name="HR_tire_2"><origin xyz="0 -0.0136328 0" rpy="1.5707963267949 0 0"/><geometry><cylinder radius="0.0446338" length="0.0001"/></geometry></collision>
-    <collision name="HR_tire_3"><origin xyz="0 -0.0112928 0" rpy="1.5707963267949 0 0"/><geometry><cylinder radius="0.0465067" length="0.0001"/></geometry></collision>
-    <collision name="HR_tire_4"><origin xyz="0 -0.0086993 0" rpy="1.5707963267949 0 0"/><geometry><cylinder radius="0.0480089" length="0.0001"/></geometry></collision>
-    <collision name="HR_tire_5"><origin xyz="0 -0.0059104 0" rpy="1.5707963267949 0 0"/><geometry><cylinder radius="0.0491067" length="0.0001"/></geometry></collision>
-    <collision name="HR_tire_6"><origin xyz="0 -0.0029888 0" rpy="1.5707963267949 0 0"/><geometry><cylinder radius="0.0497754" length="0.0001"/></geometry></collision>
-    <collision name="HR_tire_7"><origin xyz="0 0.0000000 0" rpy="1.5707963267949 0 0"/><geometry><cylinder radius="0.0500000" length="0.0001"/></geometry></collision>
-    <collision name="HR_tire_8"><origin xyz="0 0.0029888 0" rpy="1.5707963267949 0 0"/><geometry><cylinder radius="0.0497754" length="0.0001"/></geometry></collision>
-    <collision name="HR_tire_9"><origin xyz="0 0.0059104 0" rpy="1.5707963267949 0 0"/><geometry><cylinder radius="0.0491067" length="0.0001"/></geometry></collision>
-    <collision name="HR_tire_10"><origin xyz="0 0.0086993 0" rpy="1.5707963267949 0 0"/><geometry><cylinder radius="0.0480089" length="0.0001"/></geometry></collision>
-    <collision name="HR_tire_11"><origin xyz="0 0.0112928 0" rpy="1.5707963267949 0 0"/><geometry><cylinder radius="0.0465067" length="0.0001"/></geometry></collision>
-    <collision name="HR_tire_12"><origin xyz="0 0.0136328 0" rpy="1.5707963267949 0 0"/><geometry><cylinder radius="0.0446338" length="0.0001"/></geometry></collision>
-    <collision name="HR_tire_13"><origin xyz="0 0.0156665 0" rpy="1.5707963267949 0 0"/><geometry><cylinder radius="0.0424322" length="0.0001"/></geometry></collision>
-    <collision name="HR_tire_14"><origin xyz="0 0.0200000 0" rpy="1.5707963267949 0 0"/><geometry><cylinder radius="0.0300000" length="0.0001"/></geometry></collision>
+    <collision name="HR_tire"><geometry><drake:ellipsoid a="0.0500000" b="0.0288041" c="0.0500000"/></geometry></collision>
   </link>
   <transmission name="HR_abad_transmission">
     <type>transmission_interface/SimpleTransmission</type>
@@ -406,21 +364,7 @@
       <inertia ixx="0.000242667" ixy="0" ixz="0" iyy="0.0004" iyz="0" izz="0.000242667"/>
     </inertial>
     <visual><geometry><mesh filename="wheel.obj"/></geometry></visual>
-    <collision name="HL_tire_0"><origin xyz="0 -0.0200000 0" rpy="1.5707963267949 0 0"/><geometry><cylinder radius="0.0300000" length="0.0001"/></geometry></collision>
-    <collision name="HL_tire_1"><origin xyz="0 -0.0156665 0" rpy="1.5707963267949 0 0"/><geometry><cylinder radius="0.0424322" length="0.0001"/></geometry></collision>
-    <collision name="HL_tire_2"><origin xyz="0 -0.0136328 0" rpy="1.5707963267949 0 0"/><geometry><cylinder radius="0.0446338" length="0.0001"/></geometry></collision>
-    <collision name="HL_tire_3"><origin xyz="0 -0.0112928 0" rpy="1.5707963267949 0 0"/><geometry><cylinder radius="0.0465067" length="0.0001"/></geometry></collision>
-    <collision name="HL_tire_4"><origin xyz="0 -0.0086993 0" rpy="1.5707963267949 0 0"/><geometry><cylinder radius="0.0480089" length="0.0001"/></geometry></collision>
-    <collision name="HL_tire_5"><origin xyz="0 -0.0059104 0" rpy="1.5707963267949 0 0"/><geometry><cylinder radius="0.0491067" length="0.0001"/></geometry></collision>
-    <collision name="HL_tire_6"><origin xyz="0 -0.0029888 0" rpy="1.5707963267949 0 0"/><geometry><cylinder radius="0.0497754" length="0.0001"/></geometry></collision>
-    <collision name="HL_tire_7"><origin xyz="0 0.0000000 0" rpy="1.5707963267949 0 0"/><geometry><cylinder radius="0.0500000" length="0.0001"/></geometry></collision>
-    <collision name="HL_tire_8"><origin xyz="0 0.0029888 0" rpy="1.5707963267949 0 0"/><geometry><cylinder radius="0.0497754" length="0.0001"/></geometry></collision>
-    <collision name="HL_tire_9"><origin xyz="0 0.0059104 0" rpy="1.5707963267949 0 0"/><geometry><cylinder radius="0.0491067" length="0.0001"/></geometry></collision>
-    <collision name="HL_tire_10"><origin xyz="0 0.0086993 0" rpy="1.5707963267949 0 0"/><geometry><cylinder radius="0.0480089" length="0.0001"/></geometry></collision>
-    <collision name="HL_tire_11"><origin xyz="0 0.0112928 0" rpy="1.5707963267949 0 0"/><geometry><cylinder radius="0.0465067" length="0.0001"/></geometry></collision>
-    <collision name="HL_tire_12"><origin xyz="0 0.0136328 0" rpy="1.5707963267949 0 0"/><geometry><cylinder radius="0.0446338" length="0.0001"/></geometry></collision>
-    <collision name="HL_tire_13"><origin xyz="0 0.0156665 0" rpy="1.5707963267949 0 0"/><geometry><cylinder radius="0.0424322" length="0.0001"/></geometry></collision>
-    <collision name="HL_tire_14"><origin xyz="0 0.0200000 0" rpy="1.5707963267949 0 0"/><geometry><cylinder radius="0.0300000" length="0.0001"/></geometry></collision>
+    <collision name="HL_tire"><geometry><drake:ellipsoid a="0.0500000" b="0.0288041" c="0.0500000"/></geometry></collision>
   </link>
   <transmission name="HL_abad_transmission">
     <type>transmission_interface/SimpleTransmission</type>
