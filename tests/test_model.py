@@ -2,8 +2,12 @@
 
 from __future__ import annotations
 
+import dataclasses
 import importlib.util
+import shutil
+import tempfile
 import unittest
+from pathlib import Path
 
 import numpy as np
 from pydrake.math import RigidTransform
@@ -173,59 +177,110 @@ class TireSourceTest(unittest.TestCase):
                                    delta=3e-5, msg=f"tilt {tilt}")
 
 
-class TireContactPointTest(unittest.TestCase):
-    """The tire collision geometry touches flat ground where Eq. 4.4 puts the contact point."""
+def tire_variant(robot: RobotModel, tire: str, folder: Path) -> RobotModel:
+    """The robot with its tires' collision geometry `tire` (generate.py TIRE_COLLISIONS): a copy of
+    its model folder in `folder` with the URDF written for that tire."""
+    gen = load_generator(robot)
+    target = folder / robot.name
+    shutil.copytree(robot.folder, target)
+    (target / robot.urdf_path.name).write_text(gen.urdf(tire))
+    return dataclasses.replace(robot, folder=target)
+
+
+class TireContactChecks:
+    """Sweeps of where a tire geometry touches flat ground against Eq. 4.4 (issue 10: within 1 mm
+    for every roll the abad joints allow, within 0.5 mm over a wheel revolution)."""
 
     DEPTH = 5e-4  # m, push the Eq. 4.4 point this far into the ground and measure
+    TIRE = ""
 
     @classmethod
     def setUpClass(cls):
-        cls.robot = RobotModel.load(ROBOT)
+        cls.tmp = tempfile.TemporaryDirectory()
+        model = RobotModel.load(ROBOT)
+        cls.robot = tire_variant(model, cls.TIRE, Path(cls.tmp.name))
         cls.scene = TireScene(cls.robot)
-        q_stance, _ = kinematics.inverse_kinematics(cls.robot.leg_geometry, cls.robot.default_stance())
+        q_stance, _ = kinematics.inverse_kinematics(model.leg_geometry, model.default_stance())
         cls.hip, cls.knee = q_stance[1, 1], q_stance[1, 2]
-        lo, hi = cls.robot.leg_position_limits
+        lo, hi = model.leg_position_limits
         cls.rolls = (lo[1, 0], hi[1, 0])
 
-    def test_contact_point_over_the_abad_range(self):
-        # 0.01 rad steps over the whole abad range.
-        worst_depth, worst_xy, worst = self.sweep(np.arange(self.rolls[0], self.rolls[1] + 1e-9, 0.01), [0.37])
-        # The spheroid fitted to the torus (generate.py tire_spheroid_axis): over the abad range its
-        # lowest point is at most 0.995 mm from the torus's (0.44 mm in height, 0.95 mm across the
-        # track), the largest at the joint limits. README states the figures. Issue 10: within 1 mm.
-        print(f"\ntire vs Eq. 4.4 over roll: depth error {worst_depth * 1e3:.3f} mm, "
+    @classmethod
+    def tearDownClass(cls):
+        cls.tmp.cleanup()
+
+    def test_tire_reads_back_the_figure(self):
+        self.assertEqual(self.robot.tire, (0.05, 0.02))
+
+    def roll_sweep(self):
+        """Worst |depth error|, xy offset and their hypotenuse, abad over its range in 0.01 rad steps."""
+        worst_depth, worst_xy, worst = 0.0, 0.0, 0.0
+        for roll in np.arange(self.rolls[0], self.rolls[1] + 1e-9, 0.01):
+            for depth, mid, p_expected in self.scene.contact(np.array([roll, self.hip, self.knee]), self.DEPTH):
+                self.assertIsNotNone(mid, f"no tire contact at abad {roll:.3f}")
+                xy = float(np.linalg.norm(mid[:2] - p_expected[:2]))
+                worst_depth = max(worst_depth, abs(depth - self.DEPTH))
+                worst_xy = max(worst_xy, xy)
+                worst = max(worst, float(np.hypot(xy, depth - self.DEPTH)))
+        print(f"\n{self.TIRE} tire vs Eq. 4.4 over roll: depth error {worst_depth * 1e3:.3f} mm, "
               f"contact xy offset {worst_xy * 1e3:.3f} mm, distance {worst * 1e3:.3f} mm")
+        return worst_depth, worst_xy, worst
+
+    def revolution_sweep(self):
+        """Worst spread over a wheel turn (36 angles) of the lowest point's depth and of its position,
+        at seven rolls over the abad range, every leg."""
+        spins = np.linspace(0.0, 2 * np.pi, 37)[:-1] + 0.013
+        worst_depth, worst_point = 0.0, 0.0
+        for roll in (self.rolls[0], -0.4, -0.1, 0.0, 0.23, 0.55, self.rolls[1]):
+            rows = [self.scene.contact(np.array([roll, self.hip, self.knee]), self.DEPTH, s) for s in spins]
+            self.assertTrue(all(r[1] is not None for row in rows for r in row), f"no contact at abad {roll:.2f}")
+            depth = np.array([[r[0] for r in row] for row in rows])
+            point = np.array([[r[1] for r in row] for row in rows])
+            worst_depth = max(worst_depth, float(np.ptp(depth, axis=0).max()))
+            worst_point = max(worst_point, float(np.ptp(point, axis=0).max()))
+        print(f"\n{self.TIRE} tire over a wheel turn: depth spread {worst_depth * 1e3:.4f} mm, "
+              f"contact point spread {worst_point * 1e3:.4f} mm")
+        return worst_depth, worst_point
+
+
+class HullTireContactTest(TireContactChecks, unittest.TestCase):
+    """The torus as a convex hull (96 segments around, 32 around the tube): the model's tire."""
+
+    TIRE = "hull"
+
+    def test_contact_point_over_the_abad_range(self):
+        worst_depth, worst_xy, _ = self.roll_sweep()
+        # Bounds of the polygon: tube chord sag b_end (1 - cos(pi / 32)) = 0.096 mm plus the sag around
+        # a_end (1 - cos(pi / 96)) = 0.027 mm; the contact sits on a vertex, up to b_end sin(pi / 32)
+        # = 1.96 mm across and a_end sin(pi / 96) = 1.64 mm along the track. README states the figures.
+        self.assertLess(worst_depth, 0.123e-3)
+        self.assertLess(worst_xy, 2.56e-3)
+
+    def test_contact_point_over_a_wheel_revolution(self):
+        spread_depth, spread_point = self.revolution_sweep()
+        # The lowest point rises and falls by the sag around, a_end (1 - cos(pi / 96)) = 0.027 mm
+        # (issue 10: within 0.5 mm), but hops from vertex to vertex, 2 a_end sin(pi / 96) = 3.27 mm.
+        self.assertLess(spread_depth, 0.028e-3)
+        self.assertLess(spread_point, 3.28e-3)
+
+
+class SpheroidTireContactTest(TireContactChecks, unittest.TestCase):
+    """The spheroid fitted to the torus (generate.py tire_spheroid_axis), the fast alternative."""
+
+    TIRE = "spheroid"
+
+    def test_contact_point_over_the_abad_range(self):
+        worst_depth, _, worst = self.roll_sweep()
+        # Over the abad range the spheroid's lowest point is at most 0.995 mm from the torus's (0.44 mm
+        # in height, 0.95 mm across the track), the largest at rolls 0.4 and 0.8 rad. Issue 10: 1 mm.
         self.assertLess(worst_depth, 0.45e-3)
         self.assertLess(worst, 1e-3)
 
     def test_contact_point_over_a_wheel_revolution(self):
-        # The spheroid is round about the spin axis: turning the wheel moves neither the lowest point
-        # nor where it touches. Issue 10 asks 0.5 mm over a revolution; the 96-segment convex hull of
-        # the torus erred by 0.03 mm in height and 1.6 mm along the track.
-        spins = np.linspace(0.0, 2 * np.pi, 37)[:-1] + 0.013
-        for roll in (self.rolls[0], -0.4, -0.1, 0.0, 0.23, 0.55, self.rolls[1]):
-            rows = [self.scene.contact(np.array([roll, self.hip, self.knee]), self.DEPTH, s) for s in spins]
-            depth = np.array([[r[0] for r in row] for row in rows])
-            point = np.array([[r[1] for r in row] for row in rows])
-            spread_depth, spread_point = float(np.ptp(depth, axis=0).max()), float(np.ptp(point, axis=0).max())
-            print(f"\nabad {roll:+.2f} over a wheel turn: spread of depth {spread_depth * 1e3:.5f} mm, "
-                  f"of the contact point {spread_point * 1e3:.5f} mm")
-            self.assertLess(spread_depth, 1e-6, f"height moves over a turn at abad {roll:.2f}")
-            self.assertLess(spread_point, 1e-6, f"contact point moves over a turn at abad {roll:.2f}")
-
-    def sweep(self, rolls, spins):
-        """Worst |depth error|, contact xy offset and their hypotenuse from Eq. 4.4 over rolls x spins."""
-        worst_depth, worst_xy, worst = 0.0, 0.0, 0.0
-        for roll in rolls:
-            for spin in spins:
-                for depth, mid, p_expected in self.scene.contact(np.array([roll, self.hip, self.knee]),
-                                                                 self.DEPTH, spin):
-                    self.assertIsNotNone(mid, f"no tire contact at abad {roll:.3f}, wheel {spin:.3f}")
-                    xy = float(np.linalg.norm(mid[:2] - p_expected[:2]))
-                    worst_depth = max(worst_depth, abs(depth - self.DEPTH))
-                    worst_xy = max(worst_xy, xy)
-                    worst = max(worst, float(np.hypot(xy, depth - self.DEPTH)))
-        return worst_depth, worst_xy, worst
+        # Round about the spin axis: turning the wheel moves neither the lowest point nor its place.
+        spread_depth, spread_point = self.revolution_sweep()
+        self.assertLess(spread_depth, 1e-6)
+        self.assertLess(spread_point, 1e-6)
 
 
 if __name__ == "__main__":

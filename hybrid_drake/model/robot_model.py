@@ -68,8 +68,8 @@ class RobotModel:
         folder = robot_dir(name)
         params = load_file(RobotParams, folder / "params.yaml")
         urdf = folder / params.urdf
-        # Pinocchio needs the kinematics and inertias only; the collision geometry is Drake's (the tire
-        # is a drake:ellipsoid, which urdfdom does not know and would complain about on every load).
+        # Pinocchio needs the kinematics and inertias only; the collision geometry is Drake's (a
+        # spheroid tire is a drake:ellipsoid, which urdfdom does not know and complains about).
         root = ET.parse(urdf).getroot()
         for link in root.iter("link"):
             for collision in link.findall("collision"):
@@ -133,7 +133,7 @@ class RobotModel:
 
     @cached_property
     def tire(self) -> tuple[float, float]:
-        """(a_end, b_end) of Figure 4.3, m, from the wheels' tire torus and collision spheroid (`_tire_of_link`):
+        """(a_end, b_end) of Figure 4.3, m, from the wheels' collision geometry (`_tire_of_link`):
         the controller's tire is the one the simulation rolls on."""
         wheel = self.params.joint_suffixes[3]
         root = ET.parse(self.urdf_path).getroot()
@@ -208,30 +208,38 @@ def _at_wheel_frame(element: ET.Element) -> bool:
     return origin is None or all(float(x) == 0.0 for key in ("xyz", "rpy") for x in origin.get(key, "").split())
 
 
-def _tire_of_link(link: ET.Element, urdf: Path) -> tuple[float, float]:
-    """The torus of the wheel link's visual mesh (generate.py `wheel_obj`), checked against its
-    collision spheroid (generate.py `tire_collision`): same radius a_end in the wheel plane, half
-    width along the axle between b_end and a_end."""
-    name = link.get("name")
-    meshes = [v for v in link.iter("visual") if v.find("geometry/mesh") is not None]
-    if len(meshes) != 1 or not _at_wheel_frame(meshes[0]):
-        raise ConfigError(urdf, f"link {name}", "a wheel link needs one visual mesh, the tire torus, at the wheel "
-                                                "frame")
-    mesh = meshes[0].find("geometry/mesh")
-    if mesh.get("scale", "1 1 1").split() != ["1", "1", "1"]:
-        raise ConfigError(urdf, f"link {name}", "the tire mesh must be unscaled")
+def _torus_of(element: ET.Element, link: str, urdf: Path) -> tuple[float, float]:
+    """(a_end, b_end) of the tire torus mesh of a visual or collision element at the wheel frame."""
+    mesh = element.find("geometry/mesh")
+    if not _at_wheel_frame(element) or mesh.get("scale", "1 1 1").split() != ["1", "1", "1"]:
+        raise ConfigError(urdf, f"link {link}", "the tire mesh must sit at the wheel frame, unscaled")
     path = urdf.parent / mesh.get("filename")
     if not path.is_file():
-        raise ConfigError(urdf, f"link {name}", f"tire mesh {mesh.get('filename')} not found beside the URDF")
+        raise ConfigError(urdf, f"link {link}", f"tire mesh {mesh.get('filename')} not found beside the URDF")
     rows = [line.split()[1:4] for line in path.read_text().splitlines() if line.startswith("v ")]
     a_end, b_end = tire_of_mesh(np.array(rows, dtype=float))
     if not 0.0 < b_end <= a_end:
         raise ConfigError(path, "v", f"a tire needs 0 < b_end <= a_end (Figure 4.3), got {a_end}, {b_end}")
+    return a_end, b_end
+
+
+def _tire_of_link(link: ET.Element, urdf: Path) -> tuple[float, float]:
+    """(a_end, b_end) from the wheel link's one collision geometry (generate.py `tire_collision`):
+    the torus mesh itself (a convex hull), or a spheroid fitted to the torus of the link's visual
+    mesh, which gives the radii; the spheroid must then have the semi-axis a_end in the wheel plane
+    (x, z) and one between b_end and a_end along the axle y."""
+    name = link.get("name")
     collisions = list(link.iter("collision"))
-    spheroid = collisions[0].find(f"geometry/{DRAKE_NS}ellipsoid") if len(collisions) == 1 else None
-    if spheroid is None or not _at_wheel_frame(collisions[0]):
-        raise ConfigError(urdf, f"link {name}", "a wheel link needs one collision geometry, the tire spheroid "
-                                                "(drake:ellipsoid) at the wheel frame")
+    if len(collisions) != 1:
+        raise ConfigError(urdf, f"link {name}", "a wheel link needs one collision geometry (the tire)")
+    if collisions[0].find("geometry/mesh") is not None:
+        return _torus_of(collisions[0], name, urdf)
+    spheroid = collisions[0].find(f"geometry/{DRAKE_NS}ellipsoid")
+    visuals = [v for v in link.iter("visual") if v.find("geometry/mesh") is not None]
+    if spheroid is None or not _at_wheel_frame(collisions[0]) or len(visuals) != 1:
+        raise ConfigError(urdf, f"link {name}", "the tire is a torus mesh (convex hull) or a drake:ellipsoid at the "
+                                                "wheel frame fitted to the link's visual torus mesh")
+    a_end, b_end = _torus_of(visuals[0], name, urdf)
     ax, ay, az = (float(spheroid.get(k)) for k in ("a", "b", "c"))
     tol = 10.0**-TIRE_DIGITS
     if abs(ax - a_end) > tol or abs(az - a_end) > tol or not b_end <= ay <= a_end:

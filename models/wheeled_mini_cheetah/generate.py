@@ -14,17 +14,20 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 
 TOTAL_MASS = 12.5  # kg, thesis ch. 6 / 4.1
-# Tire geometry of Figure 4.3, written only into the visual torus wheel.obj, the collision spheroid
-# fitted to it and the wheel inertia: the controller reads a_end and b_end back from the wheel link
-# (RobotModel.tire).
+# Tire geometry of Figure 4.3, written only into the torus wheel.obj (the collision spheroid, when
+# chosen, is fitted to it) and the wheel inertia: the controller reads a_end and b_end back from the
+# wheel link (RobotModel.tire).
 A_END = 0.05  # wheel radius, thesis 4.2
 B_END = 0.02  # tire (rim rounding) radius: thesis leaves it open; 40 mm wide tire
-# Tire collision: one Drake ellipsoid, a spheroid about the spin axis y with the wheel's radius
-# a_end in the wheel plane, so it rolls round (no polygon bumps) and costs what a sphere costs
-# (issue 10: the 1632-vertex convex hull was about 150 ms of CPU per simulated second). Its half
-# width along the axle, `tire_spheroid_axis()`, is fitted to the torus of Figure 4.3 so that its
-# lowest point over flat ground stays closest to the torus's over the abad range. Measured cost
-# and errors: README.md.
+# Tire collision geometry (issue 10; measured cost, errors and scenario results: README.md):
+# "hull": the torus wheel.obj as a Drake convex hull (1632 hull vertices, about 140 ms of CPU per
+#   simulated second), the geometry every scenario's results were made with, so still the model's.
+# "spheroid": one Drake ellipsoid about the spin axis y with the wheel radius a_end in the wheel
+#   plane (round as it rolls, costs what a sphere costs) and a half width along the axle,
+#   `tire_spheroid_axis()`, fitted to the torus of Figure 4.3 so that its lowest point over flat
+#   ground stays closest to the torus's over the abad range.
+TIRE_COLLISION = "hull"
+TIRE_COLLISIONS = ("hull", "spheroid")
 TIRE_FIT_SAMPLES = 801  # tilts over the abad range for the fit
 
 
@@ -107,7 +110,7 @@ def _transmission(joint, gear, rotor_inertia):
     )
 
 
-def _leg(leg, front, side):
+def _leg(leg, front, side, tire):
     out = []
     ax, ay, _ = ABAD_LOCATION
     out.append(_joint(f"{leg}_abad", "revolute", "body", f"{leg}_abad_link", (front * ax, side * ay, 0.0),
@@ -138,14 +141,15 @@ def _leg(leg, front, side):
     out.append(f'  <link name="{leg}_wheel_link">\n'
                + _inertial(WHEEL_MASS, (0, 0, 0), i_tr, 0, 0, i_spin, 0, i_tr)
                + '    <visual><geometry><mesh filename="wheel.obj"/></geometry></visual>\n'
-               + tire_collision(leg) + "  </link>\n")
+               + tire_collision(leg, tire) + "  </link>\n")
     for j in ("abad", "hip", "knee"):
         out.append(_transmission(f"{leg}_{j}", GEAR[j], ROTOR_INERTIA))
     out.append(_transmission(f"{leg}_wheel", 1.0, 0.0))
     return "".join(out)
 
 
-def urdf() -> str:
+def urdf(tire: str = TIRE_COLLISION) -> str:
+    """The URDF, its tires' collision geometry `tire` (one of TIRE_COLLISIONS)."""
     bx, by, bz = BODY_BOX
     scale = BODY_MASS / 3.3  # same box, heavier (battery, computer): scale the inertia
     ixx, iyy, izz = (v * scale for v in BODY_INERTIA_3P3KG)
@@ -158,7 +162,7 @@ def urdf() -> str:
         f'    <collision name="body_box"><geometry><box size="{bx} {by} {bz}"/></geometry></collision>\n'
         "  </link>\n"
     )
-    return head + "".join(_leg(leg, f, s) for leg, (f, s) in LEGS.items()) + "</robot>\n"
+    return head + "".join(_leg(leg, f, s, tire) for leg, (f, s) in LEGS.items()) + "</robot>\n"
 
 
 def torus_spheroid_error(c: float, tilt: float) -> float:
@@ -198,15 +202,21 @@ def tire_spheroid_axis() -> float:
     return 0.5 * (lo + hi)
 
 
-def tire_collision(leg: str) -> str:
-    """The tire's collision geometry: the spheroid of `tire_spheroid_axis`, at the wheel frame."""
+def tire_collision(leg: str, tire: str) -> str:
+    """The tire's collision geometry at the wheel frame: the torus mesh as a convex hull, or the
+    spheroid of `tire_spheroid_axis`."""
+    if tire == "hull":
+        return (f'    <collision name="{leg}_tire"><geometry><mesh filename="wheel.obj"><drake:declare_convex/></mesh>'
+                "</geometry></collision>\n")
+    if tire != "spheroid":
+        raise ValueError(f"tire collision {tire!r}: one of {TIRE_COLLISIONS}")
     return (f'    <collision name="{leg}_tire"><geometry><drake:ellipsoid a="{A_END:.7f}" '
             f'b="{tire_spheroid_axis():.7f}" c="{A_END:.7f}"/></geometry></collision>\n')
 
 
 def wheel_obj(n_around: int = 96, n_tube: int = 32) -> str:
-    """Torus of Figure 4.3 (the tire's visual): centre circle radius a_end - b_end in the xz-plane,
-    tube radius b_end."""
+    """Torus of Figure 4.3: centre circle radius a_end - b_end in the xz-plane, tube radius b_end
+    (the tire's visual; with TIRE_COLLISION "hull" also its collision geometry, as a convex hull)."""
     r = A_END - B_END
     lines = ["# torus tire, generated by generate.py"]
     for i in range(n_around):

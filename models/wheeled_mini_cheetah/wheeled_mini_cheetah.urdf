@@ -73,7 +73,7 @@
       <inertia ixx="0.000242667" ixy="0" ixz="0" iyy="0.0004" iyz="0" izz="0.000242667"/>
     </inertial>
     <visual><geometry><mesh filename="wheel.obj"/></geometry></visual>
-    <collision name="FR_tire"><geometry><drake:ellipsoid a="0.0500000" b="0.0288041" c="0.0500000"/></geometry></collision>
+    <collision name="FR_tire"><geometry><mesh filename="wheel.obj"><drake:declare_convex/></mesh></geometry></collision>
   </link>
   <transmission name="FR_abad_transmission">
     <type>transmission_interface/SimpleTransmission</type>
@@ -170,7 +170,7 @@
       <inertia ixx="0.000242667" ixy="0" ixz="0" iyy="0.0004" iyz="0" izz="0.000242667"/>
     </inertial>
     <visual><geometry><mesh filename="wheel.obj"/></geometry></visual>
-    <collision name="FL_tire"><geometry><drake:ellipsoid a="0.0500000" b="0.0288041" c="0.0500000"/></geometry></collision>
+    <collision name="FL_tire"><geometry><mesh filename="wheel.obj"><drake:declare_convex/></mesh></geometry></collision>
   </link>
   <transmission name="FL_abad_transmission">
     <type>transmission_interface/SimpleTransmission</type>
@@ -267,7 +267,7 @@
       <inertia ixx="0.000242667" ixy="0" ixz="0" iyy="0.0004" iyz="0" izz="0.000242667"/>
     </inertial>
     <visual><geometry><mesh filename="wheel.obj"/></geometry></visual>
-    <collision name="HR_tire"><geometry><drake:ellipsoid a="0.0500000" b="0.0288041" c="0.0500000"/></geometry></collision>
+    <collision name="HR_tire"><geometry><mesh filename="wheel.obj"><drake:declare_convex/></mesh></geometry></collision>
   </link>
   <transmission name="HR_abad_transmission">
     <type>transmission_interface/SimpleTransmission</type>
@@ -364,7 +364,7 @@
       <inertia ixx="0.000242667" ixy="0" ixz="0" iyy="0.0004" iyz="0" izz="0.000242667"/>
     </inertial>
     <visual><geometry><mesh filename="wheel.obj"/></geometry></visual>
-    <collision name="HL_tire"><geometry><drake:ellipsoid a="0.0500000" b="0.0288041" c="0.0500000"/></geometry></collision>
+    <collision name="HL_tire"><geometry><mesh filename="wheel.obj"><drake:declare_convex/></mesh></geometry></collision>
   </link>
   <transmission name="HL_abad_transmission">
     <type>transmission_interface/SimpleTransmission</type>
