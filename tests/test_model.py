@@ -17,6 +17,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
 from hybrid_drake.config.resources import models_dir
+from hybrid_drake.config.typed_yaml import ConfigError
 from hybrid_drake.model import kinematics
 from hybrid_drake.model.robot_model import RobotModel, tire_of_mesh
 
@@ -155,6 +156,17 @@ class TireSourceTest(unittest.TestCase):
         rho = (a - b) + b * np.cos(v)
         torus = np.stack([rho * np.cos(u), b * np.sin(v), rho * np.sin(u)], axis=-1).reshape(-1, 3)
         self.assertEqual(tire_of_mesh(torus), (a, b))
+
+    def test_a_spheroid_that_does_not_fit_the_torus_is_refused(self):
+        with tempfile.TemporaryDirectory() as tmp:
+            robot = tire_variant(RobotModel.load(ROBOT), "spheroid", Path(tmp))
+            good = robot.urdf_path.read_text()
+            for bad in (good.replace('a="0.0500000"', 'a="0.0510000"', 1),  # not a_end in the wheel plane
+                        good.replace('b="0.0288041"', 'b="0.0150000"', 1)):  # narrower than the tire
+                robot.urdf_path.write_text(bad)
+                with self.assertRaises(ConfigError) as err:
+                    _ = dataclasses.replace(robot).tire  # a fresh instance reads the URDF again
+                self.assertIn("spheroid", str(err.exception))
 
     def test_spheroid_error_against_a_brute_force_torus(self):
         # generate.py's closed-form lowest points against the lowest vertex of a dense torus and of a
