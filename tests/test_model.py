@@ -2,8 +2,12 @@
 
 from __future__ import annotations
 
+import dataclasses
 import importlib.util
+import shutil
+import tempfile
 import unittest
+from pathlib import Path
 
 import numpy as np
 from pydrake.math import RigidTransform
@@ -13,6 +17,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
 from hybrid_drake.config.resources import models_dir
+from hybrid_drake.config.typed_yaml import ConfigError
 from hybrid_drake.model import kinematics
 from hybrid_drake.model.robot_model import RobotModel, tire_of_mesh
 
@@ -83,37 +88,45 @@ class RobotFiguresTest(unittest.TestCase):
         np.testing.assert_array_equal(np.sign(self.robot.leg_geometry.l1), [-1, 1, -1, 1])
 
 
-def tire_ground_contact(robot: RobotModel, q_leg: np.ndarray, depth: float):
-    """Places the robot so Eq. 4.4's touch-down point of every leg sits `depth` below z = 0 and
-    returns, per leg, (penetration depth, contact point) that Drake computes for the tire."""
-    diagram, plant, scene_graph = build_scene(robot)
-    context = diagram.CreateDefaultContext()
-    pc = plant.GetMyMutableContextFromRoot(context)
-    q = np.tile(q_leg, (4, 1))
-    q[[0, 2], 0] *= -1  # mirror the abad roll on the right legs so every wheel tilts alike
-    p_cp = kinematics.touchdown_point(robot.leg_geometry, q) + robot.leg_geometry.hip_offsets
-    for name, angle in zip(robot.leg_joint_names, q.ravel(), strict=True):
-        plant.GetJointByName(name).set_angle(pc, angle)
-    for name in robot.wheel_joint_names:
-        plant.GetJointByName(name).set_angle(pc, 0.37)  # an arbitrary spin
-    # Body level; per leg the height differs with roll, so test legs one at a time.
-    results = []
-    ground = plant.GetCollisionGeometriesForBody(plant.GetBodyByName("ground"))[0]
-    for leg in range(4):
-        z = -p_cp[leg, 2] - depth
-        plant.SetFreeBodyPose(pc, plant.GetBodyByName("body"), RigidTransform([0.0, 0.0, z]))
-        query = scene_graph.get_query_output_port().Eval(scene_graph.GetMyContextFromRoot(context))
-        wheel = plant.GetBodyByName(f"{robot.legs[leg]}_wheel_link")
-        tire = plant.GetCollisionGeometriesForBody(wheel)[0]
-        pairs = [pp for pp in query.ComputePointPairPenetration()
-                 if {tire, ground} == {pp.id_A, pp.id_B}]
-        if not pairs:
-            results.append((0.0, None, p_cp[leg] + [0.0, 0.0, z]))
-            continue
-        pp = pairs[0]
-        mid = 0.5 * (pp.p_WCa + pp.p_WCb)
-        results.append((pp.depth, mid, p_cp[leg] + [0.0, 0.0, z]))
-    return results
+class TireScene:
+    """The scene built once, for placing the robot and asking Drake where its tires touch the ground."""
+
+    def __init__(self, robot: RobotModel):
+        self.robot = robot
+        self.diagram, self.plant, self.scene_graph = build_scene(robot)
+        self.context = self.diagram.CreateDefaultContext()
+        self.ground = self.plant.GetCollisionGeometriesForBody(self.plant.GetBodyByName("ground"))[0]
+
+    def contact(self, q_leg: np.ndarray, depth: float, spin: float = 0.37):
+        """Places the robot so Eq. 4.4's touch-down point of every leg sits `depth` below z = 0, each
+        wheel turned by `spin`, and returns per leg (penetration depth, contact point, Eq. 4.4's
+        point) of the tire's deepest geometry (its lowest point) with the ground."""
+        robot, plant = self.robot, self.plant
+        pc = plant.GetMyMutableContextFromRoot(self.context)
+        q = np.tile(q_leg, (4, 1))
+        q[[0, 2], 0] *= -1  # mirror the abad roll on the right legs so every wheel tilts alike
+        p_cp = kinematics.touchdown_point(robot.leg_geometry, q) + robot.leg_geometry.hip_offsets
+        for name, angle in zip(robot.leg_joint_names, q.ravel(), strict=True):
+            plant.GetJointByName(name).set_angle(pc, angle)
+        for name in robot.wheel_joint_names:
+            plant.GetJointByName(name).set_angle(pc, spin)
+        # Body level; per leg the height differs with roll, so test legs one at a time.
+        results = []
+        for leg in range(4):
+            z = -p_cp[leg, 2] - depth
+            plant.SetFreeBodyPose(pc, plant.GetBodyByName("body"), RigidTransform([0.0, 0.0, z]))
+            query = self.scene_graph.get_query_output_port().Eval(self.scene_graph.GetMyContextFromRoot(self.context))
+            wheel = plant.GetBodyByName(f"{robot.legs[leg]}_wheel_link")
+            tire = set(plant.GetCollisionGeometriesForBody(wheel))
+            pairs = [pp for pp in query.ComputePointPairPenetration()
+                     if self.ground in (pp.id_A, pp.id_B) and tire & {pp.id_A, pp.id_B}]
+            expected = p_cp[leg] + [0.0, 0.0, z]
+            if not pairs:
+                results.append((0.0, None, expected))
+                continue
+            pp = max(pairs, key=lambda pp: pp.depth)
+            results.append((pp.depth, 0.5 * (pp.p_WCa + pp.p_WCb), expected))
+        return results
 
 
 def load_generator(robot: RobotModel):
@@ -144,28 +157,142 @@ class TireSourceTest(unittest.TestCase):
         torus = np.stack([rho * np.cos(u), b * np.sin(v), rho * np.sin(u)], axis=-1).reshape(-1, 3)
         self.assertEqual(tire_of_mesh(torus), (a, b))
 
+    def test_a_spheroid_that_does_not_fit_the_torus_is_refused(self):
+        with tempfile.TemporaryDirectory() as tmp:
+            robot = tire_variant(RobotModel.load(ROBOT), "spheroid", Path(tmp))
+            good = robot.urdf_path.read_text()
+            for bad in (good.replace('a="0.0500000"', 'a="0.0510000"', 1),  # not a_end in the wheel plane
+                        good.replace('b="0.0288041"', 'b="0.0150000"', 1)):  # narrower than the tire
+                robot.urdf_path.write_text(bad)
+                with self.assertRaises(ConfigError) as err:
+                    _ = dataclasses.replace(robot).tire  # a fresh instance reads the URDF again
+                self.assertIn("spheroid", str(err.exception))
 
-class TireContactPointTest(unittest.TestCase):
-    """The tire collision geometry touches flat ground where Eq. 4.4 puts the contact point."""
+    def test_spheroid_error_against_a_brute_force_torus(self):
+        # generate.py's closed-form lowest points against the lowest vertex of a dense torus and of a
+        # dense spheroid, each sampled independently of the formulas.
+        gen = load_generator(RobotModel.load(ROBOT))
+        c = gen.tire_spheroid_axis()
+        r, b = gen.A_END - gen.B_END, gen.B_END
+        u, v = np.meshgrid(np.linspace(-0.3, 0.3, 1201), np.linspace(-np.pi, np.pi, 2001))
+        rho = r + b * np.cos(v)
+        torus = np.stack([rho * np.sin(u), b * np.sin(v), -rho * np.cos(u)], axis=-1).reshape(-1, 3)
+        lat = np.linspace(-np.pi / 2, np.pi / 2, 2001)
+        lon = np.linspace(-0.3, 0.3, 1201)
+        la, lo = np.meshgrid(lat, lon)
+        spheroid = np.stack([gen.A_END * np.cos(la) * np.sin(lo), c * np.sin(la),
+                             -gen.A_END * np.cos(la) * np.cos(lo)], axis=-1).reshape(-1, 3)
+        for tilt in (0.0, 0.3, 0.8):
+            down = np.array([0.0, np.sin(tilt), -np.cos(tilt)])
+            low = [pts[np.argmax(pts @ down)] for pts in (torus, spheroid)]
+            self.assertAlmostEqual(float(np.linalg.norm(low[1] - low[0])), gen.torus_spheroid_error(c, tilt),
+                                   delta=3e-5, msg=f"tilt {tilt}")
+
+
+def tire_variant(robot: RobotModel, tire: str, folder: Path) -> RobotModel:
+    """The robot with its tires' collision geometry `tire` (generate.py TIRE_COLLISIONS): a copy of
+    its model folder in `folder` with the URDF written for that tire."""
+    gen = load_generator(robot)
+    target = folder / robot.name
+    shutil.copytree(robot.folder, target)
+    (target / robot.urdf_path.name).write_text(gen.urdf(tire))
+    return dataclasses.replace(robot, folder=target)
+
+
+class TireContactChecks:
+    """Sweeps of where a tire geometry touches flat ground against Eq. 4.4 (issue 10: within 1 mm
+    for every roll the abad joints allow, within 0.5 mm over a wheel revolution)."""
 
     DEPTH = 5e-4  # m, push the Eq. 4.4 point this far into the ground and measure
+    TIRE = ""
+
+    @classmethod
+    def setUpClass(cls):
+        cls.tmp = tempfile.TemporaryDirectory()
+        model = RobotModel.load(ROBOT)
+        cls.robot = tire_variant(model, cls.TIRE, Path(cls.tmp.name))
+        cls.scene = TireScene(cls.robot)
+        q_stance, _ = kinematics.inverse_kinematics(model.leg_geometry, model.default_stance())
+        cls.hip, cls.knee = q_stance[1, 1], q_stance[1, 2]
+        lo, hi = model.leg_position_limits
+        cls.rolls = (lo[1, 0], hi[1, 0])
+
+    @classmethod
+    def tearDownClass(cls):
+        cls.tmp.cleanup()
+
+    def test_tire_reads_back_the_figure(self):
+        self.assertEqual(self.robot.tire, (0.05, 0.02))
+
+    def roll_sweep(self):
+        """Worst |depth error|, xy offset and their hypotenuse, abad over its range in 0.01 rad steps."""
+        worst_depth, worst_xy, worst = 0.0, 0.0, 0.0
+        for roll in np.arange(self.rolls[0], self.rolls[1] + 1e-9, 0.01):
+            for depth, mid, p_expected in self.scene.contact(np.array([roll, self.hip, self.knee]), self.DEPTH):
+                self.assertIsNotNone(mid, f"no tire contact at abad {roll:.3f}")
+                xy = float(np.linalg.norm(mid[:2] - p_expected[:2]))
+                worst_depth = max(worst_depth, abs(depth - self.DEPTH))
+                worst_xy = max(worst_xy, xy)
+                worst = max(worst, float(np.hypot(xy, depth - self.DEPTH)))
+        print(f"\n{self.TIRE} tire vs Eq. 4.4 over roll: depth error {worst_depth * 1e3:.3f} mm, "
+              f"contact xy offset {worst_xy * 1e3:.3f} mm, distance {worst * 1e3:.3f} mm")
+        return worst_depth, worst_xy, worst
+
+    def revolution_sweep(self):
+        """Worst spread over a wheel turn (36 angles) of the lowest point's depth and of its position,
+        at seven rolls over the abad range, every leg."""
+        spins = np.linspace(0.0, 2 * np.pi, 37)[:-1] + 0.013
+        worst_depth, worst_point = 0.0, 0.0
+        for roll in (self.rolls[0], -0.4, -0.1, 0.0, 0.23, 0.55, self.rolls[1]):
+            rows = [self.scene.contact(np.array([roll, self.hip, self.knee]), self.DEPTH, s) for s in spins]
+            self.assertTrue(all(r[1] is not None for row in rows for r in row), f"no contact at abad {roll:.2f}")
+            depth = np.array([[r[0] for r in row] for row in rows])
+            point = np.array([[r[1] for r in row] for row in rows])
+            worst_depth = max(worst_depth, float(np.ptp(depth, axis=0).max()))
+            worst_point = max(worst_point, float(np.ptp(point, axis=0).max()))
+        print(f"\n{self.TIRE} tire over a wheel turn: depth spread {worst_depth * 1e3:.4f} mm, "
+              f"contact point spread {worst_point * 1e3:.4f} mm")
+        return worst_depth, worst_point
+
+
+class HullTireContactTest(TireContactChecks, unittest.TestCase):
+    """The torus as a convex hull (96 segments around, 32 around the tube): the model's tire."""
+
+    TIRE = "hull"
 
     def test_contact_point_over_the_abad_range(self):
-        robot = RobotModel.load(ROBOT)
-        lo, hi = robot.leg_position_limits
-        worst_depth, worst_xy = 0.0, 0.0
-        for roll in np.linspace(lo[1, 0], hi[1, 0], 9):
-            q_stance, _ = kinematics.inverse_kinematics(robot.leg_geometry, robot.default_stance())
-            q_leg = np.array([roll, q_stance[1, 1], q_stance[1, 2]])
-            for depth, mid, p_expected in tire_ground_contact(robot, q_leg, self.DEPTH):
-                self.assertIsNotNone(mid, f"no tire contact at abad {roll:.2f}")
-                worst_depth = max(worst_depth, abs(depth - self.DEPTH))
-                worst_xy = max(worst_xy, float(np.linalg.norm(mid[:2] - p_expected[:2])))
-        # Polygonal hull of the torus (96 segments): sag a_end (1 - cos(pi / 96)) = 0.03 mm,
-        # along-track offset up to a_end sin(pi / 96) = 1.6 mm. README states the figures.
-        print(f"\ntire vs Eq. 4.4: depth error {worst_depth * 1e3:.3f} mm, contact xy offset {worst_xy * 1e3:.2f} mm")
-        self.assertLess(worst_depth, 1e-4)
-        self.assertLess(worst_xy, 2.5e-3)
+        worst_depth, worst_xy, _ = self.roll_sweep()
+        # Bounds of the polygon: tube chord sag b_end (1 - cos(pi / 32)) = 0.096 mm plus the sag around
+        # a_end (1 - cos(pi / 96)) = 0.027 mm; the contact sits on a vertex, up to b_end sin(pi / 32)
+        # = 1.96 mm across and a_end sin(pi / 96) = 1.64 mm along the track. README states the figures.
+        self.assertLess(worst_depth, 0.123e-3)
+        self.assertLess(worst_xy, 2.56e-3)
+
+    def test_contact_point_over_a_wheel_revolution(self):
+        spread_depth, spread_point = self.revolution_sweep()
+        # The lowest point rises and falls by the sag around, a_end (1 - cos(pi / 96)) = 0.027 mm
+        # (issue 10: within 0.5 mm), but hops from vertex to vertex, 2 a_end sin(pi / 96) = 3.27 mm.
+        self.assertLess(spread_depth, 0.028e-3)
+        self.assertLess(spread_point, 3.28e-3)
+
+
+class SpheroidTireContactTest(TireContactChecks, unittest.TestCase):
+    """The spheroid fitted to the torus (generate.py tire_spheroid_axis), the fast alternative."""
+
+    TIRE = "spheroid"
+
+    def test_contact_point_over_the_abad_range(self):
+        worst_depth, _, worst = self.roll_sweep()
+        # Over the abad range the spheroid's lowest point is at most 0.995 mm from the torus's (0.44 mm
+        # in height, 0.95 mm across the track), the largest at rolls 0.4 and 0.8 rad. Issue 10: 1 mm.
+        self.assertLess(worst_depth, 0.45e-3)
+        self.assertLess(worst, 1e-3)
+
+    def test_contact_point_over_a_wheel_revolution(self):
+        # Round about the spin axis: turning the wheel moves neither the lowest point nor its place.
+        spread_depth, spread_point = self.revolution_sweep()
+        self.assertLess(spread_depth, 1e-6)
+        self.assertLess(spread_point, 1e-6)
 
 
 if __name__ == "__main__":
