@@ -1,5 +1,5 @@
 """Compiled per-frame work of the 500 Hz path and of the emulated drives (issue 15): CAN frames
-packed and unpacked a batch at a time, as numba kernels (hybrid_drake/jit.py).
+packed and unpacked a batch at a time, as numba kernels (hybrid_drake/model/jit.py).
 
 Mini Cheetah frames (mini_cheetah_motor.py is the reference, and the tests check every kernel
 against it bit for bit): linear scaling onto 16/12-bit fields, truncated like the firmware's cast.
@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from hybrid_drake.jit import kernel, warm_up
+from hybrid_drake.model.jit import kernel, warm_up
 
 
 @kernel

@@ -30,7 +30,7 @@ from hybrid_drake.hardware.config import HardwareConfig
 from hybrid_drake.hardware.drives import TWO_PI, Drives
 from hybrid_drake.hardware.errors import MalformedFrame
 from hybrid_drake.hardware.imu import ImuSample, SimulatedImu, body_to_imu, mounting_rotation
-from hybrid_drake.jit import kernel, warm_up
+from hybrid_drake.model.jit import kernel, warm_up
 from hybrid_drake.model.robot_model import RobotModel
 from hybrid_drake.sim.plant import (
     add_plant,

@@ -1,4 +1,4 @@
-"""The MPC tick's math as compiled kernels (hybrid_drake/jit.py): whole-body model, discrete
+"""The MPC tick's math as compiled kernels (hybrid_drake/model/jit.py): whole-body model, discrete
 dynamics, condensing and the QP cost, the same arithmetic as the plain numpy functions they stand
 for (model/whole_body.py, control/mpc_dynamics.py, control/mpc.py `condense` / `qp_cost`), which stay
 as the readable reference and the tests' cross-check (tests/test_mpc_kernels.py).
@@ -20,7 +20,7 @@ import math
 import numpy as np
 import pinocchio as pin
 
-from hybrid_drake.jit import kernel, warm_up
+from hybrid_drake.model.jit import kernel, warm_up
 from hybrid_drake.model.robot_model import RobotModel
 
 NX, NU = 13, 12

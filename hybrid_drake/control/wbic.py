@@ -13,7 +13,7 @@ One tick (`WbicSolver.tick`; `solve` is the same returning a `WbicResult`):
 5. relaxation QP, Eq. 3.19 (wbic_qp.py, OSQP updated in place); on failure the MPC's forces are kept;
 6. torques, Eq. 3.20, with the base relaxation recomputed from the dynamics rows so tau_f = 0
    (a Cholesky solve of the 6 x 6 base block).
-Steps 3-4 and 6 are kernels (hybrid_drake/jit.py) working in arrays allocated here once.
+Steps 3-4 and 6 are kernels (hybrid_drake/model/jit.py) working in arrays allocated here once.
 
 Every pseudo-inverse is one symmetric eigen-decomposition of the small k x k product
 J W J^T (k <= 12), thresholded at `pinv_threshold` on the singular values of J.
@@ -30,7 +30,7 @@ from hybrid_drake.control.wbic_linalg import cholesky_solve_into, pinv_t_into, s
 from hybrid_drake.control.wbic_passes import Work, dynamic_pass_into, kinematic_pass_into
 from hybrid_drake.control.wbic_qp import N_BASE, ReactionForceQp, qp_data_into
 from hybrid_drake.control.wbic_tasks import MAX_TASK_ROWS, WholeBodyModel, configuration_into, stack_tasks
-from hybrid_drake.jit import kernel, warm_up
+from hybrid_drake.model.jit import kernel, warm_up
 from hybrid_drake.model.robot_model import RobotModel
 
 OK, QP_FAILED, NON_FINITE = 0, 1, 2  # `WbicSolver.tick` outcomes

@@ -1,4 +1,4 @@
-"""The WBIC's small dense linear algebra as kernels (hybrid_drake/jit.py): Cholesky factor and
+"""The WBIC's small dense linear algebra as kernels (hybrid_drake/model/jit.py): Cholesky factor and
 inverse of the mass matrix, the (weighted) pseudo-inverses of Eq. 3.12/3.14 and the rotation log of
 the orientation error. Arrays in, results written into caller-owned arrays (no allocation but the
 eigen-decomposition's own copy inside numba's LAPACK wrapper).
@@ -13,7 +13,7 @@ import math
 
 import numpy as np
 
-from hybrid_drake.jit import kernel
+from hybrid_drake.model.jit import kernel
 
 EPS = float(np.finfo(float).eps)
 LOG3_PREC = EPS ** (1.0 / 3.0)  # pinocchio's TaylorSeriesExpansion precision<2>, the log3 branch point

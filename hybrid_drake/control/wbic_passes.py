@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from hybrid_drake.control.wbic_linalg import matmul_into, pinv_t_into
-from hybrid_drake.jit import kernel
+from hybrid_drake.model.jit import kernel
 
 
 class Work:

@@ -17,7 +17,7 @@ import numpy as np
 import osqp
 import scipy.sparse as sp
 
-from hybrid_drake.jit import kernel
+from hybrid_drake.model.jit import kernel
 
 N_BASE = 6
 INFINITY = 1e30  # OSQP_INFTY: the bound OSQP treats as none

@@ -1,7 +1,7 @@
 """The WBIC's robot quantities from pinocchio (thesis 3.2.1, 4.1, 4.2): configuration from the
 `estimated_state` contract and the encoders, mass matrix, bias forces, contact and foot
 Jacobians with their drift terms, and the tasks of Eq. 3.18 stacked row-wise. pinocchio computes
-the kinematics and dynamics; the arithmetic around it is kernels (hybrid_drake/jit.py) writing
+the kinematics and dynamics; the arithmetic around it is kernels (hybrid_drake/model/jit.py) writing
 into arrays held by `WholeBodyModel` (scratch of one tick: nothing survives into the next).
 
 Generalised coordinates are pinocchio's (free flyer + 16 joints, nv = 22): base velocity is
@@ -25,7 +25,7 @@ import numpy as np
 import pinocchio as pin
 
 from hybrid_drake.control.wbic_linalg import log3_into
-from hybrid_drake.jit import kernel, warm_up
+from hybrid_drake.model.jit import kernel, warm_up
 from hybrid_drake.model.robot_model import RobotModel
 from hybrid_drake.model.rotations import quaternion_to_rotation, rotation_rpy
 

@@ -14,7 +14,7 @@ import numpy as np
 from scipy.special import erf as _erf
 
 from hybrid_drake.config.estimator_config import ContactProbabilityParams
-from hybrid_drake.jit import kernel
+from hybrid_drake.model.jit import kernel
 
 DEFAULT_PARAMS = ContactProbabilityParams()
 

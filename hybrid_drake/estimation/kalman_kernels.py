@@ -1,4 +1,4 @@
-"""The Kalman filter's tick as kernels (hybrid_drake/jit.py): validation, prediction (Eq. 4.16-4.21),
+"""The Kalman filter's tick as kernels (hybrid_drake/model/jit.py): validation, prediction (Eq. 4.16-4.21),
 measurement (Eq. 4.22), correction (Eq. 4.23-4.27) with its steady-state gain, and the estimate.
 
 The filter state is one float64 vector (`state_offsets` gives its layout); `filter_step` reads the
@@ -18,7 +18,7 @@ import math
 import numpy as np
 
 from hybrid_drake.estimation.contact_probability import noise_gains
-from hybrid_drake.jit import kernel
+from hybrid_drake.model.jit import kernel
 from hybrid_drake.model.contact_velocity import wheel_aware_columns, wheel_centre_columns
 from hybrid_drake.model.estimated_state import (
     ANGULAR_VELOCITY_B,

@@ -35,7 +35,7 @@ import math
 
 import numpy as np
 
-from hybrid_drake.jit import kernel
+from hybrid_drake.model.jit import kernel
 from hybrid_drake.model.kinematics import PACKED_SIZE, LegConstants, LegGeometry, wheel_centre_leg
 
 

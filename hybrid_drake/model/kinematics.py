@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hybrid_drake.jit import kernel
+from hybrid_drake.model.jit import kernel
 
 
 @dataclass(frozen=True)

@@ -1,6 +1,6 @@
 """Rotations of the thesis's conventions, in one place: G_R_B from the Euler angles of Eq. 4.1
 (a scalar form for the per-tick paths, a batched one for the horizon) and from the estimator's
-(w, x, y, z) quaternion. The scalar forms are kernels (hybrid_drake/jit.py), callable from Python
+(w, x, y, z) quaternion. The scalar forms are kernels (hybrid_drake/model/jit.py), callable from Python
 and from other kernels (float64 arrays, or tuples of floats)."""
 
 from __future__ import annotations
@@ -9,7 +9,7 @@ import math
 
 import numpy as np
 
-from hybrid_drake.jit import kernel
+from hybrid_drake.model.jit import kernel
 
 
 @kernel

@@ -1,5 +1,5 @@
 """The driving assistant's tick (thesis 5.3, driving_assistant.assistant_tick) as one compiled kernel
-(hybrid_drake/jit.py, issue 10). Same arithmetic as the numpy functions of driving_assistant.py, which
+(hybrid_drake/model/jit.py, issue 10). Same arithmetic as the numpy functions of driving_assistant.py, which
 stay the reference the tests hold it to (tests/test_planning_kernels.py); AssistantConfig packed once
 by `pack_assistant_config`.
 """
@@ -11,7 +11,7 @@ import math
 import numpy as np
 
 from hybrid_drake.config.locomotion_config import AssistantConfig
-from hybrid_drake.jit import kernel, warm_up
+from hybrid_drake.model.jit import kernel, warm_up
 from hybrid_drake.model.rotations import rotation_rpy
 from hybrid_drake.planning.footstep_kernels import plan_layout, rotate_rows, touchdown_points
 from hybrid_drake.planning.gait_kernels import finite_or_zero, gait_target_k

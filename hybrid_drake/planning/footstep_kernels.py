@@ -1,4 +1,4 @@
-"""The footstep planner's tick (thesis 5.2) as compiled kernels (hybrid_drake/jit.py, issue 10).
+"""The footstep planner's tick (thesis 5.2) as compiled kernels (hybrid_drake/model/jit.py, issue 10).
 
 The same arithmetic as the numpy functions of footstep_planner.py, swing_trajectory.py and
 footstep_system.footstep_tick, leg by leg in loops: those stay the readable reference that the
@@ -17,7 +17,7 @@ import math
 import numpy as np
 
 from hybrid_drake.config.locomotion_config import FootstepConfig
-from hybrid_drake.jit import kernel
+from hybrid_drake.model.jit import kernel
 from hybrid_drake.model.kinematics import LegGeometry
 from hybrid_drake.model.rotations import rotation_rpy
 
@@ -383,7 +383,7 @@ def footstep_update_k(fc: np.ndarray, p_sh: np.ndarray, legs: np.ndarray, r: flo
 
 def warm_up_footstep(fc: np.ndarray, p_sh: np.ndarray, n: int, legs: np.ndarray, r: float, b_end: float) -> None:
     """Compile (or load) the footstep kernels with the signatures of the 500 Hz loop."""
-    from hybrid_drake.jit import warm_up
+    from hybrid_drake.model.jit import warm_up
     from hybrid_drake.model.estimated_state import ESTIMATE_SIZE
     from hybrid_drake.planning.plan_ports import BodyPlan
 

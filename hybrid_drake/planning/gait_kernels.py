@@ -1,5 +1,5 @@
 """The contact planner's gait arithmetic (thesis 5.1.3, contact_planner.py) as compiled kernels
-(hybrid_drake/jit.py, issue 10), for the trajectory and contact planner and the driving assistant.
+(hybrid_drake/model/jit.py, issue 10), for the trajectory and contact planner and the driving assistant.
 
 Same arithmetic as contact_planner.py's numpy functions, which stay the reference the tests hold
 these to (tests/test_planning_kernels.py). The gait table and the PlannerConfig's values are packed
@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from hybrid_drake.config.locomotion_config import PlannerConfig
-from hybrid_drake.jit import kernel
+from hybrid_drake.model.jit import kernel
 from hybrid_drake.planning.contact_planner import _ALWAYS, _GAIT_LIST, GAIT_STATE_SIZE
 
 # pack_gait_config's layout.
@@ -137,7 +137,7 @@ def contact_trajectory_k(gc: np.ndarray, state: np.ndarray, target: np.ndarray, 
 def warm_up_gait(gc: np.ndarray, gaits: np.ndarray, n: int) -> None:
     """Compile (or load) the gait kernels with the loop's signatures: advance_gait_k also with a
     read-only state, a slice of Drake's discrete state as get_value() hands it over."""
-    from hybrid_drake.jit import warm_up
+    from hybrid_drake.model.jit import warm_up
 
     state = np.zeros(GAIT_STATE_SIZE)
     state[5:], frozen = 1.0, np.array(state)

@@ -14,7 +14,7 @@ from pydrake.common.containers import namedview
 from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
 
 from hybrid_drake.config.controller_config import InputModifierConfig
-from hybrid_drake.jit import kernel, warm_up
+from hybrid_drake.model.jit import kernel, warm_up
 from hybrid_drake.planning.command_source import USER_COMMAND_SIZE, UserCommand
 
 ModifiedCommand = namedview(

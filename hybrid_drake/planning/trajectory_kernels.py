@@ -1,5 +1,5 @@
 """The trajectory planner's driving-stepping plan (thesis 5.1.2, Eq. 5.9-5.15) as compiled kernels
-(hybrid_drake/jit.py, issue 10), which trajectory_contact_system.planner_tick calls: the arithmetic of
+(hybrid_drake/model/jit.py, issue 10), which trajectory_contact_system.planner_tick calls: the arithmetic of
 trajectory_planner.py's numpy functions, the reference the tests hold these to (tests/
 test_planning_kernels.py rebuilds planner_tick's driving-stepping part from them). PlannerConfig's
 values packed once by `pack_track_config`."""
@@ -11,7 +11,7 @@ import math
 import numpy as np
 
 from hybrid_drake.config.locomotion_config import PlannerConfig
-from hybrid_drake.jit import kernel
+from hybrid_drake.model.jit import kernel
 from hybrid_drake.planning.gait_kernels import contact_trajectory_k, leg_phases_k
 
 # pack_track_config's layout.
@@ -170,7 +170,7 @@ def contact_schedule_k(plan: np.ndarray, n: int) -> np.ndarray:
 def warm_up_planner(gc: np.ndarray, gaits: np.ndarray, pk: np.ndarray, n: int) -> None:
     """Compile (or load) driving_plan_k with the loop's signature (the previous state read-only, as
     Drake's get_value() hands it over) and contact_schedule_k."""
-    from hybrid_drake.jit import warm_up
+    from hybrid_drake.model.jit import warm_up
     from hybrid_drake.planning.gait_kernels import gait_target_k
 
     state = np.zeros(24)

@@ -18,7 +18,7 @@ from __future__ import annotations
 import numpy as np
 from pydrake.systems.framework import BasicVector, Context, LeafSystem
 
-from hybrid_drake.jit import kernel, warm_up
+from hybrid_drake.model.jit import kernel, warm_up
 
 
 def rescale_desired(desired: np.ndarray, gains: np.ndarray, q: np.ndarray, v: np.ndarray,

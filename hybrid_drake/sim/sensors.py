@@ -5,7 +5,7 @@ gyroscope (C++), the encoders read joint positions and velocities from the plant
 Noise is seeded from the scenario and drawn from a counter in the Context, so a run is
 reproducible and a Simulator can be re-initialised. The error figures are the scenario's
 `sensors:` section (config/sensors_config.py), passed in by sim/plant.py add_sensors.
-The per-tick arithmetic is kernels (hybrid_drake/jit.py) writing into the update's state; what is
+The per-tick arithmetic is kernels (hybrid_drake/model/jit.py) writing into the update's state; what is
 left in Python is Drake's port reads (and, for the IMU, the pose's quaternion).
 """
 
@@ -17,7 +17,7 @@ from pydrake.math import RigidTransform
 from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
 
 from hybrid_drake.config.sensors_config import ImuNoise, JointEncoderNoise
-from hybrid_drake.jit import kernel, warm_up
+from hybrid_drake.model.jit import kernel, warm_up
 from hybrid_drake.sim.wheel_pll import pll_step
 
 NOISE_TABLE = 4096  # samples of unit white noise per sensor channel, drawn once from the seed

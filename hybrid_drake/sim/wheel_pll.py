@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from hybrid_drake.jit import kernel
+from hybrid_drake.model.jit import kernel
 
 
 @kernel

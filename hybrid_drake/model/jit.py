@@ -11,6 +11,8 @@ Rules for a kernel (`@kernel`):
 - float64 arrays, C-contiguous, of one dtype per argument, so that one compiled signature serves
   every call: a new signature in the 500 Hz loop would compile there. Blocks call their kernels
   once when built (`warm_up`) so that compiling, or loading from the cache, never lands in a tick.
+  A read-only array is a signature of its own: Drake's `get_value()` of a Context's state hands
+  numpy a read-only view, so warm up with the arrays the tick really passes (`read_only` below).
 - IEEE arithmetic (no fastmath): NaN checks inside kernels keep their meaning. error_model
   "numpy": a division by zero gives inf/nan, as numpy does, never an exception in a tick.
 - nogil: a kernel releases the GIL (the MPC's thread mode, the hardware's threads).
@@ -25,6 +27,7 @@ from collections.abc import Callable
 from typing import TypeVar
 
 import numba
+import numpy as np
 
 F = TypeVar("F", bound=Callable)
 
@@ -32,6 +35,13 @@ F = TypeVar("F", bound=Callable)
 def kernel(fn: F) -> F:
     """`fn` compiled by numba in nopython mode, cached on disk, IEEE arithmetic, GIL released."""
     return numba.njit(cache=True, nogil=True, error_model="numpy")(fn)
+
+
+def read_only(a: np.ndarray) -> np.ndarray:
+    """A read-only float64 copy of `a`, as a Context's state reaches a kernel (for `warm_up`)."""
+    out = np.array(a, dtype=float)
+    out.flags.writeable = False
+    return out
 
 
 def warm_up(*calls: tuple[Callable, tuple]) -> None:
