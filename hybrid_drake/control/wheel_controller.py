@@ -12,12 +12,15 @@ qdot = -(R^T p_dot)_x / r_eff (Eq. 5.54). R = G_R_B; r_eff = contact_velocity.ro
 
 from __future__ import annotations
 
+import math
+import sys
+
 import numpy as np
 from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
 
-from hybrid_drake.control.stand_hold import integrate_wheel, limit_command, nan_to_num_scalar
+from hybrid_drake.jit import kernel, warm_up
 from hybrid_drake.model.contact_velocity import rolling_radius
-from hybrid_drake.model.estimated_state import ESTIMATE_SIZE, QUATERNION, RPY
+from hybrid_drake.model.estimated_state import ESTIMATE_SIZE
 from hybrid_drake.model.kinematics import LegGeometry
 from hybrid_drake.model.robot_interface import N_JOINTS
 from hybrid_drake.model.robot_model import RobotModel
@@ -39,6 +42,65 @@ def wheel_rates(geom: LegGeometry, R_WB: np.ndarray, v_feet_G: np.ndarray, q_aba
     velocity (4, 3) in G: qdot = -(R^T p_dot)_x / r_eff."""
     v_B = v_feet_G @ R_WB
     return -v_B[:, 0] / rolling_radius(geom, q_abad, roll)
+
+
+FLOAT_MAX = sys.float_info.max
+
+
+@kernel
+def joint_command_into(wbic_command: np.ndarray, v_feet_G: np.ndarray, est: np.ndarray, q_leg: np.ndarray,
+                       wheel_q: np.ndarray, wheel_meas: np.ndarray, consts: np.ndarray, q_lo: np.ndarray,
+                       q_hi: np.ndarray, v_max: np.ndarray, tau_max: np.ndarray, q_safe: np.ndarray,
+                       desired: np.ndarray, tau: np.ndarray, new_q: np.ndarray) -> None:
+    """One tick of the joint command: legs from the WBIC (q, qdot, tau), wheels from Eq. 5.53 (torque,
+    plus the viscous damping's feed-forward) and Eq. 5.54 (rate), clamped to the model's limits with a
+    non-finite entry replaced by the safe value (stand_hold.limit_command's rule), and the desired wheel
+    angle integrated from the clamped rate with the anti-windup of stand_hold.integrate_wheel.
+    consts (10): r, b_end, dt, integrator limit, then the four wheels' damping. Writes desired (32),
+    tau (16) and new_q (4), the next integrated wheel angles (also in desired)."""
+    r, b, dt, limit = consts[0], consts[1], consts[2], consts[3]
+    qw, qx, qy, qz = est[6], est[7], est[8], est[9]
+    if math.isfinite(qw) and math.isfinite(qx) and math.isfinite(qy) and math.isfinite(qz):
+        n = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+        R = quaternion_to_rotation((qw / n, qx / n, qy / n, qz / n))
+    else:
+        R = np.eye(3)
+    roll = est[10]
+    if not math.isfinite(roll):  # np.nan_to_num: NaN 0, +-inf the largest finite float
+        roll = 0.0 if math.isnan(roll) else math.copysign(FLOAT_MAX, roll)
+    for i in range(4):
+        q1 = q_leg[3 * i]
+        if not math.isfinite(q1):
+            q1 = 0.0
+        r_eff = r + b * math.cos(q1 + roll)  # contact_velocity.rolling_radius
+        f, v = wbic_command[36 + 3 * i:39 + 3 * i], v_feet_G[3 * i:3 * i + 3]  # (R^T f)_x, (R^T p_dot)_x
+        fx = f[0] * R[0, 0] + f[1] * R[1, 0] + f[2] * R[2, 0]
+        vx = v[0] * R[0, 0] + v[1] * R[1, 0] + v[2] * R[2, 0]
+        rate = -vx / r_eff  # Eq. 5.54
+        t_w = -r_eff * fx  # Eq. 5.53
+        for k in range(3):
+            desired[4 * i + k] = wbic_command[3 * i + k]
+            desired[16 + 4 * i + k] = wbic_command[12 + 3 * i + k]
+            tau[4 * i + k] = wbic_command[24 + 3 * i + k]
+        desired[4 * i + 3] = wheel_q[i]
+        desired[16 + 4 * i + 3] = rate
+        tau[4 * i + 3] = t_w + consts[4 + i] * rate
+    for j in range(16):
+        x = desired[j]
+        x = x if math.isfinite(x) else q_safe[j]
+        desired[j] = min(max(x, q_lo[j]), q_hi[j])
+        x = desired[16 + j]
+        x = x if math.isfinite(x) else 0.0
+        desired[16 + j] = min(max(x, -v_max[j]), v_max[j])
+        x = tau[j]
+        x = x if math.isfinite(x) else 0.0
+        tau[j] = min(max(x, -tau_max[j]), tau_max[j])
+    for i in range(4):
+        q = wheel_q[i] + desired[16 + 4 * i + 3] * dt
+        ref = wheel_meas[i] if math.isfinite(wheel_meas[i]) else q
+        q = min(max(q, ref - limit), ref + limit)
+        new_q[i] = q
+        desired[4 * i + 3] = q
 
 
 class WheelController(LeafSystem):
@@ -74,7 +136,15 @@ class WheelController(LeafSystem):
         self._q_lo = np.concatenate([lower, np.full((4, 1), -np.inf)], axis=1).ravel()
         self._q_hi = np.concatenate([upper, np.full((4, 1), np.inf)], axis=1).ravel()
         self._q_safe = np.concatenate([rest, np.zeros((4, 1))], axis=1).ravel()
-        self._v_max, self._tau_max = robot.velocity_limits, robot.effort_limits
+        self._v_max = np.ascontiguousarray(robot.velocity_limits, dtype=float)
+        self._tau_max = np.ascontiguousarray(robot.effort_limits, dtype=float)
+        # r, b_end, dt, integrator limit, damping (4): the kernel's constants, packed once.
+        self._consts = np.concatenate([[self._geom.r, self._geom.b_end, self._dt, integrator_limit], self._damping])
+        self._out = (np.zeros(2 * N_JOINTS), np.zeros(N_JOINTS), np.zeros(4))  # scratch of one tick
+        est = np.zeros(ESTIMATE_SIZE)
+        est[6] = 1.0
+        warm_up((joint_command_into, (np.zeros(WBIC_COMMAND_SIZE), np.zeros(12), est, np.zeros(12), np.zeros(4),
+                                      np.zeros(4), *self._limits(), *self._out)))
         self._v_at = horizon_steps * 12 + 12  # FeetPlan: p_ref (N x 12), p_cmd (12), then v_cmd (12)
         self._cmd = self.DeclareVectorInputPort("wbic_command", WBIC_COMMAND_SIZE)
         self._feet = self.DeclareVectorInputPort("feet_plan", FeetPlan.size(horizon_steps))
@@ -91,24 +161,17 @@ class WheelController(LeafSystem):
         gains = np.zeros(2 * N_JOINTS) if joint_gains is None else np.asarray(joint_gains, dtype=float)
         self.DeclareStateOutputPort("joint_gains", self.DeclareDiscreteState(gains))  # constant
 
+    def _limits(self) -> tuple[np.ndarray, ...]:
+        return self._consts, self._q_lo, self._q_hi, self._v_max, self._tau_max, self._q_safe
+
     def command(self, wbic_command: np.ndarray, v_feet_G: np.ndarray, est: np.ndarray, q_leg: np.ndarray,
-                wheel_q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(joint_desired_state (32), joint_feedforward_torque (16), wheel rates (4)) before the
-        wheel angle integration; wheel_q (4) is the integrated desired wheel angle. No Context."""
-        quat = est[QUATERNION]
-        R = quaternion_to_rotation(quat / np.linalg.norm(quat)) if np.all(np.isfinite(quat)) else np.eye(3)
-        roll = nan_to_num_scalar(est[RPY][0])
-        q1 = np.where(np.isfinite(q_leg[0::3]), q_leg[0::3], 0.0)
-        forces = wbic_command[36:48].reshape(4, 3)
-        tau_w = wheel_torques(self._geom, R, forces, q1, roll)
-        rate_w = wheel_rates(self._geom, R, np.asarray(v_feet_G).reshape(4, 3), q1, roll)
-        q_all = np.concatenate([wbic_command[0:12].reshape(4, 3), wheel_q[:, None]], axis=1).ravel()
-        v_all = np.concatenate([wbic_command[12:24].reshape(4, 3), rate_w[:, None]], axis=1).ravel()
-        t_all = np.concatenate([wbic_command[24:36].reshape(4, 3), (tau_w + self._damping * rate_w)[:, None]],
-                               axis=1).ravel()
-        desired, tau, _ = limit_command(np.concatenate([q_all, v_all]), t_all, self._q_lo, self._q_hi,
-                                        self._v_max, self._tau_max, self._q_safe)
-        return desired, tau, desired[16 + 3::4]
+                wheel_q: np.ndarray, wheel_meas: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(joint_desired_state (32), joint_feedforward_torque (16), the next integrated wheel angles (4))
+        from the port values (float64 vectors) and the integrated desired wheel angles wheel_q (4); the
+        arrays are this block's scratch, valid until the next call. No Context."""
+        meas = wheel_q if wheel_meas is None else wheel_meas
+        joint_command_into(wbic_command, v_feet_G, est, q_leg, wheel_q, meas, *self._limits(), *self._out)
+        return self._out
 
     def _update(self, context: Context, state: DiscreteValues) -> None:
         wheel_meas = self._wheel_meas.Eval(context)
@@ -117,10 +180,8 @@ class WheelController(LeafSystem):
             wheel_q = np.where(np.isfinite(wheel_meas), wheel_meas, 0.0)  # start where the wheels are
             state.get_mutable_vector(self._started).SetAtIndex(0, 1.0)
         v_feet = self._feet.Eval(context)[self._v_at:self._v_at + 12]
-        desired, tau, rates = self.command(self._cmd.Eval(context), v_feet, self._est.Eval(context),
-                                           self._q_meas.Eval(context), wheel_q)
-        new_q = integrate_wheel(wheel_q, rates, wheel_meas, self._dt, self._limit)
-        desired[3:16:4] = new_q
+        desired, tau, new_q = self.command(self._cmd.Eval(context), v_feet, self._est.Eval(context),
+                                           self._q_meas.Eval(context), wheel_q, wheel_meas)
         state.set_value(self._desired, desired)
         state.set_value(self._tau, tau)
         state.set_value(self._wheel_q, new_q)
