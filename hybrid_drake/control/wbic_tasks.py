@@ -29,7 +29,6 @@ from hybrid_drake.jit import kernel, warm_up
 from hybrid_drake.model.robot_model import RobotModel
 from hybrid_drake.model.rotations import quaternion_to_rotation, rotation_rpy
 
-LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 MAX_TASK_ROWS = 18  # orientation 3 + position 3 + up to four swing feet 12
 
 
@@ -62,6 +61,50 @@ def configuration_into(est: np.ndarray, q_leg: np.ndarray, qd_leg: np.ndarray, w
 def _cross_into(a: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:
     a0, a1, a2, b0, b1, b2 = a[0], a[1], a[2], b[0], b[1], b[2]
     out[0], out[1], out[2] = a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
+
+
+@kernel
+def wheel_frames_into(J: np.ndarray, dJ: np.ndarray, support: np.ndarray, c: np.ndarray, v: np.ndarray,
+                      Jw: np.ndarray, acc: np.ndarray) -> None:
+    """The wheel frames' Jacobians Jw (4, 6, nv) in LOCAL_WORLD_ALIGNED at their centres c (4, 3) and
+    their classical accelerations at qddot = 0, acc (4, 6: linear, angular), from pinocchio's world
+    Jacobian J and its time variation dJ (6, nv; computeJointJacobiansTimeVariation), masked by each
+    wheel's support columns (4, nv). World twists are at the origin: a point p moves at v_o + w x p,
+    and accelerates at a_o + alpha x p + w x v_p (what getFrameJacobian and
+    getFrameClassicalAcceleration return, to rounding)."""
+    nv = v.shape[0]
+    for i in range(4):
+        p0, p1, p2 = c[i, 0], c[i, 1], c[i, 2]
+        vl0 = vl1 = vl2 = w0 = w1 = w2 = 0.0
+        a0 = a1 = a2 = al0 = al1 = al2 = 0.0
+        for j in range(nv):
+            if support[i, j] == 0.0:
+                for k in range(6):
+                    Jw[i, k, j] = 0.0
+                continue
+            x0, x1, x2 = J[3, j], J[4, j], J[5, j]
+            l0 = J[0, j] + (x1 * p2 - x2 * p1)
+            l1 = J[1, j] + (x2 * p0 - x0 * p2)
+            l2 = J[2, j] + (x0 * p1 - x1 * p0)
+            Jw[i, 0, j], Jw[i, 1, j], Jw[i, 2, j] = l0, l1, l2
+            Jw[i, 3, j], Jw[i, 4, j], Jw[i, 5, j] = x0, x1, x2
+            vj = v[j]
+            vl0 += l0 * vj
+            vl1 += l1 * vj
+            vl2 += l2 * vj
+            w0 += x0 * vj
+            w1 += x1 * vj
+            w2 += x2 * vj
+            a0 += dJ[0, j] * vj
+            a1 += dJ[1, j] * vj
+            a2 += dJ[2, j] * vj
+            al0 += dJ[3, j] * vj
+            al1 += dJ[4, j] * vj
+            al2 += dJ[5, j] * vj
+        acc[i, 0] = a0 + (al1 * p2 - al2 * p1) + (w1 * vl2 - w2 * vl1)
+        acc[i, 1] = a1 + (al2 * p0 - al0 * p2) + (w2 * vl0 - w0 * vl2)
+        acc[i, 2] = a2 + (al0 * p1 - al1 * p0) + (w0 * vl1 - w1 * vl0)
+        acc[i, 3], acc[i, 4], acc[i, 5] = al0, al1, al2
 
 
 @kernel
@@ -172,10 +215,18 @@ class WholeBodyModel:
         legs, (abad, _, _, wheel) = robot.legs, robot.params.joint_suffixes
         self.f_wheel = [m.getFrameId(f"{leg}_{wheel}_link") for leg in legs]
         self.f_abad = [m.getFrameId(f"{leg}_{abad}_link") for leg in legs]
+        # The links' frames sit on their joints (URDF): their placements are the joints' (oMi).
+        if not all(m.frames[f].placement.isIdentity() for f in self.f_wheel + self.f_abad):
+            raise ValueError("wheel and abad link frames must coincide with their joints")
+        self._j_wheel = [m.frames[f].parentJoint for f in self.f_wheel]
+        self._j_abad = [m.frames[f].parentJoint for f in self.f_abad]
+        self._support = np.zeros((4, m.nv))  # 1 on the columns that move each wheel (free flyer and its leg)
+        for i, j in enumerate(self._j_wheel):
+            for k in m.supports[j][1:]:
+                self._support[i, m.joints[k].idx_v:m.joints[k].idx_v + m.joints[k].nv] = 1.0
         geom = robot.leg_geometry
         self.r, self.b = float(geom.r), float(geom.b_end)
         self._q0 = pin.neutral(m)
-        self._zero = np.zeros(m.nv)
         nv = m.nv
         self.R, self.p_base, self.w_B, self.v_G = np.eye(3), np.zeros(3), np.zeros(3), np.zeros(3)
         self.M, self.h = np.eye(nv), np.zeros(nv)
@@ -201,23 +252,22 @@ class WholeBodyModel:
     def update(self, q: np.ndarray, v: np.ndarray) -> None:
         """Kinematics (with zero-acceleration drift), Jacobians, mass matrix and bias of one tick."""
         m, d = self.model, self.data
-        pin.forwardKinematics(m, d, q, v, self._zero)
-        pin.computeJointJacobians(m, d)  # uses the placements just computed
-        pin.updateFramePlacements(m, d)
-        base = d.oMi[1]
+        pin.computeJointJacobiansTimeVariation(m, d, q, v)  # placements, J and dJ in the world frame
+        pin.updateFramePlacements(m, d)  # keeps data.oMf current for callers that read it
+        oMi = d.oMi
+        base = oMi[1]
         self.R[:] = base.rotation
         self.p_base[:] = base.translation
-        Jw, acc, c, R_a, oMf = self._Jw, self._acc, self._c, self._R_a, d.oMf
-        for i, (fw, fa) in enumerate(zip(self.f_wheel, self.f_abad, strict=True)):
-            Jw[i] = pin.getFrameJacobian(m, d, fw, LWA)
-            acc[i] = pin.getFrameClassicalAcceleration(m, d, fw, LWA).vector  # at qddot = 0
-            c[i] = oMf[fw].translation
-            R_a[i] = oMf[fa].rotation
+        c, R_a = self._c, self._R_a
+        for i in range(4):
+            c[i] = oMi[self._j_wheel[i]].translation
+            R_a[i] = oMi[self._j_abad[i]].rotation
+        wheel_frames_into(d.J, d.dJ, self._support, c, v, self._Jw, self._acc)
         # CRBA fills the upper triangle (rotor armature included); nle is b + g of Eq. 3.11.
         finish_update(pin.crba(m, d, q), pin.nonLinearEffects(m, d, q, v), v, self.R, self.M, self.h,
                       self.w_B, self.v_G)
-        legs_into(self.R, v, Jw, acc, c, R_a, self.r, self.b, self.v_abad, self.w_B, self._tmp, self._Jc,
-                  self._dc, self._Jf, self._df, self._p)
+        legs_into(self.R, v, self._Jw, self._acc, c, R_a, self.r, self.b, self.v_abad, self.w_B, self._tmp,
+                  self._Jc, self._dc, self._Jf, self._df, self._p)
 
     def contact_point(self, i: int) -> np.ndarray:
         """p_cp of leg i in G (Eq. 4.4 mapped to G)."""
