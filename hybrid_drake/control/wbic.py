@@ -55,7 +55,7 @@ def weighted_pinv(J: np.ndarray, Winv: np.ndarray | None, threshold: float) -> n
     k, n = J.shape
     W = np.eye(n) if Winv is None else np.ascontiguousarray(Winv, dtype=float)
     PT = np.empty((k, n))
-    pinv_t_into(J, W, Winv is not None, threshold, np.empty((k, n)), np.empty((k, k)), PT)
+    pinv_t_into(J, W, Winv is not None, threshold, np.empty((k, n)), np.empty((3, k, k)), PT)
     return PT.T
 
 

@@ -88,13 +88,57 @@ def cholesky_solve_into(A: np.ndarray, b: np.ndarray, L: np.ndarray, x: np.ndarr
 
 
 @kernel
+def _inverse_if_well_conditioned(G: np.ndarray, k: int, t2: float, L: np.ndarray, X: np.ndarray) -> bool:
+    """G[:k, :k] replaced by its inverse when it is positive definite with 1 / trace(G^-1) > t2 (so
+    every eigenvalue exceeds t2); False (G untouched) otherwise. L, X: scratch (>= k, >= k)."""
+    for j in range(k):  # Cholesky G = L L^T
+        s = G[j, j]
+        for m in range(j):
+            s -= L[j, m] * L[j, m]
+        if not s > 0.0:
+            return False
+        d = math.sqrt(s)
+        L[j, j] = d
+        for i in range(j + 1, k):
+            s = G[i, j]
+            for m in range(j):
+                s -= L[i, m] * L[j, m]
+            L[i, j] = s / d
+    trace = 0.0
+    for c in range(k):  # X = L^-1 (lower); trace(G^-1) = |X|_F^2
+        X[c, c] = 1.0 / L[c, c]
+        trace += X[c, c] * X[c, c]
+        for i in range(c + 1, k):
+            s = 0.0
+            for m in range(c, i):
+                s -= L[i, m] * X[m, c]
+            X[i, c] = s / L[i, i]
+            trace += X[i, c] * X[i, c]
+    if not 1.0 / trace > t2:
+        return False
+    for a in range(k):  # G^-1 = X^T X, exactly symmetric (X[m, a] = 0 for m < a)
+        for b in range(a, k):
+            s = 0.0
+            for m in range(b, k):
+                s += X[m, a] * X[m, b]
+            G[a, b] = s
+            G[b, a] = s
+    return True
+
+
+@kernel
 def pinv_t_into(J: np.ndarray, Winv: np.ndarray, weighted: bool, threshold: float, WJ: np.ndarray,
                 G: np.ndarray, PT: np.ndarray) -> None:
     """PT (k, n) = (W^-1 J^T (J W^-1 J^T)^+)^T of J (k, n): the SVD-based pseudo-inverse for W = I
     (Eq. 3.12, `weighted` False, Winv unused), the dynamically consistent inverse J-bar for W = A
     (Eq. 3.14, Winv = A^-1 symmetric). Singular values of J (square roots of the eigenvalues of the
-    k x k product) below `threshold` are dropped: one symmetric eigen-decomposition, no SVD.
-    WJ (>= k, n) and G (>= k, >= k) are scratch; PT's first k rows are written."""
+    k x k product G = J W^-1 J^T) below `threshold` are dropped.
+
+    Structured solve first: when G = L L^T exists and 1 / trace(G^-1) > threshold^2, every eigenvalue
+    of G is above threshold^2 (trace(G^-1) = sum 1 / lambda_i >= 1 / lambda_min), nothing would be
+    dropped and G^+ = G^-1 = L^-T L^-1 (a Cholesky of k <= 12). Otherwise one symmetric
+    eigen-decomposition of G (LAPACK), the eigenvalues at or below threshold^2 dropped; no SVD.
+    WJ (>= k, n) and G (3, >= k, >= k) are scratch; PT's first k rows are written."""
     k, n = J.shape
     if weighted:
         for a in range(k):  # rows of J W^-1 = columns of W^-1 J^T (loops ordered as axpy, see matmul_into)
@@ -107,27 +151,29 @@ def pinv_t_into(J: np.ndarray, Winv: np.ndarray, weighted: bool, threshold: floa
         for a in range(k):
             for j in range(n):
                 WJ[a, j] = J[a, j]
+    Gm, L, X = G[0], G[1], G[2]
     for a in range(k):  # J W^-1 J^T, symmetric by construction
         for b in range(a, k):
             s = 0.0
             for m in range(n):
                 s += J[a, m] * WJ[b, m]
-            G[a, b] = s
-            G[b, a] = s
-    lam, V = np.linalg.eigh(G[:k, :k])
+            Gm[a, b] = s
+            Gm[b, a] = s
     t2 = threshold * threshold
-    for a in range(k):  # G^+ = V_kept diag(1/lam) V_kept^T, written into G's upper-left block
-        for b in range(a, k):
-            s = 0.0
-            for m in range(k):
-                if lam[m] > t2:
-                    s += V[a, m] / lam[m] * V[b, m]
-            G[a, b] = s
-            G[b, a] = s
+    if not _inverse_if_well_conditioned(Gm, k, t2, L, X):
+        lam, V = np.linalg.eigh(Gm[:k, :k])
+        for a in range(k):  # G^+ = V_kept diag(1/lam) V_kept^T, written into G's upper-left block
+            for b in range(a, k):
+                s = 0.0
+                for m in range(k):
+                    if lam[m] > t2:
+                        s += V[a, m] / lam[m] * V[b, m]
+                Gm[a, b] = s
+                Gm[b, a] = s
     for a in range(k):  # PT = G^+ (J W^-1)
         PT[a] = 0.0
         for b in range(k):
-            c = G[a, b]
+            c = Gm[a, b]
             for j in range(n):
                 PT[a, j] += c * WJ[b, j]
 

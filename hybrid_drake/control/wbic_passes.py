@@ -21,7 +21,7 @@ class Work:
     def __init__(self, nv: int, rows: int):
         self.N = np.zeros((nv, nv))
         self.Js, self.Jpre, self.PT, self.WJ = (np.zeros((rows, nv)) for _ in range(4))
-        self.G = np.zeros((rows, rows))
+        self.G = np.zeros((3, rows, rows))  # J W^-1 J^T, its Cholesky factor and the factor's inverse
         self.Pm = np.zeros((nv, rows))  # the pseudo-inverse itself (nv, k), PT transposed
         self.NP = np.zeros((nv, rows))
         self.r, self.t = np.zeros(rows), np.zeros(nv)

@@ -220,6 +220,13 @@ class WholeBodyModel:
             raise ValueError("wheel and abad link frames must coincide with their joints")
         self._j_wheel = [m.frames[f].parentJoint for f in self.f_wheel]
         self._j_abad = [m.frames[f].parentJoint for f in self.f_abad]
+        # The abad axis (x) and the hip axis (the abad link's y, up to sign) as J columns: R_abad from J.
+        hips = [m.joints[m.getJointId(n)] for n in robot.joint_names[1::4]]
+        signs = [float(h.extract().axis[1]) for h in hips]
+        if not all(abs(sgn) == 1.0 for sgn in signs) or any(h.shortname() != "JointModelRevoluteUnaligned"
+                                                             for h in hips):
+            raise ValueError("the hip joints must turn about the abad link's y axis")
+        self._hip_axis = np.array([[h.idx_v, sgn] for h, sgn in zip(hips, signs, strict=True)])  # column, sign
         self._support = np.zeros((4, m.nv))  # 1 on the columns that move each wheel (free flyer and its leg)
         for i, j in enumerate(self._j_wheel):
             for k in m.supports[j][1:]:
@@ -254,20 +261,14 @@ class WholeBodyModel:
         m, d = self.model, self.data
         pin.computeJointJacobiansTimeVariation(m, d, q, v)  # placements, J and dJ in the world frame
         pin.updateFramePlacements(m, d)  # keeps data.oMf current for callers that read it
-        oMi = d.oMi
-        base = oMi[1]
-        self.R[:] = base.rotation
-        self.p_base[:] = base.translation
-        c, R_a = self._c, self._R_a
+        oMi, c = d.oMi, self._c
         for i in range(4):
             c[i] = oMi[self._j_wheel[i]].translation
-            R_a[i] = oMi[self._j_abad[i]].rotation
-        wheel_frames_into(d.J, d.dJ, self._support, c, v, self._Jw, self._acc)
         # CRBA fills the upper triangle (rotor armature included); nle is b + g of Eq. 3.11.
-        finish_update(pin.crba(m, d, q), pin.nonLinearEffects(m, d, q, v), v, self.R, self.M, self.h,
-                      self.w_B, self.v_G)
-        legs_into(self.R, v, self._Jw, self._acc, c, R_a, self.r, self.b, self.v_abad, self.w_B, self._tmp,
-                  self._Jc, self._dc, self._Jf, self._df, self._p)
+        whole_body_into(q, v, d.J, d.dJ, pin.crba(m, d, q), pin.nonLinearEffects(m, d, q, v), self._support,
+                        self.v_abad, self._hip_axis, c, self.r, self.b, self._tmp, self.R, self.p_base, self.w_B,
+                        self.v_G, self.M, self.h, self._R_a, self._Jw, self._acc, self._Jc, self._dc, self._Jf,
+                        self._df, self._p)
 
     def contact_point(self, i: int) -> np.ndarray:
         """p_cp of leg i in G (Eq. 4.4 mapped to G)."""
@@ -307,6 +308,32 @@ def finish_update(M_upper: np.ndarray, nle: np.ndarray, v: np.ndarray, R: np.nda
     for k in range(3):
         w_B[k] = R[k, 0] * v[3] + R[k, 1] * v[4] + R[k, 2] * v[5]
         v_G[k] = R[k, 0] * v[0] + R[k, 1] * v[1] + R[k, 2] * v[2]
+
+
+@kernel
+def whole_body_into(q: np.ndarray, v: np.ndarray, J: np.ndarray, dJ: np.ndarray, M_upper: np.ndarray,
+                    nle: np.ndarray, support: np.ndarray, iv_abad: np.ndarray, hip_axis: np.ndarray, c: np.ndarray,
+                    r: float,
+                    b: float, tmp: np.ndarray, R: np.ndarray, p_base: np.ndarray, w_B: np.ndarray, v_G: np.ndarray,
+                    M: np.ndarray, h: np.ndarray, R_a: np.ndarray, Jw: np.ndarray, acc: np.ndarray, Jc: np.ndarray,
+                    dc: np.ndarray, Jf: np.ndarray, df: np.ndarray, p: np.ndarray) -> None:
+    """Everything of `WholeBodyModel.update` after pinocchio: the base pose from q (pinocchio's own
+    formula: the free flyer's translation and quaternion as stored), the abad links' rotations from
+    J columns of the abad (x) and hip joints (the link's y: hip_axis (4, 2) holds the hip's column and
+    its axis's sign along y), M, h, the body's velocities in G, the wheel frames (`wheel_frames_into`) and both points
+    of every leg (`legs_into`)."""
+    p_base[0], p_base[1], p_base[2] = q[0], q[1], q[2]
+    R[:, :] = quaternion_to_rotation((q[6], q[3], q[4], q[5]))
+    for i in range(4):
+        ja, jh, sgn = iv_abad[i], int(hip_axis[i, 0]), hip_axis[i, 1]
+        x0, x1, x2 = J[3, ja], J[4, ja], J[5, ja]
+        y0, y1, y2 = J[3, jh] / sgn, J[4, jh] / sgn, J[5, jh] / sgn
+        R_a[i, 0, 0], R_a[i, 1, 0], R_a[i, 2, 0] = x0, x1, x2
+        R_a[i, 0, 1], R_a[i, 1, 1], R_a[i, 2, 1] = y0, y1, y2
+        R_a[i, 0, 2], R_a[i, 1, 2], R_a[i, 2, 2] = x1 * y2 - x2 * y1, x2 * y0 - x0 * y2, x0 * y1 - x1 * y0
+    finish_update(M_upper, nle, v, R, M, h, w_B, v_G)
+    wheel_frames_into(J, dJ, support, c, v, Jw, acc)
+    legs_into(R, v, Jw, acc, c, R_a, r, b, iv_abad, w_B, tmp, Jc, dc, Jf, df, p)
 
 
 @kernel
