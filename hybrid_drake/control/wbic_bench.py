@@ -1,8 +1,11 @@
 """WBIC tick benchmark (issue targets: p50 <= 0.4 ms, p99 <= 1 ms on one core).
 
-`bench_wbic()` times `WbicSolver.solve` plus building pinocchio's q, v (what the LeafSystem does per
-tick) for a trot schedule (two legs in contact, two swinging) and for all four legs in contact,
-around a standing pose with small perturbations so every tick solves a fresh problem.
+`bench_wbic()` times `WbicSolver.tick` plus building pinocchio's q, v in place (what the LeafSystem
+does per tick) for a trot schedule (two legs in contact, two swinging) and for all four legs in
+contact, around a standing pose with small perturbations so every tick solves a fresh problem.
+p50_ms/p99_ms are wall time (as before); cpu_p50_ms is process CPU time (what a loaded machine moves
+least) and cold_cpu_p50_ms the same with the caches flushed before each tick (8 MB written), a
+stand-in for the closed loop, where the plant and fifteen other blocks run between two WBIC ticks.
 BLAS is pinned to one thread: set OPENBLAS_NUM_THREADS=1 before numpy loads (this module sets it
 when run as a script, `python -m hybrid_drake.control.wbic_bench`); threaded small products stall
 for milliseconds on a loaded 2-core machine.
@@ -20,7 +23,8 @@ import time  # noqa: E402
 import numpy as np  # noqa: E402
 
 from hybrid_drake.config.locomotion_config import WbicConfig  # noqa: E402
-from hybrid_drake.control.wbic import WbicSolver  # noqa: E402
+from hybrid_drake.control.wbic import QP_FAILED, WbicSolver  # noqa: E402
+from hybrid_drake.control.wbic_tasks import configuration_into  # noqa: E402
 from hybrid_drake.model import kinematics  # noqa: E402
 from hybrid_drake.model.estimated_state import initial_estimate  # noqa: E402
 from hybrid_drake.model.robot_model import RobotModel  # noqa: E402
@@ -29,7 +33,8 @@ SCHEDULES = {"trot": np.array([1, 0, 0, 1]), "stand": np.array([1, 1, 1, 1])}
 
 
 def bench_wbic(n: int = 2000, robot_name: str = "wheeled_mini_cheetah", seed: int = 0) -> dict[str, dict[str, float]]:
-    """{schedule: {p50_ms, p99_ms, qp_failures}} over n ticks each (after 50 warm-up ticks)."""
+    """{schedule: {p50_ms, p99_ms, cpu_p50_ms, cold_cpu_p50_ms, qp_failures}} over n ticks each (after 50
+    warm-up ticks)."""
     robot = RobotModel.load(robot_name)
     solver = WbicSolver(robot, WbicConfig())
     h = robot.params.default_height
@@ -37,34 +42,48 @@ def bench_wbic(n: int = 2000, robot_name: str = "wheeled_mini_cheetah", seed: in
     rng = np.random.default_rng(seed)
     mg = robot.total_mass * 9.81
     out = {}
+    wb = solver.wb
+    flush = np.zeros(1 << 20)  # 8 MB
     for name, contact in SCHEDULES.items():
+        contact = contact.astype(float)
         f_cmd = np.outer(contact, [0.0, 0.0, mg / contact.sum()])
-        times, failures = [], 0
-        for k in range(n + 50):
-            est = initial_estimate()
-            est[2] = h + rng.normal(0, 0.005)
-            est[3:6] = rng.normal(0, 0.1, 3)
-            est[16:19] = rng.normal(0, 0.2, 3)
-            q_leg = q_leg0 + rng.normal(0, 0.02, 12)
-            qd_leg = rng.normal(0, 0.5, 12)
-            wheel = rng.normal(0, 5.0, 4)
-            x_cmd = np.zeros(18)
-            x_cmd[5], x_cmd[9] = h, 0.5
-            solver.wb.update(*solver.wb.configuration(est, q_leg0, np.zeros(12), np.zeros(4)))
-            feet = np.array([solver.wb.contact_point(i) for i in range(4)]) + [0.0, 0.0, 0.03]
-            z = np.zeros((4, 3))
-            start = time.perf_counter()
-            q, v = solver.wb.configuration(est, q_leg, qd_leg, wheel)
-            r = solver.solve(q, v, contact, x_cmd, feet, z, z, f_cmd)
-            if k >= 50:
-                times.append(time.perf_counter() - start)
-                failures += not r.qp_ok
-        t = np.array(times) * 1e3
-        out[name] = {"p50_ms": float(np.percentile(t, 50)), "p99_ms": float(np.percentile(t, 99)),
-                     "qp_failures": failures}
+        row = {}
+        for cold in (False, True):
+            wall, cpu, failures = [], [], 0
+            for k in range(n + 50):
+                est = initial_estimate()
+                est[2] = h + rng.normal(0, 0.005)
+                est[3:6] = rng.normal(0, 0.1, 3)
+                est[16:19] = rng.normal(0, 0.2, 3)
+                q_leg = q_leg0 + rng.normal(0, 0.02, 12)
+                qd_leg = rng.normal(0, 0.5, 12)
+                wheel = rng.normal(0, 5.0, 4)
+                x_cmd = np.zeros(18)
+                x_cmd[5], x_cmd[9] = h, 0.5
+                wb.update(*wb.configuration(est, q_leg0, np.zeros(12), np.zeros(4)))
+                feet = np.array([wb.contact_point(i) for i in range(4)]) + [0.0, 0.0, 0.03]
+                z = np.zeros((4, 3))
+                if cold:
+                    flush += 1.0
+                start, start_cpu = time.perf_counter(), time.process_time()
+                configuration_into(est, q_leg, qd_leg, wheel, wb._q0, wb.q_leg, wb.v_leg, wb.v_wheel, wb.q, wb.v)
+                code = solver.tick(wb.q, wb.v, contact, x_cmd, feet, z, z, f_cmd, 0)
+                if k >= 50:
+                    cpu.append(time.process_time() - start_cpu)
+                    wall.append(time.perf_counter() - start)
+                    failures += code == QP_FAILED
+            if cold:
+                row["cold_cpu_p50_ms"] = float(np.percentile(cpu, 50) * 1e3)
+            else:
+                t = np.array(wall) * 1e3
+                row.update(p50_ms=float(np.percentile(t, 50)), p99_ms=float(np.percentile(t, 99)),
+                           cpu_p50_ms=float(np.percentile(cpu, 50) * 1e3), qp_failures=failures)
+        out[name] = row
     return out
 
 
 if __name__ == "__main__":
     for schedule, row in bench_wbic().items():
-        print(f"{schedule:6s} p50 {row['p50_ms']:.3f} ms  p99 {row['p99_ms']:.3f} ms  qp failures {row['qp_failures']}")
+        print(f"{schedule:6s} p50 {row['p50_ms']:.3f} ms  p99 {row['p99_ms']:.3f} ms  "
+              f"CPU p50 {row['cpu_p50_ms']:.3f} ms  cold CPU p50 {row['cold_cpu_p50_ms']:.3f} ms  "
+              f"qp failures {row['qp_failures']}")
