@@ -6,7 +6,7 @@ One tick (`WbicSolver.tick`; `solve` is the same returning a `WbicResult`):
 1. pinocchio quantities (wbic_tasks.WholeBodyModel): A (with rotor armature and wheel masses),
    b + g, contact Jacobian J_c of the stance wheels, task Jacobians (kernels around pinocchio);
 2. the tasks, body orientation, body position, swing feet (all swing feet are one task: they do not
-   overlap), stacked row-wise with their accelerations of Eq. 3.18 (wbic_tasks.stack_tasks);
+   overlap), stacked row-wise with their accelerations of Eq. 3.18 (wbic_task_stack.py);
 3. kinematic pass, Eq. 3.12/3.13 with N_0 = I - J_c^+ J_c (Eq. 3.16) (wbic_passes.py);
 4. A = L L^T (Cholesky), A^-1 = L^-T L^-1 for every dynamically consistent inverse; dynamic pass,
    Eq. 3.14/3.17 with J-bar = A^-1 J^T (J A^-1 J^T)^+;
@@ -29,7 +29,8 @@ from hybrid_drake.config.locomotion_config import WbicConfig
 from hybrid_drake.control.wbic_linalg import cholesky_solve_into, pinv_t_into, spd_inverse_into
 from hybrid_drake.control.wbic_passes import Work, dynamic_pass_into, kinematic_pass_into
 from hybrid_drake.control.wbic_qp import N_BASE, ReactionForceQp, qp_data_into
-from hybrid_drake.control.wbic_tasks import MAX_TASK_ROWS, WholeBodyModel, configuration_into, stack_tasks
+from hybrid_drake.control.wbic_task_stack import MAX_TASK_ROWS, stack_tasks
+from hybrid_drake.control.wbic_tasks import WholeBodyModel, configuration_into
 from hybrid_drake.jit import kernel, warm_up
 from hybrid_drake.model.robot_model import RobotModel
 

@@ -2,7 +2,7 @@
 Eq. 3.12/3.13 and the dynamic pass of Eq. 3.14/3.17, both starting from the contact null space
 N_0 = I - J_c^+ J_c (Eq. 3.15, 3.16), with the projections N_i = N_{i-1} (I - J_pre^+ J_pre).
 
-Tasks arrive stacked row-wise (wbic_tasks.stack_tasks: T_J, errors, velocities, drifts,
+Tasks arrive stacked row-wise (wbic_task_stack.stack_tasks: T_J, errors, velocities, drifts,
 accelerations, task t in rows bounds[t]:bounds[t + 1]); the contact Jacobian has 3 n_c rows (none in
 flight). `Work` holds the scratch of both passes, allocated once per solver.
 """

@@ -1,6 +1,6 @@
 """The WBIC's robot quantities from pinocchio (thesis 3.2.1, 4.1, 4.2): configuration from the
 `estimated_state` contract and the encoders, mass matrix, bias forces, contact and foot
-Jacobians with their drift terms, and the tasks of Eq. 3.18 stacked row-wise. pinocchio computes
+Jacobians with their drift terms (the tasks of Eq. 3.18 are wbic_task_stack.py). pinocchio computes
 the kinematics and dynamics; the arithmetic around it is kernels (hybrid_drake/jit.py) writing
 into arrays held by `WholeBodyModel` (scratch of one tick: nothing survives into the next).
 
@@ -24,12 +24,9 @@ import math
 import numpy as np
 import pinocchio as pin
 
-from hybrid_drake.control.wbic_linalg import log3_into
 from hybrid_drake.jit import kernel, warm_up
 from hybrid_drake.model.robot_model import RobotModel
-from hybrid_drake.model.rotations import quaternion_to_rotation, rotation_rpy
-
-MAX_TASK_ROWS = 18  # orientation 3 + position 3 + up to four swing feet 12
+from hybrid_drake.model.rotations import quaternion_to_rotation
 
 
 @kernel
@@ -167,29 +164,6 @@ def legs_into(R: np.ndarray, v: np.ndarray, Jw: np.ndarray, acc: np.ndarray, c: 
         _cross_into(w_B, t1, t2)
         for k in range(3):
             df[i, k] = a_lin[k] + a_ang[k] + w_w[k] + t2[k]
-
-
-@kernel
-def euler_to_angular_into(rpy: np.ndarray, rpy_dot: np.ndarray, rpy_ddot: np.ndarray, w: np.ndarray,
-                          wd: np.ndarray) -> None:
-    """Angular velocity and acceleration in G from Euler angles of Eq. 4.1 and their rates:
-    omega = E(theta) theta_dot, omega_dot = E theta_ddot + E_dot theta_dot. The state command of
-    Eq. 5.8 carries Euler rates; the orientation task of Eq. 3.18 works on omega."""
-    th, ps = rpy[1], rpy[2]
-    pd, td, yd = rpy_dot[0], rpy_dot[1], rpy_dot[2]
-    pdd, tdd, ydd = rpy_ddot[0], rpy_ddot[1], rpy_ddot[2]
-    st, ct, sp, cp = math.sin(th), math.cos(th), math.sin(ps), math.cos(ps)
-    w[0], w[1], w[2] = cp * ct * pd - sp * td, sp * ct * pd + cp * td, -st * pd + yd
-    wd[0] = cp * ct * pdd - sp * tdd + pd * (-sp * ct * yd - cp * st * td) - cp * yd * td
-    wd[1] = sp * ct * pdd + cp * tdd + pd * (cp * ct * yd - sp * st * td) - sp * yd * td
-    wd[2] = -st * pdd + ydd - ct * td * pd
-
-
-def euler_to_angular(rpy: np.ndarray, rpy_dot: np.ndarray, rpy_ddot: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """`euler_to_angular_into` returning (omega, omega_dot) in G."""
-    w, wd = np.empty(3), np.empty(3)
-    euler_to_angular_into(np.asarray(rpy, float), np.asarray(rpy_dot, float), np.asarray(rpy_ddot, float), w, wd)
-    return w, wd
 
 
 class WholeBodyModel:
@@ -334,67 +308,3 @@ def whole_body_into(q: np.ndarray, v: np.ndarray, J: np.ndarray, dJ: np.ndarray,
     finish_update(M_upper, nle, v, R, M, h, w_B, v_G)
     wheel_frames_into(J, dJ, support, c, v, Jw, acc)
     legs_into(R, v, Jw, acc, c, R_a, r, b, iv_abad, w_B, tmp, Jc, dc, Jf, df, p)
-
-
-@kernel
-def stack_tasks(R: np.ndarray, p_base: np.ndarray, w_B: np.ndarray, v_G: np.ndarray, v: np.ndarray,
-                contact: np.ndarray, x_cmd: np.ndarray, feet_p: np.ndarray, feet_v: np.ndarray,
-                feet_a: np.ndarray, gains: np.ndarray, Jf: np.ndarray, df: np.ndarray, p: np.ndarray,
-                Rs: np.ndarray, T_J: np.ndarray, T_drift: np.ndarray, T_err: np.ndarray, T_vel: np.ndarray,
-                T_acc: np.ndarray, bounds: np.ndarray) -> int:
-    """The tasks of thesis 5.5 in priority order, rows stacked into T_* (MAX_TASK_ROWS, ...): body
-    orientation (rotation error in G, omega from the Euler rates), body position, all swing feet in
-    one task (they do not overlap), with the commanded accelerations of Eq. 3.18
-    acc = a_des + kp e + kd (v_des - v). gains (6, 3): kp, kd of orientation, position, foot.
-    Task t is rows bounds[t]:bounds[t + 1]; returns the number of tasks (2, or 3 with a swing foot).
-    Rs (2, 3, 3): scratch."""
-    nv = v.shape[0]
-    rows = 6
-    for i in range(4):
-        if not contact[i] > 0.5:
-            rows += 3
-    T_J[:rows] = 0.0
-    T_drift[:3] = 0.0
-    # Orientation: omega in G = R omega_B; error log(R_cmd R^T) in G.
-    R_cmd = rotation_rpy(x_cmd[0:3])
-    for a in range(3):
-        for b in range(3):
-            Rs[0, a, b] = R_cmd[a, 0] * R[b, 0] + R_cmd[a, 1] * R[b, 1] + R_cmd[a, 2] * R[b, 2]
-    log3_into(Rs[0], Rs[1], T_err[0:3])
-    euler_to_angular_into(x_cmd[0:3], x_cmd[6:9], x_cmd[12:15], T_vel[0:3], T_acc[0:3])
-    for k in range(3):
-        T_J[k, 3:6] = R[k]
-        T_J[3 + k, 0:3] = R[k]
-        e = T_err[k]
-        T_acc[k] = T_acc[k] + gains[0, k] * e + gains[1, k] * (T_vel[k] - w_B[k])
-        # Position: p_dot = R v_B, p_ddot = R (v_B_dot + w_B x v_B).
-        e = x_cmd[3 + k] - p_base[k]
-        T_err[3 + k] = e
-        T_vel[3 + k] = x_cmd[9 + k]
-        T_acc[3 + k] = x_cmd[15 + k] + gains[2, k] * e + gains[3, k] * (x_cmd[9 + k] - v_G[k])
-    wv0 = v[4] * v[2] - v[5] * v[1]
-    wv1 = v[5] * v[0] - v[3] * v[2]
-    wv2 = v[3] * v[1] - v[4] * v[0]
-    for k in range(3):
-        T_drift[3 + k] = R[k, 0] * wv0 + R[k, 1] * wv1 + R[k, 2] * wv2
-    bounds[0], bounds[1], bounds[2] = 0, 3, 6
-    if rows == 6:
-        return 2
-    at = 6
-    for i in range(4):
-        if contact[i] > 0.5:
-            continue
-        for k in range(3):
-            s = 0.0
-            for j in range(nv):
-                T_J[at + k, j] = Jf[i, k, j]
-                s += Jf[i, k, j] * v[j]
-            e = feet_p[i, k] - p[i, k]
-            T_drift[at + k] = df[i, k]
-            T_err[at + k] = e
-            T_vel[at + k] = feet_v[i, k]
-            T_acc[at + k] = feet_a[i, k] + gains[4, k] * e + gains[5, k] * (feet_v[i, k] - s)
-        at += 3
-    bounds[3] = at
-    return 3
-
