@@ -6,14 +6,14 @@ One tick (`WbicSolver.tick`; `solve` is the same returning a `WbicResult`):
 1. pinocchio quantities (wbic_tasks.WholeBodyModel): A (with rotor armature and wheel masses),
    b + g, contact Jacobian J_c of the stance wheels, task Jacobians (kernels around pinocchio);
 2. the tasks, body orientation, body position, swing feet (all swing feet are one task: they do not
-   overlap), stacked row-wise with their accelerations of Eq. 3.18 (wbic_tasks.stack_tasks);
+   overlap), stacked row-wise with their accelerations of Eq. 3.18 (wbic_task_stack.py);
 3. kinematic pass, Eq. 3.12/3.13 with N_0 = I - J_c^+ J_c (Eq. 3.16) (wbic_passes.py);
 4. A = L L^T (Cholesky), A^-1 = L^-T L^-1 for every dynamically consistent inverse; dynamic pass,
    Eq. 3.14/3.17 with J-bar = A^-1 J^T (J A^-1 J^T)^+;
 5. relaxation QP, Eq. 3.19 (wbic_qp.py, OSQP updated in place); on failure the MPC's forces are kept;
 6. torques, Eq. 3.20, with the base relaxation recomputed from the dynamics rows so tau_f = 0
    (a Cholesky solve of the 6 x 6 base block).
-Steps 3-4 and 6 are kernels (hybrid_drake/model/jit.py) working in arrays allocated here once.
+Steps 3-4 and 6 are kernels (hybrid_drake/jit.py) working in arrays allocated here once.
 
 Every pseudo-inverse is one symmetric eigen-decomposition of the small k x k product
 J W J^T (k <= 12), thresholded at `pinv_threshold` on the singular values of J.
@@ -29,7 +29,8 @@ from hybrid_drake.config.locomotion_config import WbicConfig
 from hybrid_drake.control.wbic_linalg import cholesky_solve_into, pinv_t_into, spd_inverse_into
 from hybrid_drake.control.wbic_passes import Work, dynamic_pass_into, kinematic_pass_into
 from hybrid_drake.control.wbic_qp import N_BASE, ReactionForceQp, qp_data_into
-from hybrid_drake.control.wbic_tasks import MAX_TASK_ROWS, WholeBodyModel, configuration_into, stack_tasks
+from hybrid_drake.control.wbic_task_stack import MAX_TASK_ROWS, stack_tasks
+from hybrid_drake.control.wbic_tasks import WholeBodyModel, configuration_into
 from hybrid_drake.model.jit import kernel, warm_up
 from hybrid_drake.model.robot_model import RobotModel
 
@@ -55,7 +56,7 @@ def weighted_pinv(J: np.ndarray, Winv: np.ndarray | None, threshold: float) -> n
     k, n = J.shape
     W = np.eye(n) if Winv is None else np.ascontiguousarray(Winv, dtype=float)
     PT = np.empty((k, n))
-    pinv_t_into(J, W, Winv is not None, threshold, np.empty((k, n)), np.empty((k, k)), PT)
+    pinv_t_into(J, W, Winv is not None, threshold, np.empty((k, n)), np.empty((3, k, k)), PT)
     return PT.T
 
 

@@ -2,7 +2,7 @@
 Eq. 3.12/3.13 and the dynamic pass of Eq. 3.14/3.17, both starting from the contact null space
 N_0 = I - J_c^+ J_c (Eq. 3.15, 3.16), with the projections N_i = N_{i-1} (I - J_pre^+ J_pre).
 
-Tasks arrive stacked row-wise (wbic_tasks.stack_tasks: T_J, errors, velocities, drifts,
+Tasks arrive stacked row-wise (wbic_task_stack.stack_tasks: T_J, errors, velocities, drifts,
 accelerations, task t in rows bounds[t]:bounds[t + 1]); the contact Jacobian has 3 n_c rows (none in
 flight). `Work` holds the scratch of both passes, allocated once per solver.
 """
@@ -21,7 +21,7 @@ class Work:
     def __init__(self, nv: int, rows: int):
         self.N = np.zeros((nv, nv))
         self.Js, self.Jpre, self.PT, self.WJ = (np.zeros((rows, nv)) for _ in range(4))
-        self.G = np.zeros((rows, rows))
+        self.G = np.zeros((3, rows, rows))  # J W^-1 J^T, its Cholesky factor and the factor's inverse
         self.Pm = np.zeros((nv, rows))  # the pseudo-inverse itself (nv, k), PT transposed
         self.NP = np.zeros((nv, rows))
         self.r, self.t = np.zeros(rows), np.zeros(nv)

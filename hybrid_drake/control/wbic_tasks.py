@@ -1,7 +1,7 @@
 """The WBIC's robot quantities from pinocchio (thesis 3.2.1, 4.1, 4.2): configuration from the
 `estimated_state` contract and the encoders, mass matrix, bias forces, contact and foot
-Jacobians with their drift terms, and the tasks of Eq. 3.18 stacked row-wise. pinocchio computes
-the kinematics and dynamics; the arithmetic around it is kernels (hybrid_drake/model/jit.py) writing
+Jacobians with their drift terms (the tasks of Eq. 3.18 are wbic_task_stack.py). pinocchio computes
+the kinematics and dynamics; the arithmetic around it is kernels (hybrid_drake/jit.py) writing
 into arrays held by `WholeBodyModel` (scratch of one tick: nothing survives into the next).
 
 Generalised coordinates are pinocchio's (free flyer + 16 joints, nv = 22): base velocity is
@@ -24,13 +24,9 @@ import math
 import numpy as np
 import pinocchio as pin
 
-from hybrid_drake.control.wbic_linalg import log3_into
 from hybrid_drake.model.jit import kernel, warm_up
 from hybrid_drake.model.robot_model import RobotModel
-from hybrid_drake.model.rotations import quaternion_to_rotation, rotation_rpy
-
-LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-MAX_TASK_ROWS = 18  # orientation 3 + position 3 + up to four swing feet 12
+from hybrid_drake.model.rotations import quaternion_to_rotation
 
 
 @kernel
@@ -62,6 +58,50 @@ def configuration_into(est: np.ndarray, q_leg: np.ndarray, qd_leg: np.ndarray, w
 def _cross_into(a: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:
     a0, a1, a2, b0, b1, b2 = a[0], a[1], a[2], b[0], b[1], b[2]
     out[0], out[1], out[2] = a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
+
+
+@kernel
+def wheel_frames_into(J: np.ndarray, dJ: np.ndarray, support: np.ndarray, c: np.ndarray, v: np.ndarray,
+                      Jw: np.ndarray, acc: np.ndarray) -> None:
+    """The wheel frames' Jacobians Jw (4, 6, nv) in LOCAL_WORLD_ALIGNED at their centres c (4, 3) and
+    their classical accelerations at qddot = 0, acc (4, 6: linear, angular), from pinocchio's world
+    Jacobian J and its time variation dJ (6, nv; computeJointJacobiansTimeVariation), masked by each
+    wheel's support columns (4, nv). World twists are at the origin: a point p moves at v_o + w x p,
+    and accelerates at a_o + alpha x p + w x v_p (what getFrameJacobian and
+    getFrameClassicalAcceleration return, to rounding)."""
+    nv = v.shape[0]
+    for i in range(4):
+        p0, p1, p2 = c[i, 0], c[i, 1], c[i, 2]
+        vl0 = vl1 = vl2 = w0 = w1 = w2 = 0.0
+        a0 = a1 = a2 = al0 = al1 = al2 = 0.0
+        for j in range(nv):
+            if support[i, j] == 0.0:
+                for k in range(6):
+                    Jw[i, k, j] = 0.0
+                continue
+            x0, x1, x2 = J[3, j], J[4, j], J[5, j]
+            l0 = J[0, j] + (x1 * p2 - x2 * p1)
+            l1 = J[1, j] + (x2 * p0 - x0 * p2)
+            l2 = J[2, j] + (x0 * p1 - x1 * p0)
+            Jw[i, 0, j], Jw[i, 1, j], Jw[i, 2, j] = l0, l1, l2
+            Jw[i, 3, j], Jw[i, 4, j], Jw[i, 5, j] = x0, x1, x2
+            vj = v[j]
+            vl0 += l0 * vj
+            vl1 += l1 * vj
+            vl2 += l2 * vj
+            w0 += x0 * vj
+            w1 += x1 * vj
+            w2 += x2 * vj
+            a0 += dJ[0, j] * vj
+            a1 += dJ[1, j] * vj
+            a2 += dJ[2, j] * vj
+            al0 += dJ[3, j] * vj
+            al1 += dJ[4, j] * vj
+            al2 += dJ[5, j] * vj
+        acc[i, 0] = a0 + (al1 * p2 - al2 * p1) + (w1 * vl2 - w2 * vl1)
+        acc[i, 1] = a1 + (al2 * p0 - al0 * p2) + (w2 * vl0 - w0 * vl2)
+        acc[i, 2] = a2 + (al0 * p1 - al1 * p0) + (w0 * vl1 - w1 * vl0)
+        acc[i, 3], acc[i, 4], acc[i, 5] = al0, al1, al2
 
 
 @kernel
@@ -126,29 +166,6 @@ def legs_into(R: np.ndarray, v: np.ndarray, Jw: np.ndarray, acc: np.ndarray, c: 
             df[i, k] = a_lin[k] + a_ang[k] + w_w[k] + t2[k]
 
 
-@kernel
-def euler_to_angular_into(rpy: np.ndarray, rpy_dot: np.ndarray, rpy_ddot: np.ndarray, w: np.ndarray,
-                          wd: np.ndarray) -> None:
-    """Angular velocity and acceleration in G from Euler angles of Eq. 4.1 and their rates:
-    omega = E(theta) theta_dot, omega_dot = E theta_ddot + E_dot theta_dot. The state command of
-    Eq. 5.8 carries Euler rates; the orientation task of Eq. 3.18 works on omega."""
-    th, ps = rpy[1], rpy[2]
-    pd, td, yd = rpy_dot[0], rpy_dot[1], rpy_dot[2]
-    pdd, tdd, ydd = rpy_ddot[0], rpy_ddot[1], rpy_ddot[2]
-    st, ct, sp, cp = math.sin(th), math.cos(th), math.sin(ps), math.cos(ps)
-    w[0], w[1], w[2] = cp * ct * pd - sp * td, sp * ct * pd + cp * td, -st * pd + yd
-    wd[0] = cp * ct * pdd - sp * tdd + pd * (-sp * ct * yd - cp * st * td) - cp * yd * td
-    wd[1] = sp * ct * pdd + cp * tdd + pd * (cp * ct * yd - sp * st * td) - sp * yd * td
-    wd[2] = -st * pdd + ydd - ct * td * pd
-
-
-def euler_to_angular(rpy: np.ndarray, rpy_dot: np.ndarray, rpy_ddot: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """`euler_to_angular_into` returning (omega, omega_dot) in G."""
-    w, wd = np.empty(3), np.empty(3)
-    euler_to_angular_into(np.asarray(rpy, float), np.asarray(rpy_dot, float), np.asarray(rpy_ddot, float), w, wd)
-    return w, wd
-
-
 class WholeBodyModel:
     """pinocchio model and data of the robot with our index maps; one per WBIC (data is scratch).
 
@@ -172,10 +189,25 @@ class WholeBodyModel:
         legs, (abad, _, _, wheel) = robot.legs, robot.params.joint_suffixes
         self.f_wheel = [m.getFrameId(f"{leg}_{wheel}_link") for leg in legs]
         self.f_abad = [m.getFrameId(f"{leg}_{abad}_link") for leg in legs]
+        # The links' frames sit on their joints (URDF): their placements are the joints' (oMi).
+        if not all(m.frames[f].placement.isIdentity() for f in self.f_wheel + self.f_abad):
+            raise ValueError("wheel and abad link frames must coincide with their joints")
+        self._j_wheel = [m.frames[f].parentJoint for f in self.f_wheel]
+        self._j_abad = [m.frames[f].parentJoint for f in self.f_abad]
+        # The abad axis (x) and the hip axis (the abad link's y, up to sign) as J columns: R_abad from J.
+        hips = [m.joints[m.getJointId(n)] for n in robot.joint_names[1::4]]
+        signs = [float(h.extract().axis[1]) for h in hips]
+        if not all(abs(sgn) == 1.0 for sgn in signs) or any(h.shortname() != "JointModelRevoluteUnaligned"
+                                                             for h in hips):
+            raise ValueError("the hip joints must turn about the abad link's y axis")
+        self._hip_axis = np.array([[h.idx_v, sgn] for h, sgn in zip(hips, signs, strict=True)])  # column, sign
+        self._support = np.zeros((4, m.nv))  # 1 on the columns that move each wheel (free flyer and its leg)
+        for i, j in enumerate(self._j_wheel):
+            for k in m.supports[j][1:]:
+                self._support[i, m.joints[k].idx_v:m.joints[k].idx_v + m.joints[k].nv] = 1.0
         geom = robot.leg_geometry
         self.r, self.b = float(geom.r), float(geom.b_end)
         self._q0 = pin.neutral(m)
-        self._zero = np.zeros(m.nv)
         nv = m.nv
         self.R, self.p_base, self.w_B, self.v_G = np.eye(3), np.zeros(3), np.zeros(3), np.zeros(3)
         self.M, self.h = np.eye(nv), np.zeros(nv)
@@ -201,23 +233,16 @@ class WholeBodyModel:
     def update(self, q: np.ndarray, v: np.ndarray) -> None:
         """Kinematics (with zero-acceleration drift), Jacobians, mass matrix and bias of one tick."""
         m, d = self.model, self.data
-        pin.forwardKinematics(m, d, q, v, self._zero)
-        pin.computeJointJacobians(m, d)  # uses the placements just computed
-        pin.updateFramePlacements(m, d)
-        base = d.oMi[1]
-        self.R[:] = base.rotation
-        self.p_base[:] = base.translation
-        Jw, acc, c, R_a, oMf = self._Jw, self._acc, self._c, self._R_a, d.oMf
-        for i, (fw, fa) in enumerate(zip(self.f_wheel, self.f_abad, strict=True)):
-            Jw[i] = pin.getFrameJacobian(m, d, fw, LWA)
-            acc[i] = pin.getFrameClassicalAcceleration(m, d, fw, LWA).vector  # at qddot = 0
-            c[i] = oMf[fw].translation
-            R_a[i] = oMf[fa].rotation
+        pin.computeJointJacobiansTimeVariation(m, d, q, v)  # placements, J and dJ in the world frame
+        pin.updateFramePlacements(m, d)  # keeps data.oMf current for callers that read it
+        oMi, c = d.oMi, self._c
+        for i in range(4):
+            c[i] = oMi[self._j_wheel[i]].translation
         # CRBA fills the upper triangle (rotor armature included); nle is b + g of Eq. 3.11.
-        finish_update(pin.crba(m, d, q), pin.nonLinearEffects(m, d, q, v), v, self.R, self.M, self.h,
-                      self.w_B, self.v_G)
-        legs_into(self.R, v, Jw, acc, c, R_a, self.r, self.b, self.v_abad, self.w_B, self._tmp, self._Jc,
-                  self._dc, self._Jf, self._df, self._p)
+        whole_body_into(q, v, d.J, d.dJ, pin.crba(m, d, q), pin.nonLinearEffects(m, d, q, v), self._support,
+                        self.v_abad, self._hip_axis, c, self.r, self.b, self._tmp, self.R, self.p_base, self.w_B,
+                        self.v_G, self.M, self.h, self._R_a, self._Jw, self._acc, self._Jc, self._dc, self._Jf,
+                        self._df, self._p)
 
     def contact_point(self, i: int) -> np.ndarray:
         """p_cp of leg i in G (Eq. 4.4 mapped to G)."""
@@ -260,64 +285,26 @@ def finish_update(M_upper: np.ndarray, nle: np.ndarray, v: np.ndarray, R: np.nda
 
 
 @kernel
-def stack_tasks(R: np.ndarray, p_base: np.ndarray, w_B: np.ndarray, v_G: np.ndarray, v: np.ndarray,
-                contact: np.ndarray, x_cmd: np.ndarray, feet_p: np.ndarray, feet_v: np.ndarray,
-                feet_a: np.ndarray, gains: np.ndarray, Jf: np.ndarray, df: np.ndarray, p: np.ndarray,
-                Rs: np.ndarray, T_J: np.ndarray, T_drift: np.ndarray, T_err: np.ndarray, T_vel: np.ndarray,
-                T_acc: np.ndarray, bounds: np.ndarray) -> int:
-    """The tasks of thesis 5.5 in priority order, rows stacked into T_* (MAX_TASK_ROWS, ...): body
-    orientation (rotation error in G, omega from the Euler rates), body position, all swing feet in
-    one task (they do not overlap), with the commanded accelerations of Eq. 3.18
-    acc = a_des + kp e + kd (v_des - v). gains (6, 3): kp, kd of orientation, position, foot.
-    Task t is rows bounds[t]:bounds[t + 1]; returns the number of tasks (2, or 3 with a swing foot).
-    Rs (2, 3, 3): scratch."""
-    nv = v.shape[0]
-    rows = 6
+def whole_body_into(q: np.ndarray, v: np.ndarray, J: np.ndarray, dJ: np.ndarray, M_upper: np.ndarray,
+                    nle: np.ndarray, support: np.ndarray, iv_abad: np.ndarray, hip_axis: np.ndarray, c: np.ndarray,
+                    r: float,
+                    b: float, tmp: np.ndarray, R: np.ndarray, p_base: np.ndarray, w_B: np.ndarray, v_G: np.ndarray,
+                    M: np.ndarray, h: np.ndarray, R_a: np.ndarray, Jw: np.ndarray, acc: np.ndarray, Jc: np.ndarray,
+                    dc: np.ndarray, Jf: np.ndarray, df: np.ndarray, p: np.ndarray) -> None:
+    """Everything of `WholeBodyModel.update` after pinocchio: the base pose from q (pinocchio's own
+    formula: the free flyer's translation and quaternion as stored), the abad links' rotations from
+    J columns of the abad (x) and hip joints (the link's y: hip_axis (4, 2) holds the hip's column and
+    its axis's sign along y), M, h, the body's velocities in G, the wheel frames (`wheel_frames_into`) and both points
+    of every leg (`legs_into`)."""
+    p_base[0], p_base[1], p_base[2] = q[0], q[1], q[2]
+    R[:, :] = quaternion_to_rotation((q[6], q[3], q[4], q[5]))
     for i in range(4):
-        if not contact[i] > 0.5:
-            rows += 3
-    T_J[:rows] = 0.0
-    T_drift[:3] = 0.0
-    # Orientation: omega in G = R omega_B; error log(R_cmd R^T) in G.
-    R_cmd = rotation_rpy(x_cmd[0:3])
-    for a in range(3):
-        for b in range(3):
-            Rs[0, a, b] = R_cmd[a, 0] * R[b, 0] + R_cmd[a, 1] * R[b, 1] + R_cmd[a, 2] * R[b, 2]
-    log3_into(Rs[0], Rs[1], T_err[0:3])
-    euler_to_angular_into(x_cmd[0:3], x_cmd[6:9], x_cmd[12:15], T_vel[0:3], T_acc[0:3])
-    for k in range(3):
-        T_J[k, 3:6] = R[k]
-        T_J[3 + k, 0:3] = R[k]
-        e = T_err[k]
-        T_acc[k] = T_acc[k] + gains[0, k] * e + gains[1, k] * (T_vel[k] - w_B[k])
-        # Position: p_dot = R v_B, p_ddot = R (v_B_dot + w_B x v_B).
-        e = x_cmd[3 + k] - p_base[k]
-        T_err[3 + k] = e
-        T_vel[3 + k] = x_cmd[9 + k]
-        T_acc[3 + k] = x_cmd[15 + k] + gains[2, k] * e + gains[3, k] * (x_cmd[9 + k] - v_G[k])
-    wv0 = v[4] * v[2] - v[5] * v[1]
-    wv1 = v[5] * v[0] - v[3] * v[2]
-    wv2 = v[3] * v[1] - v[4] * v[0]
-    for k in range(3):
-        T_drift[3 + k] = R[k, 0] * wv0 + R[k, 1] * wv1 + R[k, 2] * wv2
-    bounds[0], bounds[1], bounds[2] = 0, 3, 6
-    if rows == 6:
-        return 2
-    at = 6
-    for i in range(4):
-        if contact[i] > 0.5:
-            continue
-        for k in range(3):
-            s = 0.0
-            for j in range(nv):
-                T_J[at + k, j] = Jf[i, k, j]
-                s += Jf[i, k, j] * v[j]
-            e = feet_p[i, k] - p[i, k]
-            T_drift[at + k] = df[i, k]
-            T_err[at + k] = e
-            T_vel[at + k] = feet_v[i, k]
-            T_acc[at + k] = feet_a[i, k] + gains[4, k] * e + gains[5, k] * (feet_v[i, k] - s)
-        at += 3
-    bounds[3] = at
-    return 3
-
+        ja, jh, sgn = iv_abad[i], int(hip_axis[i, 0]), hip_axis[i, 1]
+        x0, x1, x2 = J[3, ja], J[4, ja], J[5, ja]
+        y0, y1, y2 = J[3, jh] / sgn, J[4, jh] / sgn, J[5, jh] / sgn
+        R_a[i, 0, 0], R_a[i, 1, 0], R_a[i, 2, 0] = x0, x1, x2
+        R_a[i, 0, 1], R_a[i, 1, 1], R_a[i, 2, 1] = y0, y1, y2
+        R_a[i, 0, 2], R_a[i, 1, 2], R_a[i, 2, 2] = x1 * y2 - x2 * y1, x2 * y0 - x0 * y2, x0 * y1 - x1 * y0
+    finish_update(M_upper, nle, v, R, M, h, w_B, v_G)
+    wheel_frames_into(J, dJ, support, c, v, Jw, acc)
+    legs_into(R, v, Jw, acc, c, R_a, r, b, iv_abad, w_B, tmp, Jc, dc, Jf, df, p)
