@@ -18,9 +18,9 @@ import sys
 import numpy as np
 from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
 
-from hybrid_drake.model.jit import kernel, warm_up
 from hybrid_drake.model.contact_velocity import rolling_radius
 from hybrid_drake.model.estimated_state import ESTIMATE_SIZE
+from hybrid_drake.model.jit import kernel, warm_up
 from hybrid_drake.model.kinematics import LegGeometry
 from hybrid_drake.model.robot_interface import N_JOINTS
 from hybrid_drake.model.robot_model import RobotModel

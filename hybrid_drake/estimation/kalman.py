@@ -28,8 +28,8 @@ import numpy as np
 from hybrid_drake.config.estimator_config import EstimatorConfig
 from hybrid_drake.estimation import kalman_kernels as kk
 from hybrid_drake.estimation.contact_probability import noise_gains, pack_params
-from hybrid_drake.model.jit import warm_up
 from hybrid_drake.model.estimated_state import ESTIMATE_SIZE
+from hybrid_drake.model.jit import warm_up
 from hybrid_drake.model.kinematics import LegConstants, LegGeometry
 
 # estimator_diagnostics output: rejected sample counts by cause, then their total.

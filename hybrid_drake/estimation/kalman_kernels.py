@@ -18,7 +18,6 @@ import math
 import numpy as np
 
 from hybrid_drake.estimation.contact_probability import noise_gains
-from hybrid_drake.model.jit import kernel
 from hybrid_drake.model.contact_velocity import wheel_aware_columns, wheel_centre_columns
 from hybrid_drake.model.estimated_state import (
     ANGULAR_VELOCITY_B,
@@ -29,6 +28,7 @@ from hybrid_drake.model.estimated_state import (
     RPY,
     VELOCITY,
 )
+from hybrid_drake.model.jit import kernel
 from hybrid_drake.model.rotations import quaternion_to_rotation
 
 WHEEL_AWARE, BASELINE = 0, 1  # cfg[C_VARIANT]: the measurement model

@@ -383,8 +383,8 @@ def footstep_update_k(fc: np.ndarray, p_sh: np.ndarray, legs: np.ndarray, r: flo
 
 def warm_up_footstep(fc: np.ndarray, p_sh: np.ndarray, n: int, legs: np.ndarray, r: float, b_end: float) -> None:
     """Compile (or load) the footstep kernels with the signatures of the 500 Hz loop."""
-    from hybrid_drake.model.jit import warm_up
     from hybrid_drake.model.estimated_state import ESTIMATE_SIZE
+    from hybrid_drake.model.jit import warm_up
     from hybrid_drake.planning.plan_ports import BodyPlan
 
     est, plan = np.zeros(ESTIMATE_SIZE), np.zeros(BodyPlan.size(n))
