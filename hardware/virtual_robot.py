@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import time
 
 import can
 import numpy as np
@@ -417,6 +418,7 @@ class VirtualRobot:
         initial_state(plant, plant.GetMyMutableContextFromRoot(self.context), robot)
         self.simulator.Initialize()
         self._interrupted = False
+        self._cpu_s, self._advanced_s = 0.0, 0.0  # thread CPU spent advancing, and robot time advanced
 
     @property
     def time(self) -> float:
@@ -429,11 +431,15 @@ class VirtualRobot:
             self.simulator.Initialize()
             self._interrupted = False
         if t > self.context.get_time():
+            t0, c0 = self.context.get_time(), time.thread_time()
             try:
                 self.simulator.AdvanceTo(t)
             except BaseException:
                 self._interrupted = True
                 raise
+            finally:
+                self._cpu_s += time.thread_time() - c0
+                self._advanced_s += self.context.get_time() - t0
 
     def advance_by(self, dt: float) -> None:
         self.advance_to(self.context.get_time() + dt)
@@ -457,6 +463,7 @@ class VirtualRobot:
         s = self.drive_states()
         return {"replies": s.replies, "dropped": s.dropped, "received": s.received, "malformed": s.malformed,
                 "base_xyz": self.base_position().round(4).tolist(),
+                "advance_cpu_s_per_robot_s": round(self._cpu_s / max(self._advanced_s, 1e-9), 3),
                 "active_drives": [n for n, a in self.active().items() if a]}
 
     def drive_states(self) -> DriveStates:

@@ -71,12 +71,14 @@ class SeparateProcessTest(unittest.TestCase):
         self.assertGreater(v["received"], 16 * 500)
 
     def test_a_robot_process_that_dies_looks_like_silent_drives_and_the_host_goes_safe(self):
-        killed = {}
+        killed, heard = {}, {}
 
         def on_tick(t, run):
             if t >= 1.0 and not killed:
                 killed["t"] = t
                 run.vrobot.kill()
+            hw = run.station.hardware
+            heard["last"] = hw.GetMyContextFromRoot(run.context).get_discrete_state(hw._heard).get_value().copy()
 
         s = run_session(patient(), "virtual", 3.0, on_tick=on_tick)
         self.assertTrue(s["startup"]["ok"], s["faults"])
@@ -85,9 +87,14 @@ class SeparateProcessTest(unittest.TestCase):
         self.assertGreaterEqual(first["t"], killed["t"], s["faults"])
         self.assertLess(first["t"], killed["t"] + 0.3)  # motor_timeout 0.2 s
         self.assertIn("silent > 200 ms", first["cause"])
-        # Which silent devices the first fault names depends on where in their polling the child died
-        # (in the suite it once named only the wheels): that the drives are silent is what counts.
-        self.assertRegex(first["cause"], r"(FR|FL|HR|HL)_(abad|hip|knee|wheel)")
+        # Which silent device trips first depends on where in their polling the child died: the IMU
+        # alone (its last packet read a tick before the drives' last frames: 1 run in 6 at main),
+        # the wheels alone, or several. That every drive and the IMU fell silent at the kill is
+        # what counts: each was last heard within 50 ms before it and at most 2 ticks after.
+        self.assertRegex(first["cause"], r"(FR|FL|HR|HL)_(abad|hip|knee|wheel)|imu")
+        last = heard["last"]
+        self.assertTrue(((last > killed["t"] - 0.05) & (last <= killed["t"] + 0.004 + 1e-9)).all(),
+                        (killed, last.round(4).tolist()))
         self.assertEqual((s["loop"]["final_mode"], s["stop"]["kind"], s["stop"]["exit_code"]), ("OFF", "fault", 1))
         self.assertTrue(s["virtual"]["died"])
 

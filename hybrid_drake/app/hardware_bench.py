@@ -11,6 +11,12 @@ watchdog counts misses but does not stop the run (max_missed_deadlines 10^6), so
 cover the whole run: tick CPU and span p50/p99/max, period p50/p99/max, misses per minute,
 MPC solution age at use, the machine's load. `mpc_thread_interference` measures whether a thread
 would do for the MPC (the GIL).
+
+`run_link_benchmark(seconds, link)` measures the two sides of the CAN links alone, in one process
+and without a controller: a host sending one period's 16 command frames every 2 ms of robot time
+(the loop's `command_frames` and `send_frames`) and reading and decoding the replies (what
+RobotHardware's tick does), and the virtual robot answering them. It reports the host's CAN I/O
+CPU per tick and the robot's CPU per robot second (thread CPU time, so neighbours do not count).
 """
 
 from __future__ import annotations
@@ -84,6 +90,71 @@ def run_timing_budget(seconds: float, bus: str = "virtual", commands: str | None
             "scheduler": summary.get("realtime", {}).get("scheduler")}
 
 
+def run_link_benchmark(seconds: float = 3.0, link: str = "udp_multicast") -> dict:
+    """See the module docstring; `link`: "udp_multicast" (the separate-process form's links, both
+    ends here) or "virtual" (python-can's virtual bus, the lock-step form)."""
+    import numpy as np
+
+    from hybrid_drake.hardware.can_io import recv_batch
+    from hybrid_drake.hardware.drives import Drives
+    from hybrid_drake.hardware.imu import SimulatedImu
+    from hybrid_drake.hardware.robot_hardware import send_frames
+    from hybrid_drake.hardware.session import close_buses, new_virtual_prefix, open_buses
+    from hybrid_drake.hardware.virtual_link import new_link_spec, open_side
+    from hybrid_drake.hardware.virtual_robot import VirtualRobot
+    from hybrid_drake.model.robot_model import RobotModel
+
+    cfg = load_hardware_config(bundled_config_path())
+    robot = RobotModel.load(cfg.robot)
+    if link == "udp_multicast":
+        spec = new_link_spec(cfg.virtual, list(cfg.buses))
+        host = open_side(spec, "host")
+        vr = VirtualRobot(cfg, robot, "", buses=open_side(spec, "robot"), imu=SimulatedImu())
+    else:
+        prefix = new_virtual_prefix()
+        vr = VirtualRobot(cfg, robot, prefix)
+        host = open_buses(cfg, prefix)
+    drives = Drives(cfg)
+    period = 1.0 / cfg.loop_rate_hz
+
+    def receive() -> int:
+        n = 0
+        for name, bus in host.items():
+            frames = recv_batch(bus)
+            drives.decode_batch(name, frames)
+            n += len(frames)
+        return n
+
+    try:
+        send_frames(host, drives.enter_frames(np.full(16, 0.5)))
+        vr.advance_by(2 * period)
+        time.sleep(0.01)
+        receive()
+        q0, z = vr.joint_positions(), np.zeros(16)
+        kp, kd = np.where(drives.is_wheel, 0.0, 20.0), np.full(16, 0.5)
+        host_cpu = robot_cpu = 0.0
+        received, ticks, t0 = 0, int(seconds / period), vr.time
+        for _ in range(ticks):
+            c0 = time.thread_time()
+            send_frames(host, drives.command_frames(q0, z, z, kp, kd)[0])
+            c1 = time.thread_time()
+            vr.advance_by(period)
+            c2 = time.thread_time()
+            if link == "udp_multicast":
+                time.sleep(2e-4)  # the replies' datagrams reach the host's sockets
+            c3 = time.thread_time()
+            received += receive()
+            host_cpu += (c1 - c0) + (time.thread_time() - c3)
+            robot_cpu += c2 - c1
+        return {"link": link, "ticks": ticks, "host_can_io_ms_per_tick": round(1e3 * host_cpu / ticks, 4),
+                "frames_received_per_tick": round(received / ticks, 2),
+                "robot_cpu_s_per_robot_s": round(robot_cpu / (vr.time - t0), 4),
+                "robot_replies": vr.summary()["replies"], "load_1min": os.getloadavg()[0]}
+    finally:
+        close_buses(host)
+        vr.close()
+
+
 def mpc_thread_interference(seconds: float = 2.0) -> dict:
     """How much a busy loop on the main thread slows down while a thread solves MPC problems
     back to back: the loop's iterations per second alone and beside the solving thread, and the
@@ -149,6 +220,7 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--budget", action="store_true", help="one timing-budget row (see run_timing_budget)")
     p.add_argument("--gil", action="store_true", help="mpc_thread_interference")
+    p.add_argument("--links", default=None, help="run_link_benchmark over udp_multicast or virtual")
     p.add_argument("--seconds", type=float, default=20.0)
     p.add_argument("--bus", default="virtual")
     p.add_argument("--commands", default=None)
@@ -157,6 +229,8 @@ def main() -> None:
     a = p.parse_args()
     if a.gil:
         print(json.dumps(mpc_thread_interference(a.seconds)))
+    elif a.links:
+        print(json.dumps(run_link_benchmark(a.seconds, a.links)))
     elif a.budget:
         print(json.dumps(run_timing_budget(a.seconds, a.bus, a.commands, a.neighbour, a.mpc)))
     else:
