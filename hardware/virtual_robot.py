@@ -17,8 +17,10 @@ import time
 import can
 import numpy as np
 from pydrake.common.value import AbstractValue
+from pydrake.math import RigidTransform
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import Context, DiagramBuilder, LeafSystem, State
+from pydrake.systems.sensors import Accelerometer, Gyroscope
 
 from hybrid_drake.config.controller_config import load_controller_config
 from hybrid_drake.config.scenario import PlantConfig
@@ -34,13 +36,14 @@ from hybrid_drake.hardware.imu import ImuSample, SimulatedImu, body_to_imu, moun
 from hybrid_drake.jit import kernel, warm_up
 from hybrid_drake.model.robot_model import RobotModel
 from hybrid_drake.sim.plant import (
+    GRAVITY,
     add_plant,
-    add_sensors,
     check_actuator_order,
     initial_state,
     set_friction,
     set_joint_gains,
 )
+from hybrid_drake.sim.sensors import NOISE_TABLE, BodyPoseSelector, Imu, noise_table
 
 
 @kernel
@@ -112,20 +115,6 @@ class DriveStates:
 _ARRAYS = ("active", "q", "v", "tau", "kp", "kd", "wheel_kd", "axis_error", "silent", "last_rx", "timeout_at")
 
 
-class _LazyRng:
-    """np.random.default_rng((seed, tick)), built at its first use: most steps draw nothing."""
-
-    __slots__ = ("_key", "_rng")
-
-    def __init__(self, seed: int, tick: int):
-        self._key, self._rng = (seed, tick), None
-
-    def __getattr__(self, name: str):
-        if self._rng is None:
-            self._rng = np.random.default_rng(self._key)
-        return getattr(self._rng, name)
-
-
 class EmulatedDrives(LeafSystem):
     """The 16 drives' firmware between the virtual buses and the plant.
 
@@ -163,6 +152,12 @@ class EmulatedDrives(LeafSystem):
         self._vel = drives.codec[odrive.Cmd.SET_INPUT_VEL]
         self._vel_slots = (self._vel.index["Input_Vel"], self._vel.index["Input_Torque_FF"])
         self._sig = np.zeros(8)
+        # Noise as the simulation's sensors draw it (sim/sensors.noise_table): tables drawn once from
+        # the seed, a row per step, so a run is reproducible and costs no RNG per step.
+        seed = cfg.virtual.seed
+        self._reply_noise = noise_table(seed, 20, 48)  # (joint, position / velocity / torque)
+        self._encoder_noise = noise_table(seed, 21, 16)
+        self._drop_draws = np.random.default_rng((seed, 22)).random((NOISE_TABLE, 32))  # reply slots
         self._sig_bytes = np.zeros(8, np.uint8)
         self._kpP, self._kdP = np.ascontiguousarray(kp_plant, float), np.ascontiguousarray(kd_plant, float)
         z = np.zeros(16)
@@ -210,7 +205,7 @@ class EmulatedDrives(LeafSystem):
         t = context.get_time()
         s: DriveStates = state.get_mutable_abstract_state(self._state).get_mutable_value()
         s.tick += 1
-        rng = _LazyRng(self.v_cfg.seed, s.tick)  # seeded by the step: deterministic, no state of its own
+        row = s.tick % NOISE_TABLE  # this step's row of the noise tables (no RNG per step)
         q, v = self._qv(context)
         tau = None
         legs: list[int] = []  # leg frames of this step, in arrival order: each gets a reply
@@ -231,16 +226,17 @@ class EmulatedDrives(LeafSystem):
                 except MalformedFrame:
                     s.malformed += 1
         if legs:
-            self._leg_replies(s, t, np.array(legs), q, v, tau, rng)
+            self._leg_replies(s, t, np.array(legs), q, v, tau, row)
         if t + 1e-9 >= s.next_encoder:
             s.next_encoder = t + 1e-3 * self.v_cfg.encoder_rate_ms
-            self._encoder_estimates(s, t, q, v, rng)
+            self._encoder_estimates(s, t, q, v, row)
         if t + 1e-9 >= s.next_heartbeat:
             s.next_heartbeat = t + 1e-3 * self.v_cfg.heartbeat_rate_ms
             for i in self._wheels:
                 j = self.drives.joints[i]
                 state_ = odrive.AxisState.CLOSED_LOOP_CONTROL if s.active[i] else odrive.AxisState.IDLE
-                self._reply(s, t, int(i), j.bus, *odrive.heartbeat(j.id, int(s.axis_error[i]), state_), rng)
+                self._reply(s, t, int(i), j.bus, *odrive.heartbeat(j.id, int(s.axis_error[i]), state_), row,
+                            16 + int(i))
         if t + 1e-9 >= s.next_imu:
             s.next_imu = t + 1.0 / self.v_cfg.imu_rate_hz
             if not s.silent[-1]:
@@ -259,10 +255,10 @@ class EmulatedDrives(LeafSystem):
                 sent, _ = send_batch(self._buses[bus], frames)
                 s.replies += sent
 
-    def _leg_replies(self, s: DriveStates, t: float, idx: np.ndarray, q, v, tau, rng) -> None:
+    def _leg_replies(self, s: DriveStates, t: float, idx: np.ndarray, q, v, tau, row: int) -> None:
         """Every leg frame's reply: the measured joint (with noise) in motor units, packed by one call."""
         vn = self.v_cfg
-        noise = rng.normal(0.0, 1.0, (len(idx), 3)) * (vn.position_noise, vn.velocity_noise, vn.torque_noise)
+        noise = self._reply_noise[row].reshape(16, 3)[idx] * (vn.position_noise, vn.velocity_noise, vn.torque_noise)
         dr = self.drives
         d, g = dr.direction[idx], dr.gear[idx]
         fields = np.empty((len(idx), 3))
@@ -273,21 +269,21 @@ class EmulatedDrives(LeafSystem):
         s.clamped += fk.mc_pack_replies(self._mc_ids[idx], fields, np.ascontiguousarray(dr.range_rows[idx]), out)
         rows = out.tobytes()
         for k, i in enumerate(idx):
-            self._reply(s, t, int(i), self._bus_of[i], self.cfg.host_id, rows[6 * k:6 * k + 6], rng)
+            self._reply(s, t, int(i), self._bus_of[i], self.cfg.host_id, rows[6 * k:6 * k + 6], row, int(i))
 
-    def _encoder_estimates(self, s: DriveStates, t: float, q, v, rng) -> None:
+    def _encoder_estimates(self, s: DriveStates, t: float, q, v, row: int) -> None:
         """The ODrives' cyclic Get_Encoder_Estimates: Hall-count positions, noisy velocities (turns)."""
         w, dr = self._wheels, self.drives
         p_m = dr.direction[w] * dr.gear[w] * (q[w] - dr.zero[w])
         v_m = dr.direction[w] * dr.gear[w] * v[w]
         turns = np.floor(p_m / TWO_PI * self._hall) / self._hall  # Hall counts
-        vel = (v_m + rng.normal(0.0, self.v_cfg.velocity_noise, len(w))) / TWO_PI
+        vel = (v_m + self.v_cfg.velocity_noise * self._encoder_noise[row, w]) / TWO_PI
         kp, kv = self._enc_slots
         for k, i in enumerate(w):
             self._sig[kp], self._sig[kv] = turns[k], vel[k]
             fk.le_pack(self._enc.table, self._sig, self._sig_bytes)
             self._reply(s, t, int(i), self._bus_of[i], self._enc_arb[k], self._sig_bytes[:self._enc.length].tobytes(),
-                        rng)
+                        row, int(i))
 
     def _timeouts(self, s: DriveStates, t: float) -> None:
         """The firmwares' own timeouts (SafetyConfig documents them): an ODrive axis goes idle
@@ -306,10 +302,12 @@ class EmulatedDrives(LeafSystem):
                 s.q[i] = s.v[i] = s.kp[i] = s.kd[i] = s.tau[i] = 0.0
                 s.timeout_at[i] = t
 
-    def _reply(self, s: DriveStates, t: float, i: int, bus: str, arb: int, data: bytes, rng) -> None:
+    def _reply(self, s: DriveStates, t: float, i: int, bus: str, arb: int, data: bytes, row: int,
+               slot: int) -> None:
+        """Queues a reply of drive i, or drops it (drop_rate: the uniform table's [row, slot])."""
         if s.silent[i]:
             return
-        if self.v_cfg.drop_rate > 0.0 and rng.random() < self.v_cfg.drop_rate:
+        if self.v_cfg.drop_rate > 0.0 and self._drop_draws[row, slot] < self.v_cfg.drop_rate:
             s.dropped += 1
             return
         s.queue.append((t + self.v_cfg.latency, bus, arb, data))
@@ -375,6 +373,25 @@ class EmulatedDrives(LeafSystem):
             s.axis_error[i] = 0
 
 
+def add_imu(builder: DiagramBuilder, plant, robot: RobotModel, period: float, seed: int,
+            cfg: SensorsConfig) -> dict:
+    """The IMU of sim/plant.add_sensors alone (the same systems, wiring and noise): {port name: OutputPort}."""
+    body = plant.GetBodyByName(robot.params.imu_frame)
+    gyro = builder.AddNamedSystem("gyroscope", Gyroscope(body, RigidTransform()))
+    accel = builder.AddNamedSystem("accelerometer", Accelerometer(body, RigidTransform(), GRAVITY))
+    for sensor in (gyro, accel):
+        builder.Connect(plant.get_body_poses_output_port(), sensor.get_body_poses_input_port())
+        builder.Connect(plant.get_body_spatial_velocities_output_port(), sensor.get_body_velocities_input_port())
+    builder.Connect(plant.get_body_spatial_accelerations_output_port(), accel.get_body_accelerations_input_port())
+    imu = builder.AddNamedSystem("imu", Imu(period, seed, cfg.imu))
+    builder.Connect(gyro.get_measurement_output_port(), imu.GetInputPort("angular_velocity"))
+    builder.Connect(accel.get_measurement_output_port(), imu.GetInputPort("linear_acceleration"))
+    selector = builder.AddNamedSystem("imu_pose", BodyPoseSelector(plant, body.index()))
+    builder.Connect(plant.get_body_poses_output_port(), selector.get_input_port())
+    builder.Connect(selector.get_output_port(), imu.GetInputPort("X_WB"))
+    return {imu.get_output_port(i).get_name(): imu.get_output_port(i) for i in range(imu.num_output_ports())}
+
+
 class VirtualRobot:
     """The simulated robot: plant + sensors + emulated drives, on virtual channels `<prefix>-<bus>`."""
 
@@ -394,9 +411,10 @@ class VirtualRobot:
         plant.Finalize()
         set_friction(plant, scene_graph, PlantConfig().friction)
         check_actuator_order(plant, instance, robot)
-        # Only the IMU is read from these sensors; the drives report their own encoders.
-        sensors = add_sensors(builder, plant, robot, 1.0 / cfg.virtual.imu_rate_hz, cfg.virtual.seed,
-                              SensorsConfig(imu=cfg.virtual.imu_noise))
+        # Only the IMU: the drives report their own encoders (the simulation's joint and wheel
+        # encoder systems would cost ~0.1 s of CPU per robot second for nothing).
+        sensors = add_imu(builder, plant, robot, 1.0 / cfg.virtual.imu_rate_hz, cfg.virtual.seed,
+                          SensorsConfig(imu=cfg.virtual.imu_noise))
         nq = plant.num_positions()
         joints = [plant.GetJointByName(n) for n in robot.joint_names]
         kp, kd = (np.array(g) for g in ctrl.gains.per_joint(len(robot.legs)))
