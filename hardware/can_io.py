@@ -25,20 +25,21 @@ def recv_batch(bus) -> list[RxFrame]:
     return out
 
 
-def send_batch(bus, frames: list[tuple[int, bytes]]) -> tuple[int, int]:
-    """Sends (id, data) frames of standard ids; returns (sent, failed). A batch that a link
-    could not send counts all its frames failed."""
+def send_batch(bus, frames: list[tuple[int, bytes]], timeout: float | None = 0.0) -> tuple[int, int]:
+    """Sends (id, data) frames of standard ids, each send waiting at most `timeout` (0, the loop's:
+    a full buffer is a failed send, counted; None: block, the emulated drives'); returns (sent,
+    failed). A batch that a link could not send counts all its frames failed."""
     fast = getattr(bus, "send_batch", None)
     if fast is not None:
         try:
-            fast(frames)
+            fast(frames, timeout)
             return len(frames), 0
         except can.CanError:
             return 0, len(frames)
     sent = failed = 0
     for arb, data in frames:
         try:
-            bus.send(can.Message(arbitration_id=arb, data=data, is_extended_id=False), timeout=0.0)
+            bus.send(can.Message(arbitration_id=arb, data=data, is_extended_id=False), timeout=timeout)
             sent += 1
         except can.CanError:
             failed += 1

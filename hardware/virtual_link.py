@@ -15,6 +15,12 @@ array of python-can's own message maps (`pack_message`); a single frame stays ex
 datagram. `recv_batch` reads every pending datagram without select or a can.Message per frame.
 `recv`/`send` (can.Message) stay for everyone else and understand batches.
 
+Loopback (issue 15): python-can joins the group on the default interface, so every datagram
+also went out on the host's network interface (17 us a frame sent and received, measured here,
+and the robot's traffic on the LAN). Each receiving socket also joins the group on `lo` and each
+sending socket sends through it (IP_MULTICAST_IF): 7 us, and nothing leaves the host. A stock
+python-can node on the default interface still reaches our receivers.
+
 `LinkSpec` is everything both processes need to open their ends (picklable, small).
 """
 
@@ -74,9 +80,12 @@ class LinkBus:
         if dest is not None:
             self._rx_sock = socket.socket(fileno=os.dup(rx.fileno()))
             self._rx_sock.setblocking(False)
+            lo = socket.inet_aton("127.0.0.1")
+            self._rx_sock.setsockopt(socket.IPPROTO_IP, socket.IP_ADD_MEMBERSHIP, socket.inet_aton(dest[0]) + lo)
             if tx is not None:
                 self._tx_sock = socket.socket(fileno=os.dup(tx.fileno()))
                 self._tx_sock.setblocking(False)
+                self._tx_sock.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_IF, lo)
         self._dest = dest
 
     def recv_batch(self) -> list[RxFrame]:
@@ -99,20 +108,27 @@ class LinkBus:
             pass
         return out
 
-    def send_batch(self, frames: list[tuple[int, bytes]]) -> None:
-        """All `frames` (id, data; standard ids) in one datagram (socketcan: one write each)."""
+    def send_batch(self, frames: list[tuple[int, bytes]], timeout: float | None = None) -> None:
+        """All `frames` (id, data; standard ids) in one datagram (socketcan: one write each).
+        A full send buffer waits up to `timeout` (None: until it drains; 0: CanOperationError at
+        once, as python-can's send with timeout 0 does)."""
         if not frames:
             return
         if self._tx_sock is None:
             for arb, data in frames:
-                self.send(can.Message(arbitration_id=arb, data=data, is_extended_id=False), 0.0)
+                (self._tx or self._rx).send(can.Message(arbitration_id=arb, data=data, is_extended_id=False), timeout)
             return
         packed = [pack_message(can.Message(arbitration_id=arb, data=data, is_extended_id=False, check=False))
                   for arb, data in frames]
         blob = packed[0] if len(packed) == 1 else _PACKER.pack_array_header(len(packed)) + b"".join(packed)
         try:
-            self._tx_sock.sendto(blob, self._dest)
-        except OSError as err:  # a full buffer, as a python-can send with timeout 0 would raise
+            try:
+                self._tx_sock.sendto(blob, self._dest)
+            except BlockingIOError:
+                if timeout == 0.0 or not select.select([], [self._tx_sock], [], timeout)[1]:
+                    raise
+                self._tx_sock.sendto(blob, self._dest)
+        except OSError as err:
             raise can.CanOperationError(f"failed to send via socket: {err}") from err
 
     def recv(self, timeout: float | None = None) -> can.Message | None:
@@ -130,7 +146,7 @@ class LinkBus:
 
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
         if self._tx_sock is not None and not (msg.is_extended_id or msg.is_remote_frame or msg.is_error_frame):
-            self.send_batch([(msg.arbitration_id, bytes(msg.data))])
+            self.send_batch([(msg.arbitration_id, bytes(msg.data))], timeout)
         else:
             (self._tx or self._rx).send(msg, timeout)
 
@@ -200,7 +216,7 @@ class _Both:
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
         raise can.CanOperationError("a sniffer does not send")
 
-    def send_batch(self, frames: list[tuple[int, bytes]]) -> None:
+    def send_batch(self, frames: list[tuple[int, bytes]], timeout: float | None = None) -> None:
         raise can.CanOperationError("a sniffer does not send")
 
     def shutdown(self) -> None:

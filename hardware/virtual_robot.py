@@ -252,7 +252,7 @@ class EmulatedDrives(LeafSystem):
             for _, bus, arb, data in due:
                 per_bus.setdefault(bus, []).append((arb, data))
             for bus, frames in per_bus.items():  # one batch per bus and step (can_io)
-                sent, _ = send_batch(self._buses[bus], frames)
+                sent, _ = send_batch(self._buses[bus], frames, timeout=None)  # a drive's reply waits for the bus
                 s.replies += sent
 
     def _leg_replies(self, s: DriveStates, t: float, idx: np.ndarray, q, v, tau, row: int) -> None:
@@ -474,7 +474,7 @@ class VirtualRobot:
 
     def send_garbage(self, bus: str, frames: list[tuple[int, bytes]]) -> None:
         """Fault injection: frames no drive would send, onto `bus` towards the host."""
-        send_batch(self.buses[bus], list(frames))
+        send_batch(self.buses[bus], list(frames), timeout=None)
 
     def summary(self) -> dict:
         """The run summary's `virtual` section."""
