@@ -10,8 +10,6 @@ actuators. The robot runs in its own Simulator, advanced by whoever owns the clo
 
 from __future__ import annotations
 
-import copy
-import dataclasses
 import time
 
 import can
@@ -76,43 +74,51 @@ AXIS_ERROR_ESTOP = 0x4000  # flag the emulated ODrive raises on Estop (cleared b
 AXIS_ERROR_WATCHDOG = 0x800  # WATCHDOG_TIMER_EXPIRED: no frame within the axis watchdog timeout
 
 
-@dataclasses.dataclass
-class DriveStates:
-    """Emulated firmware state, joint side: what each drive was last told."""
+_ROWS = ("q", "v", "tau", "kp", "kd", "wheel_kd", "last_rx", "timeout_at")  # rows of DriveStates.rows
+_COUNTS = ("tick", "received", "replies", "dropped", "malformed", "clamped")
 
-    active: np.ndarray  # (16,) bool: leg in motor mode / wheel axis in closed loop
-    q: np.ndarray  # (16,) commanded position, rad
-    v: np.ndarray
-    tau: np.ndarray
-    kp: np.ndarray
-    kd: np.ndarray
-    wheel_kd: np.ndarray  # (16,) ODrive velocity gain, joint side
-    axis_error: np.ndarray  # (16,) int
-    silent: np.ndarray  # (17,) bool: drive (or the IMU, last) stops answering
-    queue: list  # [(due, bus, arb, data)]
-    last_rx: np.ndarray = dataclasses.field(default_factory=lambda: np.full(16, -np.inf))  # what feeds the timeouts
-    timeout_at: np.ndarray = dataclasses.field(default_factory=lambda: np.full(16, np.inf))  # its own timeout hit
-    tick: int = 0
-    next_encoder: float = 0.0
-    next_heartbeat: float = 0.0
-    next_imu: float = 0.0
-    received: int = 0
-    replies: int = 0
-    dropped: int = 0
-    malformed: int = 0
-    clamped: int = 0
-    mode_changes: list = dataclasses.field(default_factory=list)  # [(t, joint, active)]
+
+class DriveStates:
+    """Emulated firmware state, joint side: what each drive was last told.
+
+    Arrays of 16 (joint order): `active` (bool: leg in motor mode / wheel axis in closed loop);
+    `q`, `v`, `tau`, `kp`, `kd` (commanded, joint side), `wheel_kd` (ODrive velocity gain, joint
+    side), `last_rx` (what feeds the timeouts), `timeout_at` (its own timeout hit), all views of
+    one (8, 16) array `rows`; `axis_error` (int); `silent` (17, bool: a drive, or the IMU last,
+    stops answering). `queue` [(due, bus, arb, data)] and `mode_changes` [(t, joint, active)];
+    next_encoder / next_heartbeat / next_imu (s) and the counters.
+    """
+
+    __slots__ = ("rows", "active", "axis_error", "silent", "queue", "mode_changes", "next_encoder",
+                 "next_heartbeat", "next_imu", *_ROWS, *_COUNTS)
+
+    def __init__(self) -> None:
+        self.rows = np.zeros((len(_ROWS), 16))
+        self.rows[_ROWS.index("last_rx")] = -np.inf
+        self.rows[_ROWS.index("timeout_at")] = np.inf
+        self.active, self.axis_error, self.silent = np.zeros(16, bool), np.zeros(16, int), np.zeros(17, bool)
+        self.queue, self.mode_changes = [], []
+        self.next_encoder = self.next_heartbeat = self.next_imu = 0.0
+        for name in _COUNTS:
+            setattr(self, name, 0)
+        self._views()
+
+    def _views(self) -> None:
+        for k, name in enumerate(_ROWS):
+            setattr(self, name, self.rows[k])
 
     def __deepcopy__(self, memo) -> DriveStates:
-        # The Context copies this every tick: arrays are copied, the lists hold immutable tuples.
-        out = copy.copy(self)
-        for name in _ARRAYS:
-            setattr(out, name, getattr(self, name).copy())
+        # Drake's unrestricted update copies this twice a step: four array copies and views of the
+        # rows, not eleven arrays and a dataclass; the lists hold immutable tuples.
+        out = DriveStates.__new__(DriveStates)
+        out.rows, out.active, out.axis_error, out.silent = (self.rows.copy(), self.active.copy(),
+                                                            self.axis_error.copy(), self.silent.copy())
         out.queue, out.mode_changes = list(self.queue), list(self.mode_changes)
+        out.next_encoder, out.next_heartbeat, out.next_imu = self.next_encoder, self.next_heartbeat, self.next_imu
+        for name in _COUNTS:
+            setattr(out, name, getattr(self, name))
+        out._views()
         return out
-
-
-_ARRAYS = ("active", "q", "v", "tau", "kp", "kd", "wheel_kd", "axis_error", "silent", "last_rx", "timeout_at")
 
 
 class EmulatedDrives(LeafSystem):
@@ -166,8 +172,7 @@ class EmulatedDrives(LeafSystem):
         self._imu_ports = [self.DeclareVectorInputPort(n, k) for n, k in
                            (("imu_orientation", 4), ("imu_angular_velocity", 3), ("imu_linear_acceleration", 3))]
         z = np.zeros(16)
-        s0 = DriveStates(np.zeros(16, bool), z.copy(), z.copy(), z.copy(), z.copy(), z.copy(), z.copy(),
-                         np.zeros(16, int), np.zeros(17, bool), [])
+        s0 = DriveStates()
         self._state = self.DeclareAbstractState(AbstractValue.Make(s0))
         deps = {self.abstract_state_ticket(self._state), self.input_port_ticket(self._x.get_index())}
         self.DeclareVectorOutputPort("desired_state", 32, self._calc_desired, prerequisites_of_calc=deps)
