@@ -203,12 +203,16 @@ class Drives:
 
     def decode_batch(self, bus: str, frames: list[RxFrame]) -> tuple[list[int], list[float], list[float],
                                                                      list[AxisStatus], int]:
-        """What `decode` makes of each frame of one bus, a batch at a time: joint indices, positions
-        and velocities of the readings (arrival order), the axis statuses, and how many frames were
-        malformed. Leg replies are unpacked by one compiled call, ODrive frames through the DBC's
-        signal tables; other frames go through `decode`."""
-        mc_table = self._mc_by_bus.get(bus, {})
-        od_table = self._od_by_bus.get(bus, {})
+        """`decode_all` of one bus."""
+        return self.decode_all([(bus, frames)])
+
+    def decode_all(self, batches: list[tuple[str, list[RxFrame]]]) -> tuple[list[int], list[float], list[float],
+                                                                              list[AxisStatus], int]:
+        """What `decode` makes of each frame of each (bus, frames) batch, a tick's worth at once:
+        joint indices, positions and velocities of the readings (leg replies after the ODrives'
+        readings, each in arrival order), the axis statuses, and how many frames were malformed.
+        The leg replies of every bus are unpacked by one compiled call, ODrive frames through the
+        DBC's signal tables; other frames go through `decode`."""
         joints: list[int] = []
         q: list[float] = []
         v: list[float] = []
@@ -217,45 +221,50 @@ class Drives:
         legs: list[int] = []
         leg_data: list[bytes] = []
         out = self._sig_out
-        for arb, data, remote, bad in frames:
-            if bad:
-                malformed += 1
-                continue
-            if mc_table and arb == self._host and not remote:
-                i = mc_table.get(data[0]) if len(data) == mc.REPLY_LENGTH else None
-                if i is None:
+        enc_p, enc_v = self._enc_slots
+        for bus, frames in batches:
+            mc_table = self._mc_by_bus.get(bus, {})
+            od_table = self._od_by_bus.get(bus, {})
+            for arb, data, remote, bad in frames:
+                if bad:
                     malformed += 1
-                else:
-                    legs.append(i)
-                    leg_data.append(data)
-                continue
-            node, cmd = arb >> odrive.NODE_SHIFT, arb & odrive.CMD_MASK
-            i = od_table.get(node)
-            table = self.codec.get(cmd) if i is not None and not remote else None
-            if table is not None and cmd != odrive.Cmd.SET_INPUT_VEL:
-                if len(data) != table.length or not fk.le_unpack(table.table, np.frombuffer(data, np.uint8), out):
+                    continue
+                if mc_table and arb == self._host and not remote:
+                    i = mc_table.get(data[0]) if len(data) == mc.REPLY_LENGTH else None
+                    if i is None:
+                        malformed += 1
+                    else:
+                        legs.append(i)
+                        leg_data.append(data)
+                    continue
+                node, cmd = arb >> odrive.NODE_SHIFT, arb & odrive.CMD_MASK
+                i = od_table.get(node)
+                table = self.codec.get(cmd) if i is not None and not remote else None
+                if table is not None and cmd != odrive.Cmd.SET_INPUT_VEL:
+                    if len(data) != table.length or not fk.le_unpack(table.table, np.frombuffer(data, np.uint8),
+                                                                      out):
+                        malformed += 1
+                    elif cmd == odrive.Cmd.GET_ENCODER_ESTIMATES:
+                        joints.append(i)
+                        q.append(self.direction[i] * out[enc_p] * TWO_PI / self.gear[i] + self.zero[i])
+                        v.append(self.direction[i] * out[enc_v] * TWO_PI / self.gear[i])
+                    else:
+                        statuses.append(AxisStatus(i, int(out[self._hb_slots[0]]), int(out[self._hb_slots[1]])))
+                    continue
+                try:
+                    r = self.decode(bus, arb, data, remote)
+                except MalformedFrame:
                     malformed += 1
-                elif cmd == odrive.Cmd.GET_ENCODER_ESTIMATES:
-                    joints.append(i)
-                    q.append(self.direction[i] * out[self._enc_slots[0]] * TWO_PI / self.gear[i] + self.zero[i])
-                    v.append(self.direction[i] * out[self._enc_slots[1]] * TWO_PI / self.gear[i])
-                else:
-                    statuses.append(AxisStatus(i, int(out[self._hb_slots[0]]), int(out[self._hb_slots[1]])))
-                continue
-            try:
-                r = self.decode(bus, arb, data, remote)
-            except MalformedFrame:
-                malformed += 1
-                continue
-            if isinstance(r, JointReading):
-                joints.append(r.joint), q.append(r.position), v.append(r.velocity)
-            elif isinstance(r, AxisStatus):
-                statuses.append(r)
+                    continue
+                if isinstance(r, JointReading):
+                    joints.append(r.joint), q.append(r.position), v.append(r.velocity)
+                elif isinstance(r, AxisStatus):
+                    statuses.append(r)
         if legs:
             idx = np.array(legs)
             raw = np.frombuffer(b"".join(leg_data), np.uint8).reshape(-1, mc.REPLY_LENGTH)
             pvt = np.empty((len(legs), 3))
-            fk.mc_unpack_replies(raw, np.ascontiguousarray(self.range_rows[idx]), pvt)
+            fk.mc_unpack_replies(raw, self.range_rows[idx], pvt)
             d, g = self.direction[idx], self.gear[idx]
             joints += legs
             q += (d * pvt[:, 0] / g + self.zero[idx]).tolist()

@@ -314,19 +314,19 @@ class RobotHardware(LeafSystem):
                 st.wall_start, st.t_start = wall, t
 
     def _receive(self, st: Status, t: float, sensors: np.ndarray, heard: np.ndarray, cnt: np.ndarray) -> None:
-        for name, bus in self._buses.items():
-            frames = recv_batch(bus)
-            if not frames:
-                continue
-            cnt[C["frames_received"]] += len(frames)
-            joints, q, v, statuses, malformed = self.drives.decode_batch(name, frames)
-            cnt[C["malformed"]] += malformed
-            if joints:
-                sensors[self._pos_at[joints]] = q
-                sensors[self._vel_at[joints]] = v
-                heard[joints] = t
-            for a in statuses:
-                self._axis_status(st, t, a)
+        batches = [(name, recv_batch(bus)) for name, bus in self._buses.items()]
+        n = sum(len(frames) for _, frames in batches)
+        if n == 0:
+            return
+        cnt[C["frames_received"]] += n
+        joints, q, v, statuses, malformed = self.drives.decode_all(batches)
+        cnt[C["malformed"]] += malformed
+        if joints:
+            sensors[self._pos_at[joints]] = q
+            sensors[self._vel_at[joints]] = v
+            heard[joints] = t
+        for a in statuses:
+            self._axis_status(st, t, a)
 
     def _axis_status(self, st: Status, t: float, a: AxisStatus) -> None:
         joint = self._names[a.joint]

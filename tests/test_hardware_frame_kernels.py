@@ -137,6 +137,13 @@ class DrivesBatchTest(unittest.TestCase):
             for i, qi, vi in zip(joints, q, v, strict=True):
                 self.assertAlmostEqual(qi, want[i][0], places=12)
                 self.assertAlmostEqual(vi, want[i][1], places=12)
+        # A tick's batches of every bus at once: the same as bus by bus.
+        each = [drives.decode_batch(bus, frames) for bus, frames in per_bus.items()]
+        joints, q, v, statuses, malformed = drives.decode_all(list(per_bus.items()))
+        self.assertEqual(malformed, sum(e[4] for e in each))
+        self.assertEqual(statuses, [a for e in each for a in e[3]])
+        self.assertEqual(dict(zip(joints, zip(q, v, strict=True), strict=True)),
+                         {i: (qi, vi) for e in each for i, qi, vi in zip(e[0], e[1], e[2], strict=True)})
 
     def test_command_frames_are_the_protocol_modules_frames(self):
         lim_v, lim_t = np.full(16, 30.0), np.full(16, 20.0)

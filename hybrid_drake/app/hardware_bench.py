@@ -117,13 +117,10 @@ def run_link_benchmark(seconds: float = 3.0, link: str = "udp_multicast") -> dic
     drives = Drives(cfg)
     period = 1.0 / cfg.loop_rate_hz
 
-    def receive() -> int:
-        n = 0
-        for name, bus in host.items():
-            frames = recv_batch(bus)
-            drives.decode_batch(name, frames)
-            n += len(frames)
-        return n
+    def receive() -> int:  # as RobotHardware._receive
+        batches = [(name, recv_batch(bus)) for name, bus in host.items()]
+        drives.decode_all(batches)
+        return sum(len(frames) for _, frames in batches)
 
     try:
         send_frames(host, drives.enter_frames(np.full(16, 0.5)))
