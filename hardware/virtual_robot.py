@@ -1,11 +1,9 @@
 """A simulated robot on python-can's virtual bus: the Drake plant behind emulated drives.
 
-The plant, its sensors and its start pose are the simulation diagram's (`hybrid_drake/sim/plant.py`:
-add_plant, set_joint_gains, add_sensors, initial_state). `EmulatedDrives` stands where the
-drives' firmware would: it reads frames from the virtual buses, answers them as the Mini
-Cheetah controllers and ODrives do (every leg frame gets a reply; ODrives stream encoder
-estimates and heartbeats), with configurable latency, drops and noise, and drives the plant's
-actuators. The robot runs in its own Simulator, advanced by whoever owns the clock.
+The plant, its start pose and its IMU are the simulation diagram's (`hybrid_drake/sim/plant.py`:
+add_plant, set_joint_gains, initial_state; the IMU of add_sensors). `EmulatedDrives`
+(emulated_drives.py) stands where the drives' firmware would. The robot runs in its own
+Simulator, advanced by whoever owns the clock.
 """
 
 from __future__ import annotations
@@ -14,24 +12,24 @@ import time
 
 import can
 import numpy as np
-from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.systems.analysis import Simulator
-from pydrake.systems.framework import Context, DiagramBuilder, LeafSystem, State
+from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.sensors import Accelerometer, Gyroscope
 
 from hybrid_drake.config.controller_config import load_controller_config
 from hybrid_drake.config.scenario import PlantConfig
 from hybrid_drake.config.sensors_config import SensorsConfig
-from hybrid_drake.hardware import frame_kernels as fk
-from hybrid_drake.hardware import mini_cheetah_motor as mc
-from hybrid_drake.hardware import odrive
-from hybrid_drake.hardware.can_io import recv_batch, send_batch
+from hybrid_drake.hardware.can_io import send_batch
 from hybrid_drake.hardware.config import HardwareConfig
-from hybrid_drake.hardware.drives import TWO_PI, Drives
-from hybrid_drake.hardware.errors import MalformedFrame
-from hybrid_drake.hardware.imu import ImuSample, SimulatedImu, body_to_imu, mounting_rotation
-from hybrid_drake.jit import kernel, warm_up
+from hybrid_drake.hardware.drives import Drives
+from hybrid_drake.hardware.emulated_drives import (  # noqa: F401 (the tests' names for the flags)
+    AXIS_ERROR_ESTOP,
+    AXIS_ERROR_WATCHDOG,
+    DriveStates,
+    EmulatedDrives,
+)
+from hybrid_drake.hardware.imu import SimulatedImu
 from hybrid_drake.model.robot_model import RobotModel
 from hybrid_drake.sim.plant import (
     GRAVITY,
@@ -41,341 +39,7 @@ from hybrid_drake.sim.plant import (
     set_friction,
     set_joint_gains,
 )
-from hybrid_drake.sim.sensors import NOISE_TABLE, BodyPoseSelector, Imu, noise_table
-
-
-@kernel
-def drive_outputs(q: np.ndarray, v: np.ndarray, active: np.ndarray, q_d: np.ndarray, v_d: np.ndarray,
-                  tau_ff: np.ndarray, kp: np.ndarray, kd: np.ndarray, kp_plant: np.ndarray, kd_plant: np.ndarray,
-                  desired: np.ndarray, actuation: np.ndarray) -> None:
-    """What the plant's fixed-gain PD (kp_plant, kd_plant) needs so that it acts as each drive's PD
-    with the gains its frames carried: set-points desired (q then v) and feed-forward actuation; a
-    joint without a plant gain gets that term as actuation. Inactive drives: no torque."""
-    n = q.shape[0]
-    for i in range(n):
-        if active[i] < 0.5:
-            desired[i], desired[n + i], actuation[i] = q[i], v[i], 0.0
-            continue
-        extra = tau_ff[i]
-        if kp_plant[i] > 0.0:
-            desired[i] = q[i] + kp[i] / kp_plant[i] * (q_d[i] - q[i])
-        else:
-            desired[i] = q[i]
-            extra += kp[i] * (q_d[i] - q[i])
-        if kd_plant[i] > 0.0:
-            desired[n + i] = v[i] + kd[i] / kd_plant[i] * (v_d[i] - v[i])
-        else:
-            desired[n + i] = v[i]
-            extra += kd[i] * (v_d[i] - v[i])
-        actuation[i] = extra
-
-
-AXIS_ERROR_ESTOP = 0x4000  # flag the emulated ODrive raises on Estop (cleared by Clear_Errors)
-AXIS_ERROR_WATCHDOG = 0x800  # WATCHDOG_TIMER_EXPIRED: no frame within the axis watchdog timeout
-
-
-_ROWS = ("q", "v", "tau", "kp", "kd", "wheel_kd", "last_rx", "timeout_at")  # rows of DriveStates.rows
-_COUNTS = ("tick", "received", "replies", "dropped", "malformed", "clamped")
-
-
-class DriveStates:
-    """Emulated firmware state, joint side: what each drive was last told.
-
-    Arrays of 16 (joint order): `active` (bool: leg in motor mode / wheel axis in closed loop);
-    `q`, `v`, `tau`, `kp`, `kd` (commanded, joint side), `wheel_kd` (ODrive velocity gain, joint
-    side), `last_rx` (what feeds the timeouts), `timeout_at` (its own timeout hit), all views of
-    one (8, 16) array `rows`; `axis_error` (int); `silent` (17, bool: a drive, or the IMU last,
-    stops answering). `queue` [(due, bus, arb, data)] and `mode_changes` [(t, joint, active)];
-    next_encoder / next_heartbeat / next_imu (s) and the counters.
-    """
-
-    __slots__ = ("rows", "active", "axis_error", "silent", "queue", "mode_changes", "next_encoder",
-                 "next_heartbeat", "next_imu", *_ROWS, *_COUNTS)
-
-    def __init__(self) -> None:
-        self.rows = np.zeros((len(_ROWS), 16))
-        self.rows[_ROWS.index("last_rx")] = -np.inf
-        self.rows[_ROWS.index("timeout_at")] = np.inf
-        self.active, self.axis_error, self.silent = np.zeros(16, bool), np.zeros(16, int), np.zeros(17, bool)
-        self.queue, self.mode_changes = [], []
-        self.next_encoder = self.next_heartbeat = self.next_imu = 0.0
-        for name in _COUNTS:
-            setattr(self, name, 0)
-        self._views()
-
-    def _views(self) -> None:
-        for k, name in enumerate(_ROWS):
-            setattr(self, name, self.rows[k])
-
-    def __deepcopy__(self, memo) -> DriveStates:
-        # Drake's unrestricted update copies this twice a step: four array copies and views of the
-        # rows, not eleven arrays and a dataclass; the lists hold immutable tuples.
-        out = DriveStates.__new__(DriveStates)
-        out.rows, out.active, out.axis_error, out.silent = (self.rows.copy(), self.active.copy(),
-                                                            self.axis_error.copy(), self.silent.copy())
-        out.queue, out.mode_changes = list(self.queue), list(self.mode_changes)
-        out.next_encoder, out.next_heartbeat, out.next_imu = self.next_encoder, self.next_heartbeat, self.next_imu
-        for name in _COUNTS:
-            setattr(out, name, getattr(self, name))
-        out._views()
-        return out
-
-
-class EmulatedDrives(LeafSystem):
-    """The 16 drives' firmware between the virtual buses and the plant.
-
-    Input ports:
-      plant_state (nq + nv): the plant's state (the drives' encoders read it).
-      imu_orientation (4), imu_angular_velocity (3), imu_linear_acceleration (3): the
-        simulated IMU, streamed to the host's SimulatedImu driver.
-    Output ports (from the drives' state and the plant state, for the plant's PD actuators):
-      desired_state (32): set-points that make the plant's fixed-gain PD act with the gains
-        each frame carried; actuation (16): feed-forward torque.
-    """
-
-    def __init__(self, cfg: HardwareConfig, drives: Drives, buses: dict[str, can.BusABC], imu: SimulatedImu,
-                 q_index: np.ndarray, v_index: np.ndarray, nx: int, kp_plant: np.ndarray, kd_plant: np.ndarray,
-                 effort: np.ndarray, hall_pulses: int):
-        super().__init__()
-        self.cfg, self.v_cfg, self.drives = cfg, cfg.virtual, drives
-        self._buses, self._imu = buses, imu
-        self._qi, self._vi = q_index, v_index
-        self._kpP, self._kdP, self._effort = kp_plant, kd_plant, effort
-        self._hall = hall_pulses
-        self._R_BI = mounting_rotation(cfg.imu.mounting_rpy)
-        self._dt = cfg.virtual.plant_time_step
-        self._mc = {(j.bus, j.id): i for i, j in enumerate(drives.joints) if j.driver == "mini_cheetah"}
-        self._od = {(j.bus, j.id): i for i, j in enumerate(drives.joints) if j.driver == "odrive"}
-        self._wheels = np.flatnonzero(drives.is_wheel)
-        # The per-step frame work in batches (frame_kernels), from the configuration once.
-        self._mc_ids = np.array([float(j.id) for j in drives.joints])
-        self._bus_of = [j.bus for j in drives.joints]
-        enc = drives.codec[odrive.Cmd.GET_ENCODER_ESTIMATES]
-        self._enc = enc
-        self._enc_slots = (enc.index["Pos_Estimate"], enc.index["Vel_Estimate"])
-        self._enc_arb = [odrive.arbitration_id(drives.joints[i].id, odrive.Cmd.GET_ENCODER_ESTIMATES)
-                         for i in self._wheels]
-        self._vel = drives.codec[odrive.Cmd.SET_INPUT_VEL]
-        self._vel_slots = (self._vel.index["Input_Vel"], self._vel.index["Input_Torque_FF"])
-        self._sig = np.zeros(8)
-        # Noise as the simulation's sensors draw it (sim/sensors.noise_table): tables drawn once from
-        # the seed, a row per step, so a run is reproducible and costs no RNG per step.
-        seed = cfg.virtual.seed
-        self._reply_noise = noise_table(seed, 20, 48)  # (joint, position / velocity / torque)
-        self._encoder_noise = noise_table(seed, 21, 16)
-        self._drop_draws = np.random.default_rng((seed, 22)).random((NOISE_TABLE, 32))  # reply slots
-        self._sig_bytes = np.zeros(8, np.uint8)
-        self._kpP, self._kdP = np.ascontiguousarray(kp_plant, float), np.ascontiguousarray(kd_plant, float)
-        z = np.zeros(16)
-        warm_up((drive_outputs, (z, z, z, z, z, z, z, z, z, z, np.zeros(32), z)))
-        self._x = self.DeclareVectorInputPort("plant_state", nx)
-        self._imu_ports = [self.DeclareVectorInputPort(n, k) for n, k in
-                           (("imu_orientation", 4), ("imu_angular_velocity", 3), ("imu_linear_acceleration", 3))]
-        z = np.zeros(16)
-        s0 = DriveStates()
-        self._state = self.DeclareAbstractState(AbstractValue.Make(s0))
-        deps = {self.abstract_state_ticket(self._state), self.input_port_ticket(self._x.get_index())}
-        self.DeclareVectorOutputPort("desired_state", 32, self._calc_desired, prerequisites_of_calc=deps)
-        self.DeclareVectorOutputPort("actuation", 16, self._calc_actuation, prerequisites_of_calc=deps)
-        self.DeclarePeriodicUnrestrictedUpdateEvent(self._dt, 0.0, self._update)
-
-    # --- what the plant feels ----------------------------------------------------------------
-    def _qv(self, context: Context) -> tuple[np.ndarray, np.ndarray]:
-        x = self._x.Eval(context)
-        return x[self._qi], x[self._vi]
-
-    def torque(self, s: DriveStates, q: np.ndarray, v: np.ndarray) -> np.ndarray:
-        """Joint torque the drives apply (their PD with the commanded gains, saturated)."""
-        kd = np.where(self.drives.is_wheel, s.wheel_kd, s.kd)
-        tau = s.kp * (s.q - q) + kd * (s.v - v) + s.tau
-        return np.where(s.active, np.clip(tau, -self._effort, self._effort), 0.0)
-
-    def _outputs(self, context: Context) -> tuple[np.ndarray, np.ndarray]:
-        s = context.get_abstract_state(self._state).get_value()
-        q, v = self._qv(context)
-        kd = np.where(self.drives.is_wheel, s.wheel_kd, s.kd)
-        desired, actuation = np.empty(32), np.empty(16)
-        drive_outputs(q, v, s.active.astype(float), s.q, s.v, s.tau, s.kp, kd, self._kpP, self._kdP, desired,
-                      actuation)
-        return desired, actuation
-
-    def _calc_desired(self, context: Context, out) -> None:
-        out.SetFromVector(self._outputs(context)[0])
-
-    def _calc_actuation(self, context: Context, out) -> None:
-        out.SetFromVector(self._outputs(context)[1])
-
-    # --- the firmware's loop -----------------------------------------------------------------
-    def _update(self, context: Context, state: State) -> None:
-        t = context.get_time()
-        s: DriveStates = state.get_mutable_abstract_state(self._state).get_mutable_value()
-        s.tick += 1
-        row = s.tick % NOISE_TABLE  # this step's row of the noise tables (no RNG per step)
-        q, v = self._qv(context)
-        tau = None
-        legs: list[int] = []  # leg frames of this step, in arrival order: each gets a reply
-        for name, bus in self._buses.items():
-            for arb, data, remote, bad in recv_batch(bus):
-                s.received += 1
-                if tau is None:
-                    tau = self.torque(s, q, v)  # at the frame's arrival, before it changes anything
-                try:
-                    if bad:
-                        raise MalformedFrame("not a standard data frame")
-                    i = self._mc.get((name, arb))
-                    if i is not None:
-                        self._handle_leg(s, t, i, data)
-                        legs.append(i)
-                    else:
-                        self._handle_odrive(s, t, name, arb, data, remote, v)
-                except MalformedFrame:
-                    s.malformed += 1
-        if legs:
-            self._leg_replies(s, t, np.array(legs), q, v, tau, row)
-        if t + 1e-9 >= s.next_encoder:
-            s.next_encoder = t + 1e-3 * self.v_cfg.encoder_rate_ms
-            self._encoder_estimates(s, t, q, v, row)
-        if t + 1e-9 >= s.next_heartbeat:
-            s.next_heartbeat = t + 1e-3 * self.v_cfg.heartbeat_rate_ms
-            for i in self._wheels:
-                j = self.drives.joints[i]
-                state_ = odrive.AxisState.CLOSED_LOOP_CONTROL if s.active[i] else odrive.AxisState.IDLE
-                self._reply(s, t, int(i), j.bus, *odrive.heartbeat(j.id, int(s.axis_error[i]), state_), row,
-                            16 + int(i))
-        if t + 1e-9 >= s.next_imu:
-            s.next_imu = t + 1.0 / self.v_cfg.imu_rate_hz
-            if not s.silent[-1]:
-                quat, gyro, acc = (p.Eval(context).copy() for p in self._imu_ports)
-                sample = ImuSample(quat, gyro, acc)
-                # The real IMU reports in its own, mounted, axes; the host's driver turns them back.
-                self._imu.push(sample if self._R_BI is None else body_to_imu(sample, self._R_BI))
-        self._timeouts(s, t)
-        if s.queue and s.queue[0][0] <= t + 1e-9:
-            due = [m for m in s.queue if m[0] <= t + 1e-9]
-            s.queue = [m for m in s.queue if m[0] > t + 1e-9]
-            per_bus: dict[str, list[tuple[int, bytes]]] = {}
-            for _, bus, arb, data in due:
-                per_bus.setdefault(bus, []).append((arb, data))
-            for bus, frames in per_bus.items():  # one batch per bus and step (can_io)
-                sent, _ = send_batch(self._buses[bus], frames, timeout=None)  # a drive's reply waits for the bus
-                s.replies += sent
-
-    def _leg_replies(self, s: DriveStates, t: float, idx: np.ndarray, q, v, tau, row: int) -> None:
-        """Every leg frame's reply: the measured joint (with noise) in motor units, packed by one call."""
-        vn = self.v_cfg
-        noise = self._reply_noise[row].reshape(16, 3)[idx] * (vn.position_noise, vn.velocity_noise, vn.torque_noise)
-        dr = self.drives
-        d, g = dr.direction[idx], dr.gear[idx]
-        fields = np.empty((len(idx), 3))
-        fields[:, 0] = d * g * (q[idx] + noise[:, 0] - dr.zero[idx])
-        fields[:, 1] = d * g * (v[idx] + noise[:, 1])
-        fields[:, 2] = d * (tau[idx] + noise[:, 2]) / g
-        out = np.empty((len(idx), mc.REPLY_LENGTH), np.uint8)
-        s.clamped += fk.mc_pack_replies(self._mc_ids[idx], fields, np.ascontiguousarray(dr.range_rows[idx]), out)
-        rows = out.tobytes()
-        for k, i in enumerate(idx):
-            self._reply(s, t, int(i), self._bus_of[i], self.cfg.host_id, rows[6 * k:6 * k + 6], row, int(i))
-
-    def _encoder_estimates(self, s: DriveStates, t: float, q, v, row: int) -> None:
-        """The ODrives' cyclic Get_Encoder_Estimates: Hall-count positions, noisy velocities (turns)."""
-        w, dr = self._wheels, self.drives
-        p_m = dr.direction[w] * dr.gear[w] * (q[w] - dr.zero[w])
-        v_m = dr.direction[w] * dr.gear[w] * v[w]
-        turns = np.floor(p_m / TWO_PI * self._hall) / self._hall  # Hall counts
-        vel = (v_m + self.v_cfg.velocity_noise * self._encoder_noise[row, w]) / TWO_PI
-        kp, kv = self._enc_slots
-        for k, i in enumerate(w):
-            self._sig[kp], self._sig[kv] = turns[k], vel[k]
-            fk.le_pack(self._enc.table, self._sig, self._sig_bytes)
-            self._reply(s, t, int(i), self._bus_of[i], self._enc_arb[k], self._sig_bytes[:self._enc.length].tobytes(),
-                        row, int(i))
-
-    def _timeouts(self, s: DriveStates, t: float) -> None:
-        """The firmwares' own timeouts (SafetyConfig documents them): an ODrive axis goes idle
-        with WATCHDOG_TIMER_EXPIRED; a Mini Cheetah controller zeroes its commands (limp)."""
-        sc = self.cfg.safety
-        shortest = min(sc.odrive_watchdog_timeout, sc.mini_cheetah_can_timeout or np.inf)
-        if not np.any(t - s.last_rx[s.active] > shortest):  # every drive heard lately: nothing times out
-            return
-        for i in np.flatnonzero(s.active & np.isinf(s.timeout_at)):
-            if self.drives.is_wheel[i]:
-                if t - s.last_rx[i] > sc.odrive_watchdog_timeout:
-                    self._set_active(s, t, int(i), False)
-                    s.axis_error[i] |= AXIS_ERROR_WATCHDOG
-                    s.timeout_at[i] = t
-            elif sc.mini_cheetah_can_timeout is not None and t - s.last_rx[i] > sc.mini_cheetah_can_timeout:
-                s.q[i] = s.v[i] = s.kp[i] = s.kd[i] = s.tau[i] = 0.0
-                s.timeout_at[i] = t
-
-    def _reply(self, s: DriveStates, t: float, i: int, bus: str, arb: int, data: bytes, row: int,
-               slot: int) -> None:
-        """Queues a reply of drive i, or drops it (drop_rate: the uniform table's [row, slot])."""
-        if s.silent[i]:
-            return
-        if self.v_cfg.drop_rate > 0.0 and self._drop_draws[row, slot] < self.v_cfg.drop_rate:
-            s.dropped += 1
-            return
-        s.queue.append((t + self.v_cfg.latency, bus, arb, data))
-
-    def _set_active(self, s: DriveStates, t: float, i: int, active: bool) -> None:
-        if bool(s.active[i]) != active:
-            s.mode_changes.append((t, self.drives.joints[i].joint, active))
-        s.active[i] = active
-
-    def _handle_leg(self, s: DriveStates, t: float, i: int, data: bytes) -> None:
-        """A Mini Cheetah controller's receipt of one frame (its reply is _leg_replies')."""
-        if len(data) != mc.COMMAND_LENGTH:
-            raise MalformedFrame(f"command frame has {len(data)} bytes, expected {mc.COMMAND_LENGTH}")
-        if data == mc.ENTER_MOTOR_MODE:
-            self._set_active(s, t, i, True)
-            s.kp[i] = s.kd[i] = s.tau[i] = s.v[i] = 0.0
-            s.last_rx[i], s.timeout_at[i] = t, np.inf
-        elif data == mc.EXIT_MOTOR_MODE:
-            self._set_active(s, t, i, False)
-        elif data != mc.SET_ZERO and s.active[i]:
-            s.last_rx[i], s.timeout_at[i] = t, np.inf
-            c = self._sig[:5].reshape(1, 5)
-            fk.mc_unpack_commands(np.frombuffer(data, np.uint8).reshape(1, 8), self.drives.range_rows[i:i + 1], c)
-            pos, vel, kp, kd, tff = c[0]
-            j = self.drives.joints[i]
-            d, g = j.direction, j.gear_ratio
-            s.q[i] = d * pos / g + j.zero_offset
-            s.v[i], s.tau[i] = d * vel / g, d * tff * g
-            s.kp[i], s.kd[i] = kp * g**2, kd * g**2
-
-    def _handle_odrive(self, s: DriveStates, t: float, bus: str, arb: int, data: bytes, remote: bool, v) -> None:
-        node = arb >> odrive.NODE_SHIFT
-        i = self._od.get((bus, node))
-        if i is None:
-            return  # a frame for someone else (our own replies are not echoed back)
-        j = self.drives.joints[i]
-        d, g = j.direction, j.gear_ratio
-        if arb & odrive.CMD_MASK == odrive.Cmd.SET_INPUT_VEL and not remote:  # every tick: the DBC's table
-            if len(data) != self._vel.length or not fk.le_unpack(self._vel.table, np.frombuffer(data, np.uint8),
-                                                                  self._sig):
-                raise MalformedFrame("Set_Input_Vel: wrong length or a non-finite value")
-            s.last_rx[i] = t
-            if s.active[i]:
-                s.v[i] = d * self._sig[self._vel_slots[0]] * TWO_PI / g
-                s.tau[i] = d * self._sig[self._vel_slots[1]] * g
-            return
-        f = odrive.decode(arb, data, remote)
-        s.last_rx[i] = t  # any frame to the axis feeds its watchdog
-        if f.cmd is odrive.Cmd.SET_AXIS_STATE:
-            closed = f.signals["Axis_Requested_State"] == odrive.AxisState.CLOSED_LOOP_CONTROL
-            self._set_active(s, t, i, closed and s.axis_error[i] == 0)
-            if s.active[i]:
-                s.timeout_at[i] = np.inf
-            s.v[i] = s.tau[i] = 0.0
-        elif f.cmd is odrive.Cmd.SET_VEL_GAINS:
-            s.wheel_kd[i] = f.signals["Vel_Gain"] * g**2 / TWO_PI
-        elif f.cmd is odrive.Cmd.SET_INPUT_TORQUE and s.active[i]:
-            s.v[i], s.tau[i] = v[i], d * f.signals["Input_Torque"] * g
-        elif f.cmd is odrive.Cmd.ESTOP:
-            self._set_active(s, t, i, False)
-            s.axis_error[i] |= AXIS_ERROR_ESTOP
-        elif f.cmd is odrive.Cmd.CLEAR_ERRORS:
-            s.axis_error[i] = 0
+from hybrid_drake.sim.sensors import BodyPoseSelector, Imu
 
 
 def add_imu(builder: DiagramBuilder, plant, robot: RobotModel, period: float, seed: int,

@@ -19,6 +19,7 @@ TROT = [CommandEntry(t=0.0, behavior="drive_step", gait="stand"), CommandEntry(t
 # Allocations on the robot's side of a lock-step run (its emulated drives copy frames into
 # their state) are not the controller's: only the loop's process would see the rest.
 ROBOT_SIDE = [tracemalloc.Filter(False, "*virtual_robot.py", all_frames=True),
+              tracemalloc.Filter(False, "*emulated_drives.py", all_frames=True),
               tracemalloc.Filter(False, "*/sim/*", all_frames=True),
               tracemalloc.Filter(False, tracemalloc.__file__)]
 
