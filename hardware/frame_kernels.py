@@ -181,7 +181,9 @@ def le_unpack(table: np.ndarray, data: np.ndarray, out: np.ndarray) -> bool:
 
 
 def warm() -> None:
-    """Compile (or load) every kernel here once, outside any tick."""
+    """Compile (or load) every kernel here once, outside any tick: frames read from the bus are
+    read-only views of their bytes (np.frombuffer), another signature to numba, so the unpacking
+    kernels are warmed with both."""
     r = np.tile(np.array([-12.5, 12.5, -65.0, 65.0, 0.0, 500.0, 0.0, 5.0, -18.0, 18.0]), (2, 1))
     f5, f3 = np.zeros((2, 5)), np.zeros((2, 3))
     b8, b6 = np.zeros((2, 8), np.uint8), np.zeros((2, 6), np.uint8)
@@ -189,4 +191,7 @@ def warm() -> None:
     warm_up((mc_pack_commands, (f5, r, b8)), (mc_unpack_commands, (b8, r, f5)),
             (mc_pack_replies, (np.zeros(2), f3, r, b6)), (mc_unpack_replies, (b6, r, f3)),
             (le_pack, (table, np.zeros(2), np.zeros(8, np.uint8))),
-            (le_unpack, (table, np.zeros(8, np.uint8), np.zeros(2))))
+            (le_unpack, (table, np.zeros(8, np.uint8), np.zeros(2))),
+            (mc_unpack_commands, (np.frombuffer(bytes(16), np.uint8).reshape(2, 8), r, f5)),
+            (mc_unpack_replies, (np.frombuffer(bytes(12), np.uint8).reshape(2, 6), r, f3)),
+            (le_unpack, (table, np.frombuffer(bytes(8), np.uint8), np.zeros(2))))
