@@ -1,377 +1,71 @@
 """A simulated robot on python-can's virtual bus: the Drake plant behind emulated drives.
 
-The plant, its sensors and its start pose are the simulation diagram's (`hybrid_drake/sim/plant.py`:
-add_plant, set_joint_gains, add_sensors, initial_state). `EmulatedDrives` stands where the
-drives' firmware would: it reads frames from the virtual buses, answers them as the Mini
-Cheetah controllers and ODrives do (every leg frame gets a reply; ODrives stream encoder
-estimates and heartbeats), with configurable latency, drops and noise, and drives the plant's
-actuators. The robot runs in its own Simulator, advanced by whoever owns the clock.
+The plant, its start pose and its IMU are the simulation diagram's (`hybrid_drake/sim/plant.py`:
+add_plant, set_joint_gains, initial_state; the IMU of add_sensors). `EmulatedDrives`
+(emulated_drives.py) stands where the drives' firmware would. The robot runs in its own
+Simulator, advanced by whoever owns the clock.
 """
 
 from __future__ import annotations
 
-import copy
-import dataclasses
+import time
 
 import can
 import numpy as np
-from pydrake.common.value import AbstractValue
+from pydrake.math import RigidTransform
 from pydrake.systems.analysis import Simulator
-from pydrake.systems.framework import Context, DiagramBuilder, LeafSystem, State
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.sensors import Accelerometer, Gyroscope
 
 from hybrid_drake.config.controller_config import load_controller_config
 from hybrid_drake.config.scenario import PlantConfig
 from hybrid_drake.config.sensors_config import SensorsConfig
-from hybrid_drake.hardware import frame_kernels as fk
-from hybrid_drake.hardware import mini_cheetah_motor as mc
-from hybrid_drake.hardware import odrive
-from hybrid_drake.hardware.can_io import recv_batch, send_batch
+from hybrid_drake.hardware.can_io import send_batch
 from hybrid_drake.hardware.config import HardwareConfig
+<<<<<<< HEAD
 from hybrid_drake.hardware.drives import TWO_PI, Drives
 from hybrid_drake.hardware.errors import MalformedFrame
 from hybrid_drake.hardware.imu import ImuSample, SimulatedImu, body_to_imu, mounting_rotation
 from hybrid_drake.model.jit import kernel, warm_up
+=======
+from hybrid_drake.hardware.drives import Drives
+from hybrid_drake.hardware.emulated_drives import (  # noqa: F401 (the tests' names for the flags)
+    AXIS_ERROR_ESTOP,
+    AXIS_ERROR_WATCHDOG,
+    DriveStates,
+    EmulatedDrives,
+)
+from hybrid_drake.hardware.imu import SimulatedImu
+>>>>>>> hw15
 from hybrid_drake.model.robot_model import RobotModel
 from hybrid_drake.sim.plant import (
+    GRAVITY,
     add_plant,
-    add_sensors,
     check_actuator_order,
     initial_state,
     set_friction,
     set_joint_gains,
 )
+from hybrid_drake.sim.sensors import BodyPoseSelector, Imu
 
 
-@kernel
-def drive_outputs(q: np.ndarray, v: np.ndarray, active: np.ndarray, q_d: np.ndarray, v_d: np.ndarray,
-                  tau_ff: np.ndarray, kp: np.ndarray, kd: np.ndarray, kp_plant: np.ndarray, kd_plant: np.ndarray,
-                  desired: np.ndarray, actuation: np.ndarray) -> None:
-    """What the plant's fixed-gain PD (kp_plant, kd_plant) needs so that it acts as each drive's PD
-    with the gains its frames carried: set-points desired (q then v) and feed-forward actuation; a
-    joint without a plant gain gets that term as actuation. Inactive drives: no torque."""
-    n = q.shape[0]
-    for i in range(n):
-        if active[i] < 0.5:
-            desired[i], desired[n + i], actuation[i] = q[i], v[i], 0.0
-            continue
-        extra = tau_ff[i]
-        if kp_plant[i] > 0.0:
-            desired[i] = q[i] + kp[i] / kp_plant[i] * (q_d[i] - q[i])
-        else:
-            desired[i] = q[i]
-            extra += kp[i] * (q_d[i] - q[i])
-        if kd_plant[i] > 0.0:
-            desired[n + i] = v[i] + kd[i] / kd_plant[i] * (v_d[i] - v[i])
-        else:
-            desired[n + i] = v[i]
-            extra += kd[i] * (v_d[i] - v[i])
-        actuation[i] = extra
-
-
-AXIS_ERROR_ESTOP = 0x4000  # flag the emulated ODrive raises on Estop (cleared by Clear_Errors)
-AXIS_ERROR_WATCHDOG = 0x800  # WATCHDOG_TIMER_EXPIRED: no frame within the axis watchdog timeout
-
-
-@dataclasses.dataclass
-class DriveStates:
-    """Emulated firmware state, joint side: what each drive was last told."""
-
-    active: np.ndarray  # (16,) bool: leg in motor mode / wheel axis in closed loop
-    q: np.ndarray  # (16,) commanded position, rad
-    v: np.ndarray
-    tau: np.ndarray
-    kp: np.ndarray
-    kd: np.ndarray
-    wheel_kd: np.ndarray  # (16,) ODrive velocity gain, joint side
-    axis_error: np.ndarray  # (16,) int
-    silent: np.ndarray  # (17,) bool: drive (or the IMU, last) stops answering
-    queue: list  # [(due, bus, arb, data)]
-    last_rx: np.ndarray = dataclasses.field(default_factory=lambda: np.full(16, -np.inf))  # what feeds the timeouts
-    timeout_at: np.ndarray = dataclasses.field(default_factory=lambda: np.full(16, np.inf))  # its own timeout hit
-    tick: int = 0
-    next_encoder: float = 0.0
-    next_heartbeat: float = 0.0
-    next_imu: float = 0.0
-    received: int = 0
-    replies: int = 0
-    dropped: int = 0
-    malformed: int = 0
-    clamped: int = 0
-    mode_changes: list = dataclasses.field(default_factory=list)  # [(t, joint, active)]
-
-    def __deepcopy__(self, memo) -> DriveStates:
-        # The Context copies this every tick: arrays are copied, the lists hold immutable tuples.
-        out = copy.copy(self)
-        for name in _ARRAYS:
-            setattr(out, name, getattr(self, name).copy())
-        out.queue, out.mode_changes = list(self.queue), list(self.mode_changes)
-        return out
-
-
-_ARRAYS = ("active", "q", "v", "tau", "kp", "kd", "wheel_kd", "axis_error", "silent", "last_rx", "timeout_at")
-
-
-class _LazyRng:
-    """np.random.default_rng((seed, tick)), built at its first use: most steps draw nothing."""
-
-    __slots__ = ("_key", "_rng")
-
-    def __init__(self, seed: int, tick: int):
-        self._key, self._rng = (seed, tick), None
-
-    def __getattr__(self, name: str):
-        if self._rng is None:
-            self._rng = np.random.default_rng(self._key)
-        return getattr(self._rng, name)
-
-
-class EmulatedDrives(LeafSystem):
-    """The 16 drives' firmware between the virtual buses and the plant.
-
-    Input ports:
-      plant_state (nq + nv): the plant's state (the drives' encoders read it).
-      imu_orientation (4), imu_angular_velocity (3), imu_linear_acceleration (3): the
-        simulated IMU, streamed to the host's SimulatedImu driver.
-    Output ports (from the drives' state and the plant state, for the plant's PD actuators):
-      desired_state (32): set-points that make the plant's fixed-gain PD act with the gains
-        each frame carried; actuation (16): feed-forward torque.
-    """
-
-    def __init__(self, cfg: HardwareConfig, drives: Drives, buses: dict[str, can.BusABC], imu: SimulatedImu,
-                 q_index: np.ndarray, v_index: np.ndarray, nx: int, kp_plant: np.ndarray, kd_plant: np.ndarray,
-                 effort: np.ndarray, hall_pulses: int):
-        super().__init__()
-        self.cfg, self.v_cfg, self.drives = cfg, cfg.virtual, drives
-        self._buses, self._imu = buses, imu
-        self._qi, self._vi = q_index, v_index
-        self._kpP, self._kdP, self._effort = kp_plant, kd_plant, effort
-        self._hall = hall_pulses
-        self._R_BI = mounting_rotation(cfg.imu.mounting_rpy)
-        self._dt = cfg.virtual.plant_time_step
-        self._mc = {(j.bus, j.id): i for i, j in enumerate(drives.joints) if j.driver == "mini_cheetah"}
-        self._od = {(j.bus, j.id): i for i, j in enumerate(drives.joints) if j.driver == "odrive"}
-        self._wheels = np.flatnonzero(drives.is_wheel)
-        # The per-step frame work in batches (frame_kernels), from the configuration once.
-        self._mc_ids = np.array([float(j.id) for j in drives.joints])
-        self._bus_of = [j.bus for j in drives.joints]
-        enc = drives.codec[odrive.Cmd.GET_ENCODER_ESTIMATES]
-        self._enc = enc
-        self._enc_slots = (enc.index["Pos_Estimate"], enc.index["Vel_Estimate"])
-        self._enc_arb = [odrive.arbitration_id(drives.joints[i].id, odrive.Cmd.GET_ENCODER_ESTIMATES)
-                         for i in self._wheels]
-        self._vel = drives.codec[odrive.Cmd.SET_INPUT_VEL]
-        self._vel_slots = (self._vel.index["Input_Vel"], self._vel.index["Input_Torque_FF"])
-        self._sig = np.zeros(8)
-        self._sig_bytes = np.zeros(8, np.uint8)
-        self._kpP, self._kdP = np.ascontiguousarray(kp_plant, float), np.ascontiguousarray(kd_plant, float)
-        z = np.zeros(16)
-        warm_up((drive_outputs, (z, z, z, z, z, z, z, z, z, z, np.zeros(32), z)))
-        self._x = self.DeclareVectorInputPort("plant_state", nx)
-        self._imu_ports = [self.DeclareVectorInputPort(n, k) for n, k in
-                           (("imu_orientation", 4), ("imu_angular_velocity", 3), ("imu_linear_acceleration", 3))]
-        z = np.zeros(16)
-        s0 = DriveStates(np.zeros(16, bool), z.copy(), z.copy(), z.copy(), z.copy(), z.copy(), z.copy(),
-                         np.zeros(16, int), np.zeros(17, bool), [])
-        self._state = self.DeclareAbstractState(AbstractValue.Make(s0))
-        deps = {self.abstract_state_ticket(self._state), self.input_port_ticket(self._x.get_index())}
-        self.DeclareVectorOutputPort("desired_state", 32, self._calc_desired, prerequisites_of_calc=deps)
-        self.DeclareVectorOutputPort("actuation", 16, self._calc_actuation, prerequisites_of_calc=deps)
-        self.DeclarePeriodicUnrestrictedUpdateEvent(self._dt, 0.0, self._update)
-
-    # --- what the plant feels ----------------------------------------------------------------
-    def _qv(self, context: Context) -> tuple[np.ndarray, np.ndarray]:
-        x = self._x.Eval(context)
-        return x[self._qi], x[self._vi]
-
-    def torque(self, s: DriveStates, q: np.ndarray, v: np.ndarray) -> np.ndarray:
-        """Joint torque the drives apply (their PD with the commanded gains, saturated)."""
-        kd = np.where(self.drives.is_wheel, s.wheel_kd, s.kd)
-        tau = s.kp * (s.q - q) + kd * (s.v - v) + s.tau
-        return np.where(s.active, np.clip(tau, -self._effort, self._effort), 0.0)
-
-    def _outputs(self, context: Context) -> tuple[np.ndarray, np.ndarray]:
-        s = context.get_abstract_state(self._state).get_value()
-        q, v = self._qv(context)
-        kd = np.where(self.drives.is_wheel, s.wheel_kd, s.kd)
-        desired, actuation = np.empty(32), np.empty(16)
-        drive_outputs(q, v, s.active.astype(float), s.q, s.v, s.tau, s.kp, kd, self._kpP, self._kdP, desired,
-                      actuation)
-        return desired, actuation
-
-    def _calc_desired(self, context: Context, out) -> None:
-        out.SetFromVector(self._outputs(context)[0])
-
-    def _calc_actuation(self, context: Context, out) -> None:
-        out.SetFromVector(self._outputs(context)[1])
-
-    # --- the firmware's loop -----------------------------------------------------------------
-    def _update(self, context: Context, state: State) -> None:
-        t = context.get_time()
-        s: DriveStates = state.get_mutable_abstract_state(self._state).get_mutable_value()
-        s.tick += 1
-        rng = _LazyRng(self.v_cfg.seed, s.tick)  # seeded by the step: deterministic, no state of its own
-        q, v = self._qv(context)
-        tau = None
-        legs: list[int] = []  # leg frames of this step, in arrival order: each gets a reply
-        for name, bus in self._buses.items():
-            for arb, data, remote, bad in recv_batch(bus):
-                s.received += 1
-                if tau is None:
-                    tau = self.torque(s, q, v)  # at the frame's arrival, before it changes anything
-                try:
-                    if bad:
-                        raise MalformedFrame("not a standard data frame")
-                    i = self._mc.get((name, arb))
-                    if i is not None:
-                        self._handle_leg(s, t, i, data)
-                        legs.append(i)
-                    else:
-                        self._handle_odrive(s, t, name, arb, data, remote, v)
-                except MalformedFrame:
-                    s.malformed += 1
-        if legs:
-            self._leg_replies(s, t, np.array(legs), q, v, tau, rng)
-        if t + 1e-9 >= s.next_encoder:
-            s.next_encoder = t + 1e-3 * self.v_cfg.encoder_rate_ms
-            self._encoder_estimates(s, t, q, v, rng)
-        if t + 1e-9 >= s.next_heartbeat:
-            s.next_heartbeat = t + 1e-3 * self.v_cfg.heartbeat_rate_ms
-            for i in self._wheels:
-                j = self.drives.joints[i]
-                state_ = odrive.AxisState.CLOSED_LOOP_CONTROL if s.active[i] else odrive.AxisState.IDLE
-                self._reply(s, t, int(i), j.bus, *odrive.heartbeat(j.id, int(s.axis_error[i]), state_), rng)
-        if t + 1e-9 >= s.next_imu:
-            s.next_imu = t + 1.0 / self.v_cfg.imu_rate_hz
-            if not s.silent[-1]:
-                quat, gyro, acc = (p.Eval(context).copy() for p in self._imu_ports)
-                sample = ImuSample(quat, gyro, acc)
-                # The real IMU reports in its own, mounted, axes; the host's driver turns them back.
-                self._imu.push(sample if self._R_BI is None else body_to_imu(sample, self._R_BI))
-        self._timeouts(s, t)
-        if s.queue and s.queue[0][0] <= t + 1e-9:
-            due = [m for m in s.queue if m[0] <= t + 1e-9]
-            s.queue = [m for m in s.queue if m[0] > t + 1e-9]
-            per_bus: dict[str, list[tuple[int, bytes]]] = {}
-            for _, bus, arb, data in due:
-                per_bus.setdefault(bus, []).append((arb, data))
-            for bus, frames in per_bus.items():  # one batch per bus and step (can_io)
-                sent, _ = send_batch(self._buses[bus], frames)
-                s.replies += sent
-
-    def _leg_replies(self, s: DriveStates, t: float, idx: np.ndarray, q, v, tau, rng) -> None:
-        """Every leg frame's reply: the measured joint (with noise) in motor units, packed by one call."""
-        vn = self.v_cfg
-        noise = rng.normal(0.0, 1.0, (len(idx), 3)) * (vn.position_noise, vn.velocity_noise, vn.torque_noise)
-        dr = self.drives
-        d, g = dr.direction[idx], dr.gear[idx]
-        fields = np.empty((len(idx), 3))
-        fields[:, 0] = d * g * (q[idx] + noise[:, 0] - dr.zero[idx])
-        fields[:, 1] = d * g * (v[idx] + noise[:, 1])
-        fields[:, 2] = d * (tau[idx] + noise[:, 2]) / g
-        out = np.empty((len(idx), mc.REPLY_LENGTH), np.uint8)
-        s.clamped += fk.mc_pack_replies(self._mc_ids[idx], fields, np.ascontiguousarray(dr.range_rows[idx]), out)
-        rows = out.tobytes()
-        for k, i in enumerate(idx):
-            self._reply(s, t, int(i), self._bus_of[i], self.cfg.host_id, rows[6 * k:6 * k + 6], rng)
-
-    def _encoder_estimates(self, s: DriveStates, t: float, q, v, rng) -> None:
-        """The ODrives' cyclic Get_Encoder_Estimates: Hall-count positions, noisy velocities (turns)."""
-        w, dr = self._wheels, self.drives
-        p_m = dr.direction[w] * dr.gear[w] * (q[w] - dr.zero[w])
-        v_m = dr.direction[w] * dr.gear[w] * v[w]
-        turns = np.floor(p_m / TWO_PI * self._hall) / self._hall  # Hall counts
-        vel = (v_m + rng.normal(0.0, self.v_cfg.velocity_noise, len(w))) / TWO_PI
-        kp, kv = self._enc_slots
-        for k, i in enumerate(w):
-            self._sig[kp], self._sig[kv] = turns[k], vel[k]
-            fk.le_pack(self._enc.table, self._sig, self._sig_bytes)
-            self._reply(s, t, int(i), self._bus_of[i], self._enc_arb[k], self._sig_bytes[:self._enc.length].tobytes(),
-                        rng)
-
-    def _timeouts(self, s: DriveStates, t: float) -> None:
-        """The firmwares' own timeouts (SafetyConfig documents them): an ODrive axis goes idle
-        with WATCHDOG_TIMER_EXPIRED; a Mini Cheetah controller zeroes its commands (limp)."""
-        sc = self.cfg.safety
-        shortest = min(sc.odrive_watchdog_timeout, sc.mini_cheetah_can_timeout or np.inf)
-        if not np.any(t - s.last_rx[s.active] > shortest):  # every drive heard lately: nothing times out
-            return
-        for i in np.flatnonzero(s.active & np.isinf(s.timeout_at)):
-            if self.drives.is_wheel[i]:
-                if t - s.last_rx[i] > sc.odrive_watchdog_timeout:
-                    self._set_active(s, t, int(i), False)
-                    s.axis_error[i] |= AXIS_ERROR_WATCHDOG
-                    s.timeout_at[i] = t
-            elif sc.mini_cheetah_can_timeout is not None and t - s.last_rx[i] > sc.mini_cheetah_can_timeout:
-                s.q[i] = s.v[i] = s.kp[i] = s.kd[i] = s.tau[i] = 0.0
-                s.timeout_at[i] = t
-
-    def _reply(self, s: DriveStates, t: float, i: int, bus: str, arb: int, data: bytes, rng) -> None:
-        if s.silent[i]:
-            return
-        if self.v_cfg.drop_rate > 0.0 and rng.random() < self.v_cfg.drop_rate:
-            s.dropped += 1
-            return
-        s.queue.append((t + self.v_cfg.latency, bus, arb, data))
-
-    def _set_active(self, s: DriveStates, t: float, i: int, active: bool) -> None:
-        if bool(s.active[i]) != active:
-            s.mode_changes.append((t, self.drives.joints[i].joint, active))
-        s.active[i] = active
-
-    def _handle_leg(self, s: DriveStates, t: float, i: int, data: bytes) -> None:
-        """A Mini Cheetah controller's receipt of one frame (its reply is _leg_replies')."""
-        if len(data) != mc.COMMAND_LENGTH:
-            raise MalformedFrame(f"command frame has {len(data)} bytes, expected {mc.COMMAND_LENGTH}")
-        if data == mc.ENTER_MOTOR_MODE:
-            self._set_active(s, t, i, True)
-            s.kp[i] = s.kd[i] = s.tau[i] = s.v[i] = 0.0
-            s.last_rx[i], s.timeout_at[i] = t, np.inf
-        elif data == mc.EXIT_MOTOR_MODE:
-            self._set_active(s, t, i, False)
-        elif data != mc.SET_ZERO and s.active[i]:
-            s.last_rx[i], s.timeout_at[i] = t, np.inf
-            c = self._sig[:5].reshape(1, 5)
-            fk.mc_unpack_commands(np.frombuffer(data, np.uint8).reshape(1, 8), self.drives.range_rows[i:i + 1], c)
-            pos, vel, kp, kd, tff = c[0]
-            j = self.drives.joints[i]
-            d, g = j.direction, j.gear_ratio
-            s.q[i] = d * pos / g + j.zero_offset
-            s.v[i], s.tau[i] = d * vel / g, d * tff * g
-            s.kp[i], s.kd[i] = kp * g**2, kd * g**2
-
-    def _handle_odrive(self, s: DriveStates, t: float, bus: str, arb: int, data: bytes, remote: bool, v) -> None:
-        node = arb >> odrive.NODE_SHIFT
-        i = self._od.get((bus, node))
-        if i is None:
-            return  # a frame for someone else (our own replies are not echoed back)
-        j = self.drives.joints[i]
-        d, g = j.direction, j.gear_ratio
-        if arb & odrive.CMD_MASK == odrive.Cmd.SET_INPUT_VEL and not remote:  # every tick: the DBC's table
-            if len(data) != self._vel.length or not fk.le_unpack(self._vel.table, np.frombuffer(data, np.uint8),
-                                                                  self._sig):
-                raise MalformedFrame("Set_Input_Vel: wrong length or a non-finite value")
-            s.last_rx[i] = t
-            if s.active[i]:
-                s.v[i] = d * self._sig[self._vel_slots[0]] * TWO_PI / g
-                s.tau[i] = d * self._sig[self._vel_slots[1]] * g
-            return
-        f = odrive.decode(arb, data, remote)
-        s.last_rx[i] = t  # any frame to the axis feeds its watchdog
-        if f.cmd is odrive.Cmd.SET_AXIS_STATE:
-            closed = f.signals["Axis_Requested_State"] == odrive.AxisState.CLOSED_LOOP_CONTROL
-            self._set_active(s, t, i, closed and s.axis_error[i] == 0)
-            if s.active[i]:
-                s.timeout_at[i] = np.inf
-            s.v[i] = s.tau[i] = 0.0
-        elif f.cmd is odrive.Cmd.SET_VEL_GAINS:
-            s.wheel_kd[i] = f.signals["Vel_Gain"] * g**2 / TWO_PI
-        elif f.cmd is odrive.Cmd.SET_INPUT_TORQUE and s.active[i]:
-            s.v[i], s.tau[i] = v[i], d * f.signals["Input_Torque"] * g
-        elif f.cmd is odrive.Cmd.ESTOP:
-            self._set_active(s, t, i, False)
-            s.axis_error[i] |= AXIS_ERROR_ESTOP
-        elif f.cmd is odrive.Cmd.CLEAR_ERRORS:
-            s.axis_error[i] = 0
+def add_imu(builder: DiagramBuilder, plant, robot: RobotModel, period: float, seed: int,
+            cfg: SensorsConfig) -> dict:
+    """The IMU of sim/plant.add_sensors alone (the same systems, wiring and noise): {port name: OutputPort}."""
+    body = plant.GetBodyByName(robot.params.imu_frame)
+    gyro = builder.AddNamedSystem("gyroscope", Gyroscope(body, RigidTransform()))
+    accel = builder.AddNamedSystem("accelerometer", Accelerometer(body, RigidTransform(), GRAVITY))
+    for sensor in (gyro, accel):
+        builder.Connect(plant.get_body_poses_output_port(), sensor.get_body_poses_input_port())
+        builder.Connect(plant.get_body_spatial_velocities_output_port(), sensor.get_body_velocities_input_port())
+    builder.Connect(plant.get_body_spatial_accelerations_output_port(), accel.get_body_accelerations_input_port())
+    imu = builder.AddNamedSystem("imu", Imu(period, seed, cfg.imu))
+    builder.Connect(gyro.get_measurement_output_port(), imu.GetInputPort("angular_velocity"))
+    builder.Connect(accel.get_measurement_output_port(), imu.GetInputPort("linear_acceleration"))
+    selector = builder.AddNamedSystem("imu_pose", BodyPoseSelector(plant, body.index()))
+    builder.Connect(plant.get_body_poses_output_port(), selector.get_input_port())
+    builder.Connect(selector.get_output_port(), imu.GetInputPort("X_WB"))
+    return {imu.get_output_port(i).get_name(): imu.get_output_port(i) for i in range(imu.num_output_ports())}
 
 
 class VirtualRobot:
@@ -393,9 +87,10 @@ class VirtualRobot:
         plant.Finalize()
         set_friction(plant, scene_graph, PlantConfig().friction)
         check_actuator_order(plant, instance, robot)
-        # Only the IMU is read from these sensors; the drives report their own encoders.
-        sensors = add_sensors(builder, plant, robot, 1.0 / cfg.virtual.imu_rate_hz, cfg.virtual.seed,
-                              SensorsConfig(imu=cfg.virtual.imu_noise))
+        # Only the IMU: the drives report their own encoders (the simulation's joint and wheel
+        # encoder systems would cost ~0.1 s of CPU per robot second for nothing).
+        sensors = add_imu(builder, plant, robot, 1.0 / cfg.virtual.imu_rate_hz, cfg.virtual.seed,
+                          SensorsConfig(imu=cfg.virtual.imu_noise))
         nq = plant.num_positions()
         joints = [plant.GetJointByName(n) for n in robot.joint_names]
         kp, kd = (np.array(g) for g in ctrl.gains.per_joint(len(robot.legs)))
@@ -417,6 +112,7 @@ class VirtualRobot:
         initial_state(plant, plant.GetMyMutableContextFromRoot(self.context), robot)
         self.simulator.Initialize()
         self._interrupted = False
+        self._cpu_s, self._advanced_s = 0.0, 0.0  # thread CPU spent advancing, and robot time advanced
 
     @property
     def time(self) -> float:
@@ -429,11 +125,15 @@ class VirtualRobot:
             self.simulator.Initialize()
             self._interrupted = False
         if t > self.context.get_time():
+            t0, c0 = self.context.get_time(), time.thread_time()
             try:
                 self.simulator.AdvanceTo(t)
             except BaseException:
                 self._interrupted = True
                 raise
+            finally:
+                self._cpu_s += time.thread_time() - c0
+                self._advanced_s += self.context.get_time() - t0
 
     def advance_by(self, dt: float) -> None:
         self.advance_to(self.context.get_time() + dt)
@@ -450,13 +150,14 @@ class VirtualRobot:
 
     def send_garbage(self, bus: str, frames: list[tuple[int, bytes]]) -> None:
         """Fault injection: frames no drive would send, onto `bus` towards the host."""
-        send_batch(self.buses[bus], list(frames))
+        send_batch(self.buses[bus], list(frames), timeout=None)
 
     def summary(self) -> dict:
         """The run summary's `virtual` section."""
         s = self.drive_states()
         return {"replies": s.replies, "dropped": s.dropped, "received": s.received, "malformed": s.malformed,
                 "base_xyz": self.base_position().round(4).tolist(),
+                "advance_cpu_s_per_robot_s": round(self._cpu_s / max(self._advanced_s, 1e-9), 3),
                 "active_drives": [n for n, a in self.active().items() if a]}
 
     def drive_states(self) -> DriveStates:
