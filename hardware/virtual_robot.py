@@ -22,12 +22,6 @@ from hybrid_drake.config.scenario import PlantConfig
 from hybrid_drake.config.sensors_config import SensorsConfig
 from hybrid_drake.hardware.can_io import send_batch
 from hybrid_drake.hardware.config import HardwareConfig
-<<<<<<< HEAD
-from hybrid_drake.hardware.drives import TWO_PI, Drives
-from hybrid_drake.hardware.errors import MalformedFrame
-from hybrid_drake.hardware.imu import ImuSample, SimulatedImu, body_to_imu, mounting_rotation
-from hybrid_drake.model.jit import kernel, warm_up
-=======
 from hybrid_drake.hardware.drives import Drives
 from hybrid_drake.hardware.emulated_drives import (  # noqa: F401 (the tests' names for the flags)
     AXIS_ERROR_ESTOP,
@@ -36,7 +30,6 @@ from hybrid_drake.hardware.emulated_drives import (  # noqa: F401 (the tests' na
     EmulatedDrives,
 )
 from hybrid_drake.hardware.imu import SimulatedImu
->>>>>>> hw15
 from hybrid_drake.model.robot_model import RobotModel
 from hybrid_drake.sim.plant import (
     GRAVITY,
