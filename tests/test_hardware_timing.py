@@ -4,6 +4,7 @@ tick figures the run reports, and the deadline watchdog still tripping on a real
 from __future__ import annotations
 
 import dataclasses
+import fnmatch
 import gc
 import time
 import tracemalloc
@@ -30,19 +31,25 @@ def traced() -> int:
 
 class NoAllocationTest(unittest.TestCase):
     def test_a_trotting_controllers_tick_leaves_no_garbage_and_no_growth(self):
-        """Traced memory still held after 250 and after 500 ticks of trotting (from 2 s on, after
-        every cache is warm), and the reference cycles the collector finds in those 500 ticks."""
+        """Traced memory still held every 25 ticks from 3.5 s to 4.5 s (trotting from 1.5 s; traced
+        from 3.0 s), and the reference cycles the collector finds in those ticks. With the compiled
+        kernels the first two seconds of trotting still fill caches (traced from 2.0 s, the held
+        memory grew 15, 22, 8, 3 kB per 250 ticks: saturating, not a leak)."""
+        for f in ROBOT_SIDE:  # the filters' patterns compile on first use: not inside the window
+            fnmatch.fnmatch("", f.filename_pattern)
         seen = {}
 
         def on_tick(t, run):
-            if abs(t - 2.0) < 1e-9:
+            k = round((t - 3.0) / 0.05)
+            if abs(t - 3.0 - 0.05 * k) > 1e-9 or not 0 <= k <= 30:
+                return
+            if k == 0:
                 gc.collect()
                 gc.disable()
                 tracemalloc.start(10)
-            elif abs(t - 2.5) < 1e-9:
-                seen["250"] = traced()
-            elif abs(t - 3.0) < 1e-9:
-                seen["500"] = traced()
+            elif k >= 10:  # from 3.5 s, every 25 ticks
+                seen.setdefault("held", []).append(traced())
+            if k == 30:
                 tracemalloc.stop()
                 seen["cycles"] = gc.collect()
                 gc.enable()
@@ -52,15 +59,18 @@ class NoAllocationTest(unittest.TestCase):
         cfg = dataclasses.replace(LOCO, commands=TROT, controller=dataclasses.replace(LOCO.controller,
                                                                                       mpc_execution="process"))
         try:
-            s = run_session(cfg, "virtual-lockstep", 3.05, realtime_rate=0.0, on_tick=on_tick)
+            s = run_session(cfg, "virtual-lockstep", 4.55, realtime_rate=0.0, on_tick=on_tick)
         finally:
             tracemalloc.stop()
             gc.enable()
         self.assertEqual(s["faults"], [])
         self.assertEqual(seen["cycles"], 0)  # so the loop can run with the collector off (GcSlot)
-        # Live temporaries (state copies, caches) but no growth tick over tick: 4 kB over 250 ticks
-        # would be 16 B a tick.
-        self.assertLess(seen["500"] - seen["250"], 4096, seen)
+        # Live temporaries (state copies, the MPC worker's newest solutions: tens of kB come and go
+        # between polls) but no growth tick over tick: the floor of the held memory over the second
+        # 250 ticks against the first. A leak of 16 B a tick would raise it by 4 kB.
+        held = seen["held"]
+        half = len(held) // 2
+        self.assertLess(min(held[half:]) - min(held[:half]), 4096, held)
 
 
 class TickFiguresTest(unittest.TestCase):
