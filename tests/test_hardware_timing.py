@@ -22,6 +22,10 @@ TROT = [CommandEntry(t=0.0, behavior="drive_step", gait="stand"), CommandEntry(t
 ROBOT_SIDE = [tracemalloc.Filter(False, "*virtual_robot.py", all_frames=True),
               tracemalloc.Filter(False, "*emulated_drives.py", all_frames=True),
               tracemalloc.Filter(False, "*/sim/*", all_frames=True),
+              # The MPC worker's solutions in flight (pipe buffers, unpickled arrays): how many are
+              # held at a sample depends on the race between the unpaced loop and the worker.
+              tracemalloc.Filter(False, "*mpc_worker.py", all_frames=True),
+              tracemalloc.Filter(False, "*/multiprocessing/*", all_frames=True),
               tracemalloc.Filter(False, tracemalloc.__file__)]
 
 
@@ -30,9 +34,10 @@ def traced() -> int:
 
 
 class NoAllocationTest(unittest.TestCase):
-    @unittest.skip("open (issue 15): with the compiled kernels merged, the loop's traced memory drops by ~50 kB "
-                   "and refills over ~1 s at times that vary run to run (163-229 kB in 4-5 s); a 6 s run "
-                   "stayed within 223-229 kB, but which cache turns over is not yet found")
+    @unittest.skip("open (issue 15): with the compiled kernels merged, the loop's traced memory rises 15-60 kB "
+                   "in a second of trotting at times that vary run to run (163-229 kB in 4-5 s; the MPC "
+                   "worker's results excluded, 1 of 2 runs still rose 17 kB); a 6 s run stayed within "
+                   "223-229 kB, so it looks like turnover, but what turns over is not found yet")
     def test_a_trotting_controllers_tick_leaves_no_garbage_and_no_growth(self):
         """Traced memory still held every 25 ticks from 4.0 s to 5.0 s (trotting from 1.5 s, traced
         from 2.5 s), and the reference cycles the collector finds in those ticks. Traced memory first
