@@ -12,10 +12,8 @@ import time
 
 import can
 import numpy as np
-from pydrake.math import RigidTransform
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.sensors import Accelerometer, Gyroscope
 
 from hybrid_drake.config.controller_config import load_controller_config
 from hybrid_drake.config.scenario import PlantConfig
@@ -32,33 +30,13 @@ from hybrid_drake.hardware.emulated_drives import (  # noqa: F401 (the tests' na
 from hybrid_drake.hardware.imu import SimulatedImu
 from hybrid_drake.model.robot_model import RobotModel
 from hybrid_drake.sim.plant import (
-    GRAVITY,
+    add_imu,
     add_plant,
     check_actuator_order,
     initial_state,
     set_friction,
     set_joint_gains,
 )
-from hybrid_drake.sim.sensors import BodyPoseSelector, Imu
-
-
-def add_imu(builder: DiagramBuilder, plant, robot: RobotModel, period: float, seed: int,
-            cfg: SensorsConfig) -> dict:
-    """The IMU of sim/plant.add_sensors alone (the same systems, wiring and noise): {port name: OutputPort}."""
-    body = plant.GetBodyByName(robot.params.imu_frame)
-    gyro = builder.AddNamedSystem("gyroscope", Gyroscope(body, RigidTransform()))
-    accel = builder.AddNamedSystem("accelerometer", Accelerometer(body, RigidTransform(), GRAVITY))
-    for sensor in (gyro, accel):
-        builder.Connect(plant.get_body_poses_output_port(), sensor.get_body_poses_input_port())
-        builder.Connect(plant.get_body_spatial_velocities_output_port(), sensor.get_body_velocities_input_port())
-    builder.Connect(plant.get_body_spatial_accelerations_output_port(), accel.get_body_accelerations_input_port())
-    imu = builder.AddNamedSystem("imu", Imu(period, seed, cfg.imu))
-    builder.Connect(gyro.get_measurement_output_port(), imu.GetInputPort("angular_velocity"))
-    builder.Connect(accel.get_measurement_output_port(), imu.GetInputPort("linear_acceleration"))
-    selector = builder.AddNamedSystem("imu_pose", BodyPoseSelector(plant, body.index()))
-    builder.Connect(plant.get_body_poses_output_port(), selector.get_input_port())
-    builder.Connect(selector.get_output_port(), imu.GetInputPort("X_WB"))
-    return {imu.get_output_port(i).get_name(): imu.get_output_port(i) for i in range(imu.num_output_ports())}
 
 
 class VirtualRobot:
@@ -82,8 +60,9 @@ class VirtualRobot:
         check_actuator_order(plant, instance, robot)
         # Only the IMU: the drives report their own encoders (the simulation's joint and wheel
         # encoder systems would cost ~0.1 s of CPU per robot second for nothing).
-        sensors = add_imu(builder, plant, robot, 1.0 / cfg.virtual.imu_rate_hz, cfg.virtual.seed,
+        imu = add_imu(builder, plant, robot, 1.0 / cfg.virtual.imu_rate_hz, cfg.virtual.seed,
                           SensorsConfig(imu=cfg.virtual.imu_noise))
+        sensors = {imu.get_output_port(i).get_name(): imu.get_output_port(i) for i in range(imu.num_output_ports())}
         nq = plant.num_positions()
         joints = [plant.GetJointByName(n) for n in robot.joint_names]
         kp, kd = (np.array(g) for g in ctrl.gains.per_joint(len(robot.legs)))

@@ -89,15 +89,10 @@ def check_actuator_order(plant: MultibodyPlant, instance: ModelInstanceIndex, ro
         raise ConfigError(robot.urdf_path, "transmission", f"actuators must be ordered {robot.joint_names}")
 
 
-def add_sensors(builder: DiagramBuilder, plant: MultibodyPlant, robot: RobotModel, period: float, seed: int,
-                cfg: SensorsConfig) -> dict:
-    """IMU, leg joint encoders and wheel Hall encoders with `cfg`'s errors, sampled every `period`
-    s; returns {port name: OutputPort}."""
-    bandwidth = cfg.wheel_encoders.pll_bandwidth
-    if not bandwidth * period < PLL_STABLE:  # the figure is fine alone, not at this sample rate
-        raise ConfigError(None, "sensors.wheel_encoders.pll_bandwidth",
-                          f"{bandwidth:g} rad/s at a {period:g} s sample period diverges; "
-                          f"needs bandwidth x period < {PLL_STABLE}")
+def add_imu(builder: DiagramBuilder, plant: MultibodyPlant, robot: RobotModel, period: float, seed: int,
+            cfg: SensorsConfig) -> Imu:
+    """The IMU: Drake's gyroscope and accelerometer on the IMU body, its pose, and `Imu` (cfg.imu's
+    errors, sampled every `period` s). Also the virtual robot's only sensor (hardware/virtual_robot.py)."""
     body = plant.GetBodyByName(robot.params.imu_frame)
     gyro = builder.AddNamedSystem("gyroscope", Gyroscope(body, RigidTransform()))
     accel = builder.AddNamedSystem("accelerometer", Accelerometer(body, RigidTransform(), GRAVITY))
@@ -111,6 +106,19 @@ def add_sensors(builder: DiagramBuilder, plant: MultibodyPlant, robot: RobotMode
     selector = builder.AddNamedSystem("imu_pose", BodyPoseSelector(plant, body.index()))
     builder.Connect(plant.get_body_poses_output_port(), selector.get_input_port())
     builder.Connect(selector.get_output_port(), imu.GetInputPort("X_WB"))
+    return imu
+
+
+def add_sensors(builder: DiagramBuilder, plant: MultibodyPlant, robot: RobotModel, period: float, seed: int,
+                cfg: SensorsConfig) -> dict:
+    """IMU, leg joint encoders and wheel Hall encoders with `cfg`'s errors, sampled every `period`
+    s; returns {port name: OutputPort}."""
+    bandwidth = cfg.wheel_encoders.pll_bandwidth
+    if not bandwidth * period < PLL_STABLE:  # the figure is fine alone, not at this sample rate
+        raise ConfigError(None, "sensors.wheel_encoders.pll_bandwidth",
+                          f"{bandwidth:g} rad/s at a {period:g} s sample period diverges; "
+                          f"needs bandwidth x period < {PLL_STABLE}")
+    imu = add_imu(builder, plant, robot, period, seed, cfg)
 
     nq = plant.num_positions()
     nx = nq + plant.num_velocities()
