@@ -20,7 +20,7 @@ from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
 
 from hybrid_drake.model.contact_velocity import rolling_radius
 from hybrid_drake.model.estimated_state import ESTIMATE_SIZE
-from hybrid_drake.model.jit import kernel, warm_up
+from hybrid_drake.model.jit import kernel, read_only, warm_up
 from hybrid_drake.model.kinematics import LegGeometry
 from hybrid_drake.model.robot_interface import N_JOINTS
 from hybrid_drake.model.robot_model import RobotModel
@@ -143,8 +143,10 @@ class WheelController(LeafSystem):
         self._out = (np.zeros(2 * N_JOINTS), np.zeros(N_JOINTS), np.zeros(4))  # scratch of one tick
         est = np.zeros(ESTIMATE_SIZE)
         est[6] = 1.0
-        warm_up((joint_command_into, (np.zeros(WBIC_COMMAND_SIZE), np.zeros(12), est, np.zeros(12), np.zeros(4),
-                                      np.zeros(4), *self._limits(), *self._out)))
+        # wheel_q is a fresh array on the first tick and the Context's read-only state after it
+        for wheel_q in (np.zeros(4), read_only(np.zeros(4))):
+            warm_up((joint_command_into, (np.zeros(WBIC_COMMAND_SIZE), np.zeros(12), est, np.zeros(12), wheel_q,
+                                          np.zeros(4), *self._limits(), *self._out)))
         self._v_at = horizon_steps * 12 + 12  # FeetPlan: p_ref (N x 12), p_cmd (12), then v_cmd (12)
         self._cmd = self.DeclareVectorInputPort("wbic_command", WBIC_COMMAND_SIZE)
         self._feet = self.DeclareVectorInputPort("feet_plan", FeetPlan.size(horizon_steps))
