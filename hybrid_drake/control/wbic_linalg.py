@@ -14,32 +14,10 @@ import math
 import numpy as np
 
 from hybrid_drake.model.jit import kernel
+from hybrid_drake.model.linalg_kernels import cholesky_into
 
 EPS = float(np.finfo(float).eps)
 LOG3_PREC = EPS ** (1.0 / 3.0)  # pinocchio's TaylorSeriesExpansion precision<2>, the log3 branch point
-
-
-@kernel
-def cholesky_into(A: np.ndarray, L: np.ndarray) -> bool:
-    """L L^T = A (L lower, zeros above) from A's lower triangle; False when A is not positive definite
-    (a pivot <= 0 or NaN), L then partly written."""
-    n = A.shape[0]
-    for j in range(n):
-        s = A[j, j]
-        for k in range(j):
-            s -= L[j, k] * L[j, k]
-        if not s > 0.0:
-            return False
-        d = math.sqrt(s)
-        L[j, j] = d
-        for i in range(j):
-            L[i, j] = 0.0
-        for i in range(j + 1, n):
-            s = A[i, j]
-            for k in range(j):
-                s -= L[i, k] * L[j, k]
-            L[i, j] = s / d
-    return True
 
 
 @kernel
@@ -91,19 +69,8 @@ def cholesky_solve_into(A: np.ndarray, b: np.ndarray, L: np.ndarray, x: np.ndarr
 def _inverse_if_well_conditioned(G: np.ndarray, k: int, t2: float, L: np.ndarray, X: np.ndarray) -> bool:
     """G[:k, :k] replaced by its inverse when it is positive definite with 1 / trace(G^-1) > t2 (so
     every eigenvalue exceeds t2); False (G untouched) otherwise. L, X: scratch (>= k, >= k)."""
-    for j in range(k):  # Cholesky G = L L^T
-        s = G[j, j]
-        for m in range(j):
-            s -= L[j, m] * L[j, m]
-        if not s > 0.0:
-            return False
-        d = math.sqrt(s)
-        L[j, j] = d
-        for i in range(j + 1, k):
-            s = G[i, j]
-            for m in range(j):
-                s -= L[i, m] * L[j, m]
-            L[i, j] = s / d
+    if not cholesky_into(G[:k, :k], L[:k, :k]):  # G = L L^T
+        return False
     trace = 0.0
     for c in range(k):  # X = L^-1 (lower); trace(G^-1) = |X|_F^2
         X[c, c] = 1.0 / L[c, c]

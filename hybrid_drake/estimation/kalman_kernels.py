@@ -29,6 +29,7 @@ from hybrid_drake.model.estimated_state import (
     VELOCITY,
 )
 from hybrid_drake.model.jit import kernel
+from hybrid_drake.model.linalg_kernels import cholesky_into
 from hybrid_drake.model.rotations import quaternion_to_rotation
 
 WHEEL_AWARE, BASELINE = 0, 1  # cfg[C_VARIANT]: the measurement model
@@ -74,20 +75,11 @@ def measure_columns(variant: int, legs: np.ndarray, R: np.ndarray, w_B: np.ndarr
 
 @kernel
 def _solve_spd(S: np.ndarray, B: np.ndarray) -> np.ndarray:
-    """S^-1 B for a symmetric positive definite S (m, m) by Cholesky, B (m, k)."""
+    """S^-1 B for a symmetric positive definite S (m, m) by Cholesky, B (m, k); all NaN otherwise."""
     m, k = B.shape
     L = np.zeros((m, m))
-    for j in range(m):
-        d = S[j, j]
-        for c in range(j):
-            d -= L[j, c] * L[j, c]
-        d = math.sqrt(d)
-        L[j, j] = d
-        for i in range(j + 1, m):
-            v = S[i, j]
-            for c in range(j):
-                v -= L[i, c] * L[j, c]
-            L[i, j] = v / d
+    if not cholesky_into(S, L):  # not positive definite: a NaN result, the poisoned-state rule's case
+        return np.full((m, k), np.nan)
     X = B.copy()  # row operations on all k right-hand sides at once
     for i in range(m):  # L Y = B
         for c in range(i):
