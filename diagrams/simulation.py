@@ -20,11 +20,11 @@ from pydrake.multibody.plant import (
 )
 from pydrake.multibody.tree import ModelInstanceIndex
 from pydrake.systems.framework import Diagram, DiagramBuilder, OutputPort
-from pydrake.systems.primitives import LogVectorOutput, VectorLogSink
 
 from hybrid_drake.config.controller_config import ControllerConfig
 from hybrid_drake.config.scenario import Scenario, SensorFault
 from hybrid_drake.diagrams.controller import ControllerParts, build_controller
+from hybrid_drake.diagrams.signal_log import SignalLog
 from hybrid_drake.model.robot_interface import ROBOT_INPUTS, ROBOT_OUTPUTS
 from hybrid_drake.model.robot_model import RobotModel
 from hybrid_drake.planning.command_source import add_command_timeline
@@ -46,7 +46,7 @@ from hybrid_drake.sim.terrain_sensor import TerrainSensor
 # add_extras(builder, controller diagram, plant, robot instance): observers added before the build
 AddExtras = Callable[[DiagramBuilder, Diagram, MultibodyPlant, ModelInstanceIndex], None]
 CONTACT_PERIOD = 0.005  # s; 200 Hz resolves lift-offs for the swing count
-LOG_PERIOD = 0.002  # s; every logger samples at the estimator/WBIC rate
+LOG_PERIOD = 0.002  # s; the signal log samples at the estimator/WBIC rate
 
 
 @dataclass
@@ -55,7 +55,7 @@ class Simulation:
     plant: MultibodyPlant
     robot_instance: ModelInstanceIndex
     controller: ControllerParts
-    loggers: dict[str, VectorLogSink]
+    log: SignalLog  # every logged signal, one logger (signal_log.py)
     meshcat: Meshcat | None = None
     visualizer: MeshcatVisualizer | None = None
     robot_ports: dict = field(default_factory=dict)
@@ -131,32 +131,29 @@ def build_simulation(scenario: Scenario, robot: RobotModel, cfg: ControllerConfi
 
     contacts = builder.AddNamedSystem("contact_monitor", ContactMonitor(plant, robot, CONTACT_PERIOD))
     builder.Connect(plant.get_contact_results_output_port(), contacts.get_input_port())
-    loggers = {
-        "state": LogVectorOutput(plant.get_state_output_port(instance), builder, log_period),
-        "net_actuation": LogVectorOutput(plant.get_net_actuation_output_port(instance), builder, log_period),
-        "contacts": LogVectorOutput(contacts.get_output_port(), builder, log_period),
-        "user_command": LogVectorOutput(user_command, builder, log_period),
-        "modified_command": LogVectorOutput(controller.diagram.GetOutputPort("modified_command"), builder,
-                                            log_period),
-    }
+    log = SignalLog()
+    log.add("state", plant.get_state_output_port(instance))
+    log.add("net_actuation", plant.get_net_actuation_output_port(instance))
+    log.add("contacts", contacts.get_output_port())
+    log.add("user_command", user_command)
+    log.add("modified_command", controller.diagram.GetOutputPort("modified_command"))
     for name in list(ROBOT_OUTPUTS) + list(ROBOT_INPUTS):
-        port = sensors[name] if name in sensors else controller.diagram.GetOutputPort(name)
-        loggers[name] = LogVectorOutput(port, builder, log_period)
+        log.add(name, sensors[name] if name in sensors else controller.diagram.GetOutputPort(name))
     for name in ("controller_mode", "faults", "contact_schedule"):
-        loggers[name] = LogVectorOutput(controller.diagram.GetOutputPort(name), builder, log_period)
+        log.add(name, controller.diagram.GetOutputPort(name))
     if controller.locomotion is not None:
         for name in ("body_plan", "feet_plan", "mpc_forces", "wbic_command"):
-            loggers[name] = LogVectorOutput(controller.diagram.GetOutputPort(name), builder, log_period)
+            log.add(name, controller.diagram.GetOutputPort(name))
         if controller.locomotion.assistant is not None:
-            loggers["assistant"] = LogVectorOutput(controller.diagram.GetOutputPort("assistant"), builder, log_period)
+            log.add("assistant", controller.diagram.GetOutputPort("assistant"))
     names = ("estimated_state", "estimated_state_shadow", "estimator_diagnostics", "estimator_diagnostics_shadow")
     for name in names if estimators else ():
         if name.endswith("_shadow") and controller.estimators.shadow is None:
             continue
-        loggers[name] = LogVectorOutput(controller.diagram.GetOutputPort(name), builder, log_period)
-
+        log.add(name, controller.diagram.GetOutputPort(name))
     if extra_push is not None:
-        loggers["push_wrench"] = LogVectorOutput(extra_push, builder, log_period)
+        log.add("push_wrench", extra_push)
+    log.build(builder, log_period)
     if add_extras is not None:
         add_extras(builder, controller.diagram, plant, instance)
 
@@ -166,4 +163,4 @@ def build_simulation(scenario: Scenario, robot: RobotModel, cfg: ControllerConfi
                                                     MeshcatVisualizerParams(publish_period=1.0 / 30.0))
     diagram = builder.Build()
     diagram.set_name(f"simulation_{scenario.name}")
-    return Simulation(diagram, plant, instance, controller, loggers, meshcat, visualizer, sensors)
+    return Simulation(diagram, plant, instance, controller, log, meshcat, visualizer, sensors)

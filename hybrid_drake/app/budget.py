@@ -136,26 +136,31 @@ def run_budget(scenario, robot, config, sim_s: float) -> tuple[dict[str, dict], 
     start = time.process_time()
     simulator.AdvanceTo(sim_s)
     table = budget_table(timer, sim_s, time.process_time() - start, GROUPS)
-    sizes = [logger.get_input_port().size() for logger in sim.loggers.values()]
+    sizes = [sl.stop - sl.start for sl in sim.log.slices.values()]
     return table, logger_cost(sizes, LOG_PERIOD, sim_s)
 
 
 def logger_cost(sizes: list[int], period: float, sim_s: float) -> dict[str, float]:
-    """CPU ms per simulated s of VectorLogSinks of these sizes at `period`, fed by constant
-    sources in a diagram of their own: the run's logging without the rest (too small to see as
-    the difference of two closed-loop runs on a shared machine)."""
+    """CPU ms per simulated s of signals of these sizes through a Multiplexer into one VectorLogSink
+    at `period` (diagrams/signal_log.py), fed by constant sources in a diagram of their own: the
+    run's logging without the rest. It leaves out Drake's per-step work for the two systems in
+    the closed loop's ~3750 steps a second, so it reads low: on 15 Dec the closed-loop difference
+    (trot_while_driving with and without the signal log, 3 paired runs) was 19 ms/s, and 85 ms/s
+    with the 24 VectorLogSinks of before."""
     from pydrake.systems.analysis import Simulator
     from pydrake.systems.framework import DiagramBuilder
-    from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
+    from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, Multiplexer
 
     builder = DiagramBuilder()
-    for size in sizes:
-        LogVectorOutput(builder.AddSystem(ConstantVectorSource([0.0] * size)).get_output_port(), builder, period)
+    mux = builder.AddSystem(Multiplexer(sizes))
+    for i, size in enumerate(sizes):
+        builder.Connect(builder.AddSystem(ConstantVectorSource([0.0] * size)).get_output_port(), mux.get_input_port(i))
+    LogVectorOutput(mux.get_output_port(0), builder, period)
     simulator = Simulator(builder.Build())
     simulator.Initialize()
     start = time.process_time()
     simulator.AdvanceTo(sim_s)
-    return {"ms_per_sim_s": (time.process_time() - start) / sim_s * 1e3, "loggers": len(sizes), "period_s": period}
+    return {"ms_per_sim_s": (time.process_time() - start) / sim_s * 1e3, "loggers": 1, "period_s": period}
 
 
 def split_cpp(table: dict[str, dict], plant_ms: float, loggers_ms: float | None) -> dict[str, dict]:

@@ -78,13 +78,8 @@ def advance(simulator: Simulator, duration: float, progress: bool, label: str) -
 
 
 def collect_logs(sim: Simulation, context) -> dict[str, np.ndarray]:
-    """Every logger's samples, plus their common time base `t` (all log at the same period)."""
-    logs = {}
-    for name, logger in sim.loggers.items():
-        log = logger.FindLog(context)
-        logs[name] = log.data().T.copy()
-        logs.setdefault("t", log.sample_times().copy())
-    return logs
+    """Every logged signal's samples, plus their common time base `t`."""
+    return sim.log.collect(context)
 
 
 def compute_metrics(p: Prepared, logs: dict[str, np.ndarray], wall_s: float, fault_table=None) -> dict:

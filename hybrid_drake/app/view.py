@@ -76,8 +76,7 @@ def _reset(simulator: Simulator, sim: Simulation, p: Prepared, teleop: MeshcatTe
     context.SetTimeStateAndParametersFrom(sim.diagram.CreateDefaultContext())
     initial_state(sim.plant, sim.plant.GetMyMutableContextFromRoot(context), p.robot)
     teleop.reset(teleop.GetMyMutableContextFromRoot(context))
-    for logger in sim.loggers.values():
-        logger.FindMutableLog(context).Clear()
+    sim.log.clear(context)
     if sim.visualizer is not None and sim.meshcat is not None:
         sim.visualizer.DeleteRecording()
     simulator.Initialize()
@@ -135,8 +134,7 @@ def _write_record(out: Path, p: Prepared, overrides: list[str], sim: Simulation,
     sim.meshcat.Delete(MARKERS_ROOT)  # drawn live, not recorded: the replay would show them frozen
     with staged_output(out) as stage:
         write_outputs(stage, session, sim, context, wall, overrides)
-        logs = {n: logger.FindLog(context).data().T for n, logger in sim.loggers.items()}
-        logs["t"] = sim.loggers["user_command"].FindLog(context).sample_times()
+        logs = sim.log.collect(context)
         data = recorded_scenario(p.source, overrides, name, t_end, logs)
         write_recorded_scenario(stage / RECORDED_YAML, data)
         load_scenario(stage / RECORDED_YAML)  # what `run` will do with it: fail here, not there
