@@ -6,8 +6,9 @@ model.robot_interface.ROBOT_OUTPUTS. Outputs: the robot command ports of ROBOT_I
 built without the shadow estimator),
 `joint_gains` (kp 16, kd 16 the drives should use; the simulated drives apply them, the
 RobotHardware puts them in every frame), `contact_schedule`, `controller_mode` and `faults` for logging.
-Each sensor input enters through a PassThrough ("sensor bus"), so blocks that are not
-built yet leave the port in place and the wiring of simulation and hardware never changes.
+Each input is wired straight to the blocks that read it (model/input_bus.py; no PassThrough, which
+would cost Drake's per-step work of a system); one no block reads keeps its port all the same, so
+the port set of simulation and hardware never changes.
 
 Event offsets (Rates.event_stagger_s = d): sensors sample at 0, then every block at its stage of
 diagrams/locomotion.py STAGES times d (estimator 1, planner 2, footstep 3, MPC 4, stand/hold and
@@ -19,7 +20,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
-from pydrake.systems.primitives import PassThrough
 
 from hybrid_drake.config.controller_config import ControllerConfig
 from hybrid_drake.control.arbiter import CommandArbiter
@@ -27,6 +27,7 @@ from hybrid_drake.control.stand_hold import StandHold
 from hybrid_drake.diagrams.locomotion import STAGES, LocomotionParts, add_locomotion, locomotion_faults
 from hybrid_drake.estimation.state_estimator import FAULT_CAUSES as ESTIMATOR_FAULTS
 from hybrid_drake.estimation.state_estimator import Estimators, add_estimators
+from hybrid_drake.model.input_bus import InputBus, connect
 from hybrid_drake.model.robot_interface import ROBOT_OUTPUTS
 from hybrid_drake.model.robot_model import RobotModel
 from hybrid_drake.planning.command_source import USER_COMMAND_SIZE
@@ -52,24 +53,20 @@ def build_controller(robot: RobotModel, cfg: ControllerConfig, *, estimators: bo
     by one with its ports (the hardware's MpcAsync)."""
     builder = DiagramBuilder()
     d = cfg.rates.event_stagger_s
-    sensors = {}
-    for name, size in ROBOT_OUTPUTS.items():
-        bus = builder.AddNamedSystem(f"sensor_{name}", PassThrough(size))
-        builder.ExportInput(bus.get_input_port(), name)
-        sensors[name] = bus.get_output_port()
-    user = builder.AddNamedSystem("user_command_in", PassThrough(USER_COMMAND_SIZE))
-    builder.ExportInput(user.get_input_port(), "user_command")
+    bus = InputBus({**ROBOT_OUTPUTS, "user_command": USER_COMMAND_SIZE})  # the diagram's inputs
+    inputs = bus.signals()
+    sensors = {name: inputs[name] for name in ROBOT_OUTPUTS}
 
     modifier = builder.AddNamedSystem("input_modifier", InputModifier(cfg.input_modifier, cfg.rates.planner_hz))
-    builder.Connect(user.get_output_port(), modifier.GetInputPort("user_command"))
+    connect(builder, inputs["user_command"], modifier.GetInputPort("user_command"))
     builder.ExportOutput(modifier.GetOutputPort("modified_command"), "modified_command")
 
     hold = builder.AddNamedSystem("stand_hold", StandHold(robot, cfg.hold, cfg.rates.wbic_hz, cfg.wheel,
                                                           offset_s=STAGES["hold"] * d,
                                                           gains=cfg.gains))
     builder.Connect(modifier.GetOutputPort("modified_command"), hold.GetInputPort("modified_command"))
-    builder.Connect(sensors["leg_joint_position"], hold.GetInputPort("leg_joint_position"))
-    builder.Connect(sensors["wheel_position"], hold.GetInputPort("wheel_position"))
+    connect(builder, sensors["leg_joint_position"], hold.GetInputPort("leg_joint_position"))
+    connect(builder, sensors["wheel_position"], hold.GetInputPort("wheel_position"))
 
     locomotion = locomotion and estimators
     faults = {"state_estimator": ESTIMATOR_FAULTS, **(locomotion_faults() if locomotion else {})}
@@ -79,7 +76,7 @@ def build_controller(robot: RobotModel, cfg: ControllerConfig, *, estimators: bo
     for port in ("joint_desired_state", "joint_feedforward_torque", "contact_schedule", "joint_gains"):
         builder.Connect(hold.GetOutputPort(port), arbiter.GetInputPort(f"hold_{port}"))
     for port in ("leg_joint_position", "wheel_position"):
-        builder.Connect(sensors[port], arbiter.GetInputPort(port))
+        connect(builder, sensors[port], arbiter.GetInputPort(port))
     for port in ("joint_desired_state", "joint_feedforward_torque", "joint_gains", "contact_schedule",
                  "controller_mode", "faults"):
         builder.ExportOutput(arbiter.GetOutputPort(port), port)
@@ -107,6 +104,7 @@ def build_controller(robot: RobotModel, cfg: ControllerConfig, *, estimators: bo
         builder.ExportOutput(loco.wbic.GetOutputPort("wbic_command"), "wbic_command")
         if loco.assistant is not None:
             builder.ExportOutput(loco.assistant.GetOutputPort("assistant_log"), "assistant")
+    bus.export(builder)
     diagram = builder.Build()
     diagram.set_name("controller")
     return ControllerParts(diagram, modifier, hold, arbiter, parts, loco)

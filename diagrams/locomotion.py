@@ -19,6 +19,7 @@ from hybrid_drake.control.mpc_system import Mpc
 from hybrid_drake.control.wbic_system import FAULT_CAUSES as WBIC_FAULTS
 from hybrid_drake.control.wbic_system import Wbic
 from hybrid_drake.control.wheel_controller import WheelController
+from hybrid_drake.model.input_bus import BusSignal, connect
 from hybrid_drake.model.robot_model import RobotModel
 from hybrid_drake.planning.driving_assistant import DrivingAssistant
 from hybrid_drake.planning.footstep_system import FootstepPlanner
@@ -26,6 +27,7 @@ from hybrid_drake.planning.jump_trigger import JumpTrigger
 from hybrid_drake.planning.trajectory_contact_system import TrajectoryContactPlanner
 
 # The assistant sits between the estimator and the planner: both planners read its newest output.
+Sensors = dict[str, OutputPort | BusSignal]  # the robot's sensor ports, by ROBOT_OUTPUTS name
 STAGES = {"estimator": 1, "assistant": 1.5, "planner": 2, "footstep": 3, "mpc": 4, "hold": 5, "wbic": 5, "wheel": 6,
           "arbiter": 7}
 
@@ -55,7 +57,7 @@ def locomotion_gains(cfg: ControllerConfig) -> np.ndarray:
     return np.array(kp + kd, dtype=float)
 
 
-def add_locomotion(builder: DiagramBuilder, robot: RobotModel, cfg: ControllerConfig, sensors: dict[str, OutputPort],
+def add_locomotion(builder: DiagramBuilder, robot: RobotModel, cfg: ControllerConfig, sensors: Sensors,
                    modified_command: OutputPort, estimated_state: OutputPort, arbiter: LeafSystem,
                    mpc: LeafSystem | None = None) -> LocomotionParts:
     """Adds and wires the locomotion blocks; connects their command and faults to the arbiter.
@@ -73,7 +75,7 @@ def add_locomotion(builder: DiagramBuilder, robot: RobotModel, cfg: ControllerCo
         jump_target=cfg.jump.swing_target))
     builder.Connect(planner.GetOutputPort("body_plan"), footstep.GetInputPort("body_plan"))
     builder.Connect(estimated_state, footstep.GetInputPort("estimated_state"))
-    builder.Connect(sensors["leg_joint_position"], footstep.GetInputPort("leg_joint_position"))
+    connect(builder, sensors["leg_joint_position"], footstep.GetInputPort("leg_joint_position"))
     assistant = add_assistant(builder, robot, cfg, sensors, modified_command, estimated_state, planner, footstep)
 
     if mpc is None:
@@ -90,7 +92,7 @@ def add_locomotion(builder: DiagramBuilder, robot: RobotModel, cfg: ControllerCo
                          ("leg_joint_position", sensors["leg_joint_position"]),
                          ("leg_joint_velocity", sensors["leg_joint_velocity"]),
                          ("wheel_velocity", sensors["wheel_velocity"])):
-        builder.Connect(source, wbic.GetInputPort(port))
+        connect(builder, source, wbic.GetInputPort(port))
     builder.Connect(wbic.GetOutputPort("fault"), arbiter.GetInputPort("fault_wbic"))
     wheel = builder.AddNamedSystem("wheel_controller", WheelController(
         robot, n, cfg.rates.wbic_hz, offset_s=STAGES["wheel"] * d, integrator_limit=cfg.wheel.integrator_limit,
@@ -99,7 +101,7 @@ def add_locomotion(builder: DiagramBuilder, robot: RobotModel, cfg: ControllerCo
                          ("feet_plan", footstep.GetOutputPort("feet_plan")), ("estimated_state", estimated_state),
                          ("leg_joint_position", sensors["leg_joint_position"]),
                          ("wheel_position", sensors["wheel_position"])):
-        builder.Connect(source, wheel.GetInputPort(port))
+        connect(builder, source, wheel.GetInputPort(port))
     for port in ("joint_desired_state", "joint_feedforward_torque", "joint_gains"):
         builder.Connect(wheel.GetOutputPort(port), arbiter.GetInputPort(f"locomotion_{port}"))
     builder.Connect(planner.GetOutputPort("contact_schedule"), arbiter.GetInputPort("locomotion_contact_schedule"))
@@ -120,7 +122,7 @@ def add_jump_trigger(builder: DiagramBuilder, cfg: ControllerConfig, estimated_s
     return trigger
 
 
-def add_assistant(builder: DiagramBuilder, robot: RobotModel, cfg: ControllerConfig, sensors: dict[str, OutputPort],
+def add_assistant(builder: DiagramBuilder, robot: RobotModel, cfg: ControllerConfig, sensors: Sensors,
                   modified_command: OutputPort, estimated_state: OutputPort, planner: LeafSystem,
                   footstep: LeafSystem) -> DrivingAssistant | None:
     """The driving assistant (5.3) into both planners' optional inputs; none when it is off, so
@@ -132,7 +134,7 @@ def add_assistant(builder: DiagramBuilder, robot: RobotModel, cfg: ControllerCon
         offset_s=STAGES["assistant"] * cfg.rates.event_stagger_s, plain_swing_height=cfg.footstep.swing_height))
     for port, source in (("estimated_state", estimated_state), ("leg_joint_position", sensors["leg_joint_position"]),
                          ("body_plan", planner.GetOutputPort("body_plan")), ("modified_command", modified_command)):
-        builder.Connect(source, assistant.GetInputPort(port))
+        connect(builder, source, assistant.GetInputPort(port))
     builder.Connect(assistant.GetOutputPort("assistant_gait"), planner.GetInputPort("assistant_gait"))
     builder.Connect(assistant.GetOutputPort("assistant_command"), footstep.GetInputPort("assistant_command"))
     return assistant

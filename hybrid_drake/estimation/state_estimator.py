@@ -35,6 +35,7 @@ from pydrake.systems.framework import Context, DiagramBuilder, LeafSystem, Outpu
 from hybrid_drake.config.estimator_config import EstimatorConfig
 from hybrid_drake.estimation.kalman import FilterState, KalmanEstimator
 from hybrid_drake.model.estimated_state import ESTIMATED_STATE_FIELDS, EstimatedState  # noqa: F401 (re-export)
+from hybrid_drake.model.input_bus import BusSignal, connect
 from hybrid_drake.model.robot_interface import CONTACT_SCHEDULE_SIZE, ROBOT_OUTPUTS
 from hybrid_drake.model.robot_model import RobotModel
 from hybrid_drake.model.tick_timing import TickHistogram
@@ -111,7 +112,7 @@ class Estimators:
 
 
 def add_estimators(builder: DiagramBuilder, robot: RobotModel, config: EstimatorConfig,
-                   sensors: dict[str, OutputPort], contact_schedule: OutputPort | None = None,
+                   sensors: dict[str, OutputPort | BusSignal], contact_schedule: OutputPort | None = None,
                    rate_hz: float = 500.0, offset_s: float = 0.0, shadow: bool = True) -> Estimators:
     """Adds the selected variant and (with `shadow`) the other one, both reading the same sensor ports."""
     other = "baseline" if config.variant == "wheel_aware" else "wheel_aware"
@@ -121,7 +122,7 @@ def add_estimators(builder: DiagramBuilder, robot: RobotModel, config: Estimator
         cfg = EstimatorConfig(**{**vars(config), "variant": variant})
         system = builder.AddNamedSystem(name, StateEstimator(robot, cfg, rate_hz, offset_s))
         for port in SENSOR_PORTS:
-            builder.Connect(sensors[port], system.GetInputPort(port))
+            connect(builder, sensors[port], system.GetInputPort(port))
         if contact_schedule is not None:
             builder.Connect(contact_schedule, system.GetInputPort("contact_schedule"))
         systems.append(system)
