@@ -298,22 +298,30 @@ def _loop(cfg, station: HardwareStation, start, vrobot, clock, duration, on_tick
     injected = np.zeros(len(cfg.faults), bool)
     gc_slot = GcSlot(1.0 / cfg.loop_rate_hz, hw.chain_end_s) if hw.chain_end_s else None
 
+    # The monitor runs after every simulator step (~9 a tick, at the controller's stages): only
+    # what must be looked at each step, with everything it needs bound once here.
+    robot_faults = vrobot is not None and any(f.kind not in CONTROLLER_FAULTS for f in cfg.faults)
+    paced = lockstep and cfg.realtime_rate > 0.0
+    rate, status_of, advance = cfg.realtime_rate, hw.status, getattr(vrobot, "advance_to", None)
+    run_excluded = clock.run_excluded if lockstep else None
+    succeeded, off = EventStatus.Succeeded(), Mode.OFF
+
     def monitor(ctx):
         t = ctx.get_time()
         if gc_slot is not None:
             gc_slot.maybe_collect(t)
-        if vrobot is not None:
+        if robot_faults:
             apply_robot_faults(cfg.faults, injected, t, vrobot, hw.buses)
         if lockstep:
-            clock.run_excluded(vrobot.advance_to, t + offset)
-            st = hw.status(hw_context)
-            if st.wall_start is not None and cfg.realtime_rate > 0.0:  # the loop's own schedule
-                clock.pace_until(st.wall_start + (t - st.t_start) / cfg.realtime_rate)
+            run_excluded(advance, t + offset)
+        st = status_of(hw_context)  # mode OFF is only ever set by a tick, never by on_tick
+        if paced and st.wall_start is not None:  # the loop's own schedule
+            clock.pace_until(st.wall_start + (t - st.t_start) / rate)
         if on_tick is not None:
             on_tick(t, handle)
-        if stop.requested is not None or hw.status(hw_context).mode is Mode.OFF:
+        if stop.requested is not None or st.mode is off:
             return EventStatus.ReachedTermination(hw, "stop")
-        return EventStatus.Succeeded()
+        return succeeded
 
     simulator.set_monitor(monitor)
     # On the robot (and against the robot in its own process) Drake paces the loop; in lock-step

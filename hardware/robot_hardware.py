@@ -15,7 +15,7 @@ from collections.abc import Callable
 import can
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import Context, LeafSystem, State
+from pydrake.systems.framework import Context, DiscreteValues, LeafSystem, State
 
 from hybrid_drake.hardware import odrive
 from hybrid_drake.hardware.can_io import recv_batch, send_batch
@@ -35,13 +35,10 @@ from hybrid_drake.hardware.safety import (
 )
 from hybrid_drake.model.robot_interface import ROBOT_INPUTS, ROBOT_OUTPUTS
 
-# Layout of the sensor vector: ROBOT_OUTPUTS in order.
-SLICES: dict[str, slice] = {}
-_o = 0
-for _name, _n in ROBOT_OUTPUTS.items():
-    SLICES[_name] = slice(_o, _o + _n)
-    _o += _n
-N_SENSORS = _o
+# The sensor outputs' discrete state groups: ROBOT_OUTPUTS in order, from group 0.
+IMU_Q, IMU_W, IMU_A, LEG_Q, LEG_V, WHEEL_Q, WHEEL_V = (list(ROBOT_OUTPUTS).index(name) for name in (
+    "imu_orientation", "imu_angular_velocity", "imu_linear_acceleration", "leg_joint_position",
+    "leg_joint_velocity", "wheel_position", "wheel_velocity"))
 COUNTERS = ("ticks", "frames_sent", "frames_received", "malformed", "limit_clamps", "protocol_clamps",
             "send_errors", "deadline_misses", "consecutive_late", "imu_samples",
             "period_n", "period_sum", "period_sumsq", "period_max", "tick_n", "tick_span_max", "tick_cpu_max")
@@ -68,7 +65,12 @@ class Status:
     cpu_start: float = 0.0  # thread CPU time at this period's tick (the tick's own measurement)
 
     def __deepcopy__(self, memo) -> Status:
-        return dataclasses.replace(self, faults=list(self.faults))  # Faults are immutable
+        # Drake copies the abstract state twice per unrestricted update: a shallow copy of the
+        # fields (all immutable but the list of Faults, themselves immutable) is the deep copy.
+        new = Status.__new__(Status)
+        new.__dict__.update(self.__dict__)
+        new.faults = list(self.faults)
+        return new
 
     def fault(self, t: float, block: str, cause: str) -> None:
         self.faults.append(Fault(t, block, cause))
@@ -124,47 +126,41 @@ class RobotHardware(LeafSystem):
         self._wheel = np.flatnonzero(self.drives.is_wheel)
         self._leg_slot = {int(i): k for k, i in enumerate(self._leg)}
         self._wheel_slot = {int(i): k for k, i in enumerate(self._wheel)}
-        # Where each joint's position and velocity sit in the sensor vector (batched stores).
-        self._pos_at = np.zeros(16, int)
-        self._vel_at = np.zeros(16, int)
+        # Where each joint's position and velocity sit among the sensor outputs: (group, group, slot).
+        self._where: list[tuple[int, int, int]] = [(0, 0, 0)] * 16
         for i, k in self._leg_slot.items():
-            self._pos_at[i] = SLICES["leg_joint_position"].start + k
-            self._vel_at[i] = SLICES["leg_joint_velocity"].start + k
+            self._where[i] = (LEG_Q, LEG_V, k)
         for i, k in self._wheel_slot.items():
-            self._pos_at[i] = SLICES["wheel_position"].start + k
-            self._vel_at[i] = SLICES["wheel_velocity"].start + k
+            self._where[i] = (WHEEL_Q, WHEEL_V, k)
         self._desired = self.DeclareVectorInputPort("joint_desired_state", ROBOT_INPUTS["joint_desired_state"])
         self._ff = self.DeclareVectorInputPort("joint_feedforward_torque", ROBOT_INPUTS["joint_feedforward_torque"])
         self._gains = self.DeclareVectorInputPort("joint_gains", 32)
         self._estop = self.DeclareVectorInputPort("estop", 1)
-        sensors0 = np.zeros(N_SENSORS)
-        sensors0[SLICES["imu_orientation"]] = [1.0, 0.0, 0.0, 0.0]
-        self._sensors = self.DeclareDiscreteState(sensors0)
+        # One discrete state group per sensor output, groups 0..6 in ROBOT_OUTPUTS order: each
+        # output port is its group (a state output port, no Python calc between the stages).
+        for name, size in ROBOT_OUTPUTS.items():
+            group = self.DeclareDiscreteState([1.0, 0.0, 0.0, 0.0] if name == "imu_orientation" else np.zeros(size))
+            self.DeclareStateOutputPort(name, group)
+        self._n_out = len(ROBOT_OUTPUTS)
         self._heard = self.DeclareDiscreteState(np.full(len(self._names), -np.inf))
         self._counters = self.DeclareDiscreteState(len(COUNTERS))
         self._hist = self.DeclareDiscreteState(HIST_BINS)
         self._tick_hist = self.DeclareDiscreteState(2 * HIST_BINS)  # span, then CPU
         self._status = self.DeclareAbstractState(AbstractValue.Make(Status()))
-        for name, s in SLICES.items():
-            self.DeclareVectorOutputPort(name, s.stop - s.start, self._make_calc(s),
-                                         prerequisites_of_calc={self.discrete_state_ticket(self._sensors)})
+        self._counters_i, self._tick_hist_i = int(self._counters), int(self._tick_hist)
         self.DeclarePeriodicUnrestrictedUpdateEvent(self._period, 0.0, self._tick)
         self.chain_end_s = chain_end_s
         if chain_end_s is not None:
             if not 0.0 < chain_end_s < self._period:
                 raise ValueError(f"chain_end_s must lie inside the period, got {chain_end_s}")
-            self.DeclarePeriodicUnrestrictedUpdateEvent(self._period, chain_end_s, self._chain_end)
-
-    def _make_calc(self, s: slice):
-        def calc(context: Context, out) -> None:
-            out.SetFromVector(context.get_discrete_state(self._sensors).get_value()[s])
-        return calc
+            # A discrete update: it only writes counters and histograms (no copy of Status).
+            self.DeclarePeriodicDiscreteUpdateEvent(self._period, chain_end_s, self._chain_end)
 
     # --- set-up from the start-up sequence ---------------------------------------------------
     def set_initial_state(self, context: Context, readings: dict[int, JointReading], imu: ImuSample | None,
                           t0: float) -> None:
         """Measurements collected by the start-up sequence; the loop starts in RUN at t0."""
-        sensors = context.get_mutable_discrete_state(self._sensors).get_mutable_value()
+        sensors = self._sensor_values(context.get_mutable_discrete_state())
         heard = context.get_mutable_discrete_state(self._heard).get_mutable_value()
         for r in readings.values():
             self._store(sensors, r)
@@ -191,13 +187,13 @@ class RobotHardware(LeafSystem):
         v = context.get_discrete_state(self._tick_hist).get_value()
         return v[:HIST_BINS].copy(), v[HIST_BINS:].copy()
 
-    def _chain_end(self, context: Context, state: State) -> None:
-        st: Status = state.get_mutable_abstract_state(self._status).get_mutable_value()
+    def _chain_end(self, context: Context, discrete: DiscreteValues) -> None:
+        st: Status = context.get_abstract_state(self._status).get_value()
         if st.mode is Mode.OFF or st.last_wall is None:
             return
         span, cpu = self._clock() - st.last_wall, self._cpu() - st.cpu_start
-        cnt = state.get_mutable_discrete_state(self._counters).get_mutable_value()
-        hist = state.get_mutable_discrete_state(self._tick_hist).get_mutable_value()
+        cnt = discrete.get_mutable_vector(self._counters_i).get_mutable_value()
+        hist = discrete.get_mutable_vector(self._tick_hist_i).get_mutable_value()
         cnt[C["tick_n"]] += 1
         cnt[C["tick_span_max"]] = max(cnt[C["tick_span_max"]], span)
         cnt[C["tick_cpu_max"]] = max(cnt[C["tick_cpu_max"]], cpu)
@@ -208,7 +204,7 @@ class RobotHardware(LeafSystem):
         return context.get_discrete_state(self._hist).get_value().copy()
 
     def measured_leg_positions(self, context: Context) -> np.ndarray:
-        return context.get_discrete_state(self._sensors).get_value()[SLICES["leg_joint_position"]].copy()
+        return context.get_discrete_state(LEG_Q).get_value().copy()
 
     def request_shutdown(self, context: Context, cause: str) -> None:
         """From outside the loop (Ctrl-C): damping now, out of motor mode after the damping time."""
@@ -218,22 +214,20 @@ class RobotHardware(LeafSystem):
         context.get_mutable_abstract_state(self._status).set_value(new)
 
     # --- the loop ----------------------------------------------------------------------------
-    def _store(self, sensors: np.ndarray, r: JointReading) -> None:
-        i = r.joint
-        if i in self._leg_slot:
-            k = self._leg_slot[i]
-            sensors[SLICES["leg_joint_position"].start + k] = r.position
-            sensors[SLICES["leg_joint_velocity"].start + k] = r.velocity
-        else:
-            k = self._wheel_slot[i]
-            sensors[SLICES["wheel_position"].start + k] = r.position
-            sensors[SLICES["wheel_velocity"].start + k] = r.velocity
+    def _sensor_values(self, discrete: DiscreteValues) -> list[np.ndarray]:
+        """The sensor groups' mutable values, in ROBOT_OUTPUTS order."""
+        return [discrete.get_mutable_value(g) for g in range(self._n_out)]
+
+    def _store(self, sensors: list[np.ndarray], r: JointReading) -> None:
+        gq, gv, k = self._where[r.joint]
+        sensors[gq][k] = r.position
+        sensors[gv][k] = r.velocity
 
     @staticmethod
-    def _store_imu(sensors: np.ndarray, s: ImuSample) -> None:
-        sensors[SLICES["imu_orientation"]] = s.orientation
-        sensors[SLICES["imu_angular_velocity"]] = s.angular_velocity
-        sensors[SLICES["imu_linear_acceleration"]] = s.linear_acceleration
+    def _store_imu(sensors: list[np.ndarray], s: ImuSample) -> None:
+        sensors[IMU_Q][:] = s.orientation
+        sensors[IMU_W][:] = s.angular_velocity
+        sensors[IMU_A][:] = s.linear_acceleration
 
     def _begin_shutdown(self, st: Status, t: float, cause: str, estop: bool = False) -> None:
         if estop and not st.estop:
@@ -251,7 +245,7 @@ class RobotHardware(LeafSystem):
         wall = self._clock()
         st: Status = state.get_mutable_abstract_state(self._status).get_mutable_value()
         st.cpu_start = self._cpu()
-        sensors = state.get_mutable_discrete_state(self._sensors).get_mutable_value()
+        sensors = self._sensor_values(state.get_mutable_discrete_state())
         heard = state.get_mutable_discrete_state(self._heard).get_mutable_value()
         cnt = state.get_mutable_discrete_state(self._counters).get_mutable_value()
         hist = state.get_mutable_discrete_state(self._hist).get_mutable_value()
@@ -313,7 +307,7 @@ class RobotHardware(LeafSystem):
                 # Far behind (a stall): re-anchor so one stall is not counted forever.
                 st.wall_start, st.t_start = wall, t
 
-    def _receive(self, st: Status, t: float, sensors: np.ndarray, heard: np.ndarray, cnt: np.ndarray) -> None:
+    def _receive(self, st: Status, t: float, sensors: list[np.ndarray], heard: np.ndarray, cnt: np.ndarray) -> None:
         batches = [(name, recv_batch(bus)) for name, bus in self._buses.items()]
         n = sum(len(frames) for _, frames in batches)
         if n == 0:
@@ -322,8 +316,11 @@ class RobotHardware(LeafSystem):
         joints, q, v, statuses, malformed = self.drives.decode_all(batches)
         cnt[C["malformed"]] += malformed
         if joints:
-            sensors[self._pos_at[joints]] = q
-            sensors[self._vel_at[joints]] = v
+            where = self._where
+            for i, qi, vi in zip(joints, q, v, strict=True):
+                gq, gv, k = where[i]
+                sensors[gq][k] = qi
+                sensors[gv][k] = vi
             heard[joints] = t
         for a in statuses:
             self._axis_status(st, t, a)
@@ -338,15 +335,16 @@ class RobotHardware(LeafSystem):
         elif a.axis_state != odrive.AxisState.CLOSED_LOOP_CONTROL and st.mode is Mode.RUN:
             self._damp(st, t, f"{joint}: ODrive axis left closed loop (state {a.axis_state})")
 
-    def _measured(self, sensors: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _measured(self, sensors: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
         q, v = np.zeros(16), np.zeros(16)
-        q[self._leg] = sensors[SLICES["leg_joint_position"]]
-        v[self._leg] = sensors[SLICES["leg_joint_velocity"]]
-        q[self._wheel] = sensors[SLICES["wheel_position"]]
-        v[self._wheel] = sensors[SLICES["wheel_velocity"]]
+        q[self._leg] = sensors[LEG_Q]
+        v[self._leg] = sensors[LEG_V]
+        q[self._wheel] = sensors[WHEEL_Q]
+        v[self._wheel] = sensors[WHEEL_V]
         return q, v
 
-    def _frames(self, context: Context, st: Status, t: float, sensors: np.ndarray, cnt: np.ndarray) -> list[Frame]:
+    def _frames(self, context: Context, st: Status, t: float, sensors: list[np.ndarray],
+                cnt: np.ndarray) -> list[Frame]:
         if st.mode is Mode.OFF:
             return []
         if st.mode is not Mode.RUN and t >= st.shutdown_at - 1e-9:
@@ -395,8 +393,9 @@ class RobotHardware(LeafSystem):
             gains = self._gains.Eval(context)
             kp = np.where(self.drives.is_wheel, 0.0, gains[:16])  # wheels: velocity mode, no position loop
             kd = gains[16:]
-            bad += [f"{self._names[i]} {f}={x[i]}" for x, f in ((kp, "kp"), (kd, "kd"))
-                    for i in np.flatnonzero(~np.isfinite(x))]
+            if not np.isfinite(gains).all():
+                bad += [f"{self._names[i]} {f}={x[i]}" for x, f in ((kp, "kp"), (kd, "kd"))
+                        for i in np.flatnonzero(~np.isfinite(x))]
         else:
             kp, kd = self.limits.kp, self.limits.kd
         if bad:

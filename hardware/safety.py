@@ -95,6 +95,8 @@ def nonfinite_fields(names: list[str] | tuple[str, ...], desired: np.ndarray, ff
     """'<joint> <field>=<value>' for every NaN or inf in a command (desired positions and
     velocities, 32, then feed-forward torques, 16). Such a command has no safe reading:
     the caller latches a fault and damps instead of limiting it."""
+    if np.isfinite(desired[:32]).all() and np.isfinite(ff).all():  # every tick: one test, no strings
+        return []
     out = []
     for x, field in ((desired[:16], "position"), (desired[16:32], "velocity"), (ff, "torque")):
         out += [f"{names[i]} {field}={x[i]}" for i in np.flatnonzero(~np.isfinite(x))]
