@@ -259,6 +259,7 @@ class RobotHardware(LeafSystem):
             cnt[C["imu_samples"]] += 1
 
         s = self.cfg.safety
+        q, v = self._measured(sensors)  # joint order; the sensors do not change below
         if self._estop.HasValue(context) and self._estop.Eval(context)[0] > 0.5:
             self._begin_shutdown(st, t, "e-stop", estop=True)
         if st.mode is Mode.RUN:
@@ -269,12 +270,11 @@ class RobotHardware(LeafSystem):
             elif cnt[C["consecutive_late"]] >= s.max_missed_deadlines:
                 self._damp(st, t, f"loop missed {int(cnt[C['consecutive_late']])} deadlines in a row")
             else:
-                q, v = self._measured(sensors)
                 causes = measured_limit_faults(self.limits, q, v, s.position_margin, s.velocity_margin)
                 if causes:
                     self._damp(st, t, "; ".join(causes))
 
-        frames = self._frames(context, st, t, sensors, cnt)
+        frames = self._frames(context, st, t, q, cnt)
         sent, failed = send_frames(self._buses, frames)
         cnt[C["frames_sent"]] += sent
         cnt[C["send_errors"]] += failed
@@ -343,14 +343,12 @@ class RobotHardware(LeafSystem):
         v[self._wheel] = sensors[WHEEL_V]
         return q, v
 
-    def _frames(self, context: Context, st: Status, t: float, sensors: list[np.ndarray],
-                cnt: np.ndarray) -> list[Frame]:
+    def _frames(self, context: Context, st: Status, t: float, q_meas: np.ndarray, cnt: np.ndarray) -> list[Frame]:
         if st.mode is Mode.OFF:
             return []
         if st.mode is not Mode.RUN and t >= st.shutdown_at - 1e-9:
             st.mode = Mode.OFF
             return self.drives.exit_frames(estop=st.estop)
-        q_meas = self._measured(sensors)[0]
         # At the first tick the controller (publishing from its state) has not run yet: damping.
         if st.mode is Mode.RUN and t >= st.t_start + 0.5 * self._period:
             cmd = self._limited_command(context, st, t, q_meas, cnt)

@@ -131,6 +131,8 @@ def damping_command(lim: JointLimits, q_meas: np.ndarray) -> tuple[np.ndarray, .
 
 def watchdog(now: float, last_heard: np.ndarray, names: list[str], timeout: float) -> list[str]:
     """Names whose last message is older than `timeout` (never heard = -inf)."""
+    if not (now - last_heard > timeout).any():  # every tick: one test
+        return []
     return [n for n, t in zip(names, last_heard, strict=True) if now - t > timeout]
 
 
@@ -143,6 +145,9 @@ def deadline_step(lateness: float, period: float, slack: float, consecutive: int
 def measured_limit_faults(lim: JointLimits, q: np.ndarray, v: np.ndarray, pos_margin: float,
                           vel_margin: float) -> list[str]:
     """Causes for joints measured outside their limits (with margins)."""
+    if not ((q < lim.q_lower - pos_margin) | (q > lim.q_upper + pos_margin)
+            | (np.abs(v) > vel_margin * lim.v_max)).any():  # every tick: one test, the loop below names them
+        return []
     out = []
     for i, name in enumerate(lim.names):
         if q[i] < lim.q_lower[i] - pos_margin or q[i] > lim.q_upper[i] + pos_margin:
