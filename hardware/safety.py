@@ -9,6 +9,7 @@
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from enum import IntEnum
 
@@ -50,6 +51,13 @@ class JointLimits:
     kp: np.ndarray  # the controller config's joint gains: a command carries these or less
     kd: np.ndarray
     damping_kd: np.ndarray
+
+    @functools.cached_property
+    def command_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """(lower, upper), (5, 16): position, velocity, torque, kp and kd of a limited command."""
+        z = np.zeros(16)
+        return (np.array([self.q_lower, -self.v_max, -self.tau_max, z, z]),
+                np.array([self.q_upper, self.v_max, self.tau_max, self.kp, np.maximum(self.kd, self.damping_kd)]))
 
     @classmethod
     def from_config(cls, cfg: HardwareConfig, robot, source: str = "<config>",
@@ -108,17 +116,12 @@ def limit_command(lim: JointLimits, q: np.ndarray, v: np.ndarray, tau: np.ndarra
     """Clamps a finite joint-side command (arrays of 16) into the limits; returns it and how
     many values had to be changed. A non-finite value raises ValueError: clamping NaN would
     turn it into a limit-edge command (check with `nonfinite_fields` first)."""
-    out = []
-    changed = 0
-    for x, lo, hi in ((q, lim.q_lower, lim.q_upper), (v, -lim.v_max, lim.v_max), (tau, -lim.tau_max, lim.tau_max),
-                      (kp, np.zeros(16), lim.kp), (kd, np.zeros(16), np.maximum(lim.kd, lim.damping_kd))):
-        x = np.asarray(x, dtype=float)
-        if not np.all(np.isfinite(x)):
-            raise ValueError(f"non-finite command value(s) {x[~np.isfinite(x)]}: damp instead")
-        y = np.clip(x, lo, hi)
-        changed += int(np.count_nonzero(y != x))
-        out.append(y)
-    return tuple(out), changed
+    x = np.array((q, v, tau, kp, kd), dtype=float)  # one (5, 16) array: one test, one clip a tick
+    if not np.isfinite(x).all():
+        raise ValueError(f"non-finite command value(s) {x[~np.isfinite(x)]}: damp instead")
+    lo, hi = lim.command_bounds
+    y = np.clip(x, lo, hi)
+    return tuple(y), int(np.count_nonzero(y != x))
 
 
 def damping_command(lim: JointLimits, q_meas: np.ndarray) -> tuple[np.ndarray, ...]:
