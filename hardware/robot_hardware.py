@@ -99,7 +99,7 @@ class RobotHardware(LeafSystem):
         wheels: kd is the ODrive's velocity gain, sent when it changes (the kp slot, the
         velocity integrator of stand/hold, is not carried: the ODrives run with none).
       estop (1, optional): > 0.5 latches the e-stop (damping, then out of motor mode).
-    Output ports (from state, updated at `loop_rate_hz`):
+    Output ports (state output ports, one discrete state group each, updated at `loop_rate_hz`):
       imu_orientation (4), imu_angular_velocity (3), imu_linear_acceleration (3),
       leg_joint_position (12), leg_joint_velocity (12), wheel_position (4), wheel_velocity (4).
 
