@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
 
-from hybrid_drake.config.scenario import CommandEntry
+from hybrid_drake.config.scenario import CommandEntry, TireCollision
 from hybrid_drake.config.sensors_config import ImuNoise
 from hybrid_drake.config.typed_yaml import ConfigError, load_file
 from hybrid_drake.hardware import odrive
@@ -189,6 +189,8 @@ class VirtualConfig:
     encoder_rate_ms: int = 2  # ODrive cyclic Get_Encoder_Estimates period
     heartbeat_rate_ms: int = 100
     plant_time_step: float = 0.001  # s (1 kHz, DESIGN.md)
+    # The tires' collision geometry, as the scenario key plant.tire_collision (models/<robot>/README.md).
+    tire_collision: TireCollision = "hull"
     seed: int = 0
     # `--bus virtual` (the robot in its own process): the CAN links between the processes.
     # udp_multicast: python-can's msgpack-over-UDP, no privileges (hardware/virtual_link.py);

@@ -53,7 +53,8 @@ class VirtualRobot:
         self.imu = imu if imu is not None else SimulatedImu()
         ctrl = load_controller_config(robot.name)
         builder = DiagramBuilder()
-        plant, scene_graph, instance = add_plant(builder, PlantConfig(time_step=cfg.virtual.plant_time_step), robot)
+        plant, scene_graph, instance = add_plant(builder, PlantConfig(
+            time_step=cfg.virtual.plant_time_step, tire_collision=cfg.virtual.tire_collision), robot)
         set_joint_gains(plant, robot, ctrl)
         plant.Finalize()
         set_friction(plant, scene_graph, PlantConfig().friction)

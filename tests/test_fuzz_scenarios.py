@@ -174,7 +174,7 @@ def generate(seed: int = SEED) -> list[Case]:
         for word in rng.sample(["moonwalk", "Trot", "trot ", "", "gallop2", "x" * 2000], 2):
             bad = _set(data, ("commands",), [*commands, {"t": 9.0, "gait": word}])
             cases.append(Case("unknown name", f"{stem}: gait {word[:12]!r}", _dump(bad)))
-        for key, word in [("behavior", "fly"), ("contact_model", "soft")]:
+        for key, word in [("behavior", "fly"), ("contact_model", "soft"), ("tire_collision", "torus")]:
             where = ("commands", 0, key) if key == "behavior" else ("plant", key)
             cases.append(Case("unknown name", f"{stem}: {key}={word}",
                               _dump(_set({**data, "plant": dict(data.get("plant", {})),

@@ -11,26 +11,25 @@ from pathlib import Path
 
 import numpy as np
 from pydrake.math import RigidTransform
-from pydrake.multibody.parsing import LoadModelDirectives, Parser, ProcessModelDirectives
 from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
 from hybrid_drake.config.resources import models_dir
+from hybrid_drake.config.scenario import TIRE_COLLISIONS
 from hybrid_drake.config.typed_yaml import ConfigError
 from hybrid_drake.model import kinematics
 from hybrid_drake.model.robot_model import RobotModel, tire_of_mesh
+from hybrid_drake.sim.plant import add_scene
 
 ROBOT = "wheeled_mini_cheetah"
 
 
-def build_scene(robot: RobotModel, time_step: float = 0.001):
+def build_scene(robot: RobotModel, time_step: float = 0.001, tire: str = "hull"):
     builder = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlant(MultibodyPlantConfig(time_step=time_step, contact_model="point",
                                                                 discrete_contact_approximation="lagged"), builder)
-    parser = Parser(plant)
-    parser.package_map().Add(robot.name, str(robot.folder))
-    ProcessModelDirectives(LoadModelDirectives(str(robot.scene_path)), plant, parser)
+    add_scene(plant, robot, tire)
     plant.Finalize()
     return builder.Build(), plant, scene_graph
 
@@ -91,9 +90,9 @@ class RobotFiguresTest(unittest.TestCase):
 class TireScene:
     """The scene built once, for placing the robot and asking Drake where its tires touch the ground."""
 
-    def __init__(self, robot: RobotModel):
+    def __init__(self, robot: RobotModel, tire: str):
         self.robot = robot
-        self.diagram, self.plant, self.scene_graph = build_scene(robot)
+        self.diagram, self.plant, self.scene_graph = build_scene(robot, tire=tire)
         self.context = self.diagram.CreateDefaultContext()
         self.ground = self.plant.GetCollisionGeometriesForBody(self.plant.GetBodyByName("ground"))[0]
 
@@ -144,6 +143,21 @@ class TireSourceTest(unittest.TestCase):
         gen = load_generator(robot)
         self.assertEqual((robot.folder / "wheel.obj").read_text(), gen.wheel_obj(), "rerun generate.py")
         self.assertEqual(robot.urdf_path.read_text(), gen.urdf(), "rerun generate.py")
+        self.assertEqual(robot.params.tire_collisions, gen.TIRE_URDFS)
+        self.assertEqual(tuple(robot.params.tire_collisions), TIRE_COLLISIONS)  # every PlantConfig choice
+        for tire in TIRE_COLLISIONS:
+            self.assertEqual(robot.plant_urdf(tire).read_text(), gen.urdf(tire), f"rerun generate.py ({tire})")
+
+    def test_tire_urdfs_differ_only_in_the_tire_collision(self):
+        robot = RobotModel.load(ROBOT)
+        hull, spheroid = (robot.plant_urdf(t).read_text().splitlines() for t in ("hull", "spheroid"))
+        self.assertEqual(len(hull), len(spheroid))
+        diff = [(a, b) for a, b in zip(hull, spheroid, strict=True) if a != b]
+        self.assertEqual(len(diff), 4)  # one collision element per wheel
+        for a, b in diff:
+            self.assertIn("declare_convex", a)
+            self.assertIn("drake:ellipsoid", b)
+        self.assertEqual(robot.with_tire("spheroid").tire, robot.tire)
 
     def test_tire_is_read_from_the_collision_mesh(self):
         robot = RobotModel.load(ROBOT)
@@ -190,13 +204,10 @@ class TireSourceTest(unittest.TestCase):
 
 
 def tire_variant(robot: RobotModel, tire: str, folder: Path) -> RobotModel:
-    """The robot with its tires' collision geometry `tire` (generate.py TIRE_COLLISIONS): a copy of
-    its model folder in `folder` with the URDF written for that tire."""
-    gen = load_generator(robot)
+    """The robot read from its `tire` URDF, in a copy of its model folder in `folder` (to edit)."""
     target = folder / robot.name
     shutil.copytree(robot.folder, target)
-    (target / robot.urdf_path.name).write_text(gen.urdf(tire))
-    return dataclasses.replace(robot, folder=target)
+    return dataclasses.replace(robot.with_tire(tire), folder=target)
 
 
 class TireContactChecks:
@@ -208,18 +219,13 @@ class TireContactChecks:
 
     @classmethod
     def setUpClass(cls):
-        cls.tmp = tempfile.TemporaryDirectory()
         model = RobotModel.load(ROBOT)
-        cls.robot = tire_variant(model, cls.TIRE, Path(cls.tmp.name))
-        cls.scene = TireScene(cls.robot)
+        cls.robot = model.with_tire(cls.TIRE)
+        cls.scene = TireScene(model, cls.TIRE)
         q_stance, _ = kinematics.inverse_kinematics(model.leg_geometry, model.default_stance())
         cls.hip, cls.knee = q_stance[1, 1], q_stance[1, 2]
         lo, hi = model.leg_position_limits
         cls.rolls = (lo[1, 0], hi[1, 0])
-
-    @classmethod
-    def tearDownClass(cls):
-        cls.tmp.cleanup()
 
     def test_tire_reads_back_the_figure(self):
         self.assertEqual(self.robot.tire, (0.05, 0.02))

@@ -47,6 +47,8 @@ BAD = [
      "sensors.joint_encoders.velocity_noise", "must be a finite number"),
     ("sensors bias vector", "name: x\nduration: 1\nsensors: {imu: {accel_bias: [0.1]}}\n",
      "sensors.imu.accel_bias", "needs 3 numbers"),
+    ("bad tire", "name: x\nduration: 1\nplant: {tire_collision: torus}\n", "plant.tire_collision",
+     "allowed: hull, spheroid"),
     ("unknown robot", "name: x\nduration: 1\nrobot: spot\n", "robot", "available: wheeled_mini_cheetah"),
     ("yaml syntax", "name: x\nduration: [1\n", "", "invalid YAML"),
 ]

@@ -11,7 +11,7 @@ import math
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Literal
+from typing import Literal, get_args
 
 from hybrid_drake.config.controller_config import ControllerConfig, controller_defaults
 from hybrid_drake.config.sensors_config import SensorsConfig
@@ -51,6 +51,13 @@ def _count(items: list, key: str) -> list[tuple[str, str]]:
     return [(key, f"at most {MAX_ITEMS} entries, got {len(items)}")] if len(items) > MAX_ITEMS else []
 
 
+# The tire's collision geometry (issue 10; models/<robot>/README.md has cost and accuracy): the
+# torus as a convex hull, the model of record, or a spheroid fitted to it (0.6x the plant's cost,
+# within 1 mm of Eq. 4.4 over the abad range). Each is a URDF of the model folder (params.yaml).
+TireCollision = Literal["hull", "spheroid"]
+TIRE_COLLISIONS = get_args(TireCollision)
+
+
 @dataclass
 class PlantConfig:
     time_step: float = 0.001  # s; discrete MultibodyPlant step (1-2 kHz, DESIGN.md)
@@ -58,6 +65,8 @@ class PlantConfig:
     # SAP family only: TAMSI ignores the actuator PD gains the joint drivers rely on.
     discrete_contact_approximation: Literal["sap", "lagged", "similar"] = "lagged"
     friction: float = 0.8  # Coulomb friction of wheels and ground
+    # "hull": every scenario's results were made with it; "spheroid" changes 5 of 28 (README.md).
+    tire_collision: TireCollision = "hull"
 
     def check(self) -> list[tuple[str, str]]:
         out = []

@@ -8,7 +8,7 @@ URDF cannot say.
 from __future__ import annotations
 
 import xml.etree.ElementTree as ET
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import cached_property
 from pathlib import Path
 
@@ -16,6 +16,7 @@ import numpy as np
 import pinocchio as pin
 
 from hybrid_drake.config.resources import robot_dir
+from hybrid_drake.config.scenario import TIRE_COLLISIONS
 from hybrid_drake.config.typed_yaml import ConfigError, load_file
 from hybrid_drake.model.kinematics import LegGeometry
 
@@ -37,6 +38,8 @@ class RobotParams:
     rest_pose: list[float]  # rad, (abad, hip, knee) of the folded start pose
     hall_pulses_per_rev: int
     imu_frame: str
+    # The plant's URDF per tire collision geometry (PlantConfig.tire_collision), same folder.
+    tire_collisions: dict[str, str] = field(default_factory=dict)
 
     def check(self) -> list[tuple[str, str]]:
         out = []
@@ -51,6 +54,9 @@ class RobotParams:
             out.append(("rest_pose", "needs (abad, hip, knee)"))
         if self.hall_pulses_per_rev <= 0:
             out.append(("hall_pulses_per_rev", "must be positive"))
+        bad = sorted(set(self.tire_collisions) - set(TIRE_COLLISIONS))
+        if bad:
+            out.append(("tire_collisions", f"keys must be among {list(TIRE_COLLISIONS)}, got {bad}"))
         return out
 
 
@@ -81,6 +87,18 @@ class RobotModel:
     @property
     def urdf_path(self) -> Path:
         return self.folder / self.params.urdf
+
+    def plant_urdf(self, tire: str) -> Path:
+        """The URDF the plant loads for tire collision geometry `tire` (params.yaml tire_collisions)."""
+        if tire not in self.params.tire_collisions:
+            raise ConfigError(self.folder / "params.yaml", "tire_collisions",
+                              f"robot {self.name} has no {tire!r} tire; it has {sorted(self.params.tire_collisions)}")
+        return self.folder / self.params.tire_collisions[tire]
+
+    def with_tire(self, tire: str) -> RobotModel:
+        """This robot read from its `tire` URDF (the same physics; for checks of that URDF's tire)."""
+        params = replace(self.params, urdf=self.plant_urdf(tire).name)
+        return replace(self, params=params, pin_model=self.pin_model)
 
     @property
     def scene_path(self) -> Path:

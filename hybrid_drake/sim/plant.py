@@ -34,10 +34,22 @@ def add_plant(builder: DiagramBuilder, cfg: PlantConfig, robot: RobotModel) -> t
         MultibodyPlantConfig(time_step=cfg.time_step, contact_model=cfg.contact_model,
                              discrete_contact_approximation=cfg.discrete_contact_approximation),
         builder)
+    add_scene(plant, robot, cfg.tire_collision)
+    return plant, scene_graph, plant.GetModelInstanceByName(robot.name)
+
+
+def add_scene(plant: MultibodyPlant, robot: RobotModel, tire_collision: str) -> None:
+    """The robot's scene (models/<robot>/scene.dmd.yaml) with the robot loaded from the URDF of
+    its `tire_collision` geometry (params.yaml tire_collisions; identical but for the tires)."""
     parser = Parser(plant)
     parser.package_map().Add(robot.name, str(robot.folder))
-    ProcessModelDirectives(LoadModelDirectives(str(robot.scene_path)), plant, parser)
-    return plant, scene_graph, plant.GetModelInstanceByName(robot.name)
+    directives = LoadModelDirectives(str(robot.scene_path))
+    urdf = robot.plant_urdf(tire_collision).name
+    robots = [d.add_model for d in directives.directives if d.add_model and d.add_model.name == robot.name]
+    if len(robots) != 1:
+        raise ConfigError(robot.scene_path, "directives", f"must add the model {robot.name!r} once")
+    robots[0].file = f"package://{robot.name}/{urdf}"
+    ProcessModelDirectives(directives, plant, parser)
 
 
 def set_friction(plant: MultibodyPlant, scene_graph: SceneGraph, mu: float) -> None:

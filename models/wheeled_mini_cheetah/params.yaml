@@ -2,6 +2,10 @@
 # hip positions and the tire (a_end, b_end: its collision mesh) are read from
 # wheeled_mini_cheetah.urdf, never copied here.
 urdf: wheeled_mini_cheetah.urdf
+# The plant's URDF per tire collision geometry (scenario `plant.tire_collision`, hardware
+# `virtual.tire_collision`); generate.py writes both, identical but for the tires' collision
+# elements. The controller always reads `urdf` (the tire's a_end, b_end are the same in both).
+tire_collisions: {hull: wheeled_mini_cheetah.urdf, spheroid: wheeled_mini_cheetah_spheroid.urdf}
 scene: scene.dmd.yaml
 base_link: body
 leg_order: [FR, FL, HR, HL]            # thesis figures; also the order of every per-leg array
