@@ -56,11 +56,13 @@ def run_loop_benchmark(seconds: float = 3.0, config_path: str | None = None) -> 
 
 
 def run_timing_budget(seconds: float, bus: str = "virtual", commands: str | None = None,
-                      neighbour: bool = False, mpc_execution: str | None = None) -> dict:
-    """One row of the timing table (see the module docstring)."""
+                      neighbour: bool = False, mpc_execution: str | None = None,
+                      config_path: str | None = None) -> dict:
+    """One row of the timing table (see the module docstring); `config_path` defaults to the bundled
+    hardware config (another one measures, e.g., its `virtual:` robot's tire or plant step)."""
     from hybrid_drake.diagrams.hardware import run_session
 
-    cfg = load_hardware_config(bundled_config_path())
+    cfg = load_hardware_config(config_path or bundled_config_path())
     if commands:
         cfg = with_timeline(cfg, commands)
     if mpc_execution:
@@ -223,13 +225,14 @@ def main() -> None:
     p.add_argument("--commands", default=None)
     p.add_argument("--neighbour", action="store_true")
     p.add_argument("--mpc", default=None)
+    p.add_argument("--config", default=None, help="hardware config (default: the bundled one)")
     a = p.parse_args()
     if a.gil:
         print(json.dumps(mpc_thread_interference(a.seconds)))
     elif a.links:
         print(json.dumps(run_link_benchmark(a.seconds, a.links)))
     elif a.budget:
-        print(json.dumps(run_timing_budget(a.seconds, a.bus, a.commands, a.neighbour, a.mpc)))
+        print(json.dumps(run_timing_budget(a.seconds, a.bus, a.commands, a.neighbour, a.mpc, a.config)))
     else:
         print(json.dumps(run_loop_benchmark(), indent=2))
 
