@@ -70,9 +70,9 @@ virtual:
   # scenarios' hull, because the robot's process must keep up with the wall clock on this 2-core
   # machine beside the loop and the MPC worker, and the spheroid is within issue 10's accuracy
   # (0.44 mm in height, 1.0 mm as a point over the abad range, none over a revolution). It costs
-  # the robot 0.54 s of CPU per robot second lying limp against the hull's 0.61, 0.71-0.72 against
-  # 0.75-0.79 with the trotting controller's traffic; the issue 15 run lasted 0.02-35 s (median
-  # 2.8) before a stop instead of 0.01-1.1 s (7 runs each, 2026-12-15, load 1.7-6).
+  # the robot 0.54 s of CPU per robot second lying limp against the hull's 0.61, 0.71-0.78 against
+  # 0.75-0.84 with the trotting controller's traffic, and it kept up through 4 of 4 12 s budget runs
+  # (hardware_bench --budget) against the hull's 1 of 4 (2026-12-15, machine load 2.3-7.9).
   tire_collision: spheroid
   seed: 0
   # --bus virtual: the robot's own process, its CAN links (udp_multicast here; socketcan on
