@@ -39,7 +39,12 @@ from can.interfaces.udp_multicast.utils import pack_message
 
 from hybrid_drake.hardware.can_io import RxFrame
 
-MAX_DATAGRAM = 4096  # python-can's receive buffer; a batch of 16 frames is ~3 kB
+# python-can's receive buffer: a longer datagram is cut there and all its frames are lost (a
+# robot catching up after a lag of ~15 ms answered more than 21 frames to a bus in one step,
+# which arrived as one unreadable frame and then silent drives). A batch goes out in datagrams of
+# at most this size, so any python-can receiver reads them; ours reads with room to spare.
+MAX_DATAGRAM = 4096
+RECV_BUFFER = 65535  # the largest UDP datagram
 _PACKER = msgpack.Packer(use_bin_type=True)
 
 PORT_RANGE = (20000, 60000)  # base ports are drawn from here, one per run (parallel runs do not meet)
@@ -101,7 +106,7 @@ class LinkBus:
         self._pending.clear()
         try:
             while True:
-                _unpack_into(self._rx_sock.recv(MAX_DATAGRAM), out)
+                _unpack_into(self._rx_sock.recv(RECV_BUFFER), out)
         except (BlockingIOError, InterruptedError):
             pass
         except OSError:  # closed
@@ -120,16 +125,16 @@ class LinkBus:
             return
         packed = [pack_message(can.Message(arbitration_id=arb, data=data, is_extended_id=False, check=False))
                   for arb, data in frames]
-        blob = packed[0] if len(packed) == 1 else _PACKER.pack_array_header(len(packed)) + b"".join(packed)
-        try:
+        for blob in datagrams(packed):
             try:
-                self._tx_sock.sendto(blob, self._dest)
-            except BlockingIOError:
-                if timeout == 0.0 or not select.select([], [self._tx_sock], [], timeout)[1]:
-                    raise
-                self._tx_sock.sendto(blob, self._dest)
-        except OSError as err:
-            raise can.CanOperationError(f"failed to send via socket: {err}") from err
+                try:
+                    self._tx_sock.sendto(blob, self._dest)
+                except BlockingIOError:
+                    if timeout == 0.0 or not select.select([], [self._tx_sock], [], timeout)[1]:
+                        raise
+                    self._tx_sock.sendto(blob, self._dest)
+            except OSError as err:
+                raise can.CanOperationError(f"failed to send via socket: {err}") from err
 
     def recv(self, timeout: float | None = None) -> can.Message | None:
         if self._rx_sock is None and not self._pending:
@@ -157,6 +162,25 @@ class LinkBus:
         self._rx.shutdown()
         if self._tx is not None:
             self._tx.shutdown()
+
+
+def datagrams(packed: list[bytes], limit: int = MAX_DATAGRAM) -> list[bytes]:
+    """Packed message maps in order, as few datagrams of at most `limit` bytes as fit (a msgpack
+    array of maps, or a single map alone, as python-can's receiver reads them)."""
+    out, chunk, size = [], [], 5  # 5: the longest array header
+    for m in packed:
+        if chunk and size + len(m) > limit:
+            out.append(_datagram(chunk))
+            chunk, size = [], 5
+        chunk.append(m)
+        size += len(m)
+    if chunk:
+        out.append(_datagram(chunk))
+    return out
+
+
+def _datagram(chunk: list[bytes]) -> bytes:
+    return chunk[0] if len(chunk) == 1 else _PACKER.pack_array_header(len(chunk)) + b"".join(chunk)
 
 
 def _unpack_into(datagram: bytes, out: list[RxFrame]) -> None:

@@ -11,10 +11,11 @@ import time
 import unittest
 
 import can
+from can.interfaces.udp_multicast.utils import pack_message
 
 from hybrid_drake.diagrams.hardware import run_session
 from hybrid_drake.hardware.config import bundled_config_path, load_hardware_config
-from hybrid_drake.hardware.virtual_link import LinkSpec, new_link_spec, open_side
+from hybrid_drake.hardware.virtual_link import MAX_DATAGRAM, LinkSpec, datagrams, new_link_spec, open_side
 
 CFG = load_hardware_config(bundled_config_path())
 
@@ -48,6 +49,31 @@ class LinkTest(unittest.TestCase):
             self.assertEqual([bytes(m.data) for m in drain(host["can1"])], [b"\x03"])
             self.assertEqual(sorted(bytes(m.data) for m in drain(sniffer["can1"])), [b"\x01\x02", b"\x03"])
             self.assertEqual(drain(host["can0"], 0.1) + drain(robot["can0"], 0.1), [])  # another bus
+        finally:
+            for side in (host, robot, sniffer):
+                for b in side.values():
+                    b.shutdown()
+
+    def test_a_batch_longer_than_a_receive_buffer_arrives_whole(self):
+        """A robot catching up after a lag answers many frames to a bus in one step: they go out in
+        datagrams python-can's own receiver can read (<= MAX_DATAGRAM), and none is lost or cut."""
+        frames = [(0x100 + k, bytes([k % 256] * 8)) for k in range(60)]
+        packed = [pack_message(can.Message(arbitration_id=a, data=d, is_extended_id=False)) for a, d in frames]
+        chunks = datagrams(packed)
+        self.assertGreater(len(chunks), 1)
+        self.assertTrue(all(len(c) <= MAX_DATAGRAM for c in chunks))
+        spec = new_link_spec(CFG.virtual, list(CFG.buses))
+        host, robot, sniffer = open_side(spec, "host"), open_side(spec, "robot"), open_side(spec, "sniffer")
+        try:
+            robot["can2"].send_batch(frames)
+            got, end = [], time.monotonic() + 1.0
+            while len(got) < len(frames) and time.monotonic() < end:
+                got += host["can2"].recv_batch()
+                time.sleep(0.005)
+            self.assertEqual([(a, d) for a, d, _, _ in got], frames)
+            self.assertFalse(any(bad for *_, bad in got))
+            heard = [(m.arbitration_id, bytes(m.data)) for m in drain(sniffer["can2"])]
+            self.assertEqual(heard, frames)  # python-can's receiver: every frame, in order
         finally:
             for side in (host, robot, sniffer):
                 for b in side.values():
