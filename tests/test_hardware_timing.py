@@ -37,7 +37,8 @@ class NoAllocationTest(unittest.TestCase):
     @unittest.skip("open (issue 15): with the compiled kernels merged, the loop's traced memory rises 15-60 kB "
                    "in a second of trotting at times that vary run to run (163-229 kB in 4-5 s; the MPC "
                    "worker's results excluded, 1 of 2 runs still rose 17 kB); a 6 s run stayed within "
-                   "223-229 kB, so it looks like turnover, but what turns over is not found yet")
+                   "223-229 kB, so it looks like turnover, but what turns over is not found yet; on 15 Dec "
+                   "3 of 3 runs unskipped passed, kept skipped until the earlier rises are explained")
     def test_a_trotting_controllers_tick_leaves_no_garbage_and_no_growth(self):
         """Traced memory still held every 25 ticks from 4.0 s to 5.0 s (trotting from 1.5 s, traced
         from 2.5 s), and the reference cycles the collector finds in those ticks. Traced memory first
