@@ -11,7 +11,7 @@ from __future__ import annotations
 import can
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import Context, LeafSystem, State
+from pydrake.systems.framework import Context, LeafSystem, State, ValueProducer
 
 from hybrid_drake.hardware import frame_kernels as fk
 from hybrid_drake.hardware import mini_cheetah_motor as mc
@@ -49,6 +49,15 @@ def drive_outputs(q: np.ndarray, v: np.ndarray, active: np.ndarray, q_d: np.ndar
             desired[n + i] = v[i]
             extra += kd[i] * (v_d[i] - v[i])
         actuation[i] = extra
+
+
+@kernel
+def any_stale(t: float, last_rx: np.ndarray, active: np.ndarray, shortest: float) -> bool:
+    """Whether an active drive has heard nothing for longer than `shortest` s (the timeouts' early out)."""
+    for i in range(last_rx.shape[0]):
+        if active[i] and t - last_rx[i] > shortest:
+            return True
+    return False
 
 
 AXIS_ERROR_ESTOP = 0x4000  # flag the emulated ODrive raises on Estop (cleared by Clear_Errors)
@@ -147,8 +156,12 @@ class EmulatedDrives(LeafSystem):
         self._drop_draws = np.random.default_rng((seed, 22)).random((NOISE_TABLE, 32))  # reply slots
         self._sig_bytes = np.zeros(8, np.uint8)
         self._kpP, self._kdP = np.ascontiguousarray(kp_plant, float), np.ascontiguousarray(kd_plant, float)
-        z = np.zeros(16)
-        warm_up((drive_outputs, (z, z, z, z, z, z, z, z, z, z, np.zeros(32), z)))
+        self._g2 = np.array([j.gear_ratio**2 for j in drives.joints])  # as the per-frame form squared them
+        sc = cfg.safety
+        self._shortest = float(min(sc.odrive_watchdog_timeout, sc.mini_cheetah_can_timeout or np.inf))
+        z, out = np.zeros(16), np.zeros(48)
+        warm_up((drive_outputs, (z, z, z, z, z, z, z, z, z, z, out[:32], out[32:])),
+                (any_stale, (0.0, z, np.zeros(16, bool), 1.0)))
         self._x = self.DeclareVectorInputPort("plant_state", nx)
         self._imu_ports = [self.DeclareVectorInputPort(n, k) for n, k in
                            (("imu_orientation", 4), ("imu_angular_velocity", 3), ("imu_linear_acceleration", 3))]
@@ -156,8 +169,12 @@ class EmulatedDrives(LeafSystem):
         s0 = DriveStates()
         self._state = self.DeclareAbstractState(AbstractValue.Make(s0))
         deps = {self.abstract_state_ticket(self._state), self.input_port_ticket(self._x.get_index())}
-        self.DeclareVectorOutputPort("desired_state", 32, self._calc_desired, prerequisites_of_calc=deps)
-        self.DeclareVectorOutputPort("actuation", 16, self._calc_actuation, prerequisites_of_calc=deps)
+        # Both outputs from one evaluation a step (a cache entry: desired state, then actuation).
+        self._out_cache = self.DeclareCacheEntry("drive_outputs", ValueProducer(
+            allocate=lambda: AbstractValue.Make(np.zeros(48)), calc=self._calc_outputs), deps)
+        dep = {self._out_cache.ticket()}
+        self.DeclareVectorOutputPort("desired_state", 32, self._calc_desired, prerequisites_of_calc=dep)
+        self.DeclareVectorOutputPort("actuation", 16, self._calc_actuation, prerequisites_of_calc=dep)
         self.DeclarePeriodicUnrestrictedUpdateEvent(self._dt, 0.0, self._update)
 
     # --- what the plant feels ----------------------------------------------------------------
@@ -171,20 +188,19 @@ class EmulatedDrives(LeafSystem):
         tau = s.kp * (s.q - q) + kd * (s.v - v) + s.tau
         return np.where(s.active, np.clip(tau, -self._effort, self._effort), 0.0)
 
-    def _outputs(self, context: Context) -> tuple[np.ndarray, np.ndarray]:
+    def _calc_outputs(self, context: Context, value: AbstractValue) -> None:
         s = context.get_abstract_state(self._state).get_value()
         q, v = self._qv(context)
         kd = np.where(self.drives.is_wheel, s.wheel_kd, s.kd)
-        desired, actuation = np.empty(32), np.empty(16)
-        drive_outputs(q, v, s.active.astype(float), s.q, s.v, s.tau, s.kp, kd, self._kpP, self._kdP, desired,
-                      actuation)
-        return desired, actuation
+        both = value.get_mutable_value()
+        drive_outputs(q, v, s.active.astype(float), s.q, s.v, s.tau, s.kp, kd, self._kpP, self._kdP, both[:32],
+                      both[32:])
 
     def _calc_desired(self, context: Context, out) -> None:
-        out.SetFromVector(self._outputs(context)[0])
+        out.SetFromVector(self._out_cache.Eval(context)[:32])
 
     def _calc_actuation(self, context: Context, out) -> None:
-        out.SetFromVector(self._outputs(context)[1])
+        out.SetFromVector(self._out_cache.Eval(context)[32:])
 
     # --- the firmware's loop -----------------------------------------------------------------
     def _update(self, context: Context, state: State) -> None:
@@ -274,10 +290,9 @@ class EmulatedDrives(LeafSystem):
     def _timeouts(self, s: DriveStates, t: float) -> None:
         """The firmwares' own timeouts (SafetyConfig documents them): an ODrive axis goes idle
         with WATCHDOG_TIMER_EXPIRED; a Mini Cheetah controller zeroes its commands (limp)."""
-        sc = self.cfg.safety
-        shortest = min(sc.odrive_watchdog_timeout, sc.mini_cheetah_can_timeout or np.inf)
-        if not np.any(t - s.last_rx[s.active] > shortest):  # every drive heard lately: nothing times out
+        if not any_stale(t, s.last_rx, s.active, self._shortest):  # every drive heard lately: nothing times out
             return
+        sc = self.cfg.safety
         for i in np.flatnonzero(s.active & np.isinf(s.timeout_at)):
             if self.drives.is_wheel[i]:
                 if t - s.last_rx[i] > sc.odrive_watchdog_timeout:

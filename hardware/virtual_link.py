@@ -35,7 +35,6 @@ from dataclasses import dataclass, field
 
 import can
 import msgpack
-from can.interfaces.udp_multicast.utils import pack_message
 
 from hybrid_drake.hardware.can_io import RxFrame
 
@@ -118,9 +117,8 @@ class LinkBus:
             for arb, data in frames:
                 (self._tx or self._rx).send(can.Message(arbitration_id=arb, data=data, is_extended_id=False), timeout)
             return
-        packed = [pack_message(can.Message(arbitration_id=arb, data=data, is_extended_id=False, check=False))
-                  for arb, data in frames]
-        blob = packed[0] if len(packed) == 1 else _PACKER.pack_array_header(len(packed)) + b"".join(packed)
+        maps = [_message_map(arb, data) for arb, data in frames]
+        blob = _PACKER.pack(maps[0] if len(maps) == 1 else maps)
         try:
             try:
                 self._tx_sock.sendto(blob, self._dest)
@@ -157,6 +155,15 @@ class LinkBus:
         self._rx.shutdown()
         if self._tx is not None:
             self._tx.shutdown()
+
+
+def _message_map(arb: int, data: bytes) -> dict:
+    """python-can's `pack_message` map of a standard data frame, without a can.Message (the same
+    keys, order and types, so the same bytes: tests/test_hardware_process.py checks)."""
+    return {"timestamp": 0.0, "arbitration_id": arb, "is_extended_id": False, "is_remote_frame": False,
+            "is_error_frame": False, "channel": None, "dlc": len(data),
+            "data": data if isinstance(data, bytes | bytearray) else bytes(data), "is_fd": False,
+            "bitrate_switch": False, "error_state_indicator": False}
 
 
 def _unpack_into(datagram: bytes, out: list[RxFrame]) -> None:

@@ -11,10 +11,11 @@ import time
 import unittest
 
 import can
+from can.interfaces.udp_multicast.utils import pack_message
 
 from hybrid_drake.diagrams.hardware import run_session
 from hybrid_drake.hardware.config import bundled_config_path, load_hardware_config
-from hybrid_drake.hardware.virtual_link import LinkSpec, new_link_spec, open_side
+from hybrid_drake.hardware.virtual_link import _PACKER, LinkSpec, _message_map, new_link_spec, open_side
 
 CFG = load_hardware_config(bundled_config_path())
 
@@ -52,6 +53,14 @@ class LinkTest(unittest.TestCase):
             for side in (host, robot, sniffer):
                 for b in side.values():
                     b.shutdown()
+
+    def test_batches_are_python_cans_own_message_maps(self):
+        # send_batch builds the maps itself (no can.Message per frame): the bytes must stay python-can's.
+        frames = [(0x123, bytes(range(8))), (5, b""), (0x7FF, bytearray(b"\x09\x0a")), (0x10, [1, 2, 3])]
+        own = [pack_message(can.Message(arbitration_id=a, data=d, is_extended_id=False)) for a, d in frames]
+        self.assertEqual(_PACKER.pack(_message_map(*frames[0])), own[0])
+        self.assertEqual(_PACKER.pack([_message_map(a, d) for a, d in frames]),
+                         _PACKER.pack_array_header(len(own)) + b"".join(own))
 
     def test_ports_of_two_buses_never_meet(self):
         spec = LinkSpec("udp_multicast", ("a", "b"), base_port=40000)
