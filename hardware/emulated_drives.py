@@ -64,6 +64,7 @@ AXIS_ERROR_ESTOP = 0x4000  # flag the emulated ODrive raises on Estop (cleared b
 AXIS_ERROR_WATCHDOG = 0x800  # WATCHDOG_TIMER_EXPIRED: no frame within the axis watchdog timeout
 
 
+_SPECIAL = (mc.ENTER_MOTOR_MODE, mc.EXIT_MOTOR_MODE, mc.SET_ZERO)  # leg frames that are not commands
 _ROWS = ("q", "v", "tau", "kp", "kd", "wheel_kd", "last_rx", "timeout_at")  # rows of DriveStates.rows
 _COUNTS = ("tick", "received", "replies", "dropped", "malformed", "clamped")
 
@@ -210,7 +211,7 @@ class EmulatedDrives(LeafSystem):
         row = s.tick % NOISE_TABLE  # this step's row of the noise tables (no RNG per step)
         q, v = self._qv(context)
         tau = None
-        legs: list[int] = []  # leg frames of this step, in arrival order: each gets a reply
+        leg_frames: list[tuple[int, bytes]] = []  # (joint, data) in arrival order: handled after the loop
         for name, bus in self._buses.items():
             for arb, data, remote, bad in recv_batch(bus):
                 s.received += 1
@@ -221,12 +222,12 @@ class EmulatedDrives(LeafSystem):
                         raise MalformedFrame("not a standard data frame")
                     i = self._mc.get((name, arb))
                     if i is not None:
-                        self._handle_leg(s, t, i, data)
-                        legs.append(i)
+                        leg_frames.append((i, data))
                     else:
                         self._handle_odrive(s, t, name, arb, data, remote, v)
                 except MalformedFrame:
                     s.malformed += 1
+        legs = self._handle_legs(s, t, leg_frames) if leg_frames else []  # each gets a reply
         if legs:
             self._leg_replies(s, t, np.array(legs), q, v, tau, row)
         if t + 1e-9 >= s.next_encoder:
@@ -318,26 +319,39 @@ class EmulatedDrives(LeafSystem):
             s.mode_changes.append((t, self.drives.joints[i].joint, active))
         s.active[i] = active
 
-    def _handle_leg(self, s: DriveStates, t: float, i: int, data: bytes) -> None:
-        """A Mini Cheetah controller's receipt of one frame (its reply is _leg_replies')."""
-        if len(data) != mc.COMMAND_LENGTH:
-            raise MalformedFrame(f"command frame has {len(data)} bytes, expected {mc.COMMAND_LENGTH}")
-        if data == mc.ENTER_MOTOR_MODE:
-            self._set_active(s, t, i, True)
-            s.kp[i] = s.kd[i] = s.tau[i] = s.v[i] = 0.0
-            s.last_rx[i], s.timeout_at[i] = t, np.inf
-        elif data == mc.EXIT_MOTOR_MODE:
-            self._set_active(s, t, i, False)
-        elif data != mc.SET_ZERO and s.active[i]:
-            s.last_rx[i], s.timeout_at[i] = t, np.inf
-            c = self._sig[:5].reshape(1, 5)
-            fk.mc_unpack_commands(np.frombuffer(data, np.uint8).reshape(1, 8), self.drives.range_rows[i:i + 1], c)
-            pos, vel, kp, kd, tff = c[0]
-            j = self.drives.joints[i]
-            d, g = j.direction, j.gear_ratio
-            s.q[i] = d * pos / g + j.zero_offset
-            s.v[i], s.tau[i] = d * vel / g, d * tff * g
-            s.kp[i], s.kd[i] = kp * g**2, kd * g**2
+    def _handle_legs(self, s: DriveStates, t: float, frames: list[tuple[int, bytes]]) -> list[int]:
+        """The Mini Cheetah controllers' receipt of one step's frames, in arrival order (a frame
+        touches only its own joint, so after the ODrives' frames is the same); returns the joints
+        that reply (_leg_replies). The command frames are unpacked in one call."""
+        cmds = [k for k, (_, data) in enumerate(frames) if len(data) == mc.COMMAND_LENGTH and data not in _SPECIAL]
+        if cmds:
+            idx = np.array([frames[k][0] for k in cmds])
+            c = np.empty((len(cmds), 5))
+            raw = np.frombuffer(b"".join(frames[k][1] for k in cmds), np.uint8).reshape(-1, 8)
+            fk.mc_unpack_commands(raw, self.drives.range_rows[idx], c)
+            dr = self.drives
+            d, g, g2 = dr.direction[idx], dr.gear[idx], self._g2[idx]
+            # joint side: q, v, tau, kp, kd (the rows of the per-frame arithmetic, in its order)
+            joint = np.stack([d * c[:, 0] / g + dr.zero[idx], d * c[:, 1] / g, d * c[:, 4] * g, c[:, 2] * g2,
+                              c[:, 3] * g2], axis=1).tolist()
+        legs, n = [], 0
+        for i, data in frames:
+            if len(data) != mc.COMMAND_LENGTH:
+                s.malformed += 1
+                continue
+            legs.append(i)
+            if data == mc.ENTER_MOTOR_MODE:
+                self._set_active(s, t, i, True)
+                s.kp[i] = s.kd[i] = s.tau[i] = s.v[i] = 0.0
+                s.last_rx[i], s.timeout_at[i] = t, np.inf
+            elif data == mc.EXIT_MOTOR_MODE:
+                self._set_active(s, t, i, False)
+            elif data != mc.SET_ZERO:
+                if s.active[i]:
+                    s.last_rx[i], s.timeout_at[i] = t, np.inf
+                    s.q[i], s.v[i], s.tau[i], s.kp[i], s.kd[i] = joint[n]
+                n += 1
+        return legs
 
     def _handle_odrive(self, s: DriveStates, t: float, bus: str, arb: int, data: bytes, remote: bool, v) -> None:
         node = arb >> odrive.NODE_SHIFT
