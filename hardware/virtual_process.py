@@ -14,6 +14,7 @@ watchdog damps and shuts down). If the host dies, the pipe closes and the child 
 from __future__ import annotations
 
 import os
+import select
 import socket
 import subprocess
 import sys
@@ -97,10 +98,14 @@ def robot_main(cfg: HardwareConfig, spec: LinkSpec, ctrl: Connection, imu_out: s
         import cProfile
         _PROF = cProfile.Profile()
         _PROF.enable()
+    # The pipe is polled every step: a poll object registered once costs ~1 us, Connection.poll
+    # (selectors, registered and unregistered each call) ~20 (a percent or two of the robot's CPU).
+    pipe = select.poll()
+    pipe.register(ctrl.fileno(), select.POLLIN)
     wall0, t0, max_lag, cpu0 = time.perf_counter(), vrobot.time, 0.0, time.process_time()
     try:
         while True:
-            if ctrl.poll(0.0):
+            if pipe.poll(0):
                 msg = ctrl.recv()
                 if msg[0] == "stop":  # catch up with the wall clock (a bounded time), so the last frames count
                     now = t0 + (time.perf_counter() - wall0) * rate
