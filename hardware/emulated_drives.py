@@ -52,6 +52,21 @@ def drive_outputs(q: np.ndarray, v: np.ndarray, active: np.ndarray, q_d: np.ndar
 
 
 @kernel
+def drive_torque(q: np.ndarray, v: np.ndarray, active: np.ndarray, is_wheel: np.ndarray, q_d: np.ndarray,
+                 v_d: np.ndarray, tau_ff: np.ndarray, kp: np.ndarray, kd: np.ndarray, wheel_kd: np.ndarray,
+                 effort: np.ndarray, out: np.ndarray) -> None:
+    """Joint torque of each drive's PD with its commanded gains (a wheel: the ODrive's velocity
+    gain), saturated at `effort`; an inactive drive: none. The arithmetic in numpy's order."""
+    for i in range(q.shape[0]):
+        if not active[i]:
+            out[i] = 0.0
+            continue
+        gain = wheel_kd[i] if is_wheel[i] else kd[i]
+        tau = kp[i] * (q_d[i] - q[i]) + gain * (v_d[i] - v[i]) + tau_ff[i]
+        out[i] = -effort[i] if tau < -effort[i] else (effort[i] if tau > effort[i] else tau)
+
+
+@kernel
 def any_stale(t: float, last_rx: np.ndarray, active: np.ndarray, shortest: float) -> bool:
     """Whether an active drive has heard nothing for longer than `shortest` s (the timeouts' early out)."""
     for i in range(last_rx.shape[0]):
@@ -160,8 +175,11 @@ class EmulatedDrives(LeafSystem):
         self._g2 = np.array([j.gear_ratio**2 for j in drives.joints])  # as the per-frame form squared them
         sc = cfg.safety
         self._shortest = float(min(sc.odrive_watchdog_timeout, sc.mini_cheetah_can_timeout or np.inf))
-        z, out = np.zeros(16), np.zeros(48)
-        warm_up((drive_outputs, (z, z, z, z, z, z, z, z, z, z, out[:32], out[32:])),
+        self._effort = np.ascontiguousarray(effort, float)
+        self._is_wheel = np.ascontiguousarray(drives.is_wheel, bool)
+        z, out, b = np.zeros(16), np.zeros(48), np.zeros(16, bool)
+        warm_up((drive_torque, (z, z, b, b, z, z, z, z, z, z, z, z)),
+                (drive_outputs, (z, z, z, z, z, z, z, z, z, z, out[:32], out[32:])),
                 (any_stale, (0.0, z, np.zeros(16, bool), 1.0)))
         self._x = self.DeclareVectorInputPort("plant_state", nx)
         self._imu_ports = [self.DeclareVectorInputPort(n, k) for n, k in
@@ -185,9 +203,9 @@ class EmulatedDrives(LeafSystem):
 
     def torque(self, s: DriveStates, q: np.ndarray, v: np.ndarray) -> np.ndarray:
         """Joint torque the drives apply (their PD with the commanded gains, saturated)."""
-        kd = np.where(self.drives.is_wheel, s.wheel_kd, s.kd)
-        tau = s.kp * (s.q - q) + kd * (s.v - v) + s.tau
-        return np.where(s.active, np.clip(tau, -self._effort, self._effort), 0.0)
+        tau = np.empty(16)
+        drive_torque(q, v, s.active, self._is_wheel, s.q, s.v, s.tau, s.kp, s.kd, s.wheel_kd, self._effort, tau)
+        return tau
 
     def _calc_outputs(self, context: Context, value: AbstractValue) -> None:
         s = context.get_abstract_state(self._state).get_value()

@@ -13,6 +13,7 @@ from hybrid_drake.hardware import mini_cheetah_motor as mc
 from hybrid_drake.hardware import odrive
 from hybrid_drake.hardware.config import bundled_config_path, load_hardware_config
 from hybrid_drake.hardware.drives import TWO_PI, AxisStatus, Drives, JointReading
+from hybrid_drake.hardware.emulated_drives import any_stale, drive_torque
 
 R = mc.MotorRanges()
 ROW = np.array([[R.p_min, R.p_max, R.v_min, R.v_max, R.kp_min, R.kp_max, R.kd_min, R.kd_max, R.t_min, R.t_max]])
@@ -167,6 +168,31 @@ class DrivesBatchTest(unittest.TestCase):
         v[3] = np.nan
         with self.assertRaises(ValueError):
             drives.command_frames(q, v, tau, kp, kd)
+
+
+class EmulatedDriveKernelTest(unittest.TestCase):
+    """The emulated drives' compiled per-step checks against the numpy forms they replaced, bit for bit."""
+
+    def test_torque_is_the_saturated_pd_of_each_drive(self):
+        rng = np.random.default_rng(3)
+        for k in range(500):
+            q, v, q_d, v_d, tau_ff, kp, kd, wheel_kd = (10.0 * rng.normal(size=16) for _ in range(8))
+            active, wheel = rng.random(16) < 0.7, rng.random(16) < 0.25
+            effort = 20.0 * np.abs(rng.normal(size=16))
+            if k % 10 == 0:
+                q_d[k % 16] = np.nan  # passes through as numpy's clip lets it
+            gain = np.where(wheel, wheel_kd, kd)
+            ref = np.where(active, np.clip(kp * (q_d - q) + gain * (v_d - v) + tau_ff, -effort, effort), 0.0)
+            out = np.empty(16)
+            drive_torque(q, v, active, wheel, q_d, v_d, tau_ff, kp, kd, wheel_kd, effort, out)
+            self.assertEqual(out.tobytes(), ref.tobytes())
+
+    def test_stale_is_any_active_drive_unheard_for_longer_than_the_timeout(self):
+        rng = np.random.default_rng(4)
+        for _ in range(500):
+            last_rx = np.where(rng.random(16) < 0.2, -np.inf, rng.uniform(0.0, 1.0, 16))
+            active, t, shortest = rng.random(16) < 0.5, 1.0, rng.choice([0.05, 0.5, np.inf])
+            self.assertEqual(any_stale(t, last_rx, active, shortest), bool(np.any(t - last_rx[active] > shortest)))
 
 
 if __name__ == "__main__":
