@@ -171,6 +171,7 @@ class EmulatedDrives(LeafSystem):
         self._encoder_noise = noise_table(seed, 21, 16)
         self._drop_draws = np.random.default_rng((seed, 22)).random((NOISE_TABLE, 32))  # reply slots
         self._sig_bytes = np.zeros(8, np.uint8)
+        self._enc_bytes = np.zeros((len(self._wheels), 8), np.uint8)  # scratch: a step's encoder frames
         self._kpP, self._kdP = np.ascontiguousarray(kp_plant, float), np.ascontiguousarray(kd_plant, float)
         self._g2 = np.array([j.gear_ratio**2 for j in drives.joints])  # as the per-frame form squared them
         sc = cfg.safety
@@ -178,7 +179,9 @@ class EmulatedDrives(LeafSystem):
         self._effort = np.ascontiguousarray(effort, float)
         self._is_wheel = np.ascontiguousarray(drives.is_wheel, bool)
         z, out, b = np.zeros(16), np.zeros(48), np.zeros(16, bool)
-        warm_up((drive_torque, (z, z, b, b, z, z, z, z, z, z, z, z)),
+        warm_up((fk.le_pack_rows, (self._enc.table, np.zeros((len(self._wheels), len(self._enc.table))),
+                                   self._enc_bytes)),
+                (drive_torque, (z, z, b, b, z, z, z, z, z, z, z, z)),
                 (drive_outputs, (z, z, z, z, z, z, z, z, z, z, out[:32], out[32:])),
                 (any_stale, (0.0, z, np.zeros(16, bool), 1.0)))
         self._x = self.DeclareVectorInputPort("plant_state", nx)
@@ -300,10 +303,12 @@ class EmulatedDrives(LeafSystem):
         turns = np.floor(p_m / TWO_PI * self._hall) / self._hall  # Hall counts
         vel = (v_m + self.v_cfg.velocity_noise * self._encoder_noise[row, w]) / TWO_PI
         kp, kv = self._enc_slots
+        values = np.zeros((len(w), len(self._enc.table)))
+        values[:, kp], values[:, kv] = turns, vel
+        fk.le_pack_rows(self._enc.table, values, self._enc_bytes)  # all wheels in one call
+        packed, n = self._enc_bytes.tobytes(), self._enc_bytes.shape[1]
         for k, i in enumerate(w):
-            self._sig[kp], self._sig[kv] = turns[k], vel[k]
-            fk.le_pack(self._enc.table, self._sig, self._sig_bytes)
-            self._reply(s, t, int(i), self._bus_of[i], self._enc_arb[k], self._sig_bytes[:self._enc.length].tobytes(),
+            self._reply(s, t, int(i), self._bus_of[i], self._enc_arb[k], packed[n * k:n * k + self._enc.length],
                         row, int(i))
 
     def _timeouts(self, s: DriveStates, t: float) -> None:

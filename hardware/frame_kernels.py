@@ -158,6 +158,16 @@ def le_pack(table: np.ndarray, values: np.ndarray, out: np.ndarray) -> bool:
 
 
 @kernel
+def le_pack_rows(table: np.ndarray, values: np.ndarray, out: np.ndarray) -> bool:
+    """le_pack of each row of `values` (n, signals) into the row of `out` (n, length); False if a
+    row was not finite (that row untouched)."""
+    ok = True
+    for r in range(values.shape[0]):
+        ok = le_pack(table, values[r], out[r]) and ok
+    return ok
+
+
+@kernel
 def le_unpack(table: np.ndarray, data: np.ndarray, out: np.ndarray) -> bool:
     """Signal values (table order) of one message's bytes, scaled; False if a float is not finite."""
     word = np.uint64(0)
@@ -190,7 +200,7 @@ def warm() -> None:
     table = np.array([[0.0, 32.0, 1.0, 1.0, 1.0, 0.0], [32.0, 32.0, 0.0, 0.0, 1.0, 0.0]])
     warm_up((mc_pack_commands, (f5, r, b8)), (mc_unpack_commands, (b8, r, f5)),
             (mc_pack_replies, (np.zeros(2), f3, r, b6)), (mc_unpack_replies, (b6, r, f3)),
-            (le_pack, (table, np.zeros(2), np.zeros(8, np.uint8))),
+            (le_pack, (table, np.zeros(2), np.zeros(8, np.uint8))), (le_pack_rows, (table, np.zeros((2, 2)), b8)),
             (le_unpack, (table, np.zeros(8, np.uint8), np.zeros(2))),
             (mc_unpack_commands, (np.frombuffer(bytes(16), np.uint8).reshape(2, 8), r, f5)),
             (mc_unpack_replies, (np.frombuffer(bytes(12), np.uint8).reshape(2, 6), r, f3)),

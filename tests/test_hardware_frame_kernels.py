@@ -94,6 +94,18 @@ class SignalTableTest(unittest.TestCase):
                 dec = msg.decode(ref, decode_choices=False)
                 np.testing.assert_array_equal(got, [float(dec[s.name]) for s in msg.signals])
 
+    def test_rows_pack_as_each_row_alone(self):
+        table = odrive.SignalTable(odrive.Cmd.GET_ENCODER_ESTIMATES)
+        values = np.random.default_rng(5).normal(0.0, 50.0, (4, 2))
+        rows = np.zeros((4, 8), np.uint8)
+        self.assertTrue(fk.le_pack_rows(table.table, values, rows))
+        for k in range(4):
+            one = np.zeros(8, np.uint8)
+            fk.le_pack(table.table, values[k], one)
+            self.assertEqual(bytes(rows[k]), bytes(one))
+        values[2, 1] = np.nan
+        self.assertFalse(fk.le_pack_rows(table.table, values, rows))
+
     def test_a_non_finite_float_is_refused_both_ways(self):
         table = odrive.SignalTable(odrive.Cmd.GET_ENCODER_ESTIMATES)
         self.assertFalse(fk.le_pack(table.table, np.array([np.inf, 0.0]), np.zeros(8, np.uint8)))
