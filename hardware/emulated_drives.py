@@ -170,7 +170,6 @@ class EmulatedDrives(LeafSystem):
         self._reply_noise = noise_table(seed, 20, 48)  # (joint, position / velocity / torque)
         self._encoder_noise = noise_table(seed, 21, 16)
         self._drop_draws = np.random.default_rng((seed, 22)).random((NOISE_TABLE, 32))  # reply slots
-        self._sig_bytes = np.zeros(8, np.uint8)
         self._enc_bytes = np.zeros((len(self._wheels), 8), np.uint8)  # scratch: a step's encoder frames
         self._kpP, self._kdP = np.ascontiguousarray(kp_plant, float), np.ascontiguousarray(kd_plant, float)
         self._g2 = np.array([j.gear_ratio**2 for j in drives.joints])  # as the per-frame form squared them
