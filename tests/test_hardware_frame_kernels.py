@@ -12,8 +12,8 @@ from hybrid_drake.hardware import frame_kernels as fk
 from hybrid_drake.hardware import mini_cheetah_motor as mc
 from hybrid_drake.hardware import odrive
 from hybrid_drake.hardware.config import bundled_config_path, load_hardware_config
+from hybrid_drake.hardware.drive_kernels import any_stale, drive_torque
 from hybrid_drake.hardware.drives import TWO_PI, AxisStatus, Drives, JointReading
-from hybrid_drake.hardware.emulated_drives import any_stale, drive_torque
 
 R = mc.MotorRanges()
 ROW = np.array([[R.p_min, R.p_max, R.v_min, R.v_max, R.kp_min, R.kp_max, R.kd_min, R.kd_max, R.t_min, R.t_max]])
