@@ -11,50 +11,25 @@ from __future__ import annotations
 import can
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import Context, LeafSystem, State
+from pydrake.systems.framework import Context, LeafSystem, State, ValueProducer
 
 from hybrid_drake.hardware import frame_kernels as fk
 from hybrid_drake.hardware import mini_cheetah_motor as mc
 from hybrid_drake.hardware import odrive
 from hybrid_drake.hardware.can_io import recv_batch, send_batch
 from hybrid_drake.hardware.config import HardwareConfig
+from hybrid_drake.hardware.drive_kernels import any_stale, drive_outputs, drive_torque
 from hybrid_drake.hardware.drives import TWO_PI, Drives
 from hybrid_drake.hardware.errors import MalformedFrame
 from hybrid_drake.hardware.imu import ImuSample, SimulatedImu, body_to_imu, mounting_rotation
-from hybrid_drake.model.jit import kernel, warm_up
+from hybrid_drake.model.jit import warm_up
 from hybrid_drake.sim.sensors import NOISE_TABLE, noise_table
-
-
-@kernel
-def drive_outputs(q: np.ndarray, v: np.ndarray, active: np.ndarray, q_d: np.ndarray, v_d: np.ndarray,
-                  tau_ff: np.ndarray, kp: np.ndarray, kd: np.ndarray, kp_plant: np.ndarray, kd_plant: np.ndarray,
-                  desired: np.ndarray, actuation: np.ndarray) -> None:
-    """What the plant's fixed-gain PD (kp_plant, kd_plant) needs so that it acts as each drive's PD
-    with the gains its frames carried: set-points desired (q then v) and feed-forward actuation; a
-    joint without a plant gain gets that term as actuation. Inactive drives: no torque."""
-    n = q.shape[0]
-    for i in range(n):
-        if active[i] < 0.5:
-            desired[i], desired[n + i], actuation[i] = q[i], v[i], 0.0
-            continue
-        extra = tau_ff[i]
-        if kp_plant[i] > 0.0:
-            desired[i] = q[i] + kp[i] / kp_plant[i] * (q_d[i] - q[i])
-        else:
-            desired[i] = q[i]
-            extra += kp[i] * (q_d[i] - q[i])
-        if kd_plant[i] > 0.0:
-            desired[n + i] = v[i] + kd[i] / kd_plant[i] * (v_d[i] - v[i])
-        else:
-            desired[n + i] = v[i]
-            extra += kd[i] * (v_d[i] - v[i])
-        actuation[i] = extra
-
 
 AXIS_ERROR_ESTOP = 0x4000  # flag the emulated ODrive raises on Estop (cleared by Clear_Errors)
 AXIS_ERROR_WATCHDOG = 0x800  # WATCHDOG_TIMER_EXPIRED: no frame within the axis watchdog timeout
 
 
+_SPECIAL = (mc.ENTER_MOTOR_MODE, mc.EXIT_MOTOR_MODE, mc.SET_ZERO)  # leg frames that are not commands
 _ROWS = ("q", "v", "tau", "kp", "kd", "wheel_kd", "last_rx", "timeout_at")  # rows of DriveStates.rows
 _COUNTS = ("tick", "received", "replies", "dropped", "malformed", "clamped")
 
@@ -145,10 +120,19 @@ class EmulatedDrives(LeafSystem):
         self._reply_noise = noise_table(seed, 20, 48)  # (joint, position / velocity / torque)
         self._encoder_noise = noise_table(seed, 21, 16)
         self._drop_draws = np.random.default_rng((seed, 22)).random((NOISE_TABLE, 32))  # reply slots
-        self._sig_bytes = np.zeros(8, np.uint8)
+        self._enc_bytes = np.zeros((len(self._wheels), 8), np.uint8)  # scratch: a step's encoder frames
         self._kpP, self._kdP = np.ascontiguousarray(kp_plant, float), np.ascontiguousarray(kd_plant, float)
-        z = np.zeros(16)
-        warm_up((drive_outputs, (z, z, z, z, z, z, z, z, z, z, np.zeros(32), z)))
+        self._g2 = np.array([j.gear_ratio**2 for j in drives.joints])  # as the per-frame form squared them
+        sc = cfg.safety
+        self._shortest = float(min(sc.odrive_watchdog_timeout, sc.mini_cheetah_can_timeout or np.inf))
+        self._effort = np.ascontiguousarray(effort, float)
+        self._is_wheel = np.ascontiguousarray(drives.is_wheel, bool)
+        z, out, b = np.zeros(16), np.zeros(48), np.zeros(16, bool)
+        warm_up((fk.le_pack_rows, (self._enc.table, np.zeros((len(self._wheels), len(self._enc.table))),
+                                   self._enc_bytes)),
+                (drive_torque, (z, z, b, b, z, z, z, z, z, z, z, z)),
+                (drive_outputs, (z, z, z, z, z, z, z, z, z, z, out[:32], out[32:])),
+                (any_stale, (0.0, z, np.zeros(16, bool), 1.0)))
         self._x = self.DeclareVectorInputPort("plant_state", nx)
         self._imu_ports = [self.DeclareVectorInputPort(n, k) for n, k in
                            (("imu_orientation", 4), ("imu_angular_velocity", 3), ("imu_linear_acceleration", 3))]
@@ -156,8 +140,12 @@ class EmulatedDrives(LeafSystem):
         s0 = DriveStates()
         self._state = self.DeclareAbstractState(AbstractValue.Make(s0))
         deps = {self.abstract_state_ticket(self._state), self.input_port_ticket(self._x.get_index())}
-        self.DeclareVectorOutputPort("desired_state", 32, self._calc_desired, prerequisites_of_calc=deps)
-        self.DeclareVectorOutputPort("actuation", 16, self._calc_actuation, prerequisites_of_calc=deps)
+        # Both outputs from one evaluation a step (a cache entry: desired state, then actuation).
+        self._out_cache = self.DeclareCacheEntry("drive_outputs", ValueProducer(
+            allocate=lambda: AbstractValue.Make(np.zeros(48)), calc=self._calc_outputs), deps)
+        dep = {self._out_cache.ticket()}
+        self.DeclareVectorOutputPort("desired_state", 32, self._calc_desired, prerequisites_of_calc=dep)
+        self.DeclareVectorOutputPort("actuation", 16, self._calc_actuation, prerequisites_of_calc=dep)
         self.DeclarePeriodicUnrestrictedUpdateEvent(self._dt, 0.0, self._update)
 
     # --- what the plant feels ----------------------------------------------------------------
@@ -167,24 +155,23 @@ class EmulatedDrives(LeafSystem):
 
     def torque(self, s: DriveStates, q: np.ndarray, v: np.ndarray) -> np.ndarray:
         """Joint torque the drives apply (their PD with the commanded gains, saturated)."""
-        kd = np.where(self.drives.is_wheel, s.wheel_kd, s.kd)
-        tau = s.kp * (s.q - q) + kd * (s.v - v) + s.tau
-        return np.where(s.active, np.clip(tau, -self._effort, self._effort), 0.0)
+        tau = np.empty(16)
+        drive_torque(q, v, s.active, self._is_wheel, s.q, s.v, s.tau, s.kp, s.kd, s.wheel_kd, self._effort, tau)
+        return tau
 
-    def _outputs(self, context: Context) -> tuple[np.ndarray, np.ndarray]:
+    def _calc_outputs(self, context: Context, value: AbstractValue) -> None:
         s = context.get_abstract_state(self._state).get_value()
         q, v = self._qv(context)
         kd = np.where(self.drives.is_wheel, s.wheel_kd, s.kd)
-        desired, actuation = np.empty(32), np.empty(16)
-        drive_outputs(q, v, s.active.astype(float), s.q, s.v, s.tau, s.kp, kd, self._kpP, self._kdP, desired,
-                      actuation)
-        return desired, actuation
+        both = value.get_mutable_value()
+        drive_outputs(q, v, s.active.astype(float), s.q, s.v, s.tau, s.kp, kd, self._kpP, self._kdP, both[:32],
+                      both[32:])
 
     def _calc_desired(self, context: Context, out) -> None:
-        out.SetFromVector(self._outputs(context)[0])
+        out.SetFromVector(self._out_cache.Eval(context)[:32])
 
     def _calc_actuation(self, context: Context, out) -> None:
-        out.SetFromVector(self._outputs(context)[1])
+        out.SetFromVector(self._out_cache.Eval(context)[32:])
 
     # --- the firmware's loop -----------------------------------------------------------------
     def _update(self, context: Context, state: State) -> None:
@@ -194,7 +181,7 @@ class EmulatedDrives(LeafSystem):
         row = s.tick % NOISE_TABLE  # this step's row of the noise tables (no RNG per step)
         q, v = self._qv(context)
         tau = None
-        legs: list[int] = []  # leg frames of this step, in arrival order: each gets a reply
+        leg_frames: list[tuple[int, bytes]] = []  # (joint, data) in arrival order: handled after the loop
         for name, bus in self._buses.items():
             for arb, data, remote, bad in recv_batch(bus):
                 s.received += 1
@@ -205,12 +192,12 @@ class EmulatedDrives(LeafSystem):
                         raise MalformedFrame("not a standard data frame")
                     i = self._mc.get((name, arb))
                     if i is not None:
-                        self._handle_leg(s, t, i, data)
-                        legs.append(i)
+                        leg_frames.append((i, data))
                     else:
                         self._handle_odrive(s, t, name, arb, data, remote, v)
                 except MalformedFrame:
                     s.malformed += 1
+        legs = self._handle_legs(s, t, leg_frames) if leg_frames else []  # each gets a reply
         if legs:
             self._leg_replies(s, t, np.array(legs), q, v, tau, row)
         if t + 1e-9 >= s.next_encoder:
@@ -265,19 +252,20 @@ class EmulatedDrives(LeafSystem):
         turns = np.floor(p_m / TWO_PI * self._hall) / self._hall  # Hall counts
         vel = (v_m + self.v_cfg.velocity_noise * self._encoder_noise[row, w]) / TWO_PI
         kp, kv = self._enc_slots
+        values = np.zeros((len(w), len(self._enc.table)))
+        values[:, kp], values[:, kv] = turns, vel
+        fk.le_pack_rows(self._enc.table, values, self._enc_bytes)  # all wheels in one call
+        packed, n = self._enc_bytes.tobytes(), self._enc_bytes.shape[1]
         for k, i in enumerate(w):
-            self._sig[kp], self._sig[kv] = turns[k], vel[k]
-            fk.le_pack(self._enc.table, self._sig, self._sig_bytes)
-            self._reply(s, t, int(i), self._bus_of[i], self._enc_arb[k], self._sig_bytes[:self._enc.length].tobytes(),
+            self._reply(s, t, int(i), self._bus_of[i], self._enc_arb[k], packed[n * k:n * k + self._enc.length],
                         row, int(i))
 
     def _timeouts(self, s: DriveStates, t: float) -> None:
         """The firmwares' own timeouts (SafetyConfig documents them): an ODrive axis goes idle
         with WATCHDOG_TIMER_EXPIRED; a Mini Cheetah controller zeroes its commands (limp)."""
-        sc = self.cfg.safety
-        shortest = min(sc.odrive_watchdog_timeout, sc.mini_cheetah_can_timeout or np.inf)
-        if not np.any(t - s.last_rx[s.active] > shortest):  # every drive heard lately: nothing times out
+        if not any_stale(t, s.last_rx, s.active, self._shortest):  # every drive heard lately: nothing times out
             return
+        sc = self.cfg.safety
         for i in np.flatnonzero(s.active & np.isinf(s.timeout_at)):
             if self.drives.is_wheel[i]:
                 if t - s.last_rx[i] > sc.odrive_watchdog_timeout:
@@ -303,26 +291,39 @@ class EmulatedDrives(LeafSystem):
             s.mode_changes.append((t, self.drives.joints[i].joint, active))
         s.active[i] = active
 
-    def _handle_leg(self, s: DriveStates, t: float, i: int, data: bytes) -> None:
-        """A Mini Cheetah controller's receipt of one frame (its reply is _leg_replies')."""
-        if len(data) != mc.COMMAND_LENGTH:
-            raise MalformedFrame(f"command frame has {len(data)} bytes, expected {mc.COMMAND_LENGTH}")
-        if data == mc.ENTER_MOTOR_MODE:
-            self._set_active(s, t, i, True)
-            s.kp[i] = s.kd[i] = s.tau[i] = s.v[i] = 0.0
-            s.last_rx[i], s.timeout_at[i] = t, np.inf
-        elif data == mc.EXIT_MOTOR_MODE:
-            self._set_active(s, t, i, False)
-        elif data != mc.SET_ZERO and s.active[i]:
-            s.last_rx[i], s.timeout_at[i] = t, np.inf
-            c = self._sig[:5].reshape(1, 5)
-            fk.mc_unpack_commands(np.frombuffer(data, np.uint8).reshape(1, 8), self.drives.range_rows[i:i + 1], c)
-            pos, vel, kp, kd, tff = c[0]
-            j = self.drives.joints[i]
-            d, g = j.direction, j.gear_ratio
-            s.q[i] = d * pos / g + j.zero_offset
-            s.v[i], s.tau[i] = d * vel / g, d * tff * g
-            s.kp[i], s.kd[i] = kp * g**2, kd * g**2
+    def _handle_legs(self, s: DriveStates, t: float, frames: list[tuple[int, bytes]]) -> list[int]:
+        """The Mini Cheetah controllers' receipt of one step's frames, in arrival order (a frame
+        touches only its own joint, so after the ODrives' frames is the same); returns the joints
+        that reply (_leg_replies). The command frames are unpacked in one call."""
+        cmds = [k for k, (_, data) in enumerate(frames) if len(data) == mc.COMMAND_LENGTH and data not in _SPECIAL]
+        if cmds:
+            idx = np.array([frames[k][0] for k in cmds])
+            c = np.empty((len(cmds), 5))
+            raw = np.frombuffer(b"".join(frames[k][1] for k in cmds), np.uint8).reshape(-1, 8)
+            fk.mc_unpack_commands(raw, self.drives.range_rows[idx], c)
+            dr = self.drives
+            d, g, g2 = dr.direction[idx], dr.gear[idx], self._g2[idx]
+            # joint side: q, v, tau, kp, kd (the rows of the per-frame arithmetic, in its order)
+            joint = np.stack([d * c[:, 0] / g + dr.zero[idx], d * c[:, 1] / g, d * c[:, 4] * g, c[:, 2] * g2,
+                              c[:, 3] * g2], axis=1).tolist()
+        legs, n = [], 0
+        for i, data in frames:
+            if len(data) != mc.COMMAND_LENGTH:
+                s.malformed += 1
+                continue
+            legs.append(i)
+            if data == mc.ENTER_MOTOR_MODE:
+                self._set_active(s, t, i, True)
+                s.kp[i] = s.kd[i] = s.tau[i] = s.v[i] = 0.0
+                s.last_rx[i], s.timeout_at[i] = t, np.inf
+            elif data == mc.EXIT_MOTOR_MODE:
+                self._set_active(s, t, i, False)
+            elif data != mc.SET_ZERO:
+                if s.active[i]:
+                    s.last_rx[i], s.timeout_at[i] = t, np.inf
+                    s.q[i], s.v[i], s.tau[i], s.kp[i], s.kd[i] = joint[n]
+                n += 1
+        return legs
 
     def _handle_odrive(self, s: DriveStates, t: float, bus: str, arb: int, data: bytes, remote: bool, v) -> None:
         node = arb >> odrive.NODE_SHIFT
