@@ -28,9 +28,6 @@ class SignalLog:
             raise ValueError(f"signal {name!r}: logged twice, or added after build()")
         self._ports[name] = port
 
-    def names(self) -> list[str]:
-        return list(self._ports)
-
     def build(self, builder: DiagramBuilder, period: float) -> None:
         """Adds the Multiplexer ("signal_log_mux") and the one VectorLogSink sampling it every `period` s."""
         sizes = [port.size() for port in self._ports.values()]
