@@ -96,7 +96,6 @@ class EmulatedDrives(LeafSystem):
         self.cfg, self.v_cfg, self.drives = cfg, cfg.virtual, drives
         self._buses, self._imu = buses, imu
         self._qi, self._vi = q_index, v_index
-        self._kpP, self._kdP, self._effort = kp_plant, kd_plant, effort
         self._hall = hall_pulses
         self._R_BI = mounting_rotation(cfg.imu.mounting_rpy)
         self._dt = cfg.virtual.plant_time_step
@@ -136,7 +135,6 @@ class EmulatedDrives(LeafSystem):
         self._x = self.DeclareVectorInputPort("plant_state", nx)
         self._imu_ports = [self.DeclareVectorInputPort(n, k) for n, k in
                            (("imu_orientation", 4), ("imu_angular_velocity", 3), ("imu_linear_acceleration", 3))]
-        z = np.zeros(16)
         s0 = DriveStates()
         self._state = self.DeclareAbstractState(AbstractValue.Make(s0))
         deps = {self.abstract_state_ticket(self._state), self.input_port_ticket(self._x.get_index())}

@@ -113,7 +113,8 @@ class LinkBus:
         return out
 
     def send_batch(self, frames: list[tuple[int, bytes]], timeout: float | None = None) -> None:
-        """All `frames` (id, data; standard ids) in one datagram (socketcan: one write each).
+        """All `frames` (id, data; standard ids), in as few datagrams of at most MAX_DATAGRAM
+        bytes as they fit (`datagrams`; socketcan: one write each).
         A full send buffer waits up to `timeout` (None: until it drains; 0: CanOperationError at
         once, as python-can's send with timeout 0 does)."""
         if not frames:

@@ -93,13 +93,8 @@ def robot_main(cfg: HardwareConfig, spec: LinkSpec, ctrl: Connection, imu_out: s
         except OSError as err:
             scheduler = f"normal (SCHED_FIFO {cfg.virtual.fifo_priority} refused: {err.strerror})"
     ctrl.send(("ready", {"time": vrobot.time, "scheduler": scheduler}))
-    if os.environ.get("ROBOT_PROF"):
-        global _PROF
-        import cProfile
-        _PROF = cProfile.Profile()
-        _PROF.enable()
-    # The pipe is polled every step: a poll object registered once costs ~1 us, Connection.poll
-    # (selectors, registered and unregistered each call) ~20 (a percent or two of the robot's CPU).
+    # The pipe is polled every step: a poll object registered once costs 0.3 us a call,
+    # Connection.poll (a selector registered and unregistered each call) 2.6 us.
     pipe = select.poll()
     pipe.register(ctrl.fileno(), select.POLLIN)
     wall0, t0, max_lag, cpu0 = time.perf_counter(), vrobot.time, 0.0, time.process_time()
@@ -121,9 +116,6 @@ def robot_main(cfg: HardwareConfig, spec: LinkSpec, ctrl: Connection, imu_out: s
                 vrobot.advance_to(min(target, vrobot.time + CATCH_UP_STEPS * dt))
             else:
                 time.sleep(min(dt, vrobot.time + dt - target) / max(rate, 1e-9))
-        if os.environ.get("ROBOT_PROF"):
-            _PROF.disable()
-            _PROF.dump_stats(os.environ["ROBOT_PROF"])
         ctrl.send(("stopped", {**vrobot.summary(), "scheduler": scheduler, "robot_time_s": round(vrobot.time, 4),
                                "max_lag_ms": round(1e3 * max_lag, 3), "imu_packets_lost": imu.lost,
                                "cpu_s_per_robot_s": round((time.process_time() - cpu0) / max(vrobot.time - t0, 1e-9),

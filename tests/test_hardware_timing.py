@@ -58,7 +58,7 @@ class NoAllocationTest(unittest.TestCase):
                 gc.disable()
                 tracemalloc.start(10)
             elif k >= 30:  # from 4.0 s, every 25 ticks
-                seen.setdefault("held", []).append(traced())
+                seen.setdefault("held", {})[k] = traced()  # once per tick: several steps share its time
             if k == 50:
                 tracemalloc.stop()
                 seen["cycles"] = gc.collect()
@@ -78,7 +78,7 @@ class NoAllocationTest(unittest.TestCase):
         # Live temporaries (state copies, the MPC worker's newest solutions: tens of kB come and go
         # between polls) but no growth tick over tick: the floor of the held memory over the second
         # 250 ticks against the first. A leak of 16 B a tick would raise it by 4 kB.
-        held = seen["held"]
+        held = [seen["held"][k] for k in sorted(seen["held"])]
         half = len(held) // 2
         self.assertLess(min(held[half:]) - min(held[:half]), 4096, held)
 
