@@ -45,6 +45,7 @@ from hybrid_drake.hardware.session import (
     send_each,
     shut_down,
     sleep_pump,
+    sleep_until,
     start_up,
 )
 from hybrid_drake.hardware.stop import EXIT_FAULT, EXIT_SIGNAL_BASE, StopReason, StopSignals, exception_reason
@@ -301,7 +302,8 @@ def _loop(cfg, station: HardwareStation, start, vrobot, clock, duration, on_tick
     # The monitor runs after every simulator step (~9 a tick, at the controller's stages): only
     # what must be looked at each step, with everything it needs bound once here.
     robot_faults = vrobot is not None and any(f.kind not in CONTROLLER_FAULTS for f in cfg.faults)
-    paced = lockstep and cfg.realtime_rate > 0.0
+    paced = cfg.realtime_rate > 0.0
+    pace_until = clock.pace_until if lockstep else sleep_until
     rate, status_of, advance = cfg.realtime_rate, hw.status, getattr(vrobot, "advance_to", None)
     run_excluded = clock.run_excluded if lockstep else None
     succeeded, off = EventStatus.Succeeded(), Mode.OFF
@@ -315,8 +317,8 @@ def _loop(cfg, station: HardwareStation, start, vrobot, clock, duration, on_tick
         if lockstep:
             run_excluded(advance, t + offset)
         st = status_of(hw_context)  # mode OFF is only ever set by a tick, never by on_tick
-        if paced and st.wall_start is not None:  # the loop's own schedule
-            clock.pace_until(st.wall_start + (t - st.t_start) / rate)
+        if paced and st.wall_start is not None:  # the loop's schedule (RobotHardware drops missed slots)
+            pace_until(st.wall_start + (t - st.t_start) / rate)
         if on_tick is not None:
             on_tick(t, handle)
         if stop.requested is not None or st.mode is off:
@@ -324,9 +326,11 @@ def _loop(cfg, station: HardwareStation, start, vrobot, clock, duration, on_tick
         return succeeded
 
     simulator.set_monitor(monitor)
-    # On the robot (and against the robot in its own process) Drake paces the loop; in lock-step
-    # the monitor does, on the loop clock that leaves out the simulated robot's computation (LoopClock).
-    simulator.set_target_realtime_rate(0.0 if lockstep else cfg.realtime_rate)
+    # The monitor paces the loop, not Drake: after a late tick Drake would run the missed periods
+    # back to back to catch up, where a timer-driven loop drops them (RobotHardware moves the
+    # schedule on). In lock-step it paces on the loop clock that leaves out the simulated robot's
+    # computation (LoopClock); otherwise on perf_counter, RobotHardware's clock.
+    simulator.set_target_realtime_rate(0.0)
     error: StopReason | None = None
     # Everything built so far is long-lived: keep the cyclic GC from walking it every few
     # ticks (those walks were the loop's worst stalls, up to 5 ms); collections only in GcSlot's.
@@ -336,7 +340,6 @@ def _loop(cfg, station: HardwareStation, start, vrobot, clock, duration, on_tick
         gc.disable()
     try:
         simulator.Initialize()
-        simulator.ResetStatistics()  # Drake's real-time pacing starts here
         end = math.inf if duration is None else duration
         while context.get_time() < end and stop.requested is None and hw.status(hw_context).mode is not Mode.OFF:
             simulator.AdvanceTo(min(end, context.get_time() + 1.0))

@@ -15,7 +15,8 @@ def format_summary(s: dict) -> str:
         t = s["timing"]
         lines.append(f"loop period (nominal {t['nominal_ms']:.3f} ms): p50 {t['p50_ms']:.3f} ms, "
                      f"p99 {t['p99_ms']:.3f} ms, max {t['max_ms']:.3f} ms, jitter (std) {t['jitter_std_ms']:.3f} ms, "
-                     f"{t['deadline_misses']} deadline misses ({t['misses_per_min']:.0f} per minute)")
+                     f"{t['deadline_misses']} deadline misses ({t['misses_per_min']:.0f} per minute; slots dropped), "
+                     f"{t['overruns']} overruns")
         if "tick_cpu_p50_ms" in t:
             lines.append(f"tick (sensors to joint command): CPU p50 {t['tick_cpu_p50_ms']:.3f} ms, "
                          f"p99 {t['tick_cpu_p99_ms']:.3f} ms, max {t['tick_cpu_max_ms']:.3f} ms; span p50 "

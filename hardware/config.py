@@ -134,7 +134,7 @@ class SafetyConfig:
     motor_timeout: float = 0.02  # s without a reply from any drive -> every joint to damping
     imu_timeout: float = 0.02  # s without an IMU sample -> damping
     startup_timeout: float = 0.5  # s for every drive to answer "enter motor mode"
-    max_missed_deadlines: int = 5  # consecutive late loop ticks -> damping
+    max_missed_deadlines: int = 5  # slots missed and ticks overrun in a row -> damping
     deadline_slack: float = 1.0  # periods: a tick is late when it starts after its slot is over
     damping_kd: float = 1.0  # N m s/rad, joint side, legs in damping
     wheel_damping_kd: float = 0.2  # N m s/rad, wheels in damping (ODrive velocity gain)
@@ -159,7 +159,7 @@ class SafetyConfig:
                + _within("imu_timeout", self.imu_timeout, 0.0, 1.0, "s", lo_open=True)
                + _within("startup_timeout", self.startup_timeout, 0.0, 10.0, "s", lo_open=True)
                # Up to 10^6: timing-budget runs (app/hardware_bench.py) count misses without stopping.
-               + _within("max_missed_deadlines", self.max_missed_deadlines, 1, 1_000_000, "ticks")
+               + _within("max_missed_deadlines", self.max_missed_deadlines, 1, 1_000_000, "periods")
                + _within("deadline_slack", self.deadline_slack, 0.0, 100.0, "periods", lo_open=True)
                + _within("damping_kd", self.damping_kd, 0.0, 20.0, "N m s/rad", lo_open=True)
                + _within("wheel_damping_kd", self.wheel_damping_kd, 0.0, 20.0, "N m s/rad", lo_open=True)

@@ -10,7 +10,8 @@ from hybrid_drake.hardware.robot_hardware import HIST_BIN, HIST_BINS, RobotHardw
 
 def loop_timing(hw: RobotHardware, context: Context) -> dict[str, float]:
     """Loop period statistics from the Context: p50/p99/mean/max (ms) and jitter (std, ms);
-    deadline misses (and per minute of loop time); with a chain-end event, the period's
+    deadline misses, the slots the loop dropped (and per minute of loop time); overruns, ticks whose
+    computation outlasted their period (counted at the chain end); with a chain-end event, the period's
     computation: tick_span_* (loop clock, from the tick to the last stage) and tick_cpu_*."""
     c = hw.counters(context)
     hist = hw.period_histogram(context)
@@ -39,6 +40,7 @@ def loop_timing(hw: RobotHardware, context: Context) -> dict[str, float]:
         "max_ms": 1e3 * c["period_max"],
         "jitter_std_ms": 1e3 * std,
         "deadline_misses": int(c["deadline_misses"]),
+        "overruns": int(c["overruns"]),
     }
 
 

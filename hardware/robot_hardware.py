@@ -31,6 +31,7 @@ from hybrid_drake.hardware.safety import (
     limit_command,
     measured_limit_faults,
     nonfinite_fields,
+    skipped_periods,
     watchdog,
 )
 from hybrid_drake.model.robot_interface import ROBOT_INPUTS, ROBOT_OUTPUTS
@@ -40,7 +41,7 @@ IMU_Q, IMU_W, IMU_A, LEG_Q, LEG_V, WHEEL_Q, WHEEL_V = (list(ROBOT_OUTPUTS).index
     "imu_orientation", "imu_angular_velocity", "imu_linear_acceleration", "leg_joint_position",
     "leg_joint_velocity", "wheel_position", "wheel_velocity"))
 COUNTERS = ("ticks", "frames_sent", "frames_received", "malformed", "limit_clamps", "protocol_clamps",
-            "send_errors", "deadline_misses", "consecutive_late", "imu_samples",
+            "send_errors", "deadline_misses", "consecutive_late", "started_late", "overruns", "imu_samples",
             "period_n", "period_sum", "period_sumsq", "period_max", "tick_n", "tick_span_max", "tick_cpu_max")
 C = {name: i for i, name in enumerate(COUNTERS)}
 AXIS_ERROR_NAMES = {0x800: "watchdog timer expired", 0x4000: "estop requested"}  # ODrive 0.5 AxisError bits
@@ -55,7 +56,9 @@ class Status:
     mode: Mode = Mode.OFF
     faults: list[Fault] = dataclasses.field(default_factory=list)
     shutdown_at: float = float("inf")
-    wall_start: float | None = None  # perf_counter at the first tick
+    # The loop's schedule: tick t's slot is wall_start + (t - t_start) / rate on the loop clock.
+    # Set at the first tick; moved on by the whole periods a late tick drops (safety.skipped_periods).
+    wall_start: float | None = None
     t_start: float = 0.0
     last_wall: float | None = None
     wheel_gains_damped: bool = False
@@ -199,6 +202,13 @@ class RobotHardware(LeafSystem):
         cnt[C["tick_cpu_max"]] = max(cnt[C["tick_cpu_max"]], cpu)
         hist[min(int(span / HIST_BIN), HIST_BINS - 1)] += 1
         hist[HIST_BINS + min(int(cpu / HIST_BIN), HIST_BINS - 1)] += 1
+        rate = self.cfg.realtime_rate
+        if rate > 0.0:
+            if span > self._period / rate:  # an overrun: this tick's command goes out late
+                cnt[C["overruns"]] += 1
+                cnt[C["consecutive_late"]] += 1
+            elif not cnt[C["started_late"]]:  # on time and done within its period
+                cnt[C["consecutive_late"]] = 0
 
     def period_histogram(self, context: Context) -> np.ndarray:
         return context.get_discrete_state(self._hist).get_value().copy()
@@ -298,14 +308,19 @@ class RobotHardware(LeafSystem):
             st.wall_start, st.t_start = wall, t
         rate = self.cfg.realtime_rate
         if rate > 0.0:
+            slot = self._period / rate  # a period on the loop clock
             lateness = wall - (st.wall_start + (t - st.t_start) / rate)
-            late, n = deadline_step(lateness, self._period, self.cfg.safety.deadline_slack,
-                                    int(cnt[C["consecutive_late"]]))
+            missed, n = deadline_step(lateness, slot, self.cfg.safety.deadline_slack,
+                                      int(cnt[C["consecutive_late"]]))
+            cnt[C["deadline_misses"]] += missed
+            cnt[C["started_late"]] = missed > 0
+            if self.chain_end_s is None and missed == 0:
+                n = 0  # no end-of-tick event to say whether the tick overran: an on-time start ends the streak
             cnt[C["consecutive_late"]] = n
-            cnt[C["deadline_misses"]] += late
-            if n > 0 and lateness > 10 * self._period:
-                # Far behind (a stall): re-anchor so one stall is not counted forever.
-                st.wall_start, st.t_start = wall, t
+            # Drop the missed slots: the next tick waits for the next slot (the monitor paces on
+            # this schedule) instead of the loop running late ticks back to back to catch up.
+            if missed:
+                st.wall_start += skipped_periods(lateness, slot) * slot
 
     def _receive(self, st: Status, t: float, sensors: list[np.ndarray], heard: np.ndarray, cnt: np.ndarray) -> None:
         batches = [(name, recv_batch(bus)) for name, bus in self._buses.items()]

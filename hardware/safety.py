@@ -139,10 +139,23 @@ def watchdog(now: float, last_heard: np.ndarray, names: list[str], timeout: floa
     return [n for n, t in zip(names, last_heard, strict=True) if now - t > timeout]
 
 
-def deadline_step(lateness: float, period: float, slack: float, consecutive: int) -> tuple[bool, int]:
-    """(late?, new consecutive-late count) for one tick starting `lateness` s after its slot."""
-    late = lateness > slack * period
-    return late, consecutive + 1 if late else 0
+def deadline_step(lateness: float, period: float, slack: float, consecutive: int) -> tuple[int, int]:
+    """(missed slots, new consecutive-late count) for a tick starting `lateness` s after its slot
+    (`period`: a slot's length on the same clock). A tick more than `slack` periods late has missed
+    floor(lateness / period) slots, at least one; the loop drops them (`skipped_periods`) rather
+    than running them back to back, as a timer-driven loop does (a timerfd read returns the
+    expirations missed, the next tick waits for the next one). An on-time start leaves the count:
+    whether the streak ends is the tick's own end's to say (an overrun keeps it going)."""
+    if not lateness > slack * period:
+        return 0, consecutive
+    missed = max(1, int(lateness // period))
+    return missed, consecutive + missed
+
+
+def skipped_periods(lateness: float, period: float) -> int:
+    """Whole periods a tick `lateness` s late drops from the loop's schedule (0 when it is less
+    than a period late: it starts at once and the schedule stands)."""
+    return max(0, int(lateness // period))
 
 
 def measured_limit_faults(lim: JointLimits, q: np.ndarray, v: np.ndarray, pos_margin: float,

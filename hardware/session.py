@@ -187,6 +187,13 @@ def sleep_pump(dt: float) -> None:
     time.sleep(dt)
 
 
+def sleep_until(wall: float) -> None:
+    """Sleeps until perf_counter reads `wall` (the loop's pacing on the robot's own clock)."""
+    remaining = wall - time.perf_counter()
+    if remaining > 0.0:
+        time.sleep(remaining)
+
+
 class LoopClock:
     """The loop's wall clock: perf_counter minus the time spent computing the simulated robot.
 

@@ -357,10 +357,14 @@ class SafetyTest(unittest.TestCase):
         names = ["a", "b", "imu"]
         heard = np.array([0.99, 0.97, -np.inf])
         self.assertEqual(safety.watchdog(1.0, heard, names, 0.02), ["b", "imu"])
-        late, n = safety.deadline_step(0.0015, 0.002, 0.5, 3)
-        self.assertEqual((late, n), (True, 4))
-        late, n = safety.deadline_step(0.0005, 0.002, 0.5, 4)
-        self.assertEqual((late, n), (False, 0))
+        # (missed slots, streak): late beyond the slack, at least one slot; floor(lateness/period) of them.
+        self.assertEqual(safety.deadline_step(0.0015, 0.002, 0.5, 3), (1, 4))
+        self.assertEqual(safety.deadline_step(0.0071, 0.002, 1.0, 1), (3, 4))
+        # On time: no slot missed, the streak left to the tick's end (an overrun keeps it going).
+        self.assertEqual(safety.deadline_step(0.0005, 0.002, 0.5, 4), (0, 4))
+        self.assertEqual(safety.deadline_step(float("nan"), 0.002, 1.0, 2), (0, 2))
+        # The schedule drops whole periods only: less than one late, it stands.
+        self.assertEqual([safety.skipped_periods(x, 0.002) for x in (0.0015, 0.0021, 0.0071)], [0, 1, 3])
 
     def test_damping_and_measured_faults(self):
         q, v, tau, kp, kd = safety.damping_command(self.lim, np.full(16, 0.5))

@@ -101,33 +101,72 @@ class StallTest(unittest.TestCase):
     # lateness never builds up; the loop clock leaves out the lock-step robot's computation
     # (session.LoopClock), as on the robot, where it runs elsewhere.
     RATE = 0.2
-    SLACK = 20.0  # periods: a tick is late when it starts more than 40 ms (4 of its periods) late
-    MISSES = 5  # in a row: 5 ticks each 40 ms late, at least 200 ms of stall
-    STALL = 0.100  # s slept in each of the stalled ticks: 2.5 times the slack
+    SLOT = 0.002 / RATE  # s of the loop clock a period has
+    SLACK = 2.0  # periods: a tick is late when it starts more than 20 ms late
+    MISSES = 5  # slots missed in a row: 50 ms without a tick
+    HICCUP = 0.035  # s slept once, at 0.4 s and at 0.7 s: 3 slots missed, the loop goes on
+    STALL = 0.100  # s slept in each of the stalled ticks: 10 slots
     STALLED = 12  # ticks from t = 1 s
 
-    def test_an_injected_stall_trips_the_deadline_watchdog_and_the_loop_damps_and_shuts_down(self):
-        """From t = 1 s, 12 ticks each take 100 ms more; the watchdog must trip on the 5th (a
-        loaded machine's hiccup of 40 ms five ticks in a row, with 8 ms to catch up in each, is
-        not a stall's signature: a trip before 1 s fails this test), then the loop damps for
-        `shutdown_damping` and takes every drive out of motor mode."""
+    def test_hiccups_do_not_trip_the_watchdog_a_stall_does_and_the_loop_damps_and_shuts_down(self):
+        """Two single hiccups of 35 ms (3 slots each, below the 5 in a row) leave the loop running:
+        it drops the slots it missed and the next tick waits for its own (no late ticks back to
+        back). From t = 1 s, ticks take 100 ms more (10 slots): the watchdog trips at the tick after
+        the first (a trip before 1 s fails this test), then the loop damps for `shutdown_damping`
+        and takes every drive out of motor mode."""
         cfg = patient(max_missed_deadlines=self.MISSES, deadline_slack=self.SLACK)
-        stalled = []
+        stalled, hiccups, periods = [], [], []
+
+        def after_its_last_stage(t: float) -> bool:
+            return abs((t % 0.002) - 0.00075) < 1e-7
 
         def on_tick(t, run):
-            if t >= 1.0 and len(stalled) < self.STALLED and abs((t % 0.002) - 0.00075) < 1e-7:
-                stalled.append(t)  # once a period, after its last stage
+            if not after_its_last_stage(t):
+                return
+            periods.append((t, time.perf_counter()))
+            if (t >= 0.4 and not hiccups) or (t >= 0.7 and len(hiccups) == 1):
+                hiccups.append(t)
+                time.sleep(self.HICCUP)
+            elif t >= 1.0 and len(stalled) < self.STALLED:
+                stalled.append(t)
                 time.sleep(self.STALL)
 
         s = run_session(cfg, "virtual-lockstep", 1.7, realtime_rate=self.RATE, on_tick=on_tick)
         first = s["faults"][0]
-        self.assertIn(f"loop missed {self.MISSES} deadlines in a row", first["cause"])
-        self.assertGreaterEqual(first["t"], stalled[0], s["faults"])  # not before the stall
-        self.assertLessEqual(first["t"], stalled[0] + (self.MISSES + 1) * 0.002 + 1e-9, s["faults"])
-        self.assertGreaterEqual(s["timing"]["deadline_misses"], self.MISSES)
+        self.assertRegex(first["cause"], r"loop missed (\d+) deadlines in a row")
+        self.assertGreaterEqual(int(first["cause"].split("missed ")[1].split()[0]), self.MISSES)
+        self.assertGreaterEqual(first["t"], stalled[0], s["faults"])  # not before the stall: hiccups pass
+        self.assertLessEqual(first["t"], stalled[0] + 2 * 0.002 + 1e-9, s["faults"])
+        # 3 slots a hiccup, 10 at the stall (the slots of the ticks the simulated time skipped).
+        self.assertGreaterEqual(s["timing"]["deadline_misses"], 2 * 3 + 10)
+        # Dropped slots, not a burst: two ticks after a hiccup the loop is back on its schedule, a
+        # slot apart (catching up would run them back to back, ~1 ms apart).
+        h = [t for t, _ in periods].index(hiccups[0])
+        gap = periods[h + 3][1] - periods[h + 2][1]
+        self.assertGreater(gap, 0.5 * self.SLOT, gap)
         self.assertEqual((s["loop"]["final_mode"], s["stop"]["kind"], s["stop"]["exit_code"]), ("OFF", "fault", 1))
         self.assertGreaterEqual(s["loop"]["duration_s"], first["t"] + cfg.safety.shutdown_damping - 0.002)
         self.assertEqual(s["virtual"]["active_drives"], [])
+
+
+    def test_a_loop_that_cannot_keep_up_trips_on_its_overruns(self):
+        """From t = 1 s every tick takes 12 ms of its 10 ms slot: none starts a slot late for long
+        (the schedule drops a slot now and then), but each overruns its period, and 5 in a row trip."""
+        cfg = patient(max_missed_deadlines=self.MISSES, deadline_slack=self.SLACK)
+        slow = []
+
+        def on_tick(t, run):
+            if t >= 1.0 and abs((t % 0.002) - 0.0005) < 1e-7:  # mid-tick: stand/hold's stage pending
+                slow.append(t)
+                time.sleep(1.2 * self.SLOT)
+
+        s = run_session(cfg, "virtual-lockstep", 1.3, realtime_rate=self.RATE, on_tick=on_tick)
+        first = s["faults"][0]
+        self.assertIn(f"loop missed {self.MISSES} deadlines in a row", first["cause"])
+        tick0 = slow[0] - 0.0005  # the first slow tick's start: the 5th overrun ends tick0 + 4 periods
+        self.assertGreaterEqual(first["t"], tick0 + self.MISSES * 0.002 - 1e-9, s["faults"])
+        self.assertLessEqual(first["t"], tick0 + (self.MISSES + 1) * 0.002 + 1e-9, s["faults"])
+        self.assertGreaterEqual(s["timing"]["overruns"], self.MISSES)
 
 
 if __name__ == "__main__":

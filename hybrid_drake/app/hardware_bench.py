@@ -79,7 +79,7 @@ def run_timing_budget(seconds: float, bus: str = "virtual", commands: str | None
             hog.wait()
     t, loop = summary.get("timing", {}), summary.get("loop", {})
     keys = ("tick_cpu_p50_ms", "tick_cpu_p99_ms", "tick_cpu_max_ms", "tick_span_p50_ms", "tick_span_p99_ms",
-            "tick_span_max_ms", "p50_ms", "p99_ms", "max_ms", "deadline_misses", "misses_per_min")
+            "tick_span_max_ms", "p50_ms", "p99_ms", "max_ms", "deadline_misses", "misses_per_min", "overruns")
     mpc = loop.get("mpc", {})
     return {"bus": bus, "controller": "locomotion" if cfg.controller.locomotion else "hold",
             "mpc": mpc.get("execution", cfg.controller.mpc_execution if cfg.controller.locomotion else None),
