@@ -73,6 +73,10 @@ def _cmd_diagram(args: argparse.Namespace) -> int:
 
 
 def _cmd_hardware(args: argparse.Namespace) -> int:
+    if args.latency_check is not None:
+        from hybrid_drake.hardware.latency import run_latency_check
+
+        return run_latency_check(args.config, args.latency_check)
     try:
         from hybrid_drake.diagrams.hardware import run_hardware
     except ImportError as err:
@@ -134,6 +138,9 @@ def build_parser() -> argparse.ArgumentParser:
     hw.add_argument("--commands", metavar="FILE", default=None,
                     help="a run's timeline: `commands:` (scenario format) and optionally `controller:` "
                          "(e.g. locomotion: true), replacing the config's; e.g. hardware/trot_then_drive.yaml")
+    hw.add_argument("--latency-check", type=float, metavar="S", default=None,
+                    help="no robot: run an empty loop for S seconds at the config's rate and real-time "
+                         "scheduling and print the machine's floor (wake-up lateness, deadline misses)")
     hw.set_defaults(func=_cmd_hardware)
 
     diagram = sub.add_parser("diagram", help="write the assembled diagram as a Graphviz SVG")
