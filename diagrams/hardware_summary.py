@@ -35,7 +35,8 @@ def format_summary(s: dict) -> str:
                      f"drives still active: {', '.join(v['active_drives']) or 'none'}")
     if "realtime" in s:
         r = s["realtime"]
-        lines.append(f"realtime: {r['scheduler']}, CPUs {r['cpus']}, gc frozen: {r['gc_frozen']}")
+        lines.append(f"realtime: {r['scheduler']}, CPUs {r['cpus']}, CPU wake-up latency "
+                     f"{r.get('cpu_wakeup_latency', 'as the OS has it')}, gc frozen: {r['gc_frozen']}")
         lines += [f"  warning: {w}" for w in r["warnings"]]
     lines.append(f"faults: {len(s['faults'])}")
     lines += [f"  t={x['t']:.3f} s  {x['block']}: {x['cause']}" for x in s["faults"]]

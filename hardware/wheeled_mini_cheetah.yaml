@@ -58,7 +58,11 @@ safety:
   mini_cheetah_can_timeout: 0.1
 # The loop's scheduling on the robot (not on the virtual bus): SCHED_FIFO when permitted
 # (CAP_SYS_NICE or `ulimit -r`), else a warning in the run summary; cpus: e.g. an isolcpus core.
-realtime: {fifo_priority: 80, cpus: []}
+# cpu_wakeup_latency_us: 0 holds idle CPUs in polling idle while the loop runs (cyclictest's
+# default). Measured on the 2-core development VM, idle, an empty loop at SCHED_FIFO 80 for 30 s
+# (`--latency-check 30`): 18 deadline misses and a wake-up 8.4 ms late without it, 0 and 1.6 ms
+# with it. It costs idle power, not CPU time: a CPU polls only when nothing else wants to run.
+realtime: {fifo_priority: 80, cpus: [], cpu_wakeup_latency_us: 0}
 virtual:
   latency: 0.0003            # s, command -> reply (a 1 Mbit/s frame is ~0.13 ms on the wire)
   drop_rate: 0.0

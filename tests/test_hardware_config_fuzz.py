@@ -74,10 +74,12 @@ class ConfigFuzzTest(unittest.TestCase):
                     self.fail(f"accepted {key_name(path)}: {value!r}")
         self.assertGreater(tried, 400)
         # The edge values that are legal settings: a direction of -1, no noise, no latency,
-        # gains starting at 0, seed 0, host id 0, unpaced (tests), normal scheduling. Nothing else.
+        # gains starting at 0, seed 0, host id 0, unpaced (tests), normal scheduling, the CPUs' idle
+        # states left be (-1) or held to waking at once (0). Nothing else.
         legal = {f"joints[{i}].direction=-1" for i in range(16)} | {
             "realtime_rate=0", "host_id=0", "motor_ranges.kp[0]=0", "motor_ranges.kd[0]=0",
-            "realtime.fifo_priority=0", "virtual.fifo_priority=0"} | {
+            "realtime.fifo_priority=0", "virtual.fifo_priority=0",
+            "realtime.cpu_wakeup_latency_us=0", "realtime.cpu_wakeup_latency_us=-1"} | {
             f"virtual.{k}=0" for k in ("latency", "drop_rate", "position_noise", "velocity_noise", "torque_noise",
                                        "seed")}
         self.assertLessEqual(set(accepted_edges), legal)
