@@ -3,6 +3,7 @@ block and as MpcSolver itself, forces shifted along the solution to now, late so
 
 from __future__ import annotations
 
+import os
 import time
 import unittest
 
@@ -16,7 +17,7 @@ from hybrid_drake.config.locomotion_config import MpcConfig
 from hybrid_drake.control.mpc import MpcSolver
 from hybrid_drake.control.mpc_async import MpcAsync, force_at, job_from_inputs
 from hybrid_drake.control.mpc_system import Mpc
-from hybrid_drake.control.mpc_worker import MpcResult, MpcWorker
+from hybrid_drake.control.mpc_worker import MpcResult, MpcWorker, SharedSlots
 from hybrid_drake.planning.plan_ports import BodyPlan, FeetPlan
 
 N = tm.N
@@ -97,6 +98,30 @@ class MpcAsyncTest(unittest.TestCase):
         self.assertEqual((res.job, res.t_for, res.code), (7, 0.25, 0))
         np.testing.assert_allclose(res.forces, want.forces, rtol=0, atol=1e-9)
         self.assertGreater(res.solve_ms, 0.0)
+
+    def test_shared_slots_carry_a_job_and_a_result_between_two_mappings(self):
+        v = inputs()
+        job = job_from_inputs(N, v["body_plan"], v["feet_plan"], v["estimated_state"], 3, 0.5)
+        loop = SharedSlots(N)
+        worker = SharedSlots(N, os.dup(loop.fd))  # the worker maps the same memfd
+        try:
+            loop.write_job(job)
+            got = worker.read_job()
+            self.assertEqual((got.job, got.t_for, got.dt), (3, 0.5, job.dt))
+            for name in ("x0", "x_ref", "p_ref", "s_ref"):
+                np.testing.assert_array_equal(getattr(got, name), getattr(job, name))
+            seen = loop.seq()
+            forces = np.arange(N * 12.0).reshape(N, 4, 3)
+            worker.write_result(MpcResult(3, 0.5, job.dt, forces, 2, 1.5))
+            self.assertEqual(loop.seq(), seen + 1.0)  # a new result, by its sequence number
+            r = loop.read_result()
+            self.assertEqual((r.job, r.t_for, r.code, r.solve_ms), (3, 0.5, 2, 1.5))
+            np.testing.assert_array_equal(r.forces, forces)
+            worker.forces[:] = 0.0  # the next result overwrites the slot
+            self.assertEqual(r.forces[1, 0, 0], 12.0)  # a copy, not a view of it
+        finally:
+            worker.close()
+            loop.close()
 
     def test_forces_follow_the_solution_to_now_and_late_solves_are_counted(self):
         # A solve that takes 10 polls (18 ms at 500 Hz: the first is in the submitting tick) against

@@ -2,8 +2,11 @@
 
 A worker takes one problem at a time (`submit`) and hands back finished solutions (`poll`);
 neither call waits for a solve. Three executions of the same `MpcSolver.solve`:
-  "process": a worker process (a fresh interpreter, `python -m` this module) over a socket
-    pair: the problem out (~4 kB of arrays), the forces back. The loop's core never runs a solve.
+  "process": a worker process (a fresh interpreter, `python -m` this module). The problem and
+    the forces go through shared memory (`SharedSlots`, a memfd both map), a byte on a socket pair
+    wakes the worker, and the loop sees a finished solve by its sequence number, with no system
+    call: pickling ~4 kB through the socket cost the loop 110-125 us a hand-over on this machine
+    (measured in the 500 Hz tick), the shared slots ~10-20. The loop's core never runs a solve.
   "thread": a thread in the loop's process. The solve is mostly numpy on small matrices and
     Drake's OSQP call, which hold the GIL, so the loop stalls while it runs (measured in
     app/hardware_bench.py `mpc_thread_interference`); kept for the comparison.
@@ -14,6 +17,7 @@ A worker is a resource (like a CAN bus): what it computes is handed to the Conte
 
 from __future__ import annotations
 
+import mmap
 import os
 import queue
 import socket
@@ -61,6 +65,64 @@ def solve_job(solver: MpcSolver, job: MpcJob) -> MpcResult:
     return MpcResult(job.job, job.t_for, job.dt, sol.forces, code, 1e3 * (t1 - t0))
 
 
+class SharedSlots:
+    """The job and the result of the one solve in flight, float64 arrays in one shared memfd.
+
+    job: [job, t_for, dt, x0 (13), x_ref (N, 12), p_ref (N, 4, 3), s_ref (N, 4)]; result: [seq, job,
+    t_for, dt, code, solve_ms, forces (N, 4, 3)]. One writer at a time by protocol: the loop writes a
+    job only when no solve is in flight, the worker a result only for the job it was woken for, the
+    sequence number last (x86 keeps stores in order; a weakly ordered CPU would need a fence)."""
+
+    JOB_HEAD, RESULT_HEAD = 3, 6
+
+    def __init__(self, n: int, fd: int | None = None):
+        self.n = n
+        self.job_size = self.JOB_HEAD + 13 + n * (12 + 12 + 4)
+        size = 8 * (self.job_size + self.RESULT_HEAD + 12 * n)
+        if fd is None:
+            fd = os.memfd_create("hybrid-drake-mpc")
+            os.ftruncate(fd, size)
+        self.fd = fd
+        self._map = mmap.mmap(fd, size)
+        buf = np.frombuffer(self._map, dtype=np.float64)
+        self.job, self.result = buf[:self.job_size], buf[self.job_size:]
+        a = self.JOB_HEAD
+        self.x0 = self.job[a:a + 13]
+        self.x_ref = self.job[a + 13:a + 13 + 12 * n].reshape(n, 12)
+        a += 13 + 12 * n
+        self.p_ref = self.job[a:a + 12 * n].reshape(n, 4, 3)
+        self.s_ref = self.job[a + 12 * n:a + 16 * n].reshape(n, 4)
+        self.forces = self.result[self.RESULT_HEAD:].reshape(n, 4, 3)
+
+    def write_job(self, job: MpcJob) -> None:
+        self.job[0], self.job[1], self.job[2] = job.job, job.t_for, job.dt
+        self.x0[:], self.x_ref[:], self.p_ref[:], self.s_ref[:] = job.x0, job.x_ref, job.p_ref, job.s_ref
+
+    def read_job(self) -> MpcJob:
+        return MpcJob(int(self.job[0]), float(self.job[1]), self.x0.copy(), self.x_ref.copy(), self.p_ref.copy(),
+                      self.s_ref.copy(), float(self.job[2]))
+
+    def write_result(self, r: MpcResult) -> None:
+        res = self.result
+        res[1], res[2], res[3], res[4], res[5] = r.job, r.t_for, r.dt, r.code, r.solve_ms
+        self.forces[:] = r.forces
+        res[0] += 1.0  # last: the loop reads a result whose sequence number it has not seen
+
+    def seq(self) -> float:
+        return float(self.result[0])
+
+    def read_result(self) -> MpcResult:
+        res = self.result
+        return MpcResult(int(res[1]), float(res[2]), float(res[3]), self.forces.copy(), int(res[4]), float(res[5]))
+
+    def close(self) -> None:
+        try:
+            self._map.close()
+        except BufferError:  # a view still exported (a caller holds one): the map goes with the process
+            pass
+        os.close(self.fd)
+
+
 class MpcWorker:
     """See the module docstring. `busy`: a submitted problem has not come back yet."""
 
@@ -72,8 +134,11 @@ class MpcWorker:
         self._done: list[MpcResult] = []
         if mode == "process":
             host, child = socket.socketpair()
+            self._slots = SharedSlots(config.horizon_steps)
+            self._seen = self._slots.seq()
             self._proc = subprocess.Popen([sys.executable, "-m", "hybrid_drake.control.mpc_worker",
-                                           str(child.fileno())], pass_fds=(child.fileno(),),
+                                           str(child.fileno()), str(self._slots.fd)],
+                                          pass_fds=(child.fileno(), self._slots.fd),
                                           stdin=subprocess.DEVNULL, start_new_session=True)
             child.close()
             self._conn = Connection(host.detach())
@@ -107,8 +172,9 @@ class MpcWorker:
         elif self.mode == "thread":
             self._jobs.put(job)
         else:
+            self._slots.write_job(job)
             try:
-                self._conn.send(job)
+                self._conn.send_bytes(b"j")  # wake the worker: the job is in the shared slots
             except OSError:
                 pass  # a dead worker: no result will come, the block reports it late
         return True
@@ -116,11 +182,11 @@ class MpcWorker:
     def poll(self) -> MpcResult | None:
         """The newest finished solution since the last call (older ones are dropped), or None."""
         if self.mode == "process":
-            try:
-                while self._conn.poll(0.0):
-                    self._done.append(self._conn.recv())
-            except (EOFError, OSError):
-                pass
+            seq = self._slots.seq()
+            if seq == self._seen:
+                return None
+            self._seen = seq
+            self._done.append(self._slots.read_result())
         if self.mode == "thread":
             with self._lock:
                 done, self._done = self._done, []
@@ -140,9 +206,10 @@ class MpcWorker:
             if self._proc.poll() is None:
                 self._proc.kill()
             self._proc.wait(5.0)
+            self._slots.close()
 
 
-def _worker_main(fd: int) -> None:
+def _worker_main(fd: int, slots_fd: int) -> None:
     try:  # started from a loop that may run SCHED_FIFO: build at normal priority, then take ours
         os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
     except OSError:
@@ -152,6 +219,7 @@ def _worker_main(fd: int) -> None:
     from hybrid_drake.model.robot_model import RobotModel
 
     solver = MpcSolver(RobotModel.load(robot_name), config)
+    slots = SharedSlots(config.horizon_steps, slots_fd)
     if fifo_priority > 0:
         try:
             os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(fifo_priority))
@@ -160,13 +228,14 @@ def _worker_main(fd: int) -> None:
     conn.send("ready")
     try:
         while True:
-            conn.send(solve_job(solver, conn.recv()))
+            conn.recv_bytes()  # woken: a job is in the slots
+            slots.write_result(solve_job(solver, slots.read_job()))
     except (EOFError, OSError):
         pass  # the loop is gone
 
 
 if __name__ == "__main__":
-    # Through the package's module, not this __main__ copy: results must pickle as mpc_worker.MpcResult.
+    # Through the package's module, not this __main__ copy (one set of classes).
     from hybrid_drake.control import mpc_worker
 
-    mpc_worker._worker_main(int(sys.argv[1]))
+    mpc_worker._worker_main(int(sys.argv[1]), int(sys.argv[2]))
