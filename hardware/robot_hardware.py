@@ -34,6 +34,7 @@ from hybrid_drake.hardware.safety import (
     skipped_periods,
     watchdog,
 )
+from hybrid_drake.hardware.safety_kernels import NOT_FINITE, anything_wrong, limited_command, warm_up_safety
 from hybrid_drake.model.robot_interface import ROBOT_INPUTS, ROBOT_OUTPUTS
 
 # The sensor outputs' discrete state groups: ROBOT_OUTPUTS in order, from group 0.
@@ -135,6 +136,12 @@ class RobotHardware(LeafSystem):
             self._where[i] = (LEG_Q, LEG_V, k)
         for i, k in self._wheel_slot.items():
             self._where[i] = (WHEEL_Q, WHEEL_V, k)
+        # The safety kernels' constants and scratch (overwritten every tick: no state).
+        self._v_limit = cfg.safety.velocity_margin * limits.v_max
+        self._wheel_mask = self.drives.is_wheel.astype(float)
+        self._no_gains = np.zeros(32)
+        self._command_out = np.zeros((5, 16))
+        warm_up_safety(self._v_limit, *limits.command_bounds)
         self._desired = self.DeclareVectorInputPort("joint_desired_state", ROBOT_INPUTS["joint_desired_state"])
         self._ff = self.DeclareVectorInputPort("joint_feedforward_torque", ROBOT_INPUTS["joint_feedforward_torque"])
         self._gains = self.DeclareVectorInputPort("joint_gains", 32)
@@ -272,7 +279,10 @@ class RobotHardware(LeafSystem):
         q, v = self._measured(sensors)  # joint order; the sensors do not change below
         if self._estop.HasValue(context) and self._estop.Eval(context)[0] > 0.5:
             self._begin_shutdown(st, t, "e-stop", estop=True)
-        if st.mode is Mode.RUN:
+        # One compiled test when nothing is wrong; the numpy functions name what is.
+        if st.mode is Mode.RUN and (cnt[C["consecutive_late"]] >= s.max_missed_deadlines or anything_wrong(
+                t, heard, s.motor_timeout, s.imu_timeout, q, v, self.limits.q_lower, self.limits.q_upper,
+                s.position_margin, self._v_limit)):
             silent = watchdog(t, heard[:-1], self._names[:-1], s.motor_timeout)
             silent += ["imu"] if t - heard[-1] > s.imu_timeout else []
             if silent:
@@ -401,6 +411,16 @@ class RobotHardware(LeafSystem):
         """The controller's command, limited; None (and a latched fault) if any value is not finite."""
         desired = self._desired.Eval(context)
         ff = self._ff.Eval(context)
+        has_gains = self._gains.HasValue(context)
+        lo, hi = self.limits.command_bounds
+        out = self._command_out
+        n = limited_command(desired, ff, self._gains.Eval(context) if has_gains else self._no_gains, has_gains,
+                            q_meas, self._wheel_mask, self.cfg.safety.max_position_error, self.limits.kp,
+                            self.limits.kd, lo, hi, out)
+        if n != NOT_FINITE:
+            cnt[C["limit_clamps"]] += n
+            return tuple(out)
+        # Something is not finite: the numpy form names it (and damps) or raises, as always.
         bad = nonfinite_fields(self._names, desired, ff)
         if self._gains.HasValue(context):
             gains = self._gains.Eval(context)
