@@ -19,8 +19,8 @@ from hybrid_drake.hardware import odrive
 from hybrid_drake.hardware.config import HardwareConfig
 from hybrid_drake.hardware.drives import AxisStatus, Drives, Frame, JointReading
 from hybrid_drake.hardware.errors import MalformedFrame
+from hybrid_drake.hardware.hardware_status import send_frames
 from hybrid_drake.hardware.imu import ImuDriver, ImuSample
-from hybrid_drake.hardware.robot_hardware import send_frames
 from hybrid_drake.hardware.safety import Fault, JointLimits, damping_command
 from hybrid_drake.hardware.stop import StopSignals
 

@@ -99,8 +99,8 @@ def run_link_benchmark(seconds: float = 3.0, link: str = "udp_multicast") -> dic
 
     from hybrid_drake.hardware.can_io import recv_batch
     from hybrid_drake.hardware.drives import Drives
+    from hybrid_drake.hardware.hardware_status import send_frames
     from hybrid_drake.hardware.imu import SimulatedImu
-    from hybrid_drake.hardware.robot_hardware import send_frames
     from hybrid_drake.hardware.session import close_buses, new_virtual_prefix, open_buses
     from hybrid_drake.hardware.virtual_link import new_link_spec, open_side
     from hybrid_drake.hardware.virtual_robot import VirtualRobot
