@@ -102,6 +102,12 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
                      progress=not args.quiet)
 
 
+def _cmd_compare(args: argparse.Namespace) -> int:
+    from hybrid_drake.app.compare import cli_compare
+
+    return cli_compare(args.scenarios, args.set, args.variant, args.out, progress=not args.quiet)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="hybrid-drake", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
@@ -162,6 +168,20 @@ def build_parser() -> argparse.ArgumentParser:
                                                                    "timed out or raised")
     sweep.add_argument("--quiet", action="store_true", help="no progress bar")
     sweep.set_defaults(func=_cmd_sweep)
+
+    compare = sub.add_parser("compare", help="run every scenario as it is and with --variant overrides; say "
+                                             "whether each keeps its result (fell, distance, swings, RMSEs, "
+                                             "expect) and the CPU time of both")
+    compare.add_argument("--variant", action="append", default=[], metavar="KEY=VALUE", required=True,
+                         help="override applied to the variant runs only, e.g. --variant plant.time_step=0.002")
+    compare.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                         help="override applied to both runs, e.g. --set duration=1")
+    compare.add_argument("--scenarios", nargs="+", metavar="NAME", default=None,
+                         help="scenario names or files (default: every scenario in scenarios/)")
+    compare.add_argument("--out", default="out/compare", help="output folder: compare.json, compare.md and "
+                                                              "each run's metrics.json and log.npz")
+    compare.add_argument("--quiet", action="store_true", help="no line per finished scenario")
+    compare.set_defaults(func=_cmd_compare)
 
     bench = sub.add_parser("bench", help="benchmarks: realtime factor, per-block tick times")
     bench.add_argument("--quick", action="store_true", help="shorter runs")
