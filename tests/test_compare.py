@@ -147,6 +147,7 @@ class CompareCommandTest(unittest.TestCase):
             self.assertEqual(proc.returncode, 1, proc.stdout + proc.stderr)
             self.assertIn("OUTSIDE", proc.stdout)
             self.assertIn("pass -> fail !", proc.stdout)
+            self.assertIn("stand (variant): expect.min_distance_m", (Path(out) / "compare.md").read_text())
 
     def test_bad_variant_exits_2_naming_the_key(self):
         with tempfile.TemporaryDirectory() as out:

@@ -224,6 +224,24 @@ def summary(entries: list[dict]) -> dict:
             "cpu_ratio_total": cpu["variant"] / cpu["base"] if cpu["base"] else None}
 
 
+def render_markdown(result: dict, criteria: Criteria = Criteria()) -> str:
+    """compare.md: the settings, the summary, the table, then the expect checks that differ."""
+    s, entries = result["summary"], result["scenarios"]
+    lines = [f"# hybrid-drake compare\n\nbase: `{' '.join(result['common']) or '(as is)'}`; variant: "
+             f"`{' '.join(result['variant'])}`\n\n{s['within']} of {s['scenarios']} scenarios within the criteria; "
+             f"CPU time of the simulation, variant / base: {_num(s['cpu_ratio_total'], '.2f')} over all "
+             f"(per scenario {_num(s['cpu_ratio_min'], '.2f')}-{_num(s['cpu_ratio_max'], '.2f')}). '!' = outside; "
+             "a change is in % of the base, or absolute (in the metric's unit) where the floor applied; "
+             "CPU in ms per simulated second.\n", table_markdown(entries, criteria)]
+    notes = [f"- {e['scenario']} ({k}): " + "; ".join(e[k]["expect_failures"]) for e in entries
+             for k in ("base", "variant") if e[k].get("expect_failures")]
+    notes += [f"- {e['scenario']} ({k}): run failed: {e[k]['reason']}" for e in entries for k in ("base", "variant")
+              if e[k]["status"] != "ok"]
+    if notes:
+        lines.append("\nexpect checks failed, and failed runs:\n\n" + "\n".join(notes) + "\n")
+    return "\n".join(lines)
+
+
 def cli_compare(names: list[str] | None, common: list[str], variant: list[str], out: str | Path,
                 progress: bool = True, criteria: Criteria = Criteria()) -> int:
     """Runs and compares, writes compare.json and compare.md into `out`; 0 all within, 1 some not.
@@ -245,13 +263,9 @@ def cli_compare(names: list[str] | None, common: list[str], variant: list[str], 
                                                                  for f in fields(criteria)},
               "summary": summary(entries), "scenarios": entries}
     write_json(out / "compare.json", json_safe(result))
+    (out / "compare.md").write_text(render_markdown(result, criteria))
     table = table_markdown(entries, criteria)
     s = result["summary"]
-    text = (f"# hybrid-drake compare\n\nbase: `{' '.join(common) or '(as is)'}`; variant: `{' '.join(variant)}`\n\n"
-            f"{s['within']} of {s['scenarios']} scenarios within the criteria; CPU time of the simulation, "
-            f"variant / base: {_num(s['cpu_ratio_total'], '.2f')} over all ('!' = outside; CPU in ms per "
-            f"simulated second)\n\n{table}")
-    (out / "compare.md").write_text(text)
     print(table, end="")
     print(f"{s['within']} of {s['scenarios']} within; outside: {', '.join(s['outside']) or 'none'}; "
           f"written to {out}/compare.json, compare.md")
