@@ -142,12 +142,14 @@ class CompareCommandTest(unittest.TestCase):
             self.assertIn("| stand | within |", proc.stdout)
 
     def test_a_variant_that_changes_the_verdict_exits_1(self):
+        # At 0.3 s the robot is still standing up: the base misses its final-height check, the variant,
+        # whose bound is lowered, meets it.
         with tempfile.TemporaryDirectory() as out:
-            proc = self.compare(out, "--variant", "expect.min_distance_m=50")
+            proc = self.compare(out, "--variant", "expect.min_final_base_height_m=0.1")
             self.assertEqual(proc.returncode, 1, proc.stdout + proc.stderr)
-            self.assertIn("OUTSIDE", proc.stdout)
-            self.assertIn("pass -> fail !", proc.stdout)
-            self.assertIn("stand (variant): expect.min_distance_m", (Path(out) / "compare.md").read_text())
+            self.assertIn("| stand | OUTSIDE |", proc.stdout)
+            self.assertIn("fail -> pass !", proc.stdout)
+            self.assertIn("stand (base): expect.min_final_base_height_m", (Path(out) / "compare.md").read_text())
 
     def test_bad_variant_exits_2_naming_the_key(self):
         with tempfile.TemporaryDirectory() as out:
