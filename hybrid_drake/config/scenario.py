@@ -60,7 +60,9 @@ TIRE_COLLISIONS = get_args(TireCollision)
 
 @dataclass
 class PlantConfig:
-    time_step: float = 0.001  # s; discrete MultibodyPlant step (1-2 kHz, DESIGN.md)
+    # s; discrete MultibodyPlant step (1-2 kHz, DESIGN.md). Every scenario's results are made at 1 ms;
+    # 2 ms keeps 5 of 28 (README.md, docs/plant_step.md: `hybrid-drake compare`).
+    time_step: float = 0.001
     contact_model: Literal["point", "hydroelastic_with_fallback"] = "point"
     # SAP family only: TAMSI ignores the actuator PD gains the joint drivers rely on.
     discrete_contact_approximation: Literal["sap", "lagged", "similar"] = "lagged"
