@@ -4,6 +4,9 @@ and whether the variant keeps each scenario's result (issue 10, part 5).
 The comparison (`compare_metrics`) is a pure function of two metrics.json dicts and the
 `Criteria`; the runs reuse app/run.py's machinery in this process, one at a time, and time
 the simulation alone in process CPU time (building the diagram and writing outputs excluded).
+The first run of a process also pays one-time costs (lazy imports, first solves): with a short
+`--set duration` the first base run's CPU reads high. A run that raises is that scenario's
+result (outside, its traceback in <out>/<scenario>/<base|variant>/error.log), never the end.
 """
 
 from __future__ import annotations
