@@ -9,7 +9,9 @@ import sys
 import tempfile
 import unittest
 from pathlib import Path
+from unittest import mock
 
+from hybrid_drake.app import compare as cmp
 from hybrid_drake.app.compare import Criteria, Tolerance, compare_metrics, table_markdown
 
 
@@ -115,6 +117,21 @@ class CompareMetricsTest(unittest.TestCase):
         self.assertIn("OUTSIDE", line)
         self.assertIn("+6.4% !", line)
         self.assertIn("0.67", line)
+
+
+class FailedRunTest(unittest.TestCase):
+    def test_a_run_that_raises_is_outside_with_its_traceback(self):
+        def broken(*args, **kwargs):
+            raise RuntimeError("plant exploded")
+
+        with tempfile.TemporaryDirectory() as out, mock.patch.object(cmp, "build_simulation", broken):
+            entry = cmp.compare_scenario(cmp.scenario_paths(["stand"])[0], Path(out) / "stand", ["duration=0.1"],
+                                         ["plant.time_step=0.002"])
+            self.assertFalse(entry["within"])
+            self.assertEqual(entry["variant"]["status"], "error")
+            self.assertIn("plant exploded", entry["variant"]["reason"])
+            self.assertIn("RuntimeError", (Path(out) / "stand" / "variant" / "error.log").read_text())
+            self.assertIn("error (base: RuntimeError", table_markdown([entry]))
 
 
 class CompareCommandTest(unittest.TestCase):
