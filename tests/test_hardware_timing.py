@@ -34,32 +34,29 @@ def traced() -> int:
 
 
 class NoAllocationTest(unittest.TestCase):
-    @unittest.skip("open (issue 15): with the compiled kernels merged, the loop's traced memory rises 15-60 kB "
-                   "in a second of trotting at times that vary run to run (163-229 kB in 4-5 s; the MPC "
-                   "worker's results excluded, 1 of 2 runs still rose 17 kB); a 6 s run stayed within "
-                   "223-229 kB, so it looks like turnover, but what turns over is not found yet; on 15 Dec "
-                   "3 of 3 runs unskipped passed, kept skipped until the earlier rises are explained")
     def test_a_trotting_controllers_tick_leaves_no_garbage_and_no_growth(self):
-        """Traced memory still held every 25 ticks from 4.0 s to 5.0 s (trotting from 1.5 s, traced
+        """Traced memory still held every 125 ticks from 5.0 s to 9.0 s (trotting from 1.5 s, traced
         from 2.5 s), and the reference cycles the collector finds in those ticks. Traced memory first
-        rises as objects made before tracing are replaced by new ones (caches, the MPC worker's
-        solutions): measured from 2.5 s it rose 28 kB in 1.5 s, then stayed within 223-229 kB for
-        the next 6 s (3000 ticks), so the window starts 1.5 s after tracing."""
+        rises as objects made before tracing are replaced by new ones (caches, state copies, the
+        MPC's results), and tens of kB come and go from tick to tick: measured in a 14 s run it
+        rose for ~1.5 s, then stayed within 236-249 kB from 4 s to 14 s with no trend (floor over
+        9-14 s 0.4 kB below that over 4-9 s), so the window starts 2.5 s after tracing and is 4 s
+        long (a 1 s window from 4.0 s caught the end of the rise: 3 of 4 runs failed on 15 Dec)."""
         for f in ROBOT_SIDE:  # the filters' patterns compile on first use: not inside the window
             fnmatch.fnmatch("", f.filename_pattern)
         seen = {}
 
         def on_tick(t, run):
-            k = round((t - 2.5) / 0.05)
-            if abs(t - 2.5 - 0.05 * k) > 1e-9 or not 0 <= k <= 50:
+            k = round((t - 2.5) / 0.25)
+            if abs(t - 2.5 - 0.25 * k) > 1e-9 or not 0 <= k <= 26:
                 return
             if k == 0:
                 gc.collect()
                 gc.disable()
-                tracemalloc.start(10)
-            elif k >= 30:  # from 4.0 s, every 25 ticks
+                tracemalloc.start(1)  # one frame: the sizes are the same, the tracing cheaper
+            elif k >= 10:  # from 5.0 s, every 125 ticks
                 seen.setdefault("held", {})[k] = traced()  # once per tick: several steps share its time
-            if k == 50:
+            if k == 26:
                 tracemalloc.stop()
                 seen["cycles"] = gc.collect()
                 gc.enable()
@@ -69,15 +66,15 @@ class NoAllocationTest(unittest.TestCase):
         cfg = dataclasses.replace(LOCO, commands=TROT, controller=dataclasses.replace(LOCO.controller,
                                                                                       mpc_execution="process"))
         try:
-            s = run_session(cfg, "virtual-lockstep", 5.05, realtime_rate=0.0, on_tick=on_tick)
+            s = run_session(cfg, "virtual-lockstep", 9.05, realtime_rate=0.0, on_tick=on_tick)
         finally:
             tracemalloc.stop()
             gc.enable()
         self.assertEqual(s["faults"], [])
         self.assertEqual(seen["cycles"], 0)  # so the loop can run with the collector off (GcSlot)
-        # Live temporaries (state copies, the MPC worker's newest solutions: tens of kB come and go
-        # between polls) but no growth tick over tick: the floor of the held memory over the second
-        # 250 ticks against the first. A leak of 16 B a tick would raise it by 4 kB.
+        # Live temporaries (state copies, the MPC's newest results: tens of kB come and go between
+        # samples) but no growth tick over tick: the floor of the held memory over the second 2 s
+        # against the first, ~1000 ticks apart. A leak of 8 B a tick would raise it by ~8 kB.
         held = [seen["held"][k] for k in sorted(seen["held"])]
         half = len(held) // 2
         self.assertLess(min(held[half:]) - min(held[:half]), 4096, held)
