@@ -1,9 +1,10 @@
 """What the OS gives the 500 Hz loop: SCHED_FIFO, CPU affinity and a CPU wake-up latency bound
 (PM QoS, /dev/cpu_dma_latency) when permitted.
 
-Applied on the robot only (`--bus virtual` runs the simulated robot in the same process,
-and a real-time class would hand it to the physics too); the run summary says what the loop
-got, and a refusal is a clear warning, not an error: the deadline watchdog still guards.
+Applied on the robot and against the simulated robot in its own process (`--bus virtual`), not
+in lock-step (`--bus virtual-lockstep` runs the simulated robot in the loop's process, and a
+real-time class would hand it to the physics too); the run summary says what the loop got, and a
+refusal is a clear warning, not an error: the deadline watchdog still guards.
 """
 
 from __future__ import annotations
@@ -45,7 +46,7 @@ def realtime(cfg: RealtimeConfig, apply: bool) -> Iterator[dict]:
     qos = None
     try:
         if not apply:
-            got["scheduler"] = "normal (not applied on the virtual bus)"
+            got["scheduler"] = "normal (not applied in lock-step)"
         else:
             if cfg.cpus:
                 try:
