@@ -42,12 +42,13 @@ def empty_loop_latency(rate_hz: float, seconds: float, slack: float, max_missed:
         sleep_until(slot)
         lateness = time.perf_counter() - slot
         late[k] = lateness
+        before = streak
         missed, streak = deadline_step(lateness, period, slack, streak)
         if missed:
             misses += missed
             anchor += skipped_periods(lateness, period) * period
             longest = max(longest, streak)
-            trips += streak >= max_missed
+            trips += before < max_missed <= streak  # once a streak: the loop would have stopped there
         else:
             streak = 0  # an empty tick is done within its period
     cpu = time.thread_time() - cpu0

@@ -187,9 +187,9 @@ def sleep_pump(dt: float) -> None:
     time.sleep(dt)
 
 
-def sleep_until(wall: float) -> None:
-    """Sleeps until perf_counter reads `wall` (the loop's pacing on the robot's own clock)."""
-    remaining = wall - time.perf_counter()
+def sleep_until(wall: float, clock: Callable[[], float] = time.perf_counter) -> None:
+    """Sleeps until `clock` reads `wall` (the loop's pacing; perf_counter: the robot's own clock)."""
+    remaining = wall - clock()
     if remaining > 0.0:
         time.sleep(remaining)
 
@@ -223,9 +223,7 @@ class LoopClock:
 
     def pace_until(self, wall: float) -> None:
         """Sleeps until the loop clock reads `wall`."""
-        remaining = wall - self()
-        if remaining > 0.0:
-            time.sleep(remaining)
+        sleep_until(wall, self)
 
 
 class GcSlot:

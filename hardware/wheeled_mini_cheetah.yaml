@@ -61,7 +61,7 @@ safety:
 # cpu_wakeup_latency_us: 0 holds idle CPUs in polling idle while the loop runs (cyclictest's
 # default). Measured on the 2-core development VM, idle, an empty loop at SCHED_FIFO 80 for 30 s
 # (`--latency-check 30`): 18 deadline misses and a wake-up 8.4 ms late without it, 0 and 1.6 ms
-# with it. It costs idle power, not CPU time: a CPU polls only when nothing else wants to run.
+# with it. It costs idle power, not other tasks' CPU time: a CPU polls only when nothing else wants to run.
 realtime: {fifo_priority: 80, cpus: [], cpu_wakeup_latency_us: 0}
 virtual:
   latency: 0.0003            # s, command -> reply (a 1 Mbit/s frame is ~0.13 ms on the wire)

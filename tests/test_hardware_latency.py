@@ -43,6 +43,10 @@ class EmptyLoopTest(unittest.TestCase):
         r = self.run_with_delays({5: 0.110})  # 110 ms: 5 slots
         self.assertEqual((r["deadline_misses"], r["longest_streak"], r["would_trip"]), (5, 5, 1), r)
 
+    def test_a_streak_that_goes_on_trips_once(self):
+        r = self.run_with_delays({5: 0.110, 6: 0.110})  # two stalled ticks in a row: 10 slots
+        self.assertEqual((r["deadline_misses"], r["longest_streak"], r["would_trip"]), (10, 10, 1), r)
+
     def test_without_delays_nothing_is_missed_at_this_rate(self):
         r = self.run_with_delays({})
         self.assertEqual(r["deadline_misses"], 0, r)
