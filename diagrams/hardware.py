@@ -33,7 +33,7 @@ from hybrid_drake.hardware.config import HardwareConfig, load_hardware_config, w
 from hybrid_drake.hardware.fault_injection import CONTROLLER_FAULTS, CommandFaults, apply_robot_faults
 from hybrid_drake.hardware.imu import ImuDriver, make_imu
 from hybrid_drake.hardware.loop_timing import loop_timing
-from hybrid_drake.hardware.realtime import realtime
+from hybrid_drake.hardware.realtime import mpc_worker_priority, realtime
 from hybrid_drake.hardware.robot_hardware import RobotHardware
 from hybrid_drake.hardware.safety import JointLimits, Mode
 from hybrid_drake.hardware.session import (
@@ -99,7 +99,7 @@ def build_hardware_diagram(cfg: HardwareConfig, robot: RobotModel, limits: Joint
     mpc = None
     if c.locomotion and c.mpc_execution != "sync":
         # The solve beside the loop (thesis 5.5); its worker below the loop's priority, when it has one.
-        worker = MpcWorker(robot.name, ctrl.mpc, c.mpc_execution, max(0, cfg.realtime.fifo_priority - 5))
+        worker = MpcWorker(robot.name, ctrl.mpc, c.mpc_execution, mpc_worker_priority(cfg.realtime.fifo_priority))
         mpc = MpcAsync(robot, ctrl.mpc, worker, ctrl.rates.mpc_hz, ctrl.rates.wbic_hz,
                        offset_s=STAGES["mpc"] * ctrl.rates.event_stagger_s)
     controller = build_controller(robot, ctrl, locomotion=c.locomotion, shadow=c.shadow_estimator, mpc=mpc)

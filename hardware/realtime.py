@@ -36,6 +36,11 @@ class RealtimeConfig:
         return out
 
 
+def mpc_worker_priority(loop_priority: int) -> int:
+    """The MPC worker's SCHED_FIFO priority: just below the loop's (0, normal, when the loop has none)."""
+    return max(0, loop_priority - 5)
+
+
 @contextmanager
 def realtime(cfg: RealtimeConfig, apply: bool) -> Iterator[dict]:
     """Asks for what `cfg` says (if `apply`), yields what was got, restores it afterwards."""

@@ -9,7 +9,7 @@ import time
 import unittest
 from unittest import mock
 
-from hybrid_drake.hardware import latency
+from hybrid_drake.hardware import latency, latency_load
 from hybrid_drake.hardware.config import bundled_config_path
 
 CONFIG = str(bundled_config_path())
@@ -52,6 +52,43 @@ class EmptyLoopTest(unittest.TestCase):
         self.assertEqual(r["deadline_misses"], 0, r)
         self.assertLess(r["cpu_core"], 0.5)  # it sleeps: the empty loop is not a spin
 
+    def test_the_loaded_loop_spins_its_work_in_each_slot(self):
+        r = latency.empty_loop_latency(self.RATE, 0.6, slack=1.0, max_missed=5, work_s=0.010)
+        self.assertEqual(r["deadline_misses"], 0, r)
+        # 10 ms of CPU in each 20 ms slot: half a core (a loaded machine gives the thread less).
+        self.assertGreater(r["cpu_core"], 0.3, r)
+        self.assertLess(r["cpu_core"], 0.6, r)
+
+
+class LoadTest(unittest.TestCase):
+    def test_a_duty_spins_its_share_and_keeps_its_schedule(self):
+        duty = latency_load.Duty("test", period_s=0.010, work_s=0.004, priority=0)
+        cpu0, wall0 = time.thread_time(), time.perf_counter()
+        r = latency_load.duty_loop(duty, 0.5)
+        cpu, wall = time.thread_time() - cpu0, time.perf_counter() - wall0
+        self.assertEqual(r["ticks"], 50)
+        self.assertAlmostEqual(wall, 0.5, delta=0.1)  # slots, not back to back
+        self.assertGreater(cpu / wall, 0.25)  # 0.4 of a core asked
+        self.assertLess(cpu / wall, 0.55)
+        self.assertEqual(set(r), {"ticks", "wake_p99_ms", "wake_max_ms", "late"})
+
+    def test_the_neighbours_are_the_virtual_robots_and_the_mpc_workers(self):
+        robot, mpc = latency_load.neighbours(0.001, 70, 75)
+        self.assertEqual((robot.period_s, robot.priority), (0.001, 70))
+        self.assertAlmostEqual(robot.work_s, latency_load.ROBOT_DUTY * 0.001)
+        self.assertEqual((mpc.period_s, mpc.work_s, mpc.priority), (1.0 / 80.0, latency_load.MPC_SOLVE_S, 75))
+
+    def test_the_load_processes_run_and_report_then_go(self):
+        duties = [latency_load.Duty("a", 0.010, 0.002, 0), latency_load.Duty("b", 0.020, 0.002, 0)]
+        with latency_load.Load(duties, 0.3) as load:
+            procs = list(load._procs)
+            self.assertTrue(all(p.is_alive() for p in procs))
+            load.go()
+            results = load.results()
+        self.assertEqual([r["ticks"] for r in results], [30, 15])
+        self.assertEqual(load.scheduling, ["normal", "normal"])
+        self.assertFalse(any(p.is_alive() for p in procs))
+
 
 class LatencyCheckCommandTest(unittest.TestCase):
     def test_the_command_prints_the_floor(self):
@@ -60,6 +97,21 @@ class LatencyCheckCommandTest(unittest.TestCase):
         self.assertEqual(proc.returncode, 0, proc.stderr)
         self.assertIn("empty loop: 250 ticks", proc.stdout)
         self.assertRegex(proc.stdout, r"deadline misses: \d+ \([\d.]+ per minute\), longest streak \d+")
+
+    def test_the_command_with_load_prints_the_neighbours(self):
+        proc = subprocess.run([sys.executable, "-m", "hybrid_drake.app.cli", "hardware", CONFIG,
+                               "--latency-check", "0.5", "--with-load"], capture_output=True, text=True, timeout=120)
+        self.assertEqual(proc.returncode, 0, proc.stderr)
+        self.assertIn("loop spinning 1.00 ms a tick: 250 ticks", proc.stdout)
+        self.assertRegex(proc.stdout, r"load: virtual robot, 0.70 ms every 1.00 ms, .*: wake-up p99 [\d.]+ ms")
+        self.assertRegex(proc.stdout, r"load: MPC worker, 2.00 ms every 12.50 ms, .*of 40 more than a period late")
+
+    def test_with_load_without_the_check_is_one_line_and_exit_2(self):
+        proc = subprocess.run([sys.executable, "-m", "hybrid_drake.app.cli", "hardware", CONFIG,
+                               "--with-load"], capture_output=True, text=True, timeout=120)
+        self.assertEqual(proc.returncode, 2, proc.stderr)
+        self.assertEqual(len(proc.stderr.strip().splitlines()), 1, proc.stderr)
+        self.assertIn("--with-load", proc.stderr)
 
     def test_bad_seconds_is_one_line_and_exit_2(self):
         for bad in ("nan", "0", "-1", "inf"):

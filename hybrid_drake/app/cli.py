@@ -76,7 +76,11 @@ def _cmd_hardware(args: argparse.Namespace) -> int:
     if args.latency_check is not None:
         from hybrid_drake.hardware.latency import run_latency_check
 
-        return run_latency_check(args.config, args.latency_check)
+        return run_latency_check(args.config, args.latency_check, args.with_load)
+    if args.with_load:
+        print("error: --with-load: only with --latency-check S (the load of the machine's floor check)",
+              file=sys.stderr)
+        return EXIT_BAD_INPUT
     try:
         from hybrid_drake.diagrams.hardware import run_hardware
     except ImportError as err:
@@ -147,6 +151,10 @@ def build_parser() -> argparse.ArgumentParser:
     hw.add_argument("--latency-check", type=float, metavar="S", default=None,
                     help="no robot: run an empty loop for S seconds at the config's rate and real-time "
                          "scheduling and print the machine's floor (wake-up lateness, deadline misses)")
+    hw.add_argument("--with-load", action="store_true",
+                    help="with --latency-check: the loop spins a tick's CPU time in each slot, beside the "
+                         "virtual robot's and the MPC worker's load at their priorities (a --bus virtual "
+                         "run's load shape, nothing of the controller)")
     hw.set_defaults(func=_cmd_hardware)
 
     diagram = sub.add_parser("diagram", help="write the assembled diagram as a Graphviz SVG")
