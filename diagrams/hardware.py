@@ -3,41 +3,36 @@
 `build_hardware_diagram` wires RobotHardware's ports to the controller's (the same names
 as the simulated robot's, robot_interface.py). `run_session` is the whole run: open the
 buses (real, or virtual with a simulated robot behind them), start-up, the real-time
-loop, shutdown, and a summary. `run_hardware` is the CLI's entry point.
+loop (hardware_loop.py), shutdown, and a summary. `run_hardware` is the CLI's entry point.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import gc
-import math
 import sys
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
 
 import can
 import numpy as np
-from pydrake.systems.analysis import Simulator
-from pydrake.systems.framework import Context, Diagram, DiagramBuilder, EventStatus
+from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
 from hybrid_drake.config.controller_config import ControllerConfig, load_controller_config
 from hybrid_drake.config.typed_yaml import ConfigError
 from hybrid_drake.control.mpc_async import MpcAsync
 from hybrid_drake.control.mpc_worker import MpcWorker
-from hybrid_drake.diagrams.controller import ControllerParts, build_controller
+from hybrid_drake.diagrams.controller import build_controller
+from hybrid_drake.diagrams.hardware_loop import HardwareStation, OnTick, run_loop
 from hybrid_drake.diagrams.hardware_summary import format_summary
 from hybrid_drake.diagrams.locomotion import STAGES
 from hybrid_drake.hardware.config import HardwareConfig, load_hardware_config, with_timeline
-from hybrid_drake.hardware.fault_injection import CONTROLLER_FAULTS, CommandFaults, apply_robot_faults
+from hybrid_drake.hardware.fault_injection import CONTROLLER_FAULTS, CommandFaults
 from hybrid_drake.hardware.imu import ImuDriver, make_imu
-from hybrid_drake.hardware.loop_timing import loop_timing
 from hybrid_drake.hardware.realtime import mpc_worker_priority, realtime
 from hybrid_drake.hardware.robot_hardware import RobotHardware
 from hybrid_drake.hardware.safety import JointLimits, Mode
 from hybrid_drake.hardware.session import (
-    GcSlot,
     LoopClock,
     close_buses,
     new_virtual_prefix,
@@ -45,39 +40,12 @@ from hybrid_drake.hardware.session import (
     send_each,
     shut_down,
     sleep_pump,
-    sleep_until,
     start_up,
 )
 from hybrid_drake.hardware.stop import EXIT_FAULT, EXIT_SIGNAL_BASE, StopReason, StopSignals, exception_reason
 from hybrid_drake.model.robot_interface import ROBOT_INPUTS, ROBOT_OUTPUTS
 from hybrid_drake.model.robot_model import RobotModel
 from hybrid_drake.planning.command_source import add_command_timeline
-
-
-@dataclass
-class HardwareStation:
-    diagram: Diagram
-    hardware: RobotHardware
-    controller: ControllerParts
-    estop_button: ConstantVectorSource  # 1.0 = pressed (a joystick button on the robot)
-    mpc_async: MpcAsync | None = None  # the MPC beside the loop (controller.mpc_execution not sync)
-
-    def close(self) -> None:
-        if self.mpc_async is not None:
-            self.mpc_async.worker.close()
-
-
-@dataclass
-class RunHandle:
-    """What a run's `on_tick(t, run)` hook may look at or touch (tests, teleop)."""
-
-    station: HardwareStation
-    context: Context
-    vrobot: object | None  # VirtualRobot on the virtual bus
-
-    def press_estop(self) -> None:
-        button = self.station.estop_button
-        button.get_mutable_source_value(button.GetMyMutableContextFromRoot(self.context)).SetAtIndex(0, 1.0)
 
 
 def build_hardware_diagram(cfg: HardwareConfig, robot: RobotModel, limits: JointLimits,
@@ -124,7 +92,6 @@ def build_hardware_diagram(cfg: HardwareConfig, robot: RobotModel, limits: Joint
     return HardwareStation(diagram, hw, controller, estop, mpc)
 
 
-OnTick = Callable[[float, RunHandle], None]
 
 
 BUS_MODES = ("virtual", "virtual-lockstep")  # --bus values; none: the robot's own buses
@@ -252,7 +219,7 @@ def _run_station(station, cfg, limits, buses, imu, vrobot, pump, clock, duration
         faults += [f.as_dict() for f in end.faults]
         frames = [a + b for a, b in zip(frames, (end.frames_sent, end.frames_received, end.malformed), strict=True)]
     else:
-        loop = _loop(cfg, station, start, vrobot, clock, duration, on_tick, stop)
+        loop = run_loop(cfg, station, start, vrobot, clock, duration, on_tick, stop)
         summary["loop"], summary["timing"] = loop.summary, loop.timing
         faults += loop.faults
         frames = [a + b for a, b in zip(frames, loop.frames, strict=True)]
@@ -271,112 +238,6 @@ def _finish(summary: dict, faults: list[dict], reason: StopReason, wall0: float,
     if vrobot is not None:
         summary["virtual"] = vrobot.summary()
     return summary
-
-
-@dataclass
-class LoopResult:
-    summary: dict
-    timing: dict
-    faults: list[dict]
-    frames: list[int]  # sent, received, malformed
-    reason: StopReason
-    mode: Mode
-    estop: bool
-    q_last: np.ndarray
-
-
-def _loop(cfg, station: HardwareStation, start, vrobot, clock, duration, on_tick, stop: StopSignals) -> LoopResult:
-    """The real-time loop, from a successful start-up until the first way out: the end of the
-    run, a fault's damping done (mode OFF), a signal, or an exception in any block."""
-    hw = station.hardware
-    simulator = Simulator(station.diagram)
-    context = simulator.get_mutable_context()
-    hw_context = hw.GetMyMutableContextFromRoot(context)
-    hw.set_initial_state(hw_context, start.readings, start.imu, 0.0)
-    lockstep = clock is not None  # the simulated robot is advanced by this loop, on the loop clock
-    offset = vrobot.time if lockstep else 0.0
-    handle = RunHandle(station, context, vrobot)
-    injected = np.zeros(len(cfg.faults), bool)
-    gc_slot = GcSlot(1.0 / cfg.loop_rate_hz, hw.chain_end_s) if hw.chain_end_s else None
-
-    # The monitor runs after every simulator step (~9 a tick, at the controller's stages): only
-    # what must be looked at each step, with everything it needs bound once here.
-    robot_faults = vrobot is not None and any(f.kind not in CONTROLLER_FAULTS for f in cfg.faults)
-    paced = cfg.realtime_rate > 0.0
-    pace_until = clock.pace_until if lockstep else sleep_until
-    rate, status_of, advance = cfg.realtime_rate, hw.status, getattr(vrobot, "advance_to", None)
-    run_excluded = clock.run_excluded if lockstep else None
-    succeeded, off = EventStatus.Succeeded(), Mode.OFF
-
-    def monitor(ctx):
-        t = ctx.get_time()
-        if gc_slot is not None:
-            gc_slot.maybe_collect(t)
-        if robot_faults:
-            apply_robot_faults(cfg.faults, injected, t, vrobot, hw.buses)
-        if lockstep:
-            run_excluded(advance, t + offset)
-        st = status_of(hw_context)  # mode OFF is only ever set by a tick, never by on_tick
-        if paced and st.wall_start is not None:  # the loop's schedule (RobotHardware drops missed slots)
-            pace_until(st.wall_start + (t - st.t_start) / rate)
-        if on_tick is not None:
-            on_tick(t, handle)
-        if stop.requested is not None or st.mode is off:
-            return EventStatus.ReachedTermination(hw, "stop")
-        return succeeded
-
-    simulator.set_monitor(monitor)
-    # The monitor paces the loop, not Drake: after a late tick Drake would run the missed periods
-    # back to back to catch up, where a timer-driven loop drops them (RobotHardware moves the
-    # schedule on). In lock-step it paces on the loop clock that leaves out the simulated robot's
-    # computation (LoopClock); otherwise on perf_counter, RobotHardware's clock.
-    simulator.set_target_realtime_rate(0.0)
-    error: StopReason | None = None
-    # Everything built so far is long-lived: keep the cyclic GC from walking it every few
-    # ticks (those walks were the loop's worst stalls, up to 5 ms); collections only in GcSlot's.
-    gc.collect()
-    gc.freeze()
-    if gc_slot is not None:
-        gc.disable()
-    try:
-        simulator.Initialize()
-        end = math.inf if duration is None else duration
-        while context.get_time() < end and stop.requested is None and hw.status(hw_context).mode is not Mode.OFF:
-            simulator.AdvanceTo(min(end, context.get_time() + 1.0))
-    except BaseException as err:  # noqa: BLE001 (every way out goes through the shutdown)
-        error = exception_reason(err, context.get_time())
-    finally:
-        gc.enable()
-        gc.unfreeze()
-    t = context.get_time()
-    st = hw.status(hw_context)
-    faults = [f.as_dict() for f in st.faults]
-    if error is not None:
-        reason = error
-        faults.append(error.fault())
-    elif st.faults:
-        first = st.faults[0]
-        reason = StopReason("fault", f"{first.block} at t={first.t:.3f} s: {first.cause}", EXIT_FAULT)
-    elif stop.requested is not None:
-        reason = StopReason("signal", f"{stop.requested} at t={t:.3f} s", EXIT_SIGNAL_BASE + stop.signum,
-                            "RobotHardware", stop.requested, t)
-        faults.append(reason.fault())
-    else:
-        reason = StopReason("end", f"end of the run at t={t:.3f} s", 0)
-    c = hw.counters(hw_context)
-    q_last = np.zeros(16)
-    q_last[~hw.drives.is_wheel] = hw.measured_leg_positions(hw_context)
-    summary = {"duration_s": t, "ticks": int(c["ticks"]),
-               "limit_clamps": int(c["limit_clamps"]), "protocol_clamps": int(c["protocol_clamps"]),
-               "send_errors": int(c["send_errors"]), "imu_samples": int(c["imu_samples"]),
-               "final_mode": st.mode.name, "interrupted": reason.kind in ("signal", "exception", "bus")}
-    frames = [int(c["frames_sent"]), int(c["frames_received"]), int(c["malformed"])]
-    if gc_slot is not None:
-        summary["gc"] = gc_slot.summary()
-    if station.mpc_async is not None:
-        summary["mpc"] = {"execution": station.mpc_async.worker.mode,
-                          **station.mpc_async.stats(station.mpc_async.GetMyContextFromRoot(context))}
-    return LoopResult(summary, loop_timing(hw, hw_context), faults, frames, reason, st.mode, st.estop, q_last)
 
 
 def run_hardware(config_path: str, bus: str | None, duration: float | None, commands: str | None = None) -> int:
