@@ -32,7 +32,12 @@ class BenchCommandTest(unittest.TestCase):
         self.assertIn("commit", json.loads(history[0]))
         # The CPU budget: every block's row, and rows that add up to the total.
         for scenario in ("drive_straight", "gait_trot"):
-            table = {k: v for k, v in figures["budget"][scenario].items() if k not in ("sim_s", "loggers")}
+            entry = figures["budget"][scenario]
+            table = {k: v for k, v in entry.items() if k not in ("sim_s", "loggers", "plant_replay")}
+            # The plant's row is its replay from the run's own commands, which retraced the run.
+            self.assertTrue(entry["plant_replay"]["exact"], (scenario, entry["plant_replay"]))
+            self.assertEqual(table["plant step + Drake IMU sensors (C++)"]["ms_per_sim_s"],
+                             entry["plant_replay"]["cpp_ms_per_sim_s"])
             for row in ("wbic", "mpc", "footstep_planner", "state_estimator", "plant step + Drake IMU sensors (C++)"):
                 self.assertGreater(table[row]["ms_per_sim_s"], 0.0, (scenario, row))
             parts = sum(v["ms_per_sim_s"] for k, v in table.items() if k != "total")

@@ -28,6 +28,7 @@ from pydrake.systems.primitives import ConstantVectorSource
 
 from hybrid_drake.app.budget import BlockTimer, print_budget, run_budget, split_cpp
 from hybrid_drake.app.estimator_bench import bench_estimator
+from hybrid_drake.app.plant_replay import plant_in_loop
 from hybrid_drake.app.run import Prepared, advance, collect_logs, make_simulator, prepare
 from hybrid_drake.control.stand_hold import StandHold
 from hybrid_drake.diagrams.simulation import build_simulation
@@ -45,6 +46,7 @@ BUDGET_SCENARIOS = ("drive_straight", "gait_trot", "trot_while_driving")
 FULL_LOOP = "trot_while_driving"
 BUDGET_TARGET_MS = 500.0  # issue 10: CPU ms per simulated s of the full loop (2x real time on one core)
 BUDGET_QUICK_S = 3.0  # with --quick: the stand-up and 1.5 s of driving (trotting)
+BUDGET_EXTRAS = ("sim_s", "loggers", "plant_replay")  # a budget entry's keys that are not table rows
 
 
 def time_calls(fn: Callable[[], object], n: int) -> dict[str, float]:
@@ -130,18 +132,22 @@ def bench_blocks(p: Prepared, n: int) -> dict[str, dict[str, float]]:
     }
 
 
-def bench_budget(quick: bool, plant_ms: float) -> dict[str, dict]:
+def bench_budget(quick: bool) -> dict[str, dict]:
     """CPU per simulated second of every block (app/budget.py) in BUDGET_SCENARIOS, run long enough
-    to include locomotion after the stand-up; the plant's and the loggers' C++ cost measured alone."""
+    to include locomotion after the stand-up; the plant's C++ cost from a replay of the same run's
+    plant commands (app/plant_replay.py: the plant in that run's contacts, `plant_replay.exact` says
+    the replay retraced the run bit for bit), the loggers' measured alone."""
     out = {}
     for name in BUDGET_SCENARIOS:
         p = prepare(name)
         sim_s = BUDGET_QUICK_S if quick else p.scenario.duration
         table, loggers = run_budget(p.scenario, p.robot, p.config, sim_s)
-        out[name] = split_cpp(table, plant_ms, loggers["ms_per_sim_s"])
-        out[name]["sim_s"] = sim_s
-        out[name]["loggers"] = loggers
-        print_budget(f"{name}, {sim_s:g} s", {k: v for k, v in out[name].items() if k not in ("sim_s", "loggers")})
+        plant = plant_in_loop(p, sim_s)
+        out[name] = split_cpp(table, plant["cpp_ms_per_sim_s"], loggers["ms_per_sim_s"])
+        out[name].update(sim_s=sim_s, loggers=loggers, plant_replay=plant)
+        print_budget(f"{name}, {sim_s:g} s", {k: v for k, v in out[name].items() if k not in BUDGET_EXTRAS})
+        print(f"  (plant replayed from the run's own commands: {'exact' if plant['exact'] else 'NOT exact'}, "
+              f"max state difference {plant['max_state_error']:.3g})")
     full = out[FULL_LOOP]["total"]["ms_per_sim_s"]
     print(f"full loop ({FULL_LOOP}): {full:.0f} ms of CPU per simulated s (target <= {BUDGET_TARGET_MS:.0f})")
     return out
@@ -192,7 +198,7 @@ def run_benchmarks(quick: bool = False, out: str | Path = "out/bench.json",
     rt["plant_only"] = bench_plant_only(p)
     _print_rtf("plant + sensors only", rt["plant_only"])
     results["realtime"] = rt
-    results["budget"] = bench_budget(quick, rt["plant_only"]["cpp_ms_per_sim_s"])
+    results["budget"] = bench_budget(quick)
 
     blocks = bench_blocks(p, 500 if quick else 3000)
     # The estimator on the run's own sensor samples, from the end of the stand-up on.

@@ -5,8 +5,9 @@ little. Python blocks are timed by wrapping every callback a LeafSystem declares
 output-port calcs) while the diagram is built; the time is exclusive (a block's Eval that runs
 another Python block's calc is charged to that block). What is left of the run's total is C++:
 the plant step with its actuator PD and contact, Drake's sensors, loggers and the framework.
-The loggers and the plant with Drake's sensors are measured alone (`logger_cost`,
-`bench.bench_plant_only`); the rest of the C++ share is the framework row. The timing itself
+The loggers are measured alone (`logger_cost`), the plant with Drake's sensors in a replay of
+the run's own plant commands (app/plant_replay.py, so in the run's contacts); the rest of the C++
+share is the framework row. The timing itself
 costs two clock reads a callback, about 5 % of the total, and lands in the framework row.
 """
 
@@ -164,7 +165,7 @@ def logger_cost(sizes: list[int], period: float, sim_s: float) -> dict[str, floa
 
 
 def split_cpp(table: dict[str, dict], plant_ms: float, loggers_ms: float | None) -> dict[str, dict]:
-    """Splits the table's C++ rest into the plant with Drake's sensors (`plant_ms`, measured alone),
+    """Splits the table's C++ rest into the plant with Drake's sensors (`plant_ms`, plant_replay.py),
     the loggers (`loggers_ms`, the difference to a run without logging) and what remains
     (framework: event dispatch, cache invalidation, pass-throughs)."""
     out = dict(table)
