@@ -7,10 +7,10 @@ took the difference. Here the closed loop runs once with two per-step loggers on
 inputs (the drives' desired state and the feedforward torque). Drake's Simulator publishes per step
 at the end of each step, at the new time and before that time's updates, so the sample at a plant
 step's own time is the value that step uses (every controller stage runs between two plant steps).
-The replay feeds those values through
-zero-order holds into the same plant, sensors and pushes, from the same initial state: its state
-trajectory is the closed loop's, bit for bit (`exact` says so; the replay's final state is compared),
-and its CPU time is the plant's and Drake's sensors' in that run.
+The replay feeds those values through zero-order holds into the same plant, sensors and pushes,
+from the same initial state: its state trajectory is the closed loop's, bit for bit (`exact` says
+so: the replay's final state is compared), and its CPU time is the plant's and Drake's sensors' in
+that run.
 """
 
 from __future__ import annotations
@@ -48,7 +48,7 @@ def inputs_at_steps(sample_times: np.ndarray, samples: np.ndarray, step_times: n
 
 def record(p, sim_s: float) -> Recording:
     """The closed loop (`simulation.build_simulation`, as `run` builds it) for `sim_s` s, logging the
-    plant's two command inputs after every simulator step."""
+    plant's two command inputs at the end of every simulator step."""
     from hybrid_drake.app.run import make_simulator
     from hybrid_drake.diagrams.simulation import LOG_PERIOD, build_simulation
 
