@@ -50,6 +50,11 @@ class BenchCommandTest(unittest.TestCase):
             self.assertTrue(math.isfinite(fig["realtime_factor"]) and fig["realtime_factor"] > 0.0, name)
             self.assertAlmostEqual(fig["realtime_factor"], fig["sim_s"] / fig["wall_s"], places=9)
             self.assertIn(f"{fig['realtime_factor']:.2f}x", proc.stdout)
+        # The full loop (issue 10's figure), run as `run` runs it, without the per-block timing.
+        fig = figures["realtime"]["full_loop"]
+        self.assertEqual(fig["sim_s"], 3.0)
+        self.assertTrue(math.isfinite(fig["cpu_ms_per_sim_s"]) and fig["cpu_ms_per_sim_s"] > 0.0, fig)
+        self.assertIn(f"untimed: {fig['cpu_ms_per_sim_s']:.0f} ms of CPU per simulated s", proc.stdout)
         for name in BLOCKS:
             fig = figures["blocks"][name]
             self.assertTrue(0.0 < fig["p50_ms"] <= fig["p99_ms"], name)

@@ -149,7 +149,8 @@ def bench_budget(quick: bool) -> dict[str, dict]:
         print(f"  (plant replayed from the run's own commands: {'exact' if plant['exact'] else 'NOT exact'}, "
               f"max state difference {plant['max_state_error']:.3g})")
     full = out[FULL_LOOP]["total"]["ms_per_sim_s"]
-    print(f"full loop ({FULL_LOOP}): {full:.0f} ms of CPU per simulated s (target <= {BUDGET_TARGET_MS:.0f})")
+    print(f"full loop ({FULL_LOOP}), timed per block: {full:.0f} ms of CPU per simulated s (the timing's own "
+          "cost included; the untimed figure is the realtime one)")
     return out
 
 
@@ -197,6 +198,12 @@ def run_benchmarks(quick: bool = False, out: str | Path = "out/bench.json",
     _print_rtf(f"{SCENARIO}, stand/hold only (no estimators)", rt["no_estimators"], RTF_TARGET)
     rt["plant_only"] = bench_plant_only(p)
     _print_rtf("plant + sensors only", rt["plant_only"])
+    # Issue 10's figure: the full loop as `run` runs it, without the budget's per-block timing.
+    full = prepare(FULL_LOOP, [f"duration={BUDGET_QUICK_S}"] if quick else [])
+    rt["full_loop"], _ = bench_drive(full, estimators=True, replay=False)
+    _print_rtf(f"{FULL_LOOP}, the full loop (issue 10)", rt["full_loop"])
+    print(f"full loop ({FULL_LOOP}), untimed: {rt['full_loop']['cpu_ms_per_sim_s']:.0f} ms of CPU per simulated s "
+          f"(target <= {BUDGET_TARGET_MS:.0f})")
     results["realtime"] = rt
     results["budget"] = bench_budget(quick)
 
