@@ -35,28 +35,30 @@ def traced() -> int:
 
 class NoAllocationTest(unittest.TestCase):
     def test_a_trotting_controllers_tick_leaves_no_garbage_and_no_growth(self):
-        """Traced memory still held every 125 ticks from 5.0 s to 9.0 s (trotting from 1.5 s, traced
+        """Traced memory still held every 125 ticks from 6.0 s to 21.0 s (trotting from 1.5 s, traced
         from 2.5 s), and the reference cycles the collector finds in those ticks. Traced memory first
         rises as objects made before tracing are replaced by new ones (caches, state copies, the
-        MPC's results), and tens of kB come and go from tick to tick: measured in a 14 s run it
-        rose for ~1.5 s, then stayed within 236-249 kB from 4 s to 14 s with no trend (floor over
-        9-14 s 0.4 kB below that over 4-9 s), so the window starts 2.5 s after tracing and is 4 s
-        long (a 1 s window from 4.0 s caught the end of the rise: 3 of 4 runs failed on 15 Dec)."""
+        MPC's results) and then wanders: tens of kB come and go from tick to tick, and the floor of
+        3 s windows moves too. Measured in a 24 s run on 15 Dec: floors of 246.7, 244.5, 240.9,
+        246.6, 246.1, 252.1 kB over 6-24 s, a spread of 11 kB with no trend, the same whatever the
+        span. The 4 s window of before (two 2 s halves, 4 kB) failed 2 of 3 runs on that wander.
+        A leak grows with the span instead: 6000 ticks between the first and the last 3 s window."""
+        LAST = 74  # the sample at 21.0 s: 2.5 s + 74 x 0.25 s
         for f in ROBOT_SIDE:  # the filters' patterns compile on first use: not inside the window
             fnmatch.fnmatch("", f.filename_pattern)
         seen = {}
 
         def on_tick(t, run):
             k = round((t - 2.5) / 0.25)
-            if abs(t - 2.5 - 0.25 * k) > 1e-9 or not 0 <= k <= 26:
+            if abs(t - 2.5 - 0.25 * k) > 1e-9 or not 0 <= k <= LAST:
                 return
             if k == 0:
                 gc.collect()
                 gc.disable()
                 tracemalloc.start(1)  # one frame: the sizes are the same, the tracing cheaper
-            elif k >= 10:  # from 5.0 s, every 125 ticks
+            elif k >= 14:  # from 6.0 s, every 125 ticks
                 seen.setdefault("held", {})[k] = traced()  # once per tick: several steps share its time
-            if k == 26:
+            if k == LAST:
                 tracemalloc.stop()
                 seen["cycles"] = gc.collect()
                 gc.enable()
@@ -66,18 +68,19 @@ class NoAllocationTest(unittest.TestCase):
         cfg = dataclasses.replace(LOCO, commands=TROT, controller=dataclasses.replace(LOCO.controller,
                                                                                       mpc_execution="process"))
         try:
-            s = run_session(cfg, "virtual-lockstep", 9.05, realtime_rate=0.0, on_tick=on_tick)
+            s = run_session(cfg, "virtual-lockstep", 21.05, realtime_rate=0.0, on_tick=on_tick)
         finally:
             tracemalloc.stop()
             gc.enable()
         self.assertEqual(s["faults"], [])
         self.assertEqual(seen["cycles"], 0)  # so the loop can run with the collector off (GcSlot)
-        # Live temporaries (state copies, the MPC's newest results: tens of kB come and go between
-        # samples) but no growth tick over tick: the floor of the held memory over the second 2 s
-        # against the first, ~1000 ticks apart. A leak of 8 B a tick would raise it by ~8 kB.
+        # Live temporaries but no growth tick over tick: the floor of the held memory over the last
+        # 3 s against the first 3 s, 6000 ticks apart. The floors wander by up to 11 kB; a leak of
+        # 4 B a tick would raise it by 24 kB. Measured: an injected leak of 8 B a tick +54.7 kB;
+        # three clean runs +3.9, +3.7 and -1.6 kB.
         held = [seen["held"][k] for k in sorted(seen["held"])]
-        half = len(held) // 2
-        self.assertLess(min(held[half:]) - min(held[:half]), 4096, held)
+        window = 12  # samples: 3 s
+        self.assertLess(min(held[-window:]) - min(held[:window]), 20_000, held)
 
 
 class TickFiguresTest(unittest.TestCase):
