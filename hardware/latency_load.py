@@ -17,6 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hybrid_drake.hardware.safety import skipped_periods
 from hybrid_drake.hardware.session import sleep_until
 
 # The figures of the shape, measured on the virtual bus with the full controller (hardware/README.md,
@@ -64,7 +65,7 @@ def duty_loop(duty: Duty, seconds: float) -> dict:
         woke = time.perf_counter()
         late[k] = woke - slot
         spin_until(woke + duty.work_s)
-        slot += duty.period_s * max(1.0, np.floor((time.perf_counter() - slot) / duty.period_s))
+        slot += duty.period_s * (1 + skipped_periods(late[k], duty.period_s))  # the loop's own rule
     ms = late * 1e3
     return {"ticks": n, "wake_p99_ms": float(np.percentile(ms, 99)), "wake_max_ms": float(ms.max()),
             "late": int((late > duty.period_s).sum())}
