@@ -27,10 +27,10 @@ from hybrid_drake.control.stand_hold import StandHold
 from hybrid_drake.diagrams.locomotion import STAGES, LocomotionParts, add_locomotion, locomotion_faults
 from hybrid_drake.estimation.state_estimator import FAULT_CAUSES as ESTIMATOR_FAULTS
 from hybrid_drake.estimation.state_estimator import Estimators, add_estimators
+from hybrid_drake.model.commands import USER_COMMAND_SIZE
 from hybrid_drake.model.input_bus import InputBus, connect
 from hybrid_drake.model.robot_interface import ROBOT_OUTPUTS
 from hybrid_drake.model.robot_model import RobotModel
-from hybrid_drake.planning.command_source import USER_COMMAND_SIZE
 from hybrid_drake.planning.input_modifier import InputModifier
 
 

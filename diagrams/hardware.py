@@ -26,13 +26,13 @@ from hybrid_drake.diagrams.controller import build_controller
 from hybrid_drake.diagrams.hardware_loop import HardwareStation, OnTick, run_loop
 from hybrid_drake.diagrams.hardware_summary import format_summary
 from hybrid_drake.diagrams.locomotion import STAGES
-from hybrid_drake.hardware.config import HardwareConfig, load_hardware_config, with_timeline
-from hybrid_drake.hardware.fault_injection import CONTROLLER_FAULTS, CommandFaults
-from hybrid_drake.hardware.imu import ImuDriver, make_imu
-from hybrid_drake.hardware.realtime import mpc_worker_priority, realtime
-from hybrid_drake.hardware.robot_hardware import RobotHardware
-from hybrid_drake.hardware.safety import JointLimits, Mode
-from hybrid_drake.hardware.session import (
+from hybrid_drake.hardware.config import HardwareConfig, with_timeline
+from hybrid_drake.hardware.loading import load_hardware_config
+from hybrid_drake.hardware.protocols.imu import ImuDriver, make_imu
+from hybrid_drake.hardware.robot.fault_injection import CONTROLLER_FAULTS, CommandFaults
+from hybrid_drake.hardware.robot.robot_hardware import RobotHardware
+from hybrid_drake.hardware.robot.safety import JointLimits, Mode
+from hybrid_drake.hardware.robot.session import (
     LoopClock,
     close_buses,
     new_virtual_prefix,
@@ -42,7 +42,8 @@ from hybrid_drake.hardware.session import (
     sleep_pump,
     start_up,
 )
-from hybrid_drake.hardware.stop import EXIT_FAULT, EXIT_SIGNAL_BASE, StopReason, StopSignals, exception_reason
+from hybrid_drake.hardware.robot.stop import EXIT_FAULT, EXIT_SIGNAL_BASE, StopReason, StopSignals, exception_reason
+from hybrid_drake.hardware.timing.realtime import mpc_worker_priority, realtime
 from hybrid_drake.model.robot_interface import ROBOT_INPUTS, ROBOT_OUTPUTS
 from hybrid_drake.model.robot_model import RobotModel
 from hybrid_drake.planning.command_source import add_command_timeline
@@ -132,9 +133,9 @@ def run_session(cfg: HardwareConfig, virtual: bool | str | None, duration: float
     try:
         with stop.install():
             if mode == "virtual":  # started before the loop's scheduling is asked for: not inherited
-                from hybrid_drake.hardware.imu import MicrostrainMipImu
-                from hybrid_drake.hardware.virtual_link import new_link_spec, open_side
-                from hybrid_drake.hardware.virtual_process import VirtualRobotProcess
+                from hybrid_drake.hardware.protocols.imu import MicrostrainMipImu
+                from hybrid_drake.hardware.virtual.virtual_link import new_link_spec, open_side
+                from hybrid_drake.hardware.virtual.virtual_process import VirtualRobotProcess
 
                 spec = new_link_spec(cfg.virtual, list(cfg.buses))
                 vrobot = VirtualRobotProcess(cfg, spec, cfg.realtime_rate)
@@ -145,7 +146,7 @@ def run_session(cfg: HardwareConfig, virtual: bool | str | None, duration: float
                 buses = open_side(spec, "host")
                 pump, clock = sleep_pump, None
             elif mode == "virtual-lockstep":
-                from hybrid_drake.hardware.virtual_robot import VirtualRobot
+                from hybrid_drake.hardware.virtual.virtual_robot import VirtualRobot
 
                 prefix = prefix or new_virtual_prefix()
                 vrobot = VirtualRobot(cfg, robot, prefix)

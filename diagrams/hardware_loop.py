@@ -20,12 +20,12 @@ from pydrake.systems.primitives import ConstantVectorSource
 
 from hybrid_drake.control.mpc_async import MpcAsync
 from hybrid_drake.diagrams.controller import ControllerParts
-from hybrid_drake.hardware.fault_injection import CONTROLLER_FAULTS, apply_robot_faults
-from hybrid_drake.hardware.loop_timing import loop_timing
-from hybrid_drake.hardware.robot_hardware import RobotHardware
-from hybrid_drake.hardware.safety import Mode
-from hybrid_drake.hardware.session import GcSlot, sleep_until
-from hybrid_drake.hardware.stop import EXIT_FAULT, EXIT_SIGNAL_BASE, StopReason, StopSignals, exception_reason
+from hybrid_drake.hardware.robot.fault_injection import CONTROLLER_FAULTS, apply_robot_faults
+from hybrid_drake.hardware.robot.robot_hardware import RobotHardware
+from hybrid_drake.hardware.robot.safety import Mode
+from hybrid_drake.hardware.robot.session import GcSlot, sleep_until
+from hybrid_drake.hardware.robot.stop import EXIT_FAULT, EXIT_SIGNAL_BASE, StopReason, StopSignals, exception_reason
+from hybrid_drake.hardware.timing.loop_timing import loop_timing
 
 
 @dataclass

@@ -25,10 +25,10 @@ from typing import Literal
 
 from hybrid_drake.config.scenario import CommandEntry, TireCollision
 from hybrid_drake.config.sensors_config import ImuNoise
-from hybrid_drake.config.typed_yaml import ConfigError, load_file
-from hybrid_drake.hardware import odrive
-from hybrid_drake.hardware.mini_cheetah_motor import MotorRanges
-from hybrid_drake.hardware.realtime import RealtimeConfig
+from hybrid_drake.config.typed_yaml import load_file
+from hybrid_drake.hardware.protocols import odrive
+from hybrid_drake.hardware.protocols.mini_cheetah_motor import MotorRanges
+from hybrid_drake.hardware.timing.realtime import RealtimeConfig
 
 
 def _within(key: str, v: float, lo: float, hi: float, unit: str, lo_open: bool = False) -> list[tuple[str, str]]:
@@ -193,7 +193,7 @@ class VirtualConfig:
     tire_collision: TireCollision = "hull"
     seed: int = 0
     # `--bus virtual` (the robot in its own process): the CAN links between the processes.
-    # udp_multicast: python-can's msgpack-over-UDP, no privileges (hardware/virtual_link.py);
+    # udp_multicast: python-can's msgpack-over-UDP, no privileges (hardware/virtual/virtual_link.py);
     # socketcan: a vcan device per bus (`ip link add dev vcan0 type vcan`), where the kernel has them.
     interface: Literal["udp_multicast", "socketcan"] = "udp_multicast"
     udp_group: str = "239.74.163.2"  # an administratively scoped IPv4 multicast group (239/8)
@@ -235,7 +235,7 @@ class HostControllerConfig:
 
 @dataclass
 class InjectedFault:
-    """One fault injected on purpose (hardware/fault_injection.py); `--bus virtual` only."""
+    """One fault injected on purpose (hardware/robot/fault_injection.py); `--bus virtual` only."""
 
     kind: Literal["nan_command", "inf_command", "block_exception", "silent", "garbage", "bus_off", "host_gone"]
     t: float  # s, loop time at which it starts
@@ -317,32 +317,3 @@ def with_timeline(cfg: HardwareConfig, path: str | Path) -> HardwareConfig:
 
     timeline = load_file(RunTimeline, path)
     return dataclasses.replace(cfg, commands=timeline.commands, controller=timeline.controller or cfg.controller)
-
-
-def check_against_model(cfg: HardwareConfig, path: str | Path, joint_names: list[str],
-                        wheel_joints: list[str]) -> None:
-    """The joints list must be the model's 16 joints in order, wheels on ODrives."""
-    names = [j.joint for j in cfg.joints]
-    if names != joint_names:
-        raise ConfigError(path, "joints", f"must list the joints in this order: {', '.join(joint_names)}")
-    for i, j in enumerate(cfg.joints):
-        want = "odrive" if j.joint in wheel_joints else "mini_cheetah"
-        if j.driver != want:
-            raise ConfigError(path, f"joints[{i}].driver", f"{j.joint} is driven by {want}")
-
-
-def load_hardware_config(path: str | Path) -> HardwareConfig:
-    """Loads and validates hardware/<robot>.yaml (ConfigError on any problem)."""
-    from hybrid_drake.hardware.safety import JointLimits
-    from hybrid_drake.model.robot_model import RobotModel
-
-    cfg = load_file(HardwareConfig, path)
-    robot = RobotModel.load(cfg.robot)
-    JointLimits.from_config(cfg, robot, str(path))  # joints, limits and drive ranges agree
-    return cfg
-
-
-def bundled_config_path(robot: str = "wheeled_mini_cheetah") -> Path:
-    from importlib import resources
-
-    return Path(str(resources.files("hybrid_drake.hardware"))) / f"{robot}.yaml"

@@ -13,12 +13,11 @@ from hybrid_drake.config.controller_config import InputModifierConfig, StandHold
 from hybrid_drake.config.scenario import CommandEntry, Disturbance, PoseOffset
 from hybrid_drake.control.stand_hold import StandHold, gravity_feedforward, smoothstep, wheel_speeds
 from hybrid_drake.model import kinematics
+from hybrid_drake.model.commands import GAIT_NAMES, MODIFIED_COMMAND_SIZE, ModifiedCommand, UserCommand
 from hybrid_drake.model.robot_model import RobotModel
-from hybrid_drake.planning.command_source import GAIT_NAMES, UserCommand, command_at, timeline_trajectory
+from hybrid_drake.planning.command_source import command_at, timeline_trajectory
 from hybrid_drake.planning.input_modifier import (
-    MODIFIED_COMMAND_SIZE,
     InputModifier,
-    ModifiedCommand,
     filter_velocity,
     landing_acceleration,
     modify,

@@ -23,10 +23,9 @@ from hybrid_drake.config.scenario import Expect
 from hybrid_drake.control.arbiter import MODES, CommandArbiter, check_command, choose_mode, damping_command
 from hybrid_drake.diagrams.controller import build_controller
 from hybrid_drake.diagrams.locomotion import STAGES
+from hybrid_drake.model.commands import MODIFIED_COMMAND_SIZE, default_command
 from hybrid_drake.model.robot_interface import N_JOINTS, ROBOT_OUTPUTS
 from hybrid_drake.model.robot_model import RobotModel
-from hybrid_drake.planning.command_source import default_command
-from hybrid_drake.planning.input_modifier import MODIFIED_COMMAND_SIZE
 
 ROBOT = RobotModel.load("wheeled_mini_cheetah")
 ROOT = Path(__file__).resolve().parents[1]
@@ -243,10 +242,19 @@ class FaultsInMetricsTest(unittest.TestCase):
 
 
 # Layers of DESIGN.md: a module may import its own layer's peers and any lower layer, never a higher one;
-# the controller's blocks never import sim or hardware.
+# the controller's blocks never import sim or hardware, and control reads the planners' port layouts
+# from model/ (contracts), never from planning.
 LAYER = {"config": 0, "model": 1, "control": 2, "planning": 2, "estimation": 2, "sim": 2, "hardware": 2,
          "diagrams": 3, "app": 4}
 CONTROLLER = {"control", "planning", "estimation"}
+FORBIDDEN = {("control", "planning")}
+# The hardware package's rooms: the robot side never imports the simulated robot (virtual), and the
+# protocols (frame layouts, drivers of one device) import no other room.
+HARDWARE_ROOMS = ("protocols", "robot", "virtual", "timing")
+ROOM_FORBIDDEN = {("protocols", r) for r in ("robot", "virtual", "timing")} | {
+    ("robot", "virtual"), ("timing", "virtual")}
+PACKAGE_DIRS = {**{p: ROOT / "hybrid_drake" / p for p in LAYER if p not in ("diagrams", "hardware")},
+                "diagrams": ROOT / "diagrams", "hardware": ROOT / "hardware"}
 
 
 def package_of(module: str) -> str | None:
@@ -254,55 +262,123 @@ def package_of(module: str) -> str | None:
     return parts[1] if len(parts) > 1 and parts[0] == "hybrid_drake" and parts[1] in LAYER else None
 
 
+def room_of(module: str) -> str | None:
+    parts = module.split(".")
+    return parts[2] if len(parts) > 3 and parts[1] == "hardware" and parts[2] in HARDWARE_ROOMS else None
+
+
 def imports_of(path: Path) -> set[str]:
+    """Every module `path` imports, at any depth (an import inside a function counts too):
+    `from package import module` names the module."""
     out = set()
     for node in ast.walk(ast.parse(path.read_text())):
         if isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
             out.add(node.module)
+            out.update(f"{node.module}.{a.name}" for a in node.names)
         elif isinstance(node, ast.Import):
             out.update(a.name for a in node.names)
     return out
 
 
 def sources() -> dict[str, Path]:
+    """'<package>/<path in it>' -> file, every module of every layer (the hardware rooms included)."""
     out = {}
-    for package, folder in [(p, ROOT / "hybrid_drake" / p) for p in LAYER if p not in ("diagrams", "hardware")] + [
-            ("diagrams", ROOT / "diagrams"), ("hardware", ROOT / "hardware")]:
-        for f in folder.glob("*.py"):
-            out[f"{package}/{f.name}"] = f
+    for package, folder in PACKAGE_DIRS.items():
+        for f in folder.rglob("*.py"):
+            out[f"{package}/{f.relative_to(folder).as_posix()}"] = f
     return out
+
+
+def module_name(name: str) -> str:
+    """'hardware/robot/safety.py' -> 'hybrid_drake.hardware.robot.safety'."""
+    return "hybrid_drake." + name.removesuffix(".py").removesuffix("/__init__").replace("/", ".")
 
 
 def violations(files: dict[str, Path]) -> list[str]:
     bad = []
     for name, path in files.items():
         mine = name.split("/")[0]
+        my_room = room_of(module_name(name))
         for module in imports_of(path):
             other = package_of(module)
             if other is None:
                 continue
-            if LAYER[other] > LAYER[mine] or (mine in CONTROLLER and other in ("sim", "hardware")):
+            if (LAYER[other] > LAYER[mine] or (mine in CONTROLLER and other in ("sim", "hardware"))
+                    or (mine, other) in FORBIDDEN or (my_room, room_of(module)) in ROOM_FORBIDDEN):
                 bad.append(f"{name} imports {module}")
     return bad
+
+
+def import_cycles(files: dict[str, Path]) -> list[list[str]]:
+    """The project's import cycles (strongly connected groups of modules), function-level imports included."""
+    graph = {module_name(n): set() for n in files}
+    for n, path in files.items():
+        graph[module_name(n)] = {m for m in imports_of(path) if m in graph and m != module_name(n)}
+    index, low, stack, on_stack, cycles = {}, {}, [], set(), []
+
+    def visit(v: str) -> None:  # Tarjan's algorithm
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on_stack.add(v)
+        for w in graph[v]:
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on_stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            group = []
+            while True:
+                w = stack.pop()
+                on_stack.discard(w)
+                group.append(w)
+                if w == v:
+                    break
+            if len(group) > 1:
+                cycles.append(sorted(group))
+
+    for v in graph:
+        if v not in index:
+            visit(v)
+    return cycles
 
 
 class ImportDirectionTest(unittest.TestCase):
     def test_imports_run_one_way(self):
         files = sources()
         self.assertGreater(len(files), 30)
+        self.assertTrue(any(room_of(module_name(n)) == "virtual" for n in files))
         self.assertEqual(violations(files), [])
 
     def test_the_check_catches_a_reversed_import(self):
         with tempfile.TemporaryDirectory() as tmp:
-            f = Path(tmp) / "bad.py"
-            f.write_text("from hybrid_drake.diagrams.simulation import build_simulation\n")
-            g = Path(tmp) / "worse.py"
-            g.write_text("import hybrid_drake.sim.plant\n")
-            self.assertEqual(len(violations({"model/bad.py": f, "control/worse.py": g})), 2)
+            bad = {"model/bad.py": "from hybrid_drake.diagrams.simulation import build_simulation\n",
+                   "control/worse.py": "import hybrid_drake.sim.plant\n",
+                   "control/contract.py": "def f():\n    from hybrid_drake.planning.plan_ports import BodyPlan\n",
+                   "hardware/robot/sim.py": "from hybrid_drake.hardware.virtual import virtual_robot\n",
+                   "hardware/protocols/up.py": "from hybrid_drake.hardware.robot.safety import Fault\n"}
+            files = {}
+            for name, text in bad.items():
+                files[name] = Path(tmp) / name.replace("/", "_")
+                files[name].write_text(text)
+            self.assertEqual({v.split(' imports ')[0] for v in violations(files)}, set(bad))
+
+    def test_no_import_cycle(self):
+        self.assertEqual(import_cycles(sources()), [])
+
+    def test_the_cycle_check_finds_one_hidden_in_a_function(self):
+        with tempfile.TemporaryDirectory() as tmp:
+            a, b = Path(tmp) / "a.py", Path(tmp) / "b.py"
+            a.write_text("from hybrid_drake.hardware.config import HardwareConfig\n")
+            b.write_text("def load():\n    from hybrid_drake.hardware.robot import safety\n")
+            self.assertEqual(import_cycles({"hardware/robot/safety.py": a, "hardware/config.py": b}),
+                             [["hybrid_drake.hardware.config", "hybrid_drake.hardware.robot.safety"]])
 
     def test_no_flat_modules_left(self):
         flat = [p.name for p in (ROOT / "hybrid_drake").glob("*.py") if p.name != "__init__.py"]
         self.assertEqual(flat, [])
+        self.assertEqual(sorted(p.name for p in (ROOT / "hardware").glob("*.py")),
+                         ["__init__.py", "config.py", "loading.py"])
 
 
 class ConfigTreeTest(unittest.TestCase):

@@ -12,6 +12,7 @@ from pydrake.systems.primitives import ConstantVectorSource
 
 from hybrid_drake.config.locomotion_config import AssistantConfig, PlannerConfig
 from hybrid_drake.config.scenario import GAIT_NAMES
+from hybrid_drake.model.commands import MODIFIED_COMMAND_SIZE, ModifiedCommand
 from hybrid_drake.model.estimated_state import POSITION, RPY, initial_estimate
 from hybrid_drake.model.kinematics import inverse_kinematics, touchdown_point
 from hybrid_drake.model.robot_model import RobotModel
@@ -30,7 +31,6 @@ from hybrid_drake.planning.driving_assistant import (
     turn_rolling,
 )
 from hybrid_drake.planning.footstep_planner import shoulders
-from hybrid_drake.planning.input_modifier import MODIFIED_COMMAND_SIZE, ModifiedCommand
 from hybrid_drake.planning.trajectory_contact_system import PLANNER_STATE_SIZE, planner_tick
 
 CFG = AssistantConfig()

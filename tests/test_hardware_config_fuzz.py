@@ -17,7 +17,7 @@ from pathlib import Path
 import yaml
 
 from hybrid_drake.config.typed_yaml import ConfigError
-from hybrid_drake.hardware.config import bundled_config_path, load_hardware_config
+from hybrid_drake.hardware.loading import bundled_config_path, load_hardware_config
 
 SHIPPED = yaml.safe_load(bundled_config_path().read_text())
 NONSENSE = (math.nan, math.inf, -math.inf, "x", [], 1e9)

@@ -18,11 +18,11 @@ import numpy as np
 import test_hardware_virtual as hv
 
 from hybrid_drake.diagrams.hardware import run_session
-from hybrid_drake.hardware import odrive
 from hybrid_drake.hardware.config import InjectedFault
-from hybrid_drake.hardware.session import new_virtual_prefix
-from hybrid_drake.hardware.stop import EXIT_FAULT, EXIT_INTERNAL
-from hybrid_drake.hardware.virtual_robot import AXIS_ERROR_WATCHDOG
+from hybrid_drake.hardware.protocols import odrive
+from hybrid_drake.hardware.robot.session import new_virtual_prefix
+from hybrid_drake.hardware.robot.stop import EXIT_FAULT, EXIT_INTERNAL
+from hybrid_drake.hardware.virtual.virtual_robot import AXIS_ERROR_WATCHDOG
 
 CFG, PERIOD = hv.CFG, hv.PERIOD
 WHEELS = {i for i, j in enumerate(CFG.joints) if j.driver == "odrive"}

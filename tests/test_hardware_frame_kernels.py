@@ -1,4 +1,4 @@
-"""The compiled frame work (hardware/frame_kernels.py) against its independent references: the
+"""The compiled frame work (hardware/protocols/frame_kernels.py) against its independent references: the
 hand-packed Mini Cheetah protocol (mini_cheetah_motor.py) and cantools' own encode/decode of the
 DBC, bit for bit; and Drives' batched paths against its per-frame ones."""
 
@@ -8,12 +8,12 @@ import unittest
 
 import numpy as np
 
-from hybrid_drake.hardware import frame_kernels as fk
-from hybrid_drake.hardware import mini_cheetah_motor as mc
-from hybrid_drake.hardware import odrive
-from hybrid_drake.hardware.config import bundled_config_path, load_hardware_config
-from hybrid_drake.hardware.drive_kernels import any_stale, drive_torque
-from hybrid_drake.hardware.drives import TWO_PI, AxisStatus, Drives, JointReading
+from hybrid_drake.hardware.loading import bundled_config_path, load_hardware_config
+from hybrid_drake.hardware.protocols import frame_kernels as fk
+from hybrid_drake.hardware.protocols import mini_cheetah_motor as mc
+from hybrid_drake.hardware.protocols import odrive
+from hybrid_drake.hardware.robot.drives import TWO_PI, AxisStatus, Drives, JointReading
+from hybrid_drake.hardware.virtual.drive_kernels import any_stale, drive_torque
 
 R = mc.MotorRanges()
 ROW = np.array([[R.p_min, R.p_max, R.v_min, R.v_max, R.kp_min, R.kp_max, R.kd_min, R.kd_max, R.t_min, R.t_max]])

@@ -9,7 +9,7 @@ import unittest
 import numpy as np
 import test_hardware_virtual as hv
 
-from hybrid_drake.hardware.imu import (
+from hybrid_drake.hardware.protocols.imu import (
     ImuSample,
     MountedImu,
     SimulatedImu,

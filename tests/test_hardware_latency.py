@@ -9,8 +9,8 @@ import time
 import unittest
 from unittest import mock
 
-from hybrid_drake.hardware import latency, latency_load
-from hybrid_drake.hardware.config import bundled_config_path
+from hybrid_drake.hardware.loading import bundled_config_path
+from hybrid_drake.hardware.timing import latency, latency_load
 
 CONFIG = str(bundled_config_path())
 

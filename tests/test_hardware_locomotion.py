@@ -10,8 +10,9 @@ import test_hardware_virtual as hv
 
 from hybrid_drake.config.controller_config import load_controller_config
 from hybrid_drake.config.scenario import CommandEntry
-from hybrid_drake.hardware import mini_cheetah_motor as mc
-from hybrid_drake.hardware.config import HostControllerConfig, bundled_config_path, load_hardware_config, with_timeline
+from hybrid_drake.hardware.config import HostControllerConfig, with_timeline
+from hybrid_drake.hardware.loading import bundled_config_path, load_hardware_config
+from hybrid_drake.hardware.protocols import mini_cheetah_motor as mc
 
 CFG = load_hardware_config(bundled_config_path())
 LOCO = dataclasses.replace(CFG, controller=HostControllerConfig(locomotion=True, shadow_estimator=False,

@@ -14,8 +14,8 @@ import can
 from can.interfaces.udp_multicast.utils import pack_message
 
 from hybrid_drake.diagrams.hardware import run_session
-from hybrid_drake.hardware.config import bundled_config_path, load_hardware_config
-from hybrid_drake.hardware.virtual_link import (
+from hybrid_drake.hardware.loading import bundled_config_path, load_hardware_config
+from hybrid_drake.hardware.virtual.virtual_link import (
     _PACKER,
     MAX_DATAGRAM,
     LinkSpec,

@@ -12,12 +12,13 @@ import numpy as np
 
 from hybrid_drake.config.controller_config import JointGains, load_controller_config
 from hybrid_drake.config.typed_yaml import ConfigError
-from hybrid_drake.hardware import mini_cheetah_motor as mc
-from hybrid_drake.hardware import odrive, safety
-from hybrid_drake.hardware.config import bundled_config_path, load_hardware_config
-from hybrid_drake.hardware.drives import AxisStatus, Drives, JointReading
-from hybrid_drake.hardware.errors import MalformedFrame
-from hybrid_drake.hardware.imu import ImuSample, MicrostrainMipImu, MipParser, mip_packet, sample_packet
+from hybrid_drake.hardware.loading import bundled_config_path, load_hardware_config
+from hybrid_drake.hardware.protocols import mini_cheetah_motor as mc
+from hybrid_drake.hardware.protocols import odrive
+from hybrid_drake.hardware.protocols.errors import MalformedFrame
+from hybrid_drake.hardware.protocols.imu import ImuSample, MicrostrainMipImu, MipParser, mip_packet, sample_packet
+from hybrid_drake.hardware.robot import safety
+from hybrid_drake.hardware.robot.drives import AxisStatus, Drives, JointReading
 from hybrid_drake.model.robot_model import RobotModel
 
 R = mc.MotorRanges()

@@ -5,7 +5,7 @@ from __future__ import annotations
 import os
 import unittest
 
-from hybrid_drake.hardware.realtime import PM_QOS_DEVICE, RealtimeConfig, realtime
+from hybrid_drake.hardware.timing.realtime import PM_QOS_DEVICE, RealtimeConfig, realtime
 
 
 def open_files() -> set[str]:

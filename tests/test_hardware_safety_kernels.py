@@ -1,4 +1,4 @@
-"""RobotHardware's compiled safety arithmetic (hardware/safety_kernels.py) against safety.py's numpy
+"""RobotHardware's compiled safety arithmetic (hardware/robot/safety_kernels.py) against safety.py's numpy
 functions, the form the tick used before: the limited command value for value, and the early out
 never silent where the watchdog or the measured limits would speak."""
 
@@ -8,10 +8,10 @@ import unittest
 
 import numpy as np
 
-from hybrid_drake.hardware import safety
-from hybrid_drake.hardware.config import bundled_config_path, load_hardware_config
-from hybrid_drake.hardware.drives import Drives
-from hybrid_drake.hardware.safety_kernels import NOT_FINITE, anything_wrong, limited_command
+from hybrid_drake.hardware.loading import bundled_config_path, load_hardware_config
+from hybrid_drake.hardware.robot import safety
+from hybrid_drake.hardware.robot.drives import Drives
+from hybrid_drake.hardware.robot.safety_kernels import NOT_FINITE, anything_wrong, limited_command
 from hybrid_drake.model.robot_model import RobotModel
 
 CFG = load_hardware_config(bundled_config_path())

@@ -24,16 +24,17 @@ from hybrid_drake.config.controller_config import JointGains, load_controller_co
 from hybrid_drake.config.scenario import CommandEntry, PlantConfig
 from hybrid_drake.config.sensors_config import SensorsConfig
 from hybrid_drake.diagrams.hardware import build_hardware_diagram, run_hardware, run_session
-from hybrid_drake.hardware import mini_cheetah_motor as mc
-from hybrid_drake.hardware import odrive, safety
-from hybrid_drake.hardware.config import bundled_config_path, load_hardware_config
-from hybrid_drake.hardware.errors import MalformedFrame
-from hybrid_drake.hardware.imu import SimulatedImu
-from hybrid_drake.hardware.session import new_virtual_prefix
-from hybrid_drake.hardware.virtual_robot import AXIS_ERROR_ESTOP
+from hybrid_drake.hardware.loading import bundled_config_path, load_hardware_config
+from hybrid_drake.hardware.protocols import mini_cheetah_motor as mc
+from hybrid_drake.hardware.protocols import odrive
+from hybrid_drake.hardware.protocols.errors import MalformedFrame
+from hybrid_drake.hardware.protocols.imu import SimulatedImu
+from hybrid_drake.hardware.robot import safety
+from hybrid_drake.hardware.robot.session import new_virtual_prefix
+from hybrid_drake.hardware.virtual.virtual_robot import AXIS_ERROR_ESTOP
+from hybrid_drake.model.commands import USER_COMMAND_SIZE
 from hybrid_drake.model.robot_interface import ROBOT_INPUTS, ROBOT_OUTPUTS
 from hybrid_drake.model.robot_model import RobotModel
-from hybrid_drake.planning.command_source import USER_COMMAND_SIZE
 from hybrid_drake.sim.plant import add_plant, add_sensors
 
 CFG = load_hardware_config(bundled_config_path())

@@ -16,9 +16,9 @@ from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, Si
 from hybrid_drake.config.controller_config import StandHoldConfig, WheelConfig
 from hybrid_drake.control.arbiter import GAIN_MAX, CommandArbiter, check_command, check_command_kernel
 from hybrid_drake.control.stand_hold import StandHold, integrate_wheel
+from hybrid_drake.model.commands import MODIFIED_COMMAND_SIZE, ModifiedCommand
 from hybrid_drake.model.robot_interface import N_JOINTS
 from hybrid_drake.model.robot_model import RobotModel
-from hybrid_drake.planning.input_modifier import MODIFIED_COMMAND_SIZE, ModifiedCommand
 
 ROBOT = RobotModel.load("wheeled_mini_cheetah")
 RATE, WHEEL_AMPLITUDE, WHEEL_FREQUENCY = 500.0, 3.0, 2.0  # the measured wheels swing: the anti-windup acts

@@ -10,9 +10,9 @@ import numpy as np
 from hybrid_drake.app import jump_metrics as jm
 from hybrid_drake.config.jump_config import JumpConfig
 from hybrid_drake.config.locomotion_config import FootstepConfig, PlannerConfig
+from hybrid_drake.model.commands import MODIFIED_COMMAND_SIZE, ModifiedCommand
 from hybrid_drake.model.estimated_state import initial_estimate
 from hybrid_drake.planning import jump_planner as jp
-from hybrid_drake.planning.input_modifier import MODIFIED_COMMAND_SIZE, ModifiedCommand
 from hybrid_drake.planning.swing_trajectory import f_swing_jump
 from hybrid_drake.planning.trajectory_contact_system import PLANNER_STATE_SIZE, planner_tick
 

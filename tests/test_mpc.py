@@ -29,10 +29,10 @@ from hybrid_drake.control.mpc import (
 from hybrid_drake.control.mpc_system import Mpc
 from hybrid_drake.model import estimated_state as es
 from hybrid_drake.model import kinematics as kin
+from hybrid_drake.model.plan_ports import BodyPlan, FeetPlan
 from hybrid_drake.model.robot_model import RobotModel
 from hybrid_drake.model.rotations import rotation_rpy_batch as rotation_rpy
 from hybrid_drake.model.whole_body import WholeBodyModel
-from hybrid_drake.planning.plan_ports import BodyPlan, FeetPlan
 
 ROBOT = RobotModel.load("wheeled_mini_cheetah")
 N, DT, HEIGHT = 10, 0.04, 0.3

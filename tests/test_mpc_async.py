@@ -18,7 +18,7 @@ from hybrid_drake.control.mpc import MpcSolver
 from hybrid_drake.control.mpc_async import MpcAsync, force_at, job_from_inputs
 from hybrid_drake.control.mpc_system import Mpc
 from hybrid_drake.control.mpc_worker import MpcResult, MpcWorker, SharedSlots
-from hybrid_drake.planning.plan_ports import BodyPlan, FeetPlan
+from hybrid_drake.model.plan_ports import BodyPlan, FeetPlan
 
 N = tm.N
 

@@ -11,9 +11,10 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
 from hybrid_drake.config.locomotion_config import FootstepConfig, PlannerConfig
+from hybrid_drake.model.commands import GAIT_NAMES, MODIFIED_COMMAND_SIZE, ModifiedCommand
 from hybrid_drake.model.estimated_state import EstimatedState, initial_estimate
+from hybrid_drake.model.plan_ports import BodyPlan, FeetPlan
 from hybrid_drake.model.robot_model import RobotModel
-from hybrid_drake.planning.command_source import GAIT_NAMES
 from hybrid_drake.planning.contact_planner import (
     advance_gait,
     contact_trajectory,
@@ -23,8 +24,6 @@ from hybrid_drake.planning.contact_planner import (
 )
 from hybrid_drake.planning.footstep_planner import feet_command, landing_offset, shoulders
 from hybrid_drake.planning.footstep_system import _LAND, FootstepPlanner, footstep_state_size, footstep_tick
-from hybrid_drake.planning.input_modifier import MODIFIED_COMMAND_SIZE, ModifiedCommand
-from hybrid_drake.planning.plan_ports import BodyPlan, FeetPlan
 from hybrid_drake.planning.swing_trajectory import f_swing
 from hybrid_drake.planning.trajectory_contact_system import (
     PLANNER_STATE_SIZE,

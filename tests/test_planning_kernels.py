@@ -10,11 +10,12 @@ import numpy as np
 
 from hybrid_drake.config.controller_config import InputModifierConfig
 from hybrid_drake.config.locomotion_config import AssistantConfig, FootstepConfig, PlannerConfig
+from hybrid_drake.model.commands import GAIT_NAMES, MODIFIED_COMMAND_SIZE, USER_COMMAND_SIZE, ModifiedCommand
 from hybrid_drake.model.estimated_state import EstimatedState, initial_estimate
 from hybrid_drake.model.kinematics import inverse_kinematics
+from hybrid_drake.model.plan_ports import BodyPlan
 from hybrid_drake.model.robot_model import RobotModel
 from hybrid_drake.planning.assistant_kernels import assistant_tick_k, pack_assistant_config
-from hybrid_drake.planning.command_source import GAIT_NAMES, USER_COMMAND_SIZE
 from hybrid_drake.planning.contact_planner import (
     advance_gait,
     contact_trajectory,
@@ -41,14 +42,7 @@ from hybrid_drake.planning.gait_kernels import (
     pack_gait_config,
     pack_gaits,
 )
-from hybrid_drake.planning.input_modifier import (
-    MODIFIED_COMMAND_SIZE,
-    ModifiedCommand,
-    modify,
-    modify_k,
-    pack_modifier_config,
-)
-from hybrid_drake.planning.plan_ports import BodyPlan
+from hybrid_drake.planning.input_modifier import modify, modify_k, pack_modifier_config
 from hybrid_drake.planning.trajectory_contact_system import PLANNER_STATE_SIZE, planner_tick
 from hybrid_drake.planning.trajectory_kernels import (
     contact_schedule_k,

@@ -18,7 +18,7 @@ from pydrake.systems.framework import DiagramBuilder
 from hybrid_drake.config.resources import scenarios_dir
 from hybrid_drake.config.scenario import TIRE_COLLISIONS, PlantConfig, load_scenario
 from hybrid_drake.config.typed_yaml import ConfigError
-from hybrid_drake.hardware.config import bundled_config_path, load_hardware_config
+from hybrid_drake.hardware.loading import bundled_config_path, load_hardware_config
 from hybrid_drake.model.robot_model import RobotModel
 from hybrid_drake.sim.plant import add_plant
 
@@ -85,7 +85,7 @@ class ScenarioTireTest(unittest.TestCase):
 
 class VirtualRobotTireTest(unittest.TestCase):
     def test_the_hardware_choice_reaches_the_virtual_robot(self):
-        from hybrid_drake.hardware.virtual_robot import VirtualRobot
+        from hybrid_drake.hardware.virtual.virtual_robot import VirtualRobot
 
         cfg = load_hardware_config(HARDWARE)
         robot = RobotModel.load(cfg.robot)

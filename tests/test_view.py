@@ -18,7 +18,8 @@ import numpy as np
 
 from hybrid_drake.app.session_record import commands_from_log, pushes_from_log, write_recorded_scenario
 from hybrid_drake.config.scenario import load_scenario
-from hybrid_drake.planning.command_source import UserCommand, default_command, timeline_trajectory
+from hybrid_drake.model.commands import UserCommand, default_command
+from hybrid_drake.planning.command_source import timeline_trajectory
 
 CLI = [sys.executable, "-m", "hybrid_drake.app.cli"]
 ROOT = Path(__file__).resolve().parents[1]

@@ -20,8 +20,8 @@ from hybrid_drake.control.wheel_controller import WheelController, wheel_rates, 
 from hybrid_drake.model import kinematics
 from hybrid_drake.model.contact_velocity import rolling_radius
 from hybrid_drake.model.estimated_state import initial_estimate
+from hybrid_drake.model.plan_ports import BodyPlan, FeetPlan
 from hybrid_drake.model.robot_model import RobotModel
-from hybrid_drake.planning.plan_ports import BodyPlan, FeetPlan
 
 N = 3  # horizon of the packed plans in these tests
 

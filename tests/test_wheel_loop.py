@@ -13,9 +13,9 @@ from hybrid_drake.app.metrics import SPEED_SETTLE_S, speed_error_pct
 from hybrid_drake.config.controller_config import ControllerConfig, StandHoldConfig, WheelConfig
 from hybrid_drake.config.typed_yaml import ConfigError, load_typed
 from hybrid_drake.control.stand_hold import StandHold, integrate_wheel
+from hybrid_drake.model.commands import MODIFIED_COMMAND_SIZE, ModifiedCommand
 from hybrid_drake.model.contact_velocity import rolling_radius
 from hybrid_drake.model.robot_model import RobotModel
-from hybrid_drake.planning.input_modifier import MODIFIED_COMMAND_SIZE, ModifiedCommand
 
 ROBOT = RobotModel.load("wheeled_mini_cheetah")
 

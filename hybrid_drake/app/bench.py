@@ -32,9 +32,10 @@ from hybrid_drake.app.plant_replay import plant_in_loop
 from hybrid_drake.app.run import Prepared, advance, collect_logs, make_simulator, prepare
 from hybrid_drake.control.stand_hold import StandHold
 from hybrid_drake.diagrams.simulation import build_simulation
+from hybrid_drake.model.commands import MODIFIED_COMMAND_SIZE
 from hybrid_drake.model.robot_interface import N_JOINTS
 from hybrid_drake.planning.command_source import command_at
-from hybrid_drake.planning.input_modifier import MODIFIED_COMMAND_SIZE, modify
+from hybrid_drake.planning.input_modifier import modify
 from hybrid_drake.sim.plant import add_plant, add_sensors, initial_state, set_friction, set_joint_gains
 
 RTF_TARGET = 5.0  # issue 2: point-contact plant with the hold behaviour, one core

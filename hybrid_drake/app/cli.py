@@ -74,7 +74,7 @@ def _cmd_diagram(args: argparse.Namespace) -> int:
 
 def _cmd_hardware(args: argparse.Namespace) -> int:
     if args.latency_check is not None:
-        from hybrid_drake.hardware.latency import run_latency_check
+        from hybrid_drake.hardware.timing.latency import run_latency_check
 
         return run_latency_check(args.config, args.latency_check, args.with_load)
     if args.with_load:

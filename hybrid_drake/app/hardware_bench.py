@@ -28,7 +28,8 @@ import sys
 import threading
 import time
 
-from hybrid_drake.hardware.config import bundled_config_path, load_hardware_config, with_timeline
+from hybrid_drake.hardware.config import with_timeline
+from hybrid_drake.hardware.loading import bundled_config_path, load_hardware_config
 
 
 def run_loop_benchmark(seconds: float = 3.0, config_path: str | None = None) -> dict:
@@ -97,13 +98,13 @@ def run_link_benchmark(seconds: float = 3.0, link: str = "udp_multicast") -> dic
     ends here) or "virtual" (python-can's virtual bus, the lock-step form)."""
     import numpy as np
 
-    from hybrid_drake.hardware.can_io import recv_batch
-    from hybrid_drake.hardware.drives import Drives
-    from hybrid_drake.hardware.hardware_status import send_frames
-    from hybrid_drake.hardware.imu import SimulatedImu
-    from hybrid_drake.hardware.session import close_buses, new_virtual_prefix, open_buses
-    from hybrid_drake.hardware.virtual_link import new_link_spec, open_side
-    from hybrid_drake.hardware.virtual_robot import VirtualRobot
+    from hybrid_drake.hardware.protocols.can_io import recv_batch
+    from hybrid_drake.hardware.protocols.imu import SimulatedImu
+    from hybrid_drake.hardware.robot.drives import Drives
+    from hybrid_drake.hardware.robot.hardware_status import send_frames
+    from hybrid_drake.hardware.robot.session import close_buses, new_virtual_prefix, open_buses
+    from hybrid_drake.hardware.virtual.virtual_link import new_link_spec, open_side
+    from hybrid_drake.hardware.virtual.virtual_robot import VirtualRobot
     from hybrid_drake.model.robot_model import RobotModel
 
     cfg = load_hardware_config(bundled_config_path())

@@ -14,9 +14,9 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import Context, Diagram, DiagramBuilder, EventStatus, LeafSystem
 
 from hybrid_drake.control.arbiter import MODES
+from hybrid_drake.model.commands import MODIFIED_COMMAND_SIZE, ModifiedCommand
 from hybrid_drake.model.estimated_state import CONTACT_POINTS, ESTIMATE_SIZE, LEGS, EstimatedState
-from hybrid_drake.planning.input_modifier import MODIFIED_COMMAND_SIZE, ModifiedCommand
-from hybrid_drake.planning.plan_ports import MPC_FORCES_SIZE, STATE_SIZE, WBIC_COMMAND_SIZE, BodyPlan, FeetPlan
+from hybrid_drake.model.plan_ports import MPC_FORCES_SIZE, STATE_SIZE, WBIC_COMMAND_SIZE, BodyPlan, FeetPlan
 
 ROOT = "/hybrid_drake"
 FORCE_SCALE_M_PER_N = 0.006  # a standing leg (about 30 N) draws about 0.18 m

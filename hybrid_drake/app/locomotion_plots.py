@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 
 from hybrid_drake.model import kinematics
-from hybrid_drake.planning.plan_ports import FeetPlan
+from hybrid_drake.model.plan_ports import FeetPlan
 from hybrid_drake.sim.plant_geometry import feet_in_world
 
 LEGS = ("FR", "FL", "HR", "HL")

@@ -29,6 +29,11 @@ import numpy as np  # noqa: E402
 
 from hybrid_drake.config.controller_config import ControllerConfig  # noqa: E402
 from hybrid_drake.config.typed_yaml import ConfigError  # noqa: E402
+from hybrid_drake.model.commands import (  # noqa: E402
+    GAIT_NAMES,
+    MODIFIED_COMMAND_SIZE,
+    ModifiedCommand,
+)
 from hybrid_drake.model.estimated_state import (  # noqa: E402
     ANGULAR_VELOCITY_B,
     ANGULAR_VELOCITY_G,
@@ -39,14 +44,12 @@ from hybrid_drake.model.estimated_state import (  # noqa: E402
     VELOCITY,
     initial_estimate,
 )
+from hybrid_drake.model.plan_ports import BodyPlan, FeetPlan  # noqa: E402
 from hybrid_drake.model.robot_model import RobotModel  # noqa: E402
 from hybrid_drake.model.rotations import rotation_rpy_batch as rotation_rpy  # noqa: E402
 from hybrid_drake.model.whole_body import WholeBodyModel  # noqa: E402
-from hybrid_drake.planning.command_source import GAIT_NAMES  # noqa: E402
 from hybrid_drake.planning.footstep_planner import plan_origin, shoulders  # noqa: E402
 from hybrid_drake.planning.footstep_system import footstep_state_size, footstep_tick  # noqa: E402
-from hybrid_drake.planning.input_modifier import MODIFIED_COMMAND_SIZE, ModifiedCommand  # noqa: E402
-from hybrid_drake.planning.plan_ports import BodyPlan, FeetPlan  # noqa: E402
 from hybrid_drake.planning.trajectory_contact_system import PLANNER_STATE_SIZE, planner_tick  # noqa: E402
 
 FIGURE_GAITS = ("trot", "bound", "pronk", "pace")  # the columns of Figure 6.6

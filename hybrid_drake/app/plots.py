@@ -15,7 +15,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from hybrid_drake.app.metrics import quat_to_rpy  # noqa: E402
-from hybrid_drake.planning.input_modifier import ModifiedCommand  # noqa: E402
+from hybrid_drake.model.commands import ModifiedCommand  # noqa: E402
 
 LEGS = ("FR", "FL", "HR", "HL")
 

@@ -23,10 +23,9 @@ from hybrid_drake.config.controller_config import ControllerConfig
 from hybrid_drake.config.resources import find_scenario
 from hybrid_drake.config.scenario import Scenario, load_scenario
 from hybrid_drake.diagrams.simulation import Simulation, build_simulation
+from hybrid_drake.model.commands import ModifiedCommand, UserCommand
+from hybrid_drake.model.plan_ports import BodyPlan
 from hybrid_drake.model.robot_model import RobotModel
-from hybrid_drake.planning.command_source import UserCommand
-from hybrid_drake.planning.input_modifier import ModifiedCommand
-from hybrid_drake.planning.plan_ports import BodyPlan
 from hybrid_drake.sim.plant import initial_state
 
 PROGRESS_CHUNK_S = 0.05

@@ -10,7 +10,7 @@ import yaml
 
 from hybrid_drake.config.scenario import BEHAVIORS, MAX_DURATION_S
 from hybrid_drake.config.typed_yaml import read_yaml, set_override
-from hybrid_drake.planning.command_source import GAIT_NAMES, USER_COMMAND_SIZE, UserCommand, default_command
+from hybrid_drake.model.commands import GAIT_NAMES, USER_COMMAND_SIZE, UserCommand, default_command
 
 RECORDED_YAML = "session.yaml"
 DECIMALS = 4  # times and values: the teleop ticks at 0.05 s, the sliders step by 0.005 or more

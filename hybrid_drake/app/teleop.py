@@ -14,7 +14,8 @@ from pydrake.geometry import Meshcat
 from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
 
 from hybrid_drake.config.scenario import BEHAVIORS, CommandEntry
-from hybrid_drake.planning.command_source import GAIT_NAMES, UserCommand, command_at
+from hybrid_drake.model.commands import GAIT_NAMES, UserCommand
+from hybrid_drake.planning.command_source import command_at
 
 # slider label -> (UserCommand field, min, max, step, decrement key, increment key)
 SLIDERS = {

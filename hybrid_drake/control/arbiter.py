@@ -27,10 +27,10 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
 
+from hybrid_drake.model.commands import MODIFIED_COMMAND_SIZE
 from hybrid_drake.model.jit import kernel, warm_up
 from hybrid_drake.model.robot_interface import CONTACT_SCHEDULE_SIZE, N_JOINTS
 from hybrid_drake.model.robot_model import RobotModel
-from hybrid_drake.planning.input_modifier import MODIFIED_COMMAND_SIZE
 
 MODES = ("hold", "locomotion", "damping")
 COMMAND_CAUSES = ("non_finite_command", "command_out_of_limits")

@@ -32,9 +32,9 @@ from hybrid_drake.config.locomotion_config import MpcConfig
 from hybrid_drake.control.mpc import MpcSolution, initial_state, select_output, stance_forces
 from hybrid_drake.control.mpc_worker import MpcJob, MpcWorker
 from hybrid_drake.model import estimated_state as es
+from hybrid_drake.model.plan_ports import MPC_FORCES_SIZE, STATE_SIZE, BodyPlan, FeetPlan
 from hybrid_drake.model.robot_model import RobotModel
 from hybrid_drake.model.tick_timing import TickHistogram
-from hybrid_drake.planning.plan_ports import MPC_FORCES_SIZE, STATE_SIZE, BodyPlan, FeetPlan
 
 MEMORY_SIZE = 14
 # submitted, completed, late (an MPC period began with the last solve still running), failed,

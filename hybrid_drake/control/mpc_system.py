@@ -31,9 +31,9 @@ from pydrake.systems.framework import Context, LeafSystem, State
 from hybrid_drake.config.locomotion_config import MpcConfig
 from hybrid_drake.control.mpc import FAULT_CAUSES, MpcSolver, initial_state, select_output, stance_forces
 from hybrid_drake.model import estimated_state as es
+from hybrid_drake.model.plan_ports import MPC_FORCES_SIZE, STATE_SIZE, BodyPlan, FeetPlan
 from hybrid_drake.model.robot_model import RobotModel
 from hybrid_drake.model.tick_timing import TickHistogram
-from hybrid_drake.planning.plan_ports import MPC_FORCES_SIZE, STATE_SIZE, BodyPlan, FeetPlan
 
 TIMING = TickHistogram(bin_us=10.0)  # update-time histogram: 10 us bins up to 20 ms
 MEMORY_SIZE = 14

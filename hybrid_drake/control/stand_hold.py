@@ -26,11 +26,11 @@ from pydrake.systems.framework import BasicVector, Context, DiscreteValues, Leaf
 
 from hybrid_drake.config.controller_config import JointGains, StandHoldConfig, WheelConfig
 from hybrid_drake.model import kinematics
+from hybrid_drake.model.commands import MODIFIED_COMMAND_SIZE, ModifiedCommand
 from hybrid_drake.model.contact_velocity import rolling_radius
 from hybrid_drake.model.jit import kernel, warm_up
 from hybrid_drake.model.robot_interface import N_JOINTS
 from hybrid_drake.model.robot_model import RobotModel
-from hybrid_drake.planning.input_modifier import MODIFIED_COMMAND_SIZE, ModifiedCommand
 
 GRAVITY = 9.81
 RAMP_SIZE = 39  # see StandHold.__init__

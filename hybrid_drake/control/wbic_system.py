@@ -29,9 +29,7 @@ from hybrid_drake.config.locomotion_config import WbicConfig
 from hybrid_drake.control.wbic import NON_FINITE, OK, WbicSolver, all_finite_inputs
 from hybrid_drake.control.wbic_tasks import configuration_into
 from hybrid_drake.model.estimated_state import ESTIMATE_SIZE
-from hybrid_drake.model.robot_model import RobotModel
-from hybrid_drake.model.tick_timing import TickHistogram
-from hybrid_drake.planning.plan_ports import (
+from hybrid_drake.model.plan_ports import (
     COMMAND_SIZE,
     MPC_FORCES_SIZE,
     STATE_SIZE,
@@ -39,6 +37,8 @@ from hybrid_drake.planning.plan_ports import (
     BodyPlan,
     FeetPlan,
 )
+from hybrid_drake.model.robot_model import RobotModel
+from hybrid_drake.model.tick_timing import TickHistogram
 
 FAULT_CAUSES = ("qp_failed", "non_finite")
 

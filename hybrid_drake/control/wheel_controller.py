@@ -22,10 +22,10 @@ from hybrid_drake.model.contact_velocity import rolling_radius
 from hybrid_drake.model.estimated_state import ESTIMATE_SIZE
 from hybrid_drake.model.jit import kernel, read_only, warm_up
 from hybrid_drake.model.kinematics import LegGeometry
+from hybrid_drake.model.plan_ports import WBIC_COMMAND_SIZE, FeetPlan
 from hybrid_drake.model.robot_interface import N_JOINTS
 from hybrid_drake.model.robot_model import RobotModel
 from hybrid_drake.model.rotations import quaternion_to_rotation
-from hybrid_drake.planning.plan_ports import WBIC_COMMAND_SIZE, FeetPlan
 
 
 def wheel_torques(geom: LegGeometry, R_WB: np.ndarray, forces_G: np.ndarray, q_abad: np.ndarray,

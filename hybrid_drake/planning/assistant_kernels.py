@@ -122,9 +122,9 @@ def assistant_tick_k(ac: np.ndarray, gc: np.ndarray, gaits: np.ndarray, legs: np
 def warm_up_assistant(ac: np.ndarray, gc: np.ndarray, gaits: np.ndarray, legs: np.ndarray, r: float, b_end: float,
                       p_sh: np.ndarray, n: int) -> None:
     """Compile (or load) the kernel with the loop's signature (the state read-only, as Drake hands it)."""
+    from hybrid_drake.model.commands import MODIFIED_COMMAND_SIZE
     from hybrid_drake.model.estimated_state import ESTIMATE_SIZE
-    from hybrid_drake.planning.input_modifier import MODIFIED_COMMAND_SIZE
-    from hybrid_drake.planning.plan_ports import BodyPlan
+    from hybrid_drake.model.plan_ports import BodyPlan
 
     state = np.zeros(33)
     state.flags.writeable = False

@@ -1,7 +1,7 @@
 """The user input of Figure 4.1, played from the scenario's `commands` timeline.
 
-`UserCommand` is the vector layout every command source (timeline, Meshcat teleop,
-hardware joystick) publishes on its `user_command` port.
+Every command source (timeline, Meshcat teleop, hardware joystick) publishes the
+`model.commands.UserCommand` layout on its `user_command` port.
 """
 
 from __future__ import annotations
@@ -10,40 +10,12 @@ import bisect
 from collections.abc import Sequence
 
 import numpy as np
-from pydrake.common.containers import namedview
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
 from hybrid_drake.config.scenario import BEHAVIORS, CommandEntry
-from hybrid_drake.config.scenario import GAIT_NAMES as SCENARIO_GAITS
-
-GAIT_NAMES = list(SCENARIO_GAITS)
-
-UserCommand = namedview(
-    "UserCommand",
-    [
-        "behavior",  # index into scenario.BEHAVIORS (0 drive_step, 1 jump)
-        "gait",  # index into GAIT_NAMES
-        "gait_character",
-        "drive_vx", "drive_vy",  # m/s, yaw frame (v_d^user)
-        "step_vx", "step_vy",  # m/s, yaw frame (v_g^user)
-        "yaw_rate",  # rad/s (v_y^user)
-        "jump_height",  # m (h_J)
-        "jump_time",  # s, time of the last jump request; -1 if none
-        "roll_off", "pitch_off", "yaw_off",  # rad (theta_off^user)
-        "height_off",  # m (h_off)
-    ],
-)
-USER_COMMAND_SIZE = len(UserCommand.get_fields())
-
-
-def default_command() -> np.ndarray:
-    cmd = UserCommand(np.zeros(USER_COMMAND_SIZE))
-    cmd.gait = GAIT_NAMES.index("stand")
-    cmd.gait_character = 0.5  # d_g = 0: the gait table as it is (contact_planner.dynamic_character)
-    cmd.jump_time = -1.0
-    return cmd[:]
+from hybrid_drake.model.commands import GAIT_NAMES, USER_COMMAND_SIZE, UserCommand, default_command
 
 
 def _apply(cmd: UserCommand, e: CommandEntry) -> None:

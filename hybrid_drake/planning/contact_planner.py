@@ -28,7 +28,7 @@ from __future__ import annotations
 import numpy as np
 
 from hybrid_drake.config.locomotion_config import PlannerConfig
-from hybrid_drake.planning.command_source import GAIT_NAMES
+from hybrid_drake.model.commands import GAIT_NAMES
 from hybrid_drake.planning.gaits import GAITS
 
 GAIT_STATE_SIZE = 10  # phi_g, offsets (4), stance fractions (4), period

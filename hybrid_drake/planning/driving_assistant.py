@@ -48,8 +48,10 @@ import numpy as np
 from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
 
 from hybrid_drake.config.locomotion_config import AssistantConfig, PlannerConfig
+from hybrid_drake.model.commands import MODIFIED_COMMAND_SIZE, ModifiedCommand
 from hybrid_drake.model.estimated_state import ESTIMATE_SIZE, POSITION, RPY
 from hybrid_drake.model.kinematics import LegGeometry
+from hybrid_drake.model.plan_ports import BodyPlan
 from hybrid_drake.model.rotations import rotation_rpy
 from hybrid_drake.planning.assistant_kernels import assistant_tick_k, pack_assistant_config, warm_up_assistant
 from hybrid_drake.planning.contact_planner import gait_target
@@ -57,8 +59,6 @@ from hybrid_drake.planning.footstep_kernels import pack_leg_geometry
 from hybrid_drake.planning.footstep_planner import shoulders
 from hybrid_drake.planning.footstep_system import ASSISTANT_SIZE, measured_feet
 from hybrid_drake.planning.gait_kernels import pack_gait_config, pack_gaits
-from hybrid_drake.planning.input_modifier import MODIFIED_COMMAND_SIZE, ModifiedCommand
-from hybrid_drake.planning.plan_ports import BodyPlan
 
 ASSISTANT_GAIT_SIZE = 5  # gait period T, then the stance fraction phi_c per leg (Eq. 5.39, 5.40)
 # Logged: utility (4), z_apex (4), contact phase phi_c (4), swing phase phi_cbar (4), period T.

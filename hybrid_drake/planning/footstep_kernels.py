@@ -385,7 +385,7 @@ def warm_up_footstep(fc: np.ndarray, p_sh: np.ndarray, n: int, legs: np.ndarray,
     """Compile (or load) the footstep kernels with the signatures of the 500 Hz loop."""
     from hybrid_drake.model.estimated_state import ESTIMATE_SIZE
     from hybrid_drake.model.jit import warm_up
-    from hybrid_drake.planning.plan_ports import BodyPlan
+    from hybrid_drake.model.plan_ports import BodyPlan
 
     est, plan = np.zeros(ESTIMATE_SIZE), np.zeros(BodyPlan.size(n))
     state = np.zeros(_S_P_REF + 12 * n)

@@ -18,9 +18,9 @@ import numpy as np
 
 from hybrid_drake.config.locomotion_config import FootstepConfig
 from hybrid_drake.model.kinematics import LegGeometry
+from hybrid_drake.model.plan_ports import BodyPlan
 from hybrid_drake.model.rotations import rotation_rpy
 from hybrid_drake.model.rotations import rotation_rpy_batch as rotation_stack
-from hybrid_drake.planning.plan_ports import BodyPlan
 from hybrid_drake.planning.swing_trajectory import f_swing, f_swing_jump
 
 GRAVITY = 9.81  # m/s^2

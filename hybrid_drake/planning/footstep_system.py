@@ -29,6 +29,7 @@ from hybrid_drake.model.estimated_state import (
     VELOCITY,
 )
 from hybrid_drake.model.kinematics import LegGeometry, touchdown_point
+from hybrid_drake.model.plan_ports import BodyPlan, FeetPlan
 from hybrid_drake.model.rotations import rotation_rpy
 from hybrid_drake.planning.footstep_kernels import (
     footstep_update_k,
@@ -44,7 +45,6 @@ from hybrid_drake.planning.footstep_planner import (
     plan_origin,
     shoulders,
 )
-from hybrid_drake.planning.plan_ports import BodyPlan, FeetPlan
 
 # Footstep state: anchor (4, 3) G, lift_off (4, 3) R, landing (4, 3) R, ground (4), contact (4),
 # started, t_plan of the cached P_ref, then P_ref (N, 4, 3).

@@ -10,29 +10,11 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from pydrake.common.containers import namedview
 from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
 
 from hybrid_drake.config.controller_config import InputModifierConfig
+from hybrid_drake.model.commands import MODIFIED_COMMAND_SIZE, USER_COMMAND_SIZE, ModifiedCommand, UserCommand
 from hybrid_drake.model.jit import kernel, warm_up
-from hybrid_drake.planning.command_source import USER_COMMAND_SIZE, UserCommand
-
-ModifiedCommand = namedview(
-    "ModifiedCommand",
-    [
-        "a_drive_x", "a_drive_y", "a_step_x", "a_step_y", "a_yaw",  # filtered accelerations (Eq. 5.1)
-        "v_drive_x", "v_drive_y", "v_step_x", "v_step_y", "v_yaw",  # filtered velocities (Eq. 5.2)
-        "roll_off", "pitch_off", "yaw_off", "height_off",  # pose offsets (Eq. 5.4, 5.5)
-        "roll_rate", "pitch_rate", "yaw_off_rate", "height_rate",  # pose offset rates
-        # Passed through from the user command for the trajectory and contact planner (5.1.3):
-        "gait",  # index into command_source.GAIT_NAMES
-        "gait_character",  # scenario's gait_character in [0, 1] (contact_planner.dynamic_character maps it)
-        "behavior",  # index into scenario.BEHAVIORS
-        "jump_height",  # m, h_J of the last jump request (5.1.2)
-        "jump_time",  # s, time of the last jump request; -1 if none
-    ],
-)
-MODIFIED_COMMAND_SIZE = len(ModifiedCommand.get_fields())
 
 
 def landing_acceleration(error: np.ndarray, jerk: float, dt: float) -> np.ndarray:

@@ -26,7 +26,7 @@ import math
 import numpy as np
 
 from hybrid_drake.config.jump_config import JumpConfig
-from hybrid_drake.planning.plan_ports import BodyPlan
+from hybrid_drake.model.plan_ports import BodyPlan
 from hybrid_drake.planning.trajectory_planner import euler_rate_matrix
 
 GRAVITY = 9.81  # m/s^2

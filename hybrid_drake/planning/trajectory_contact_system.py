@@ -23,7 +23,9 @@ from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
 
 from hybrid_drake.config.jump_config import JumpConfig
 from hybrid_drake.config.locomotion_config import PlannerConfig
+from hybrid_drake.model.commands import MODIFIED_COMMAND_SIZE, ModifiedCommand
 from hybrid_drake.model.estimated_state import ESTIMATE_SIZE, EstimatedState, initial_estimate
+from hybrid_drake.model.plan_ports import BodyPlan
 from hybrid_drake.planning.contact_planner import GAIT_STATE_SIZE, initial_gait_state
 from hybrid_drake.planning.gait_kernels import (
     advance_gait_k,
@@ -32,9 +34,7 @@ from hybrid_drake.planning.gait_kernels import (
     pack_gaits,
     warm_up_gait,
 )
-from hybrid_drake.planning.input_modifier import MODIFIED_COMMAND_SIZE, ModifiedCommand
 from hybrid_drake.planning.jump_planner import GRAVITY, acceleration_target, jump_plan, landing_plan
-from hybrid_drake.planning.plan_ports import BodyPlan
 from hybrid_drake.planning.trajectory_kernels import (
     contact_schedule_k,
     driving_plan_k,
@@ -188,7 +188,7 @@ class TrajectoryContactPlanner(LeafSystem):
         the command's `behavior: jump` starts a jump.
     Output ports (state outputs, written by the periodic update; no direct feedthrough):
       body_plan (BodyPlan.size(N)): X_ref, S_ref, dt, x_cmd, the commands in G, contact and phase now,
-        sub-phase durations, behaviour and the plan's time (planning/plan_ports.py).
+        sub-phase durations, behaviour and the plan's time (model/plan_ports.py).
       contact_schedule (8): s_phi per leg then the sub-phase (-1 for legs that never swing), the
         estimator's input (Eq. 4.8/4.9).
     State (Context only): the planner state (planner_tick), the published body_plan and contact_schedule.

@@ -104,7 +104,7 @@ def check_actuator_order(plant: MultibodyPlant, instance: ModelInstanceIndex, ro
 def add_imu(builder: DiagramBuilder, plant: MultibodyPlant, robot: RobotModel, period: float, seed: int,
             cfg: SensorsConfig) -> Imu:
     """The IMU: Drake's gyroscope and accelerometer on the IMU body, its pose, and `Imu` (cfg.imu's
-    errors, sampled every `period` s). Also the virtual robot's only sensor (hardware/virtual_robot.py)."""
+    errors, sampled every `period` s). Also the virtual robot's only sensor (hardware/virtual/virtual_robot.py)."""
     body = plant.GetBodyByName(robot.params.imu_frame)
     gyro = builder.AddNamedSystem("gyroscope", Gyroscope(body, RigidTransform()))
     accel = builder.AddNamedSystem("accelerometer", Accelerometer(body, RigidTransform(), GRAVITY))

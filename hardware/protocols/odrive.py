@@ -22,7 +22,7 @@ from typing import Any
 import cantools
 import numpy as np
 
-from hybrid_drake.hardware.errors import MalformedFrame
+from hybrid_drake.hardware.protocols.errors import MalformedFrame
 
 NODE_SHIFT = 5
 CMD_MASK = 0x1F
@@ -80,7 +80,7 @@ class OdriveFrame:
 
 @lru_cache(maxsize=1)
 def database() -> cantools.database.can.Database:
-    path = resources.files("hybrid_drake.hardware") / "odrive_cansimple.dbc"
+    path = resources.files("hybrid_drake.hardware.protocols") / "odrive_cansimple.dbc"
     return cantools.database.load_string(path.read_text(), database_format="dbc")
 
 

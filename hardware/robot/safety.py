@@ -12,12 +12,14 @@ from __future__ import annotations
 import functools
 from dataclasses import dataclass
 from enum import IntEnum
+from pathlib import Path
 
 import numpy as np
 
 from hybrid_drake.config.controller_config import JointGains, load_controller_config
 from hybrid_drake.config.typed_yaml import ConfigError
-from hybrid_drake.hardware.config import HardwareConfig, check_against_model
+from hybrid_drake.hardware.config import HardwareConfig
+from hybrid_drake.hardware.robot.drives import Drives
 
 
 class Mode(IntEnum):
@@ -37,6 +39,18 @@ class Fault:
 
     def as_dict(self) -> dict:
         return {"t": round(self.t, 6), "block": self.block, "cause": self.cause}
+
+
+def check_against_model(cfg: HardwareConfig, path: str | Path, joint_names: list[str],
+                        wheel_joints: list[str]) -> None:
+    """The joints list must be the model's 16 joints in order, wheels on ODrives."""
+    names = [j.joint for j in cfg.joints]
+    if names != joint_names:
+        raise ConfigError(path, "joints", f"must list the joints in this order: {', '.join(joint_names)}")
+    for i, j in enumerate(cfg.joints):
+        want = "odrive" if j.joint in wheel_joints else "mini_cheetah"
+        if j.driver != want:
+            raise ConfigError(path, f"joints[{i}].driver", f"{j.joint} is driven by {want}")
 
 
 @dataclass(frozen=True)
@@ -91,8 +105,6 @@ class JointLimits:
         kp, kd = gains.per_joint(len(robot.legs))
         lim = cls(tuple(robot.joint_names), lo, hi, v_max, tau_max, np.array(kp), np.array(kd), damping)
         # A limited command must fit the drives' field ranges, or the protocol would clamp it again.
-        from hybrid_drake.hardware.drives import Drives
-
         bad = Drives(cfg).check_ranges(lo, hi, v_max, tau_max, lim.kp, np.maximum(lim.kd, damping))
         if bad:
             raise ConfigError(source, "motor_ranges", f"{bad[0]}; widen the range or tighten the joint's limit")

@@ -22,11 +22,11 @@ import time
 import numpy as np
 
 from hybrid_drake.config.typed_yaml import ConfigError
-from hybrid_drake.hardware.config import load_hardware_config
-from hybrid_drake.hardware.latency_load import LOOP_WORK_S, Load, format_neighbours, neighbours, spin_until
-from hybrid_drake.hardware.realtime import mpc_worker_priority, realtime
-from hybrid_drake.hardware.safety import deadline_step, skipped_periods
-from hybrid_drake.hardware.session import sleep_until
+from hybrid_drake.hardware.loading import load_hardware_config
+from hybrid_drake.hardware.robot.safety import deadline_step, skipped_periods
+from hybrid_drake.hardware.robot.session import sleep_until
+from hybrid_drake.hardware.timing.latency_load import LOOP_WORK_S, Load, format_neighbours, neighbours, spin_until
+from hybrid_drake.hardware.timing.realtime import mpc_worker_priority, realtime
 
 
 def empty_loop_latency(rate_hz: float, seconds: float, slack: float, max_missed: int, work_s: float = 0.0) -> dict:

@@ -17,8 +17,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hybrid_drake.hardware.safety import skipped_periods
-from hybrid_drake.hardware.session import sleep_until
+from hybrid_drake.hardware.robot.safety import skipped_periods
+from hybrid_drake.hardware.robot.session import sleep_until
 
 # The figures of the shape, measured on the virtual bus with the full controller (hardware/README.md,
 # the 15 Dec "Done when" runs: `hybrid-drake hardware ... --bus virtual --commands

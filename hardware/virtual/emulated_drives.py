@@ -13,15 +13,15 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import Context, LeafSystem, State, ValueProducer
 
-from hybrid_drake.hardware import frame_kernels as fk
-from hybrid_drake.hardware import mini_cheetah_motor as mc
-from hybrid_drake.hardware import odrive
-from hybrid_drake.hardware.can_io import recv_batch, send_batch
 from hybrid_drake.hardware.config import HardwareConfig
-from hybrid_drake.hardware.drive_kernels import any_stale, drive_outputs, drive_torque
-from hybrid_drake.hardware.drives import TWO_PI, Drives
-from hybrid_drake.hardware.errors import MalformedFrame
-from hybrid_drake.hardware.imu import ImuSample, SimulatedImu, body_to_imu, mounting_rotation
+from hybrid_drake.hardware.protocols import frame_kernels as fk
+from hybrid_drake.hardware.protocols import mini_cheetah_motor as mc
+from hybrid_drake.hardware.protocols import odrive
+from hybrid_drake.hardware.protocols.can_io import recv_batch, send_batch
+from hybrid_drake.hardware.protocols.errors import MalformedFrame
+from hybrid_drake.hardware.protocols.imu import ImuSample, SimulatedImu, body_to_imu, mounting_rotation
+from hybrid_drake.hardware.robot.drives import TWO_PI, Drives
+from hybrid_drake.hardware.virtual.drive_kernels import any_stale, drive_outputs, drive_torque
 from hybrid_drake.model.jit import warm_up
 from hybrid_drake.sim.sensors import NOISE_TABLE, noise_table
 

@@ -36,7 +36,7 @@ from dataclasses import dataclass, field
 import can
 import msgpack
 
-from hybrid_drake.hardware.can_io import RxFrame
+from hybrid_drake.hardware.protocols.can_io import RxFrame
 
 # python-can's receive buffer: a longer datagram is cut there and all its frames are lost (a
 # robot catching up after a lag of ~15 ms answered more than 21 frames to a bus in one step,

@@ -22,8 +22,8 @@ import time
 from multiprocessing.connection import Connection
 
 from hybrid_drake.hardware.config import HardwareConfig
-from hybrid_drake.hardware.imu import ImuSample, SimulatedImu, sample_packet
-from hybrid_drake.hardware.virtual_link import LinkSpec, open_side
+from hybrid_drake.hardware.protocols.imu import ImuSample, SimulatedImu, sample_packet
+from hybrid_drake.hardware.virtual.virtual_link import LinkSpec, open_side
 
 # s to wait for the child's "ready": it imports Drake and builds the plant (3-5 s idle, far
 # more on a loaded machine); a robot that never comes up is a start-up failure, not a hang.
@@ -78,7 +78,7 @@ class PipeStream:
 def robot_main(cfg: HardwareConfig, spec: LinkSpec, ctrl: Connection, imu_out: socket.socket, rate: float) -> None:
     """The child: build the robot, say ready, run it in real time until told to stop (or the
     host is gone)."""
-    from hybrid_drake.hardware.virtual_robot import VirtualRobot
+    from hybrid_drake.hardware.virtual.virtual_robot import VirtualRobot
     from hybrid_drake.model.robot_model import RobotModel
 
     buses = open_side(spec, "robot")
@@ -136,7 +136,8 @@ class VirtualRobotProcess:
         ctrl_host, ctrl_child = socket.socketpair()
         imu_host, imu_child = socket.socketpair(socket.AF_UNIX, socket.SOCK_DGRAM)
         fds = (ctrl_child.fileno(), imu_child.fileno())
-        self._proc = subprocess.Popen([sys.executable, "-m", "hybrid_drake.hardware.virtual_process", *map(str, fds)],
+        module = "hybrid_drake.hardware.virtual.virtual_process"
+        self._proc = subprocess.Popen([sys.executable, "-m", module, *map(str, fds)],
                                       pass_fds=fds, stdin=subprocess.DEVNULL,
                                       start_new_session=True)  # the terminal's Ctrl-C is for the host
         ctrl_child.close()
@@ -224,6 +225,6 @@ def _child(ctrl_fd: int, imu_fd: int) -> None:
 
 
 if __name__ == "__main__":
-    from hybrid_drake.hardware import virtual_process  # the package's module, not this __main__ copy
+    from hybrid_drake.hardware.virtual import virtual_process  # the package's module, not this __main__ copy
 
     virtual_process._child(int(sys.argv[1]), int(sys.argv[2]))

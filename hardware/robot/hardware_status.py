@@ -8,9 +8,9 @@ import dataclasses
 
 import can
 
-from hybrid_drake.hardware.can_io import send_batch
-from hybrid_drake.hardware.drives import Frame
-from hybrid_drake.hardware.safety import Fault, Mode
+from hybrid_drake.hardware.protocols.can_io import send_batch
+from hybrid_drake.hardware.robot.drives import Frame
+from hybrid_drake.hardware.robot.safety import Fault, Mode
 
 COUNTERS = ("ticks", "frames_sent", "frames_received", "malformed", "limit_clamps", "protocol_clamps",
             "send_errors", "deadline_misses", "consecutive_late", "started_late", "overruns", "imu_samples",

@@ -15,14 +15,14 @@ from dataclasses import dataclass, field
 import can
 import numpy as np
 
-from hybrid_drake.hardware import odrive
 from hybrid_drake.hardware.config import HardwareConfig
-from hybrid_drake.hardware.drives import AxisStatus, Drives, Frame, JointReading
-from hybrid_drake.hardware.errors import MalformedFrame
-from hybrid_drake.hardware.hardware_status import send_frames
-from hybrid_drake.hardware.imu import ImuDriver, ImuSample
-from hybrid_drake.hardware.safety import Fault, JointLimits, damping_command
-from hybrid_drake.hardware.stop import StopSignals
+from hybrid_drake.hardware.protocols import odrive
+from hybrid_drake.hardware.protocols.errors import MalformedFrame
+from hybrid_drake.hardware.protocols.imu import ImuDriver, ImuSample
+from hybrid_drake.hardware.robot.drives import AxisStatus, Drives, Frame, JointReading
+from hybrid_drake.hardware.robot.hardware_status import send_frames
+from hybrid_drake.hardware.robot.safety import Fault, JointLimits, damping_command
+from hybrid_drake.hardware.robot.stop import StopSignals
 
 Pump = Callable[[float], None]
 STARTUP_RETRY = 0.05  # s between repeated "enter motor mode" to drives that have not answered

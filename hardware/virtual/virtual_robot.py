@@ -18,16 +18,16 @@ from pydrake.systems.framework import DiagramBuilder
 from hybrid_drake.config.controller_config import load_controller_config
 from hybrid_drake.config.scenario import PlantConfig
 from hybrid_drake.config.sensors_config import SensorsConfig
-from hybrid_drake.hardware.can_io import send_batch
 from hybrid_drake.hardware.config import HardwareConfig
-from hybrid_drake.hardware.drives import Drives
-from hybrid_drake.hardware.emulated_drives import (  # noqa: F401 (the tests' names for the flags)
+from hybrid_drake.hardware.protocols.can_io import send_batch
+from hybrid_drake.hardware.protocols.imu import SimulatedImu
+from hybrid_drake.hardware.robot.drives import Drives
+from hybrid_drake.hardware.virtual.emulated_drives import (  # noqa: F401 (the tests' names for the flags)
     AXIS_ERROR_ESTOP,
     AXIS_ERROR_WATCHDOG,
     DriveStates,
     EmulatedDrives,
 )
-from hybrid_drake.hardware.imu import SimulatedImu
 from hybrid_drake.model.robot_model import RobotModel
 from hybrid_drake.sim.plant import (
     add_imu,

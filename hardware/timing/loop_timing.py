@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 from pydrake.systems.framework import Context
 
-from hybrid_drake.hardware.hardware_status import HIST_BIN, HIST_BINS
-from hybrid_drake.hardware.robot_hardware import RobotHardware
+from hybrid_drake.hardware.robot.hardware_status import HIST_BIN, HIST_BINS
+from hybrid_drake.hardware.robot.robot_hardware import RobotHardware
 
 
 def loop_timing(hw: RobotHardware, context: Context) -> dict[str, float]:

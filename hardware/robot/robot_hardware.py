@@ -17,11 +17,12 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import Context, DiscreteValues, LeafSystem, State
 
-from hybrid_drake.hardware import odrive
-from hybrid_drake.hardware.can_io import recv_batch
 from hybrid_drake.hardware.config import HardwareConfig
-from hybrid_drake.hardware.drives import AxisStatus, Drives, Frame, JointReading
-from hybrid_drake.hardware.hardware_status import (
+from hybrid_drake.hardware.protocols import odrive
+from hybrid_drake.hardware.protocols.can_io import recv_batch
+from hybrid_drake.hardware.protocols.imu import ImuDriver, ImuSample
+from hybrid_drake.hardware.robot.drives import AxisStatus, Drives, Frame, JointReading
+from hybrid_drake.hardware.robot.hardware_status import (
     AXIS_ERROR_NAMES,
     COUNTERS,
     HIST_BIN,
@@ -30,8 +31,7 @@ from hybrid_drake.hardware.hardware_status import (
     Status,
     send_frames,
 )
-from hybrid_drake.hardware.imu import ImuDriver, ImuSample
-from hybrid_drake.hardware.safety import (
+from hybrid_drake.hardware.robot.safety import (
     JointLimits,
     Mode,
     damping_command,
@@ -42,7 +42,7 @@ from hybrid_drake.hardware.safety import (
     skipped_periods,
     watchdog,
 )
-from hybrid_drake.hardware.safety_kernels import NOT_FINITE, anything_wrong, limited_command, warm_up_safety
+from hybrid_drake.hardware.robot.safety_kernels import NOT_FINITE, anything_wrong, limited_command, warm_up_safety
 from hybrid_drake.model.robot_interface import ROBOT_INPUTS, ROBOT_OUTPUTS
 
 # The sensor outputs' discrete state groups: ROBOT_OUTPUTS in order, from group 0.

@@ -12,12 +12,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hybrid_drake.hardware import frame_kernels as fk
-from hybrid_drake.hardware import mini_cheetah_motor as mc
-from hybrid_drake.hardware import odrive
-from hybrid_drake.hardware.can_io import RxFrame
 from hybrid_drake.hardware.config import HardwareConfig, JointConfig
-from hybrid_drake.hardware.errors import MalformedFrame
+from hybrid_drake.hardware.protocols import frame_kernels as fk
+from hybrid_drake.hardware.protocols import mini_cheetah_motor as mc
+from hybrid_drake.hardware.protocols import odrive
+from hybrid_drake.hardware.protocols.can_io import RxFrame
+from hybrid_drake.hardware.protocols.errors import MalformedFrame
 
 TWO_PI = 2.0 * math.pi
 Frame = tuple[str, int, bytes]
