@@ -18,18 +18,43 @@ Rules for a kernel (`@kernel`):
 - nogil: a kernel releases the GIL (the MPC's thread mode, the hardware's threads).
 
 `NUMBA_DISABLE_JIT=1` in the environment runs every kernel as plain Python (for debugging).
-The cache lives in `__pycache__` beside the source (numba's default); `NUMBA_CACHE_DIR` moves it.
+
+The cache: numba keys a cached kernel on its own source file only, and freezes the globals it read
+(the layouts' indices of `model/layout.py`, say) into it; a contract changed in `model/` would
+leave every kernel that reads it compiled against the old layout. So the cache lives under the
+user's cache folder in a directory named by a hash of `model/`'s sources: a change there starts
+a fresh cache. `NUMBA_CACHE_DIR` set in the environment is used as it is.
 """
 
 from __future__ import annotations
 
+import hashlib
+import os
 from collections.abc import Callable
+from pathlib import Path
 from typing import TypeVar
 
 import numba
 import numpy as np
 
 F = TypeVar("F", bound=Callable)
+
+
+def _contracts_hash() -> str:
+    """A short hash of `model/`'s sources (the contracts and layouts kernels read as constants)."""
+    h = hashlib.sha256()
+    for f in sorted(Path(__file__).parent.glob("*.py")):
+        h.update(f.name.encode())
+        h.update(f.read_bytes())
+    return h.hexdigest()[:16]
+
+
+if "NUMBA_CACHE_DIR" not in os.environ:  # before any kernel is decorated: the locator reads it then
+    _cache_home = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
+    # In the environment too: numba re-reads its config from it, and child processes (the virtual
+    # robot, sweep workers) share the cache.
+    os.environ["NUMBA_CACHE_DIR"] = str(_cache_home / "hybrid-drake" / f"numba-{_contracts_hash()}")
+    numba.config.reload_config()
 
 
 def kernel(fn: F) -> F:
