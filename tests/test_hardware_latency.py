@@ -9,8 +9,13 @@ import time
 import unittest
 from unittest import mock
 
+import pytest
+
 from hybrid_drake.hardware.loading import bundled_config_path
 from hybrid_drake.hardware.timing import latency, latency_load
+
+# Measures this machine's timing: scripts/test.sh runs it alone (pyproject's `quiet` marker).
+pytestmark = pytest.mark.quiet
 
 CONFIG = str(bundled_config_path())
 

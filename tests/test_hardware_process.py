@@ -11,6 +11,7 @@ import time
 import unittest
 
 import can
+import pytest
 from can.interfaces.udp_multicast.utils import pack_message
 
 from hybrid_drake.diagrams.hardware import run_session
@@ -24,6 +25,9 @@ from hybrid_drake.hardware.virtual.virtual_link import (
     new_link_spec,
     open_side,
 )
+
+# Measures this machine's timing: scripts/test.sh runs it alone (pyproject's `quiet` marker).
+pytestmark = pytest.mark.quiet
 
 CFG = load_hardware_config(bundled_config_path())
 

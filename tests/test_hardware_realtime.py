@@ -5,7 +5,12 @@ from __future__ import annotations
 import os
 import unittest
 
+import pytest
+
 from hybrid_drake.hardware.timing.realtime import PM_QOS_DEVICE, RealtimeConfig, realtime
+
+# Measures this machine's timing: scripts/test.sh runs it alone (pyproject's `quiet` marker).
+pytestmark = pytest.mark.quiet
 
 
 def open_files() -> set[str]:

@@ -10,11 +10,15 @@ import time
 import tracemalloc
 import unittest
 
+import pytest
 from test_hardware_locomotion import LOCO
 from test_hardware_process import patient
 
 from hybrid_drake.config.scenario import CommandEntry
 from hybrid_drake.diagrams.hardware import run_session
+
+# Measures this machine's timing: scripts/test.sh runs it alone (pyproject's `quiet` marker).
+pytestmark = pytest.mark.quiet
 
 TROT = [CommandEntry(t=0.0, behavior="drive_step", gait="stand"), CommandEntry(t=1.5, gait="trot")]
 # Allocations on the robot's side of a lock-step run (its emulated drives copy frames into
