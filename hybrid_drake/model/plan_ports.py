@@ -21,6 +21,8 @@ import numpy as np
 STATE_SIZE = 12
 # State command of Eq. 5.8: (theta, p, theta_dot, pdot, theta_ddot, pddot), in G.
 COMMAND_SIZE = 18
+# Where each 3-vector of the state command starts.
+CMD_THETA, CMD_P, CMD_THETA_DOT, CMD_P_DOT, CMD_THETA_DDOT, CMD_P_DDOT = range(0, COMMAND_SIZE, 3)
 
 
 def _take(v: np.ndarray, at: int, n: int) -> tuple[np.ndarray, int]:
@@ -135,6 +137,8 @@ class FeetPlan:
 # mpc_forces: the reaction forces of the first horizon step, (4, 3) in G, then the solve status
 # (1 solved, 0 fallback forces), 13 numbers in all.
 MPC_FORCES_SIZE = 13
+MPC_STATUS = 12  # the forces are [0, MPC_STATUS)
 # wbic_command: leg joint q (12), qdot (12), tau (12) in joint order FR, FL, HR, HL x (abad, hip, knee),
-# then the refined reaction forces (4, 3) in G, 48 numbers in all.
+# then the refined reaction forces (4, 3) in G, 48 numbers in all; WBIC_*: where each block starts.
+WBIC_Q, WBIC_QD, WBIC_TAU, WBIC_FORCES = 0, 12, 24, 36
 WBIC_COMMAND_SIZE = 48
