@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import signal
 import threading
-import traceback
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -104,6 +103,3 @@ def exception_reason(err: BaseException, t: float) -> StopReason:
         return StopReason("bus", f"bus error: {text}", EXIT_FAULT, where, f"bus error: {cause}", t)
     return StopReason("exception", text, EXIT_INTERNAL, where, cause, t)
 
-
-def format_traceback(err: BaseException) -> str:
-    return "".join(traceback.format_exception(type(err), err, err.__traceback__))
