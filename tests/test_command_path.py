@@ -21,6 +21,7 @@ from hybrid_drake.planning.input_modifier import (
     filter_velocity,
     landing_acceleration,
     modify,
+    pack_modifier_config,
     step_offset,
 )
 from hybrid_drake.sim.disturbances import wrench_at
@@ -53,9 +54,9 @@ class InputModifierTest(unittest.TestCase):
     cfg = InputModifierConfig()
 
     def run_steps(self, user: np.ndarray, seconds: float, dt: float = 1 / 80) -> list[np.ndarray]:
-        state, out = np.zeros(MODIFIED_COMMAND_SIZE), []
+        state, out, mc = np.zeros(MODIFIED_COMMAND_SIZE), [], pack_modifier_config(self.cfg)
         for _ in range(int(seconds / dt)):
-            state = modify(self.cfg, state, user, dt)
+            state = modify(mc, state, user, dt)
             out.append(state)
         return out
 
@@ -74,12 +75,11 @@ class InputModifierTest(unittest.TestCase):
         dt, c = 1 / 80, self.cfg
         jerk_max = c.beta * c.a_max_drive / dt  # what the filter allows itself from rest
         for target in (0.05, 0.3, 1.0, 2.0, 3.0, -1.3, 10.0):
-            a, v, vel, acc = np.zeros(1), np.zeros(1), [0.0], [0.0]
+            a, v, vel, acc = 0.0, 0.0, [0.0], [0.0]
             for _ in range(int(4.0 / dt)):
-                a, v = filter_velocity(a, v, np.array([target]), c.v_max_drive, c.a_max_drive, c.err_scale_drive,
-                                       c.beta, dt)
-                vel.append(v[0])
-                acc.append(a[0])
+                a, v = filter_velocity(a, v, target, c.v_max_drive, c.a_max_drive, c.err_scale_drive, c.beta, dt)
+                vel.append(v)
+                acc.append(a)
             vel, acc = np.array(vel), np.array(acc)
             goal = float(np.clip(target, -c.v_max_drive, c.v_max_drive))
             self.assertEqual(vel[-1], goal, target)  # lands exactly ...
@@ -94,7 +94,7 @@ class InputModifierTest(unittest.TestCase):
         dt, jerk = 1 / 80, 16.0
         rng = np.random.default_rng(0)
         for error in np.concatenate([rng.uniform(0.0, 1.0, 50), [0.0, jerk * dt * dt, 3 * jerk * dt * dt]]):
-            a0 = float(landing_acceleration(np.array([error]), jerk, dt)[0])
+            a0 = landing_acceleration(float(error), jerk, dt)
             steps = np.arange(a0, 0.0, -jerk * dt)  # a0, a0 - j dt, ... while positive
             self.assertAlmostEqual(float(np.sum(steps) * dt), error, places=12)
             more = np.arange(a0 * 1.001 + 1e-9, 0.0, -jerk * dt)
@@ -106,13 +106,35 @@ class InputModifierTest(unittest.TestCase):
         last = ModifiedCommand(self.run_steps(user[:], 6.0)[-1])
         self.assertAlmostEqual(last.v_drive_x, self.cfg.v_max_drive)
 
+    def test_odd_in_the_command_and_passes_the_rest_through(self):
+        """Every filtered axis is odd in its command (Eq. 5.1-5.5 have no preferred sign), each axis
+        with its own limits, and the planner's fields arrive unchanged."""
+        user = UserCommand(command_at(TIMELINE, 2.5))
+        user.drive_vx, user.drive_vy, user.step_vx, user.step_vy, user.yaw_rate = 1.2, -0.4, 0.7, 0.2, -0.9
+        user.roll_off, user.pitch_off, user.yaw_off, user.height_off = 0.1, -0.2, 0.3, -0.04
+        user.gait, user.gait_character = GAIT_NAMES.index("pace"), 0.8
+        mirrored = UserCommand(user[:].copy())
+        for name in ("drive_vx", "drive_vy", "step_vx", "step_vy", "yaw_rate", "roll_off", "pitch_off", "yaw_off"):
+            setattr(mirrored, name, -getattr(user, name))
+        a, b = self.run_steps(user[:], 0.5), self.run_steps(mirrored[:], 0.5)
+        odd = list(range(ModifiedCommand.get_fields().index("height_off")))  # the filtered and stepped values
+        odd += [ModifiedCommand.get_fields().index(f) for f in ("roll_rate", "pitch_rate", "yaw_off_rate")]
+        for x, y in zip(a, b, strict=True):
+            np.testing.assert_array_equal(x[odd], -y[odd])
+        last, c = ModifiedCommand(a[-1]), self.cfg
+        self.assertLessEqual(abs(last.v_step_x - ModifiedCommand(a[-2]).v_step_x) * 80, c.a_max_step + 1e-12)
+        self.assertLessEqual(abs(last.a_yaw), c.a_max_yaw)
+        self.assertEqual(last.height_off, -0.04)  # 0.04 m at 0.15 m/s: there after 0.27 s
+        self.assertEqual((last.gait, last.gait_character, last.behavior, last.jump_height, last.jump_time),
+                         (user.gait, user.gait_character, user.behavior, user.jump_height, user.jump_time))
+
     def test_pose_offsets_move_at_the_pose_rate_and_land_exactly(self):
-        off, rate = step_offset(np.array([0.0]), np.array([-0.03]), 0.15, 0.0125)
-        self.assertAlmostEqual(rate[0], -0.15)
-        prev = np.array([0.0])
+        off, rate = step_offset(0.0, -0.03, 0.15, 0.0125)
+        self.assertAlmostEqual(rate, -0.15)
+        prev = 0.0
         for _ in range(40):
-            prev, _ = step_offset(prev, np.array([-0.03]), 0.15, 0.0125)
-        self.assertEqual(prev[0], -0.03)
+            prev, _ = step_offset(prev, -0.03, 0.15, 0.0125)
+        self.assertEqual(prev, -0.03)
         user = UserCommand(command_at(TIMELINE, 0.0))
         user.height_off, user.pitch_off = -0.5, 1.0  # beyond the posture limits
         last = ModifiedCommand(self.run_steps(user[:], 10.0)[-1])

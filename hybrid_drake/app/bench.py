@@ -35,7 +35,7 @@ from hybrid_drake.diagrams.simulation import build_simulation
 from hybrid_drake.model.commands import MODIFIED_COMMAND_SIZE
 from hybrid_drake.model.robot_interface import N_JOINTS
 from hybrid_drake.planning.command_source import command_at
-from hybrid_drake.planning.input_modifier import modify
+from hybrid_drake.planning.input_modifier import modify, pack_modifier_config
 from hybrid_drake.sim.plant import add_plant, add_sensors, initial_state, set_friction, set_joint_gains
 
 RTF_TARGET = 5.0  # issue 2: point-contact plant with the hold behaviour, one core
@@ -125,10 +125,11 @@ def bench_blocks(p: Prepared, n: int) -> dict[str, dict[str, float]]:
     state = np.zeros(MODIFIED_COMMAND_SIZE)
     hold = StandHold(p.robot, p.config.hold, p.config.rates.wbic_hz, p.config.wheel)
     dt = 1.0 / p.config.rates.planner_hz
-    modified = modify(p.config.input_modifier, state, cmd, dt)
+    mc = pack_modifier_config(p.config.input_modifier)
+    modified = modify(mc, state, cmd, dt)
     ramp = hold.start_ramp(0.0, np.tile(p.robot.params.rest_pose, 4), modified)
     return {
-        "input_modifier": time_calls(lambda: modify(p.config.input_modifier, state, cmd, dt), n),
+        "input_modifier": time_calls(lambda: modify(mc, state, cmd, dt), n),
         "stand_hold": time_calls(lambda: hold.targets(3.0, ramp, modified), n),
     }
 
