@@ -14,13 +14,14 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
 from hybrid_drake.config.locomotion_config import WbicConfig
-from hybrid_drake.control.wbic import WbicSolver, weighted_pinv
+from hybrid_drake.control.wbic import WbicSolver
 from hybrid_drake.control.wbic_system import FAULT_CAUSES, Wbic
-from hybrid_drake.control.wheel_controller import WheelController, wheel_rates, wheel_torques
+from hybrid_drake.control.wheel_controller import WheelController
 from hybrid_drake.model import kinematics
 from hybrid_drake.model.contact_velocity import rolling_radius
-from hybrid_drake.model.estimated_state import initial_estimate
-from hybrid_drake.model.plan_ports import BodyPlan, FeetPlan
+from hybrid_drake.model.estimated_state import QUATERNION, RPY, initial_estimate
+from hybrid_drake.model.plan_ports import WBIC_COMMAND_SIZE, WBIC_FORCES, BodyPlan, FeetPlan
+from hybrid_drake.model.robot_interface import N_JOINTS
 from hybrid_drake.model.robot_model import RobotModel
 
 N = 3  # horizon of the packed plans in these tests
@@ -129,44 +130,36 @@ class TestJacobians(WbicFixture):
 
 
 class TestProjections(WbicFixture):
-    def test_dynamically_consistent_inverse(self):
-        wb = self.solver.wb
-        q, v = moving(self.solver, seed=3)
-        wb.update(q, v)
-        Jc = np.vstack([wb.contact_jacobian(i)[0] for i in range(4)])
-        Ainv = np.linalg.inv(wb.M)
-        Jbar = weighted_pinv(Jc, Ainv, 1e-3)
-        np.testing.assert_allclose(Jc @ Jbar, np.eye(12), atol=1e-9)
-        # Dynamic consistency: the null-space projector does not couple into the task through A^-1.
-        np.testing.assert_allclose((np.eye(wb.nv) - Jbar @ Jc) @ Ainv @ Jc.T, 0.0, atol=1e-9)
-        np.testing.assert_allclose(Jc @ weighted_pinv(Jc, None, 1e-3), np.eye(12), atol=1e-9)
-
     def test_lower_priority_tasks_do_not_disturb_higher_ones(self):
         s, wb = self.solver, self.solver.wb
         q, v = moving(self.solver, seed=4)
         wb.update(q, v)
-        contact = np.array([1, 0, 0, 1])
+        contact = np.array([1.0, 0.0, 0.0, 1.0])
         rng = np.random.default_rng(5)
         x_cmd = rng.normal(size=18) * 0.1
         feet = rng.normal(size=(3, 4, 3)) * 0.1
-        tasks = s.tasks(v, contact, x_cmd, *feet, 0)
-        self.assertEqual(len(tasks), 3)  # orientation, position, swing feet (two feet, one task)
+        self.assertEqual(s.stack(v, contact, x_cmd, *feet, 0), 3)  # orientation, position, swing feet (one task)
+        b = s.bounds
+        J_task = [s.T[0][b[t]:b[t + 1]].copy() for t in range(3)]
+        err0, drift0, acc0 = (s.T[i][b[0]:b[1]].copy() for i in (2, 1, 4))
         parts = [wb.contact_jacobian(i) for i in (0, 3)]
         Jc, dc = np.vstack([p[0] for p in parts]), np.concatenate([p[1] for p in parts])
-        Ainv = np.linalg.inv(wb.M)
-        dq1, qd1 = s.kinematic_pass(Jc, tasks[:1])
-        dq3, qd3 = s.kinematic_pass(Jc, tasks)
-        np.testing.assert_allclose(tasks[0].J @ (dq3 - dq1), 0.0, atol=1e-9)
-        np.testing.assert_allclose(tasks[0].J @ (qd3 - qd1), 0.0, atol=1e-9)
+        f = np.zeros((4, 3))
+
+        def passes(n_tasks: int) -> tuple[np.ndarray, ...]:
+            """The passes over the first n_tasks tasks: (delta_q, qdot, qddot), copies."""
+            self.assertEqual(s.passes(contact, f, n_tasks), 2)
+            return s.dq.copy(), s.qd_cmd.copy(), s.qdd.copy()
+
+        (dq1, qd1, a1), (_, _, a2), (dq3, qd3, a3) = passes(1), passes(2), passes(3)
+        np.testing.assert_allclose(J_task[0] @ (dq3 - dq1), 0.0, atol=1e-9)
+        np.testing.assert_allclose(J_task[0] @ (qd3 - qd1), 0.0, atol=1e-9)
         np.testing.assert_allclose(Jc @ dq3, 0.0, atol=1e-9)  # the contacts stay put (N_0, Eq. 3.16)
-        np.testing.assert_allclose(tasks[0].J @ dq1, tasks[0].err, atol=1e-9)  # the top task is met
-        a1 = s.dynamic_pass(Ainv, Jc, dc, v, tasks[:1])
-        a2 = s.dynamic_pass(Ainv, Jc, dc, v, tasks[:2])
-        a3 = s.dynamic_pass(Ainv, Jc, dc, v, tasks)
-        np.testing.assert_allclose(tasks[0].J @ (a3 - a1), 0.0, atol=1e-8)
-        np.testing.assert_allclose(tasks[1].J @ (a3 - a2), 0.0, atol=1e-8)
+        np.testing.assert_allclose(J_task[0] @ dq1, err0, atol=1e-9)  # the top task is met
+        np.testing.assert_allclose(J_task[0] @ (a3 - a1), 0.0, atol=1e-8)
+        np.testing.assert_allclose(J_task[1] @ (a3 - a2), 0.0, atol=1e-8)
         np.testing.assert_allclose(Jc @ a3, -dc, atol=1e-8)  # Eq. 3.17: contact accelerations consistent
-        np.testing.assert_allclose(tasks[0].J @ a1 + tasks[0].drift, tasks[0].acc, atol=1e-8)
+        np.testing.assert_allclose(J_task[0] @ a1 + drift0, acc0, atol=1e-8)
 
 
 class TestStatics(WbicFixture):
@@ -225,33 +218,56 @@ class TestStatics(WbicFixture):
 
 
 class TestWheelController(WbicFixture):
+    """The wheel controller's kernel (Eq. 5.53, 5.54, without the damping feed-forward) against
+    pinocchio's contact Jacobian of the WBIC model."""
+
+    @classmethod
+    def setUpClass(cls):
+        super().setUpClass()
+        cls.wheels = WheelController(cls.robot, N, 500.0, damping_feedforward=False)
+
+    def _command(self, forces: np.ndarray, v_feet: np.ndarray, q_leg: np.ndarray, yaw: float = 0.0,
+                 roll: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+        """(wheel torques, wheel rates) for forces and foot velocities (4, 3) in G, a body at yaw, roll."""
+        est = initial_estimate()
+        est[QUATERNION] = pin.Quaternion(pin.rpy.rpyToMatrix(roll, 0.0, yaw)).coeffs()[[3, 0, 1, 2]]
+        est[RPY.start] = roll  # the estimate's roll sets the rolling radius's tilt
+        cmd = np.zeros(WBIC_COMMAND_SIZE)
+        cmd[WBIC_FORCES:] = forces.ravel()
+        desired, tau, _ = self.wheels.command(cmd, v_feet.ravel(), est, q_leg, np.zeros(4), np.zeros(4))
+        return tau[3::4].copy(), desired[N_JOINTS + 3::4].copy()
+
     def test_forward_force_torque_sign_matches_eq_3_20(self):
         """Eq. 5.53 against pinocchio: the wheel row of Eq. 3.20 for a static stance is -(J_c^T f)_wheel."""
-        geom, wb = self.robot.leg_geometry, self.solver.wb
+        wb = self.solver.wb
         _, q_leg, q, v = standing(self.robot, self.solver)
         q_leg = q_leg.copy()
         q_leg[0::3] = [0.1, -0.05, 0.0, 0.2]
         q[wb.q_leg] = q_leg
         wb.update(q, v)
         forces = np.tile([10.0, 2.0, 30.0], (4, 1))  # forward push from the ground
-        tau = wheel_torques(geom, np.eye(3), forces, q_leg[0::3], 0.0)
+        tau, _ = self._command(forces, np.zeros((4, 3)), q_leg)
         self.assertTrue(np.all(tau < 0.0))
         for i in range(4):
             Jc, _ = wb.contact_jacobian(i)
             self.assertAlmostEqual(tau[i], -(Jc.T @ forces[i])[wb.v_wheel[i]], places=12)
         yawed = pin.rpy.rpyToMatrix(0.0, 0.0, 0.5)
-        np.testing.assert_allclose(wheel_torques(geom, yawed, forces @ yawed.T, q_leg[0::3], 0.0), tau, atol=1e-12)
+        np.testing.assert_allclose(self._command(forces @ yawed.T, np.zeros((4, 3)), q_leg, yaw=0.5)[0], tau,
+                                   atol=1e-12)
 
     def test_foot_velocity_gives_minus_v_over_r_eff(self):
         geom, wb = self.robot.leg_geometry, self.solver.wb
-        q1, roll = np.array([0.0, 0.1, -0.1, 0.2]), 0.05
-        v_feet = np.tile([1.0, 0.3, 0.0], (4, 1))
-        rates = wheel_rates(geom, np.eye(3), v_feet, q1, roll)
-        np.testing.assert_allclose(rates, -1.0 / rolling_radius(geom, q1, roll))
-        # Rolling check in pinocchio: the body at 1 m/s with these rates leaves the tire's contact still.
         _, q_leg, q, v = standing(self.robot, self.solver)
+        q1, roll = np.array([0.0, 0.1, -0.1, 0.2]), 0.05
+        tilted = q_leg.copy()
+        tilted[0::3] = q1
+        v_feet = np.tile([1.0, 0.3, 0.0], (4, 1))
+        R = pin.rpy.rpyToMatrix(roll, 0.0, 0.0)
+        _, rates = self._command(np.zeros((4, 3)), v_feet @ R.T, tilted, roll=roll)  # (1, 0.3, 0) in B
+        np.testing.assert_allclose(rates, -1.0 / rolling_radius(geom, q1, roll), rtol=1e-12)
+        # Rolling check in pinocchio: the body at 1 m/s with these rates leaves the tire's contact still.
         v[0] = 1.0
-        v[wb.v_wheel] = wheel_rates(geom, np.eye(3), v_feet, np.zeros(4), 0.0)
+        v[wb.v_wheel] = self._command(np.zeros((4, 3)), v_feet, q_leg)[1]
         wb.update(q, v)
         for i in range(4):
             self.assertAlmostEqual(float(wb.contact_jacobian(i)[0][0] @ v), 0.0, places=12)

@@ -13,10 +13,12 @@ One tick (`WbicSolver.tick`; `solve` is the same returning a `WbicResult`):
 5. relaxation QP, Eq. 3.19 (wbic_qp.py, OSQP updated in place); on failure the MPC's forces are kept;
 6. torques, Eq. 3.20, with the base relaxation recomputed from the dynamics rows so tau_f = 0
    (a Cholesky solve of the 6 x 6 base block).
-Steps 3-4 and 6 are kernels (hybrid_drake/jit.py) working in arrays allocated here once.
+Steps 2-4 and 6 are kernels (model/jit.py) working in arrays allocated here once; `stack` and
+`passes` run steps 2 and 3-4 alone (as `tick` does), for tests of the passes.
 
-Every pseudo-inverse is one symmetric eigen-decomposition of the small k x k product
-J W J^T (k <= 12), thresholded at `pinv_threshold` on the singular values of J.
+Every pseudo-inverse works on the small k x k product G = J W^-1 J^T (k <= 12): its Cholesky inverse
+when no eigenvalue can be below `pinv_threshold`^2, else one symmetric eigen-decomposition with those
+eigenvalues dropped (wbic_linalg.pinv_t_into).
 """
 
 from __future__ import annotations
@@ -26,38 +28,20 @@ from dataclasses import dataclass
 import numpy as np
 
 from hybrid_drake.config.locomotion_config import WbicConfig
-from hybrid_drake.control.wbic_linalg import cholesky_solve_into, pinv_t_into, spd_inverse_into
+from hybrid_drake.control.wbic_linalg import cholesky_solve_into, spd_inverse_into
 from hybrid_drake.control.wbic_passes import Work, dynamic_pass_into, kinematic_pass_into
 from hybrid_drake.control.wbic_qp import N_BASE, ReactionForceQp, qp_data_into
 from hybrid_drake.control.wbic_task_stack import MAX_TASK_ROWS, stack_tasks
 from hybrid_drake.control.wbic_tasks import WholeBodyModel, configuration_into
+from hybrid_drake.model.estimated_state import EstimatedState, initial_estimate
 from hybrid_drake.model.jit import kernel, warm_up
+from hybrid_drake.model.layout import field_indices
+from hybrid_drake.model.plan_ports import COMMAND_SIZE, WBIC_COMMAND_SIZE, WBIC_FORCES, WBIC_Q, WBIC_QD, WBIC_TAU
 from hybrid_drake.model.robot_model import RobotModel
 
+E = field_indices(EstimatedState)
+
 OK, QP_FAILED, NON_FINITE = 0, 1, 2  # `WbicSolver.tick` outcomes
-
-
-def spd_inverse(A: np.ndarray) -> np.ndarray:
-    """A^-1 of a symmetric positive definite matrix from its Cholesky factor (wbic_linalg).
-    Raises np.linalg.LinAlgError when A is not positive definite."""
-    A = np.ascontiguousarray(A, dtype=float)
-    n = A.shape[0]
-    L, X, inv = np.empty((n, n)), np.empty((n, n)), np.empty((n, n))
-    if not spd_inverse_into(A, L, X, inv):
-        raise np.linalg.LinAlgError("matrix not positive definite")
-    return inv
-
-
-def weighted_pinv(J: np.ndarray, Winv: np.ndarray | None, threshold: float) -> np.ndarray:
-    """W^-1 J^T (J W^-1 J^T)^+ with singular values of J (sqrt of the eigenvalues) below
-    `threshold` dropped: the SVD-based pseudo-inverse for W = I (Eq. 3.12), the dynamically
-    consistent inverse J-bar for W = A (Eq. 3.14). One eigh of a k x k matrix, no SVD of k x n."""
-    J = np.ascontiguousarray(J, dtype=float)
-    k, n = J.shape
-    W = np.eye(n) if Winv is None else np.ascontiguousarray(Winv, dtype=float)
-    PT = np.empty((k, n))
-    pinv_t_into(J, W, Winv is not None, threshold, np.empty((k, n)), np.empty((3, k, k)), PT)
-    return PT.T
 
 
 @dataclass
@@ -73,18 +57,6 @@ class WbicResult:
     qp_ok: bool
     qdd: np.ndarray
     tau: np.ndarray
-
-
-@dataclass
-class Task:
-    """One task of Eq. 3.12-3.14: Jacobian (k, nv), drift J_dot v (k,), position error e (k,),
-    desired velocity (k,) and commanded acceleration of Eq. 3.18 (k,)."""
-
-    J: np.ndarray
-    drift: np.ndarray
-    err: np.ndarray
-    vel: np.ndarray
-    acc: np.ndarray
 
 
 @kernel
@@ -161,8 +133,9 @@ def wbic_torques(M: np.ndarray, h: np.ndarray, Jc: np.ndarray, f: np.ndarray, x:
     """Step 6: f += delta_fr when the QP `refined` them (x = (delta_f, delta_fr)); the base
     relaxation from the dynamics rows themselves, A_ff delta_f = J_cf^T f - S_f (A qdd + b + g)
     (exact whatever the QP's tolerance; in flight it relaxes the base completely); tau of Eq. 3.20,
-    A qdd + b + g - J_c^T f. out (48): leg q_cmd = q + delta_q, qdot_cmd, tau, forces (4, 3) in G.
-    False when A_ff is not positive definite or out is not finite."""
+    A qdd + b + g - J_c^T f. out: wbic_command (plan_ports), leg q_cmd = q + delta_q, qdot_cmd, tau,
+    forces (4, 3) in G (zero on swing legs). False when A_ff is not positive definite or out is not
+    finite."""
     n = M.shape[0]
     nc3 = Jc.shape[0]
     if refined:
@@ -182,17 +155,17 @@ def wbic_torques(M: np.ndarray, h: np.ndarray, Jc: np.ndarray, f: np.ndarray, x:
         for a in range(nc3):
             jf += Jc[a, i] * f[a]
         tau[i] = s + h[i] - jf
-    for k in range(12):
-        out[k] = q[iq_leg[k]] + dq[iv_leg[k]]
-        out[12 + k] = qd[iv_leg[k]]
-        out[24 + k] = tau[iv_leg[k]]
+    for k in range(iq_leg.shape[0]):
+        out[WBIC_Q + k] = q[iq_leg[k]] + dq[iv_leg[k]]
+        out[WBIC_QD + k] = qd[iv_leg[k]]
+        out[WBIC_TAU + k] = tau[iv_leg[k]]
     at = 0
     for i in range(4):
         for k in range(3):
             if contact[i] > 0.5:
-                out[36 + 3 * i + k] = f[at + k]
+                out[WBIC_FORCES + 3 * i + k] = f[at + k]
             else:
-                out[36 + 3 * i + k] = 0.0
+                out[WBIC_FORCES + 3 * i + k] = 0.0
         if contact[i] > 0.5:
             at += 3
     return _all_finite(out)
@@ -207,8 +180,8 @@ class WbicSolver:
         self.wb = WholeBodyModel(robot)
         nv = self.wb.nv
         # Kinematic-pass column scale (wheel_motion_scale): wheels roll instead of the legs sweeping.
-        self._scale = np.ones(nv)
-        self._scale[self.wb.v_wheel] = cfg.wheel_motion_scale
+        self.scale = np.ones(nv)
+        self.scale[self.wb.v_wheel] = cfg.wheel_motion_scale
         self._qps = {n: ReactionForceQp(n, cfg.mu, cfg.f_max, cfg.qp_eps, cfg.qp_max_iter) for n in range(1, 5)}
         self._gains = {}  # (6, 3) per behaviour: kp, kd of orientation, position, feet (Eq. 3.18)
         for behavior in (0, 1):
@@ -220,71 +193,46 @@ class WbicSolver:
         self._weights = {0: (cfg.floating_base_weight, cfg.reaction_force_weight),
                          1: (cfg.floating_base_weight_jump, cfg.reaction_force_weight)}
         rows = MAX_TASK_ROWS
-        self._T = tuple(np.zeros((rows, nv)) if i == 0 else np.zeros(rows) for i in range(5))  # J, drift, err, vel, acc
-        self._bounds = np.zeros(4, dtype=np.int64)
+        # The stacked tasks of the tick (wbic_task_stack.stack_tasks): task t is rows bounds[t]:bounds[t + 1].
+        self.T = tuple(np.zeros((rows, nv)) if i == 0 else np.zeros(rows) for i in range(5))  # J, drift, err, vel, acc
+        self.bounds = np.zeros(4, dtype=np.int64)
         self._Rs = np.zeros((2, 3, 3))
         self._work = Work(nv, rows)
         self._L, self._X, self.Ainv = np.zeros((nv, nv)), np.zeros((nv, nv)), np.zeros((nv, nv))
-        self._Jc, self._dc, self._f = np.zeros((12, nv)), np.zeros(12), np.zeros(12)
+        self.Jc, self._dc, self._f = np.zeros((12, nv)), np.zeros(12), np.zeros(12)
         self.dq, self.qd_cmd, self.qdd, self.tau = (np.zeros(nv) for _ in range(4))
         self._rhs, self._delta = np.zeros(N_BASE), np.zeros(N_BASE)
         self._A6, self._L6 = np.zeros((N_BASE, N_BASE)), np.zeros((N_BASE, N_BASE))
         self._x0 = np.zeros(N_BASE + 12)
-        self.out = np.zeros(48)
+        self.out = np.zeros(WBIC_COMMAND_SIZE)
         warm_up((_all_finite, (self.out,)), (all_finite_inputs, (self.out,) * 7))
         # Every kernel once (standing, trot and flight contacts), so no compile lands in a tick.
         wb = self.wb
-        est = np.zeros(31)
-        est[2], est[6] = robot.params.default_height, 1.0
+        est = initial_estimate()
+        est[E.z] = robot.params.default_height
         configuration_into(est, np.tile(robot.params.rest_pose, 4).astype(float), np.zeros(12), np.zeros(4),
                            wb._q0, wb.q_leg, wb.v_leg, wb.v_wheel, wb.q, wb.v)
-        z43, x_cmd = np.zeros((4, 3)), np.zeros(18)
+        z43, x_cmd = np.zeros((4, 3)), np.zeros(COMMAND_SIZE)
         for contact in (np.ones(4), np.array([1.0, 0.0, 0.0, 1.0]), np.zeros(4)):
             self.tick(wb.q, wb.v, contact, x_cmd, z43, z43, z43, np.outer(contact, [0.0, 0.0, 30.0]), 0)
 
-    def _stack(self, v: np.ndarray, contact: np.ndarray, x_cmd: np.ndarray, feet_p: np.ndarray,
-               feet_v: np.ndarray, feet_a: np.ndarray, behavior: int) -> int:
+    def stack(self, v: np.ndarray, contact: np.ndarray, x_cmd: np.ndarray, feet_p: np.ndarray,
+              feet_v: np.ndarray, feet_a: np.ndarray, behavior: int) -> int:
+        """Step 2 into `self.T`, `self.bounds` (after `self.wb.update`): body orientation, body
+        position and swing-feet tasks in priority order (5.5) with the accelerations of Eq. 3.18.
+        Returns the number of tasks."""
         wb = self.wb
         return stack_tasks(wb.R, wb.p_base, wb.w_B, wb.v_G, v, contact, x_cmd, feet_p, feet_v, feet_a,
-                           self._gains[behavior], wb._Jf, wb._df, wb._p, self._Rs, *self._T, self._bounds)
+                           self._gains[behavior], wb._Jf, wb._df, wb._p, self._Rs, *self.T, self.bounds)
 
-    def tasks(self, v: np.ndarray, contact: np.ndarray, x_cmd: np.ndarray, feet_p: np.ndarray,
-              feet_v: np.ndarray, feet_a: np.ndarray, behavior: int) -> list[Task]:
-        """Body orientation, body position and swing-feet tasks in priority order (5.5), with the
-        accelerations of Eq. 3.18 (copies). Call after `self.wb.update`."""
-        args = [np.ascontiguousarray(a, dtype=float) for a in (v, contact, x_cmd, feet_p, feet_v, feet_a)]
-        n = self._stack(*args, behavior)
-        b = self._bounds
-        return [Task(*(a[b[t]:b[t + 1]].copy() for a in (self._T[0], self._T[1], self._T[2], self._T[3],
-                                                           self._T[4]))) for t in range(n)]
-
-    @staticmethod
-    def _stacked(tasks: list[Task]) -> tuple[np.ndarray, ...]:
-        bounds = np.cumsum([0] + [len(t.err) for t in tasks]).astype(np.int64)
-        return tuple(np.ascontiguousarray(np.concatenate([getattr(t, k) for t in tasks]), dtype=float)
-                     for k in ("J", "drift", "err", "vel", "acc")) + (bounds,)
-
-    def kinematic_pass(self, Jc: np.ndarray | None, tasks: list[Task]) -> tuple[np.ndarray, np.ndarray]:
-        """(delta_q, qdot_cmd) of Eq. 3.12/3.13 (wbic_passes.kinematic_pass_into), new arrays."""
-        nv = self.wb.nv
-        Jc = np.zeros((0, nv)) if Jc is None else np.ascontiguousarray(Jc, dtype=float)
-        J, _, err, vel, _, bounds = self._stacked(tasks)
-        dq, qd = np.zeros(nv), np.zeros(nv)
-        kinematic_pass_into(Jc, J, err, vel, bounds, len(tasks), self._scale, self.cfg.pinv_threshold,
-                            *self._work.args(), dq, qd)
-        return dq, qd
-
-    def dynamic_pass(self, Ainv: np.ndarray, Jc: np.ndarray | None, dc: np.ndarray | None,
-                     v: np.ndarray, tasks: list[Task]) -> np.ndarray:
-        """qddot_cmd of Eq. 3.14/3.17 (wbic_passes.dynamic_pass_into), a new array."""
-        nv = self.wb.nv
-        Jc = np.zeros((0, nv)) if Jc is None else np.ascontiguousarray(Jc, dtype=float)
-        dc = np.zeros(0) if dc is None else np.ascontiguousarray(dc, dtype=float)
-        J, drift, _, _, acc, bounds = self._stacked(tasks)
-        qdd = np.zeros(nv)
-        dynamic_pass_into(np.ascontiguousarray(Ainv, dtype=float), Jc, dc, J, drift, acc, bounds, len(tasks),
-                          self.cfg.pinv_threshold, *self._work.args(), qdd)
-        return qdd
+    def passes(self, contact: np.ndarray, f_cmd: np.ndarray, n_tasks: int) -> int:
+        """Steps 3-4 for the first n_tasks stacked tasks (after `stack`): self.dq, self.qd_cmd
+        (Eq. 3.12/3.13), self.qdd (Eq. 3.14/3.17) and Eq. 3.19's right side; the stance rows of J_c in
+        self.Jc[:3 n_c]. Returns n_c, or -1 (not finite, or A not positive definite)."""
+        wb = self.wb
+        return wbic_passes(wb.M, wb.h, wb._Jc, wb._dc, contact, f_cmd, *self.T, self.bounds, n_tasks, self.scale,
+                           self.cfg.pinv_threshold, *self._work.args(), self._L, self._X, self.Ainv, self.Jc,
+                           self._dc, self._f, self.dq, self.qd_cmd, self.qdd, self._rhs)
 
     def tick(self, q: np.ndarray, v: np.ndarray, contact: np.ndarray, x_cmd: np.ndarray, feet_p: np.ndarray,
              feet_v: np.ndarray, feet_a: np.ndarray, f_cmd: np.ndarray, behavior: int) -> int:
@@ -293,15 +241,12 @@ class WbicSolver:
         vectors; contact (4) > 0.5 in contact; x_cmd (18) Eq. 5.8 in G; feet_p/v/a (4, 3) Eq. 5.31-5.33
         in G; f_cmd (4, 3) the MPC's forces in G; behavior 0 driving-stepping, 1 driving-jumping.
         Returns OK, QP_FAILED (the MPC's forces used unrefined) or NON_FINITE (out not to be used)."""
-        wb, w, T = self.wb, self._work, self._T
+        wb = self.wb
         wb.update(q, v)
-        n_tasks = self._stack(v, contact, x_cmd, feet_p, feet_v, feet_a, behavior)
-        nc = wbic_passes(wb.M, wb.h, wb._Jc, wb._dc, contact, f_cmd, *T, self._bounds, n_tasks, self._scale,
-                         self.cfg.pinv_threshold, *w.args(), self._L, self._X, self.Ainv, self._Jc, self._dc,
-                         self._f, self.dq, self.qd_cmd, self.qdd, self._rhs)
+        nc = self.passes(contact, f_cmd, self.stack(v, contact, x_cmd, feet_p, feet_v, feet_a, behavior))
         if nc < 0:
             return NON_FINITE
-        Jc, f = self._Jc[:3 * nc], self._f[:3 * nc]
+        Jc, f = self.Jc[:3 * nc], self._f[:3 * nc]
         x, ok = self._x0, True
         if nc:
             qp = self._qps[nc]
@@ -326,5 +271,6 @@ class WbicSolver:
         if code == NON_FINITE:
             raise np.linalg.LinAlgError("WBIC tick not finite (or mass matrix not positive definite)")
         o = self.out
-        return WbicResult(o[0:12].copy(), o[12:24].copy(), o[24:36].copy(), o[36:48].reshape(4, 3).copy(),
-                          code == OK, self.qdd.copy(), self.tau.copy())
+        return WbicResult(o[WBIC_Q:WBIC_QD].copy(), o[WBIC_QD:WBIC_TAU].copy(), o[WBIC_TAU:WBIC_FORCES].copy(),
+                          o[WBIC_FORCES:WBIC_COMMAND_SIZE].reshape(4, 3).copy(), code == OK, self.qdd.copy(),
+                          self.tau.copy())

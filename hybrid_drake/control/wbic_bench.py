@@ -26,9 +26,12 @@ from hybrid_drake.config.locomotion_config import WbicConfig  # noqa: E402
 from hybrid_drake.control.wbic import QP_FAILED, WbicSolver  # noqa: E402
 from hybrid_drake.control.wbic_tasks import configuration_into  # noqa: E402
 from hybrid_drake.model import kinematics  # noqa: E402
-from hybrid_drake.model.estimated_state import initial_estimate  # noqa: E402
+from hybrid_drake.model.estimated_state import ANGULAR_VELOCITY_B, VELOCITY, EstimatedState, initial_estimate  # noqa: E402
+from hybrid_drake.model.layout import field_indices  # noqa: E402
+from hybrid_drake.model.plan_ports import CMD_P, CMD_P_DOT, COMMAND_SIZE  # noqa: E402
 from hybrid_drake.model.robot_model import RobotModel  # noqa: E402
 
+E = field_indices(EstimatedState)
 SCHEDULES = {"trot": np.array([1, 0, 0, 1]), "stand": np.array([1, 1, 1, 1])}
 
 
@@ -52,14 +55,14 @@ def bench_wbic(n: int = 2000, robot_name: str = "wheeled_mini_cheetah", seed: in
             wall, cpu, failures = [], [], 0
             for k in range(n + 50):
                 est = initial_estimate()
-                est[2] = h + rng.normal(0, 0.005)
-                est[3:6] = rng.normal(0, 0.1, 3)
-                est[16:19] = rng.normal(0, 0.2, 3)
+                est[E.z] = h + rng.normal(0, 0.005)
+                est[VELOCITY] = rng.normal(0, 0.1, 3)
+                est[ANGULAR_VELOCITY_B] = rng.normal(0, 0.2, 3)
                 q_leg = q_leg0 + rng.normal(0, 0.02, 12)
                 qd_leg = rng.normal(0, 0.5, 12)
                 wheel = rng.normal(0, 5.0, 4)
-                x_cmd = np.zeros(18)
-                x_cmd[5], x_cmd[9] = h, 0.5
+                x_cmd = np.zeros(COMMAND_SIZE)
+                x_cmd[CMD_P + 2], x_cmd[CMD_P_DOT] = h, 0.5  # z at h, driving at 0.5 m/s
                 wb.update(*wb.configuration(est, q_leg0, np.zeros(12), np.zeros(4)))
                 feet = np.array([wb.contact_point(i) for i in range(4)]) + [0.0, 0.0, 0.03]
                 z = np.zeros((4, 3))

@@ -3,11 +3,13 @@
 Input ports:
   body_plan (BodyPlan.size(N)): x_cmd (Eq. 5.8), the planned contact now, the behaviour.
   feet_plan (FeetPlan.size(N)): feet command p, p_dot, p_ddot (Eq. 5.31-5.33) in G.
-  mpc_forces (MPC_FORCES_SIZE = 13): first-step reaction forces (4, 3) in G, then the MPC's status.
+  mpc_forces (MPC_FORCES_SIZE = 13): first-step reaction forces (4, 3) in G, then the MPC's status
+    (MPC_STATUS, unread).
   estimated_state (31): the estimator's contract (model/estimated_state.py).
   leg_joint_position, leg_joint_velocity (12 each), wheel_velocity (4): the encoders.
 Output ports (from state, updated at `rate_hz` with `offset_s`):
-  wbic_command (WBIC_COMMAND_SIZE = 48): leg q, qdot, tau (12 each), refined forces (4, 3) in G.
+  wbic_command (WBIC_COMMAND_SIZE = 48): leg q, qdot, tau (12 each), refined forces (4, 3) in G
+    (blocks at WBIC_Q, WBIC_QD, WBIC_TAU, WBIC_FORCES).
   fault (1): 0 ok, else 1 + index into FAULT_CAUSES of this tick's problem.
 State: discrete only (command, fault, and the histogram of the update's own time,
 `timing_ms(context)`), so the update is a discrete one: an unrestricted update would copy the
@@ -30,10 +32,11 @@ from hybrid_drake.control.wbic import NON_FINITE, OK, WbicSolver, all_finite_inp
 from hybrid_drake.control.wbic_tasks import configuration_into
 from hybrid_drake.model.estimated_state import ESTIMATE_SIZE
 from hybrid_drake.model.plan_ports import (
-    COMMAND_SIZE,
     MPC_FORCES_SIZE,
-    STATE_SIZE,
+    MPC_STATUS,
     WBIC_COMMAND_SIZE,
+    WBIC_Q,
+    WBIC_QD,
     BodyPlan,
     FeetPlan,
 )
@@ -54,10 +57,17 @@ class Wbic(LeafSystem):
         super().__init__()
         self.solver = WbicSolver(robot, cfg)
         n = horizon_steps
-        # Offsets into the packed plans (plan_ports.py), fixed once: no unpacking per tick.
-        self._x_at = n * STATE_SIZE + n * 4 + 1
-        self._contact_at = self._x_at + COMMAND_SIZE + 12
-        self._feet_at = n * 12
+        # Where x_cmd, contact and the feet command sit in the packed plans, fixed once: no unpacking
+        # per tick. Read from the layouts themselves: unpacking each entry's own index.
+        body = BodyPlan.unpack(np.arange(BodyPlan.size(n), dtype=float), n)
+        feet = FeetPlan.unpack(np.arange(FeetPlan.size(n), dtype=float), n)
+        self._x_cmd = slice(int(body.x_cmd[0]), int(body.x_cmd[-1]) + 1)
+        self._contact = slice(int(body.contact[0]), int(body.contact[-1]) + 1)
+        # p_cmd, v_cmd, a_cmd (4, 3) each, one after the other: one (3, 4, 3) block.
+        feet_cmd = np.stack([feet.p_cmd, feet.v_cmd, feet.a_cmd])
+        self._feet_cmd = slice(int(feet_cmd.flat[0]), int(feet_cmd.flat[-1]) + 1)
+        if not np.array_equal(feet_cmd.ravel(), np.arange(self._feet_cmd.start, self._feet_cmd.stop)):
+            raise ValueError("FeetPlan's p_cmd, v_cmd, a_cmd are not one block")
         self._body = self.DeclareVectorInputPort("body_plan", BodyPlan.size(n))
         self._feet = self.DeclareVectorInputPort("feet_plan", FeetPlan.size(n))
         self._mpc = self.DeclareVectorInputPort("mpc_forces", MPC_FORCES_SIZE)
@@ -66,7 +76,7 @@ class Wbic(LeafSystem):
         self._qd = self.DeclareVectorInputPort("leg_joint_velocity", 12)
         self._wd = self.DeclareVectorInputPort("wheel_velocity", 4)
         initial = np.zeros(WBIC_COMMAND_SIZE)
-        initial[0:12] = np.tile(robot.params.rest_pose, 4)  # the resting pose, as StandHold starts
+        initial[WBIC_Q:WBIC_QD] = np.tile(robot.params.rest_pose, 4)  # the resting pose, as StandHold starts
         self._command = self.DeclareDiscreteState(initial)
         self._fault = self.DeclareDiscreteState(1)
         self._timing = self.DeclareDiscreteState(TIMING.empty())
@@ -83,12 +93,11 @@ class Wbic(LeafSystem):
         s = self.solver
         wb = s.wb
         configuration_into(est, q_leg, qd_leg, wheel_rate, wb._q0, wb.q_leg, wb.v_leg, wb.v_wheel, wb.q, wb.v)
-        fa = self._feet_at
-        feet = feet_plan[fa:fa + 36].reshape(3, 4, 3)
-        x_cmd = body_plan[self._x_at:self._x_at + COMMAND_SIZE]
-        contact = body_plan[self._contact_at:self._contact_at + 4]  # > 0.5: in contact
+        feet = feet_plan[self._feet_cmd].reshape(3, 4, 3)
+        x_cmd = body_plan[self._x_cmd]
+        contact = body_plan[self._contact]  # > 0.5: in contact
         behavior = int(round(BodyPlan.behavior_of(body_plan))) >= 1  # 1 jumping, 2 its landing
-        f_cmd = mpc_forces[:12].reshape(4, 3)
+        f_cmd = mpc_forces[:MPC_STATUS].reshape(4, 3)
         try:
             code = s.tick(wb.q, wb.v, contact, x_cmd, feet[0], feet[1], feet[2], f_cmd, int(behavior))
         except np.linalg.LinAlgError:  # an eigen-decomposition that did not converge

@@ -1,6 +1,6 @@
 """The WBIC's tasks (thesis 5.5, Eq. 3.18) stacked row-wise for the passes (wbic_passes.py): body
 orientation, body position, all swing feet, with their Jacobians, drifts, errors, desired velocities
-and commanded accelerations, from `WholeBodyModel`'s quantities of the tick. Kernels (hybrid_drake/jit.py).
+and commanded accelerations, from `WholeBodyModel`'s quantities of the tick. Kernels (model/jit.py).
 """
 
 from __future__ import annotations
@@ -11,6 +11,7 @@ import numpy as np
 
 from hybrid_drake.control.wbic_linalg import log3_into
 from hybrid_drake.model.jit import kernel
+from hybrid_drake.model.plan_ports import CMD_P, CMD_P_DDOT, CMD_P_DOT, CMD_THETA, CMD_THETA_DDOT, CMD_THETA_DOT
 from hybrid_drake.model.rotations import rotation_rpy
 
 MAX_TASK_ROWS = 18  # orientation 3 + position 3 + up to four swing feet 12
@@ -30,13 +31,6 @@ def euler_to_angular_into(rpy: np.ndarray, rpy_dot: np.ndarray, rpy_ddot: np.nda
     wd[0] = cp * ct * pdd - sp * tdd + pd * (-sp * ct * yd - cp * st * td) - cp * yd * td
     wd[1] = sp * ct * pdd + cp * tdd + pd * (cp * ct * yd - sp * st * td) - sp * yd * td
     wd[2] = -st * pdd + ydd - ct * td * pd
-
-
-def euler_to_angular(rpy: np.ndarray, rpy_dot: np.ndarray, rpy_ddot: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """`euler_to_angular_into` returning (omega, omega_dot) in G."""
-    w, wd = np.empty(3), np.empty(3)
-    euler_to_angular_into(np.asarray(rpy, float), np.asarray(rpy_dot, float), np.asarray(rpy_ddot, float), w, wd)
-    return w, wd
 
 
 @kernel
@@ -59,22 +53,23 @@ def stack_tasks(R: np.ndarray, p_base: np.ndarray, w_B: np.ndarray, v_G: np.ndar
     T_J[:rows] = 0.0
     T_drift[:3] = 0.0
     # Orientation: omega in G = R omega_B; error log(R_cmd R^T) in G.
-    R_cmd = rotation_rpy(x_cmd[0:3])
+    R_cmd = rotation_rpy(x_cmd[CMD_THETA:CMD_THETA + 3])
     for a in range(3):
         for b in range(3):
             Rs[0, a, b] = R_cmd[a, 0] * R[b, 0] + R_cmd[a, 1] * R[b, 1] + R_cmd[a, 2] * R[b, 2]
     log3_into(Rs[0], Rs[1], T_err[0:3])
-    euler_to_angular_into(x_cmd[0:3], x_cmd[6:9], x_cmd[12:15], T_vel[0:3], T_acc[0:3])
+    euler_to_angular_into(x_cmd[CMD_THETA:CMD_THETA + 3], x_cmd[CMD_THETA_DOT:CMD_THETA_DOT + 3],
+                          x_cmd[CMD_THETA_DDOT:CMD_THETA_DDOT + 3], T_vel[0:3], T_acc[0:3])
     for k in range(3):
         T_J[k, 3:6] = R[k]
         T_J[3 + k, 0:3] = R[k]
         e = T_err[k]
         T_acc[k] = T_acc[k] + gains[0, k] * e + gains[1, k] * (T_vel[k] - w_B[k])
         # Position: p_dot = R v_B, p_ddot = R (v_B_dot + w_B x v_B).
-        e = x_cmd[3 + k] - p_base[k]
+        e = x_cmd[CMD_P + k] - p_base[k]
         T_err[3 + k] = e
-        T_vel[3 + k] = x_cmd[9 + k]
-        T_acc[3 + k] = x_cmd[15 + k] + gains[2, k] * e + gains[3, k] * (x_cmd[9 + k] - v_G[k])
+        T_vel[3 + k] = x_cmd[CMD_P_DOT + k]
+        T_acc[3 + k] = x_cmd[CMD_P_DDOT + k] + gains[2, k] * e + gains[3, k] * (x_cmd[CMD_P_DOT + k] - v_G[k])
     wv0 = v[4] * v[2] - v[5] * v[1]
     wv1 = v[5] * v[0] - v[3] * v[2]
     wv2 = v[3] * v[1] - v[4] * v[0]

@@ -1,7 +1,7 @@
 """The WBIC's robot quantities from pinocchio (thesis 3.2.1, 4.1, 4.2): configuration from the
 `estimated_state` contract and the encoders, mass matrix, bias forces, contact and foot
 Jacobians with their drift terms (the tasks of Eq. 3.18 are wbic_task_stack.py). pinocchio computes
-the kinematics and dynamics; the arithmetic around it is kernels (hybrid_drake/jit.py) writing
+the kinematics and dynamics; the arithmetic around it is kernels (model/jit.py) writing
 into arrays held by `WholeBodyModel` (scratch of one tick: nothing survives into the next).
 
 Generalised coordinates are pinocchio's (free flyer + 16 joints, nv = 22): base velocity is
@@ -24,9 +24,13 @@ import math
 import numpy as np
 import pinocchio as pin
 
+from hybrid_drake.model.estimated_state import EstimatedState, initial_estimate
 from hybrid_drake.model.jit import kernel, warm_up
+from hybrid_drake.model.layout import field_indices
 from hybrid_drake.model.robot_model import RobotModel
 from hybrid_drake.model.rotations import quaternion_to_rotation
+
+E = field_indices(EstimatedState)
 
 
 @kernel
@@ -36,18 +40,18 @@ def configuration_into(est: np.ndarray, q_leg: np.ndarray, qd_leg: np.ndarray, w
     """pinocchio (q, v) from `estimated_state` (31: p, v in G, quaternion (w, x, y, z), ..., omega in B)
     and the encoders (leg 12 + 12, wheel rates 4); q0 is the neutral configuration (wheels at 0)."""
     q[:] = q0
-    qw, qx, qy, qz = est[6], est[7], est[8], est[9]
+    qw, qx, qy, qz = est[E.qw], est[E.qx], est[E.qy], est[E.qz]
     n = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
     qw, qx, qy, qz = qw / n, qx / n, qy / n, qz / n
-    q[0], q[1], q[2] = est[0], est[1], est[2]
+    q[0], q[1], q[2] = est[E.x], est[E.y], est[E.z]
     q[3], q[4], q[5], q[6] = qx, qy, qz, qw  # pinocchio stores (x, y, z, w)
     for k in range(12):
         q[iq_leg[k]] = q_leg[k]
     v[:] = 0.0
     R = quaternion_to_rotation((qw, qx, qy, qz))
     for i in range(3):  # the free flyer's linear velocity is in B: R^T v_G
-        v[i] = R[0, i] * est[3] + R[1, i] * est[4] + R[2, i] * est[5]
-        v[3 + i] = est[16 + i]
+        v[i] = R[0, i] * est[E.vx] + R[1, i] * est[E.vy] + R[2, i] * est[E.vz]
+        v[3 + i] = est[E.wx_B + i]
     for k in range(12):
         v[iv_leg[k]] = qd_leg[k]
     for k in range(4):
@@ -193,7 +197,6 @@ class WholeBodyModel:
         if not all(m.frames[f].placement.isIdentity() for f in self.f_wheel + self.f_abad):
             raise ValueError("wheel and abad link frames must coincide with their joints")
         self._j_wheel = [m.frames[f].parentJoint for f in self.f_wheel]
-        self._j_abad = [m.frames[f].parentJoint for f in self.f_abad]
         # The abad axis (x) and the hip axis (the abad link's y, up to sign) as J columns: R_abad from J.
         hips = [m.joints[m.getJointId(n)] for n in robot.joint_names[1::4]]
         signs = [float(h.extract().axis[1]) for h in hips]
@@ -217,7 +220,7 @@ class WholeBodyModel:
         self._Jf, self._df = np.zeros((4, 3, nv)), np.zeros((4, 3))
         self._p, self._tmp = np.zeros((4, 3)), np.zeros((12, 3))
         self.q, self.v = self._q0.copy(), np.zeros(nv)  # the tick's configuration (`configuration_into`)
-        warm_up((configuration_into, (np.r_[np.zeros(6), 1.0, np.zeros(24)], np.zeros(12), np.zeros(12),
+        warm_up((configuration_into, (initial_estimate(), np.zeros(12), np.zeros(12),
                                       np.zeros(4), self._q0, self.q_leg, self.v_leg, self.v_wheel, self.q, self.v)))
         self.update(self.q, self.v)
 
@@ -248,10 +251,6 @@ class WholeBodyModel:
         """p_cp of leg i in G (Eq. 4.4 mapped to G)."""
         return self._p[i]
 
-    def contact_points(self, legs: list[int]) -> np.ndarray:
-        """p_cp of several legs in G, (n, 3)."""
-        return self._p[legs]
-
     def contact_jacobian(self, i: int) -> tuple[np.ndarray, np.ndarray]:
         """(J_c (3, nv), J_c_dot v (3,)) of the tire's material point at p_cp (Eq. 3.11, 3.16, 3.17)."""
         return self._Jc[i], self._dc[i]
@@ -263,10 +262,6 @@ class WholeBodyModel:
     def foot_jacobian(self, i: int) -> tuple[np.ndarray, np.ndarray]:
         """(J (3, nv), J_dot v (3,)) of p_cp as a point of the leg: the swing-foot task (Eq. 4.6 in G)."""
         return self._Jf[i], self._df[i]
-
-    def foot_jacobians(self, legs: list[int]) -> tuple[np.ndarray, np.ndarray]:
-        """`foot_jacobian` of several legs stacked: (3 n, nv), (3 n,)."""
-        return self._Jf[legs].reshape(-1, self.nv), self._df[legs].ravel()
 
 
 @kernel

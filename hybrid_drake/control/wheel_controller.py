@@ -1,9 +1,10 @@
-"""Wheel controller (thesis 5.6, Eq. 5.53, 5.54) as plain numpy, and the `WheelController`
-LeafSystem that assembles the locomotion joint command: legs from the WBIC, wheels from here.
+"""Wheel controller (thesis 5.6, Eq. 5.53, 5.54): the kernel `joint_command_into` and the
+`WheelController` LeafSystem that assembles the locomotion joint command: legs from the WBIC,
+wheels from here.
 
 Signs (checked against pinocchio in tests/test_wbic.py). The wheel joint turns about the leg's -y
 axis (URDF axis 0 -1 0); a positive joint rate moves the tire's bottom towards +x relative to the
-axle, so rolling forward is a negative joint rate (as stand_hold.wheel_speeds). The torque the
+axle, so rolling forward is a negative joint rate (as in stand_hold.hold_targets). The torque the
 motor must apply for a ground reaction force f (on the robot) at the contact is the negative of
 the generalised force f produces on the wheel joint: tau = -r_eff (R^T f)_x (Eq. 5.53 in our
 axes), and the rate that rolls the contact point at the commanded foot velocity is
@@ -18,33 +19,19 @@ import sys
 import numpy as np
 from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
 
-from hybrid_drake.model.contact_velocity import rolling_radius
-from hybrid_drake.model.estimated_state import ESTIMATE_SIZE
+from hybrid_drake.model.estimated_state import ESTIMATE_SIZE, EstimatedState, initial_estimate
 from hybrid_drake.model.jit import kernel, read_only, warm_up
-from hybrid_drake.model.kinematics import LegGeometry
-from hybrid_drake.model.plan_ports import WBIC_COMMAND_SIZE, FeetPlan
+from hybrid_drake.model.layout import field_indices
+from hybrid_drake.model.plan_ports import WBIC_COMMAND_SIZE, WBIC_FORCES, WBIC_Q, WBIC_QD, WBIC_TAU, FeetPlan
 from hybrid_drake.model.robot_interface import N_JOINTS
 from hybrid_drake.model.robot_model import RobotModel
 from hybrid_drake.model.rotations import quaternion_to_rotation
 
-
-def wheel_torques(geom: LegGeometry, R_WB: np.ndarray, forces_G: np.ndarray, q_abad: np.ndarray,
-                  roll: float) -> np.ndarray:
-    """Eq. 5.53: wheel joint torques (4,) N m from the refined reaction forces (4, 3) in G:
-    tau = -r_eff (R^T f)_x, r_eff = r + b_end cos(q1 + roll)."""
-    f_B = forces_G @ R_WB  # rows R^T f
-    return -rolling_radius(geom, q_abad, roll) * f_B[:, 0]
-
-
-def wheel_rates(geom: LegGeometry, R_WB: np.ndarray, v_feet_G: np.ndarray, q_abad: np.ndarray,
-                roll: float) -> np.ndarray:
-    """Eq. 5.54: wheel joint rates (4,) rad/s that roll each contact point at the commanded foot
-    velocity (4, 3) in G: qdot = -(R^T p_dot)_x / r_eff."""
-    v_B = v_feet_G @ R_WB
-    return -v_B[:, 0] / rolling_radius(geom, q_abad, roll)
-
-
 FLOAT_MAX = sys.float_info.max
+E = field_indices(EstimatedState)
+JOINTS_PER_LEG, WHEEL = 4, 3  # joint commands: per leg abad, hip, knee, then the wheel (robot_interface)
+# consts of `joint_command_into`: r, b_end, dt, the integrator limit, then the four wheels' damping.
+R_WHEEL, B_END, DT, LIMIT, DAMPING = 0, 1, 2, 3, 4
 
 
 @kernel
@@ -52,55 +39,61 @@ def joint_command_into(wbic_command: np.ndarray, v_feet_G: np.ndarray, est: np.n
                        wheel_q: np.ndarray, wheel_meas: np.ndarray, consts: np.ndarray, q_lo: np.ndarray,
                        q_hi: np.ndarray, v_max: np.ndarray, tau_max: np.ndarray, q_safe: np.ndarray,
                        desired: np.ndarray, tau: np.ndarray, new_q: np.ndarray) -> None:
-    """One tick of the joint command: legs from the WBIC (q, qdot, tau), wheels from Eq. 5.53 (torque,
-    plus the viscous damping's feed-forward) and Eq. 5.54 (rate), clamped to the model's limits with a
-    non-finite entry replaced by the safe value (stand_hold.limit_command's rule), and the desired wheel
-    angle integrated from the clamped rate with the anti-windup of stand_hold.integrate_wheel.
-    consts (10): r, b_end, dt, integrator limit, then the four wheels' damping. Writes desired (32),
-    tau (16) and new_q (4), the next integrated wheel angles (also in desired)."""
-    r, b, dt, limit = consts[0], consts[1], consts[2], consts[3]
-    qw, qx, qy, qz = est[6], est[7], est[8], est[9]
+    """One tick of the joint command: legs from the WBIC (q, qdot, tau), wheels from Eq. 5.53,
+    tau = -r_eff (R^T f)_x plus the viscous damping's feed-forward, and Eq. 5.54,
+    qdot = -(R^T p_dot)_x / r_eff (module docstring), r_eff = r + b_end cos(q_abad + roll)
+    (contact_velocity.rolling_radius). Every entry is clamped to the model's limits, a non-finite one
+    replaced by the safe value (q_safe, zero rate, zero torque), as stand/hold's command is; the
+    desired wheel angle is the integral of the clamped rate, held within the integrator limit of the
+    measured angle (anti-windup; a non-finite measurement leaves it unbounded for that tick).
+    consts: R_WHEEL .. DAMPING above. Writes desired (32), tau (16) and new_q (4), the next
+    integrated wheel angles (also in desired)."""
+    r, b, dt, limit = consts[R_WHEEL], consts[B_END], consts[DT], consts[LIMIT]
+    qw, qx, qy, qz = est[E.qw], est[E.qx], est[E.qy], est[E.qz]
     if math.isfinite(qw) and math.isfinite(qx) and math.isfinite(qy) and math.isfinite(qz):
         n = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
         R = quaternion_to_rotation((qw / n, qx / n, qy / n, qz / n))
     else:
         R = np.eye(3)
-    roll = est[10]
+    roll = est[E.roll]
     if not math.isfinite(roll):  # np.nan_to_num: NaN 0, +-inf the largest finite float
         roll = 0.0 if math.isnan(roll) else math.copysign(FLOAT_MAX, roll)
     for i in range(4):
-        q1 = q_leg[3 * i]
+        q1 = q_leg[3 * i]  # the abad angle
         if not math.isfinite(q1):
             q1 = 0.0
         r_eff = r + b * math.cos(q1 + roll)  # contact_velocity.rolling_radius
-        f, v = wbic_command[36 + 3 * i:39 + 3 * i], v_feet_G[3 * i:3 * i + 3]  # (R^T f)_x, (R^T p_dot)_x
+        f_at = WBIC_FORCES + 3 * i
+        f, v = wbic_command[f_at:f_at + 3], v_feet_G[3 * i:3 * i + 3]  # (R^T f)_x, (R^T p_dot)_x
         fx = f[0] * R[0, 0] + f[1] * R[1, 0] + f[2] * R[2, 0]
         vx = v[0] * R[0, 0] + v[1] * R[1, 0] + v[2] * R[2, 0]
         rate = -vx / r_eff  # Eq. 5.54
         t_w = -r_eff * fx  # Eq. 5.53
+        joint = JOINTS_PER_LEG * i
         for k in range(3):
-            desired[4 * i + k] = wbic_command[3 * i + k]
-            desired[16 + 4 * i + k] = wbic_command[12 + 3 * i + k]
-            tau[4 * i + k] = wbic_command[24 + 3 * i + k]
-        desired[4 * i + 3] = wheel_q[i]
-        desired[16 + 4 * i + 3] = rate
-        tau[4 * i + 3] = t_w + consts[4 + i] * rate
-    for j in range(16):
+            desired[joint + k] = wbic_command[WBIC_Q + 3 * i + k]
+            desired[N_JOINTS + joint + k] = wbic_command[WBIC_QD + 3 * i + k]
+            tau[joint + k] = wbic_command[WBIC_TAU + 3 * i + k]
+        desired[joint + WHEEL] = wheel_q[i]
+        desired[N_JOINTS + joint + WHEEL] = rate
+        tau[joint + WHEEL] = t_w + consts[DAMPING + i] * rate
+    for j in range(N_JOINTS):
         x = desired[j]
         x = x if math.isfinite(x) else q_safe[j]
         desired[j] = min(max(x, q_lo[j]), q_hi[j])
-        x = desired[16 + j]
+        x = desired[N_JOINTS + j]
         x = x if math.isfinite(x) else 0.0
-        desired[16 + j] = min(max(x, -v_max[j]), v_max[j])
+        desired[N_JOINTS + j] = min(max(x, -v_max[j]), v_max[j])
         x = tau[j]
         x = x if math.isfinite(x) else 0.0
         tau[j] = min(max(x, -tau_max[j]), tau_max[j])
     for i in range(4):
-        q = wheel_q[i] + desired[16 + 4 * i + 3] * dt
+        joint = JOINTS_PER_LEG * i + WHEEL
+        q = wheel_q[i] + desired[N_JOINTS + joint] * dt
         ref = wheel_meas[i] if math.isfinite(wheel_meas[i]) else q
         q = min(max(q, ref - limit), ref + limit)
         new_q[i] = q
-        desired[4 * i + 3] = q
+        desired[joint] = q
 
 
 class WheelController(LeafSystem):
@@ -116,8 +109,8 @@ class WheelController(LeafSystem):
       joint_desired_state (32): q (16) then qdot (16), leg-major FR, FL, HR, HL x (abad, hip, knee, wheel).
       joint_feedforward_torque (16)
       joint_gains (32): the drives' kp (16) then kd (16) while the locomotion controller runs (constant).
-    Every output is finite and within the URDF's limits (stand_hold.limit_command); until the first
-    tick they hold the resting pose with zero rates and torques, as StandHold does.
+    Every output is finite and within the URDF's limits; until the first tick they hold the resting
+    pose with zero rates and torques, as StandHold does.
     """
 
     def __init__(self, robot: RobotModel, horizon_steps: int, rate_hz: float, offset_s: float = 0.0,
@@ -138,16 +131,18 @@ class WheelController(LeafSystem):
         self._q_safe = np.concatenate([rest, np.zeros((4, 1))], axis=1).ravel()
         self._v_max = np.ascontiguousarray(robot.velocity_limits, dtype=float)
         self._tau_max = np.ascontiguousarray(robot.effort_limits, dtype=float)
-        # r, b_end, dt, integrator limit, damping (4): the kernel's constants, packed once.
+        # R_WHEEL .. DAMPING: the kernel's constants, packed once.
         self._consts = np.concatenate([[self._geom.r, self._geom.b_end, self._dt, integrator_limit], self._damping])
         self._out = (np.zeros(2 * N_JOINTS), np.zeros(N_JOINTS), np.zeros(4))  # scratch of one tick
-        est = np.zeros(ESTIMATE_SIZE)
-        est[6] = 1.0
+        est = initial_estimate()
         # wheel_q is a fresh array on the first tick and the Context's read-only state after it
         for wheel_q in (np.zeros(4), read_only(np.zeros(4))):
             warm_up((joint_command_into, (np.zeros(WBIC_COMMAND_SIZE), np.zeros(12), est, np.zeros(12), wheel_q,
                                           np.zeros(4), *self._limits(), *self._out)))
-        self._v_at = horizon_steps * 12 + 12  # FeetPlan: p_ref (N x 12), p_cmd (12), then v_cmd (12)
+        # Where the feet command's v_cmd (4, 3) sits in FeetPlan: the layout's own indices, unpacked.
+        n_feet = FeetPlan.size(horizon_steps)
+        v_cmd = FeetPlan.unpack(np.arange(n_feet, dtype=float), horizon_steps).v_cmd.ravel()
+        self._v_cmd = slice(int(v_cmd[0]), int(v_cmd[-1]) + 1)
         self._cmd = self.DeclareVectorInputPort("wbic_command", WBIC_COMMAND_SIZE)
         self._feet = self.DeclareVectorInputPort("feet_plan", FeetPlan.size(horizon_steps))
         self._est = self.DeclareVectorInputPort("estimated_state", ESTIMATE_SIZE)
@@ -181,7 +176,7 @@ class WheelController(LeafSystem):
         if context.get_discrete_state(self._started).GetAtIndex(0) == 0.0:
             wheel_q = np.where(np.isfinite(wheel_meas), wheel_meas, 0.0)  # start where the wheels are
             state.get_mutable_vector(self._started).SetAtIndex(0, 1.0)
-        v_feet = self._feet.Eval(context)[self._v_at:self._v_at + 12]
+        v_feet = self._feet.Eval(context)[self._v_cmd]
         desired, tau, new_q = self.command(self._cmd.Eval(context), v_feet, self._est.Eval(context),
                                            self._q_meas.Eval(context), wheel_q, wheel_meas)
         state.set_value(self._desired, desired)
