@@ -1,6 +1,6 @@
-"""MPC of thesis 5.4: the whole-body model against a hand sum of the URDF's links, the exact ZOH
-against scipy's expm, the condensed QP against the uncondensed (states as variables) QP and the
-unconstrained optimum of Eq. 3.10, physical checks of the solution, the fallback, and the LeafSystem."""
+"""MPC of thesis 5.4: the whole-body model against a hand sum of the URDF's links, the condensed QP
+against the uncondensed (states as variables) QP and the unconstrained optimum of Eq. 3.10, physical
+checks of the solution, the fallback, and the LeafSystem. (The kernels one by one: test_mpc_kernels.py.)"""
 
 from __future__ import annotations
 
@@ -9,21 +9,19 @@ import xml.etree.ElementTree as ET
 
 import numpy as np
 import pinocchio as pin
-import scipy.linalg
 from pydrake.solvers import ClarabelSolver, MathematicalProgram, SolverOptions
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
 from hybrid_drake.config.locomotion_config import MpcConfig
-from hybrid_drake.control import mpc_dynamics as dyn
+from hybrid_drake.control import mpc_kernels as mk
 from hybrid_drake.control.mpc import (
     FAULT_CAUSES,
+    ContactMass,
     MpcSolution,
     MpcSolver,
-    condense,
     initial_state,
-    qp_cost,
     select_output,
 )
 from hybrid_drake.control.mpc_system import Mpc
@@ -32,7 +30,6 @@ from hybrid_drake.model import kinematics as kin
 from hybrid_drake.model.plan_ports import BodyPlan, FeetPlan
 from hybrid_drake.model.robot_model import RobotModel
 from hybrid_drake.model.rotations import rotation_rpy_batch as rotation_rpy
-from hybrid_drake.model.whole_body import WholeBodyModel
 
 ROBOT = RobotModel.load("wheeled_mini_cheetah")
 N, DT, HEIGHT = 10, 0.04, 0.3
@@ -102,7 +99,7 @@ class WholeBodyTest(unittest.TestCase):
 
     def test_against_hand_sum_and_wheel_masses(self):
         rng = np.random.default_rng(3)
-        wb = WholeBodyModel(ROBOT, N)
+        wb = mk.WholeBodyKernel(ROBOT)
         theta = rng.uniform(-0.3, 0.3, (N, 3))
         feet_B = ROBOT.default_stance(HEIGHT) + ROBOT.leg_geometry.hip_offsets
         feet_B = feet_B[None] + rng.uniform(-0.06, 0.06, (N, 4, 3))
@@ -115,6 +112,8 @@ class WholeBodyTest(unittest.TestCase):
         self.assertAlmostEqual(wheel, 0.32)
         self.assertAlmostEqual(ROBOT.total_mass, 12.5, places=6)
         np.testing.assert_allclose(out.mass, 12.5 - 0.32 * s_ref.sum(axis=1), atol=1e-9)
+        masses = ContactMass(ROBOT)  # the fallback's mass, the same m by the URDF's total less the wheels
+        np.testing.assert_allclose(out.mass, [masses(s) for s in s_ref], rtol=1e-14)
         self.assertTrue(out.reachable.all())
         for k in range(N):
             m, com, inertia = self.hand_sum(out.q[k], s_ref[k])
@@ -127,35 +126,6 @@ class WholeBodyTest(unittest.TestCase):
         # a swinging wheel pulls the CoM down and out: all-swing vs all-contact at the same pose
         low = wb.compute(np.zeros((N, 3)), np.repeat(feet_B[:1], N, 0), np.zeros((N, 4)))
         self.assertLess(low.com[0, 2], -0.01)
-
-
-class DynamicsTest(unittest.TestCase):
-    def test_euler_rate_matrix_inverts_angular_velocity(self):
-        """theta_dot = R~ omega (Eq. 4.3/5.45) with omega from dR/dt R^T by finite differences."""
-        rng = np.random.default_rng(0)
-        for _ in range(20):
-            theta, rate, h = rng.uniform(-1.0, 1.0, 3), rng.uniform(-1.0, 1.0, 3), 1e-6
-            dR = (rotation_rpy(theta + h * rate) - rotation_rpy(theta - h * rate)) / (2 * h)
-            W = dR @ rotation_rpy(theta).T
-            omega = np.array([W[2, 1], W[0, 2], W[1, 0]])
-            np.testing.assert_allclose(dyn.euler_rate_matrix(theta) @ omega, rate, atol=1e-7)
-
-    def test_discretisation_is_the_matrix_exponential(self):
-        """Eq. 5.51 by the terminating series against scipy.linalg.expm of the 25 x 25 block matrix."""
-        rng = np.random.default_rng(1)
-        theta = rng.uniform(-0.5, 0.5, (N, 3))
-        r = rng.uniform(-0.3, 0.3, (N, 4, 3))
-        inertia = np.array([np.diag(rng.uniform(0.1, 0.5, 3)) for _ in range(N)])
-        A, B = dyn.continuous_dynamics(theta, r, dyn.world_inertia(rotation_rpy(theta), inertia),
-                                       rng.uniform(11, 12.5, N))
-        self.assertEqual(dyn.nilpotency_residual(A, B), 0.0)
-        Ad, Bd = dyn.discretize(A, B, DT)
-        for k in range(N):
-            M = np.zeros((25, 25))
-            M[:13, :13], M[:13, 13:] = A[k], B[k]
-            E = scipy.linalg.expm(DT * M)
-            np.testing.assert_allclose(Ad[k], E[:13, :13], atol=1e-12)
-            np.testing.assert_allclose(Bd[k], E[:13, 13:], atol=1e-12)
 
 
 def sparse_reference(Ad, Bd, x0, x_ref13, q_w, r_w, mask, mu, f_max, constrained=True):
@@ -219,7 +189,7 @@ class QpTest(unittest.TestCase):
             sol = self.solver.solve(x0, x_ref, p_ref, s_ref, DT)
             _, Ad, Bd = self.solver.dynamics(x0, x_ref, p_ref, s_ref, DT)
             self.check_solution(sol, x0, s_ref, cfg, Ad, Bd)
-            x_ref13 = np.hstack([x_ref, np.full((N, 1), dyn.GRAVITY_STATE)])
+            x_ref13 = np.hstack([x_ref, np.full((N, 1), mk.GRAVITY_STATE)])
             U, X = sparse_reference(Ad, Bd, x0, x_ref13, self.solver.q_weights, cfg.force_weight, s_ref > 0.5,
                                     cfg.mu, cfg.f_max)
             np.testing.assert_allclose(sol.forces.reshape(N, 12), U, atol=2e-3)
@@ -232,10 +202,11 @@ class QpTest(unittest.TestCase):
         s_ref = trot_schedule(N, 2)
         _, Ad, Bd = self.solver.dynamics(x0, x_ref, p_ref, s_ref, DT)
         prog = self.solver.program(s_ref)
-        Su, free = condense(Ad, Bd, x0, prog.columns)
-        x_ref13 = np.hstack([x_ref, np.full((N, 1), dyn.GRAVITY_STATE)])
-        H, g = qp_cost(Su, free, x_ref13, self.solver.q_weights, TRIGHT.force_weight)
-        U_star = -np.linalg.solve(H, g)
+        Su = np.zeros((N, mk.NX, prog.n_u))
+        free = mk.condense(Ad, Bd, x0, prog.cols, prog.offsets, Su)
+        x_ref13 = np.hstack([x_ref, np.full((N, 1), mk.GRAVITY_STATE)])
+        H, g, _ = mk.qp_cost(Su, free, x_ref13, self.solver.q_weights, TRIGHT.force_weight, prog.offsets)
+        U_star = -np.linalg.solve(H, g)  # H and g share the kernel's scale: the same minimiser
         U, _ = sparse_reference(Ad, Bd, x0, x_ref13, self.solver.q_weights, TRIGHT.force_weight, s_ref > 0.5,
                                 TRIGHT.mu, TRIGHT.f_max, constrained=False)
         np.testing.assert_allclose(U_star, U.ravel()[prog.kept], atol=1e-4)
@@ -249,7 +220,7 @@ class QpTest(unittest.TestCase):
             model = self.solver.whole_body.compute(np.zeros((N, 3)), p_ref, s_ref)
             p_ref[:, :, :2] += model.com[:, None, :2] - (p_ref[:, :, :2].mean(axis=1, keepdims=True))
         sol = self.solver.solve(x0, x_ref, p_ref, s_ref, DT)
-        mg = sol.model.mass[0] * dyn.GRAVITY
+        mg = sol.model.mass[0] * mk.GRAVITY
         self.assertAlmostEqual(sol.model.mass[0], 12.5 - 4 * 0.32)
         f0 = sol.forces[0]
         # the finite horizon (no terminal cost, Eq. 3.3 with P = Q) makes the last steps' forces
@@ -341,7 +312,7 @@ class MpcSystemTest(unittest.TestCase):
         self.assertEqual(fault, 1 + FAULT_CAUSES.index("bad_input"))
         self.assertTrue(np.isfinite(forces).all())
         self.assertEqual(forces[-1], 0.0)
-        self.assertAlmostEqual(forces[2] + forces[11], (12.5 - 2 * 0.32) * dyn.GRAVITY)
+        self.assertAlmostEqual(forces[2] + forces[11], (12.5 - 2 * 0.32) * mk.GRAVITY)
 
     def test_no_plan_yet_is_not_a_fault(self):
         forces, fault, _ = self.run_system(self.estimate(), dt=0.0)

@@ -15,7 +15,7 @@ from pydrake.systems.primitives import ConstantVectorSource
 
 from hybrid_drake.config.locomotion_config import MpcConfig
 from hybrid_drake.control.mpc import MpcSolver
-from hybrid_drake.control.mpc_async import MpcAsync, force_at, job_from_inputs
+from hybrid_drake.control.mpc_async import T_FOR, MpcAsync, force_at, job_from_inputs
 from hybrid_drake.control.mpc_system import Mpc
 from hybrid_drake.control.mpc_worker import MpcResult, MpcWorker, SharedSlots
 from hybrid_drake.model.plan_ports import BodyPlan, FeetPlan
@@ -135,7 +135,7 @@ class MpcAsyncTest(unittest.TestCase):
         self.assertEqual(s["submitted"] + s["late"], 16.0)
         self.assertGreater(s["shifted"], 0.0)
         t = 0.198  # the last update (the one at 0.2 s runs in the next step)
-        t_for = ctx.get_discrete_state(3).get_value()[0]  # the newest finished solution's
+        t_for = ctx.get_discrete_state(block._traj).get_value()[T_FOR]  # the newest finished solution's
         self.assertIn(t_for, worker.submitted)
         k = int(np.floor((t - t_for) / 0.01 + 1e-9))
         self.assertGreaterEqual(k, 1)

@@ -6,7 +6,7 @@ contact planner (5.1.2-5.1.3, `planner_tick`) at the planner rate and the footst
 `footstep_tick`) at the WBIC rate, fed a fixed modified command (5.1.1) and an estimate that follows
 the plan (the body on the planned state command, the wheels on the feet command). Once the gait has
 settled, one plan's horizon (N dt = one gait cycle: X_ref, S_ref and P_ref) goes through the
-whole-body kinematic model of 5.4.1 (`WholeBodyModel.compute`) exactly as the MPC calls it: the
+whole-body kinematic model of 5.4.1 (`mpc_kernels.WholeBodyKernel`) exactly as the MPC calls it: the
 effective mass m_k, the composite inertia B_I_k and the CoM offset p_k^CoM in B, the inputs of the
 time-varying dynamics of Eq. 5.41-5.47.
 
@@ -29,6 +29,8 @@ import numpy as np  # noqa: E402
 
 from hybrid_drake.config.controller_config import ControllerConfig  # noqa: E402
 from hybrid_drake.config.typed_yaml import ConfigError  # noqa: E402
+from hybrid_drake.control.mpc import ContactMass  # noqa: E402
+from hybrid_drake.control.mpc_kernels import WholeBodyKernel  # noqa: E402
 from hybrid_drake.model.commands import (  # noqa: E402
     GAIT_NAMES,
     MODIFIED_COMMAND_SIZE,
@@ -47,7 +49,6 @@ from hybrid_drake.model.estimated_state import (  # noqa: E402
 from hybrid_drake.model.plan_ports import BodyPlan, FeetPlan  # noqa: E402
 from hybrid_drake.model.robot_model import RobotModel  # noqa: E402
 from hybrid_drake.model.rotations import rotation_rpy_batch as rotation_rpy  # noqa: E402
-from hybrid_drake.model.whole_body import WholeBodyModel  # noqa: E402
 from hybrid_drake.planning.footstep_planner import plan_origin, shoulders  # noqa: E402
 from hybrid_drake.planning.footstep_system import footstep_state_size, footstep_tick  # noqa: E402
 from hybrid_drake.planning.trajectory_contact_system import PLANNER_STATE_SIZE, planner_tick  # noqa: E402
@@ -122,7 +123,7 @@ def gait_command(gait: str, v_step: float) -> np.ndarray:
 
 
 def gait_model(robot: RobotModel, cfg: ControllerConfig, gait: str, v_step: float = STEP_VELOCITY,
-               settle_cycles: int = SETTLE_CYCLES, whole_body: WholeBodyModel | None = None) -> GaitModel:
+               settle_cycles: int = SETTLE_CYCLES, whole_body: WholeBodyKernel | None = None) -> GaitModel:
     """Runs planner and footstep planner open loop for `gait`; returns the 5.4.1 model of the first plan
     made after `settle_cycles` gait cycles at which the front right leg touches down (or, for a gait
     where it never swings, the first plan after them)."""
@@ -130,7 +131,7 @@ def gait_model(robot: RobotModel, cfg: ControllerConfig, gait: str, v_step: floa
     dt_p, dt_w = 1.0 / cfg.rates.planner_hz, 1.0 / cfg.rates.wbic_hz
     p_sh = shoulders(robot.leg_geometry)
     h = robot.params.default_height
-    wb = whole_body or WholeBodyModel(robot, n)
+    wb = whole_body or WholeBodyKernel(robot)
     command = gait_command(gait, v_step)
     assist = np.concatenate([np.full(4, cfg.footstep.swing_height), np.zeros(12)])
     feet_g = p_sh.copy()
@@ -164,7 +165,7 @@ def gait_model(robot: RobotModel, cfg: ControllerConfig, gait: str, v_step: floa
             break
     theta0 = plan_origin(chosen)[0]
     theta = np.vstack([theta0[None, :], chosen.x_ref[:-1, 0:3]])  # as Mpc.dynamics: step k from its start
-    model = wb.compute(theta, feet.p_ref, chosen.s_ref)
+    model = wb.compute(theta, np.require(feet.p_ref, float, ("C", "W")), np.require(chosen.s_ref, float, ("C", "W")))
     feet_b = np.einsum("nji,nlj->nli", model.R, feet.p_ref)
     return GaitModel(gait, chosen.t_plan, chosen.dt, chosen.s_ref.copy(), model.mass.copy(),
                      model.inertia.copy(), model.com.copy(), feet_b)
@@ -221,14 +222,14 @@ def plot_model(scenario: str | Path, out: str | Path | None = None, overrides: l
         folder.mkdir(parents=True, exist_ok=True)
     except OSError as err:
         raise ConfigError(folder, "--out", f"cannot create the folder: {err.strerror or err}") from None
-    wb = WholeBodyModel(p.robot, p.config.mpc.horizon_steps)
+    wb, masses = WholeBodyKernel(p.robot), ContactMass(p.robot)
     models = [gait_model(p.robot, p.config, g, v_step, whole_body=wb) for g in gaits]
     data = {"scenario": p.scenario.name, "robot": p.robot.name, "step_velocity_mps": v_step,
-            "horizon_steps": p.config.mpc.horizon_steps, "total_mass_kg": wb.total_mass,
-            "wheel_mass_kg": wb.wheel_mass.tolist(), "swing_height_m": p.config.footstep.swing_height,
+            "horizon_steps": p.config.mpc.horizon_steps, "total_mass_kg": masses.total_mass,
+            "wheel_mass_kg": masses.wheel_mass.tolist(), "swing_height_m": p.config.footstep.swing_height,
             "legs": ["FR", "FL", "HR", "HL"], "gaits": {gm.gait: gm.to_json() for gm in models}}
     (folder / "model.json").write_text(json.dumps(data, indent=1, allow_nan=False))
     save_model_plot(models, folder / "model.png",
                     f"{p.scenario.name}: time-varying model over one gait cycle at {v_step} m/s "
-                    f"(Figure 6.6, 5.4.1); total mass {wb.total_mass:.2f} kg")
+                    f"(Figure 6.6, 5.4.1); total mass {masses.total_mass:.2f} kg")
     return folder

@@ -1,18 +1,17 @@
 """Time-varying convex MPC of thesis 5.4: the condensed QP of 3.1.3 over the contact forces.
 
-One tick (`MpcSolver.solve`): the whole-body model of 5.4.1 at every step of the horizon
-(model/whole_body.py), the rigid-body dynamics of Eq. 5.47/5.48 linearised about the planned
-orientations and discretised exactly (control/mpc_dynamics.py), condensing (Eq. 3.7) into the QP of
-Eq. 3.8/3.9 with only the stance legs' forces as variables, the friction pyramid and force bounds
-of Eq. 5.49, and a solve by OSQP through Drake's solver interface. The per-tick arithmetic (whole-body
-model, dynamics, condensing, cost, prediction) runs in the compiled kernels of control/mpc_kernels.py;
-`condense`, `qp_cost` and `MpcSolver.dynamics_reference` below are the same in numpy and pinocchio,
-the readable form and the tests' cross-check.
+One tick (`MpcSolver.solve`): the whole-body model of 5.4.1 at every step of the horizon, the
+rigid-body dynamics of Eq. 5.47/5.48 linearised about the planned orientations and discretised
+exactly (Eq. 5.50-5.52), condensing (Eq. 3.7) into the QP of Eq. 3.8/3.9 with only the stance legs'
+forces as variables, the friction pyramid and force bounds of Eq. 5.49, and a solve by OSQP through
+Drake's solver interface. The per-tick arithmetic (whole-body model, dynamics, condensing, cost,
+prediction) is the compiled kernels of control/mpc_kernels.py, with the equations in their
+docstrings; this module builds the programs and calls them.
 
 Indexing: step k = 0..N-1 of the horizon takes u_k from x_k to x_{k+1}; x_0 is the estimate and
-X_ref rows are x_1..x_N (plan_ports.BodyPlan). Step k uses S_ref[k] and P_ref[k] and is linearised
-about the orientation at its start: the estimate's for k = 0 (so the first, applied step is exact,
-5.4.3), X_ref[k - 1]'s after that.
+X_ref rows are x_1..x_N (plan_ports.BodyPlan; the state layout is mpc_kernels' THETA, POS, OMEGA,
+VEL, G_Z). Step k uses S_ref[k] and P_ref[k] and is linearised about the orientation at its start:
+the estimate's for k = 0 (so the first, applied step is exact, 5.4.3), X_ref[k - 1]'s after that.
 
 Swing-leg forces are not variables at all (eliminated rather than constrained to zero, 5.4.3): the
 QP's size, and hence the program, depends on the S_ref pattern. Programs are built once per
@@ -40,13 +39,21 @@ import numpy as np
 from pydrake.solvers import MathematicalProgram, OsqpSolver, SolverOptions
 
 from hybrid_drake.config.locomotion_config import MpcConfig
-from hybrid_drake.control import mpc_dynamics as dyn
 from hybrid_drake.control import mpc_kernels as mk
+from hybrid_drake.control.mpc_kernels import BodyModel
+from hybrid_drake.model import estimated_state as es
+from hybrid_drake.model.plan_ports import MPC_FORCES_SIZE, BodyPlan, FeetPlan
 from hybrid_drake.model.robot_model import RobotModel
-from hybrid_drake.model.whole_body import BodyModel, WholeBodyModel
 
 FAULT_CAUSES = ("solve_failed", "non_finite_solution", "bad_input")
 ROWS_PER_FOOT = 5  # Eq. 5.49: four pyramid faces and the normal-force bounds
+# mpc_forces (plan_ports): the first step's forces (NU, legs FR, FL, HR, HL in G), then the status.
+OUT_FORCES, OUT_STATUS = slice(0, mk.NU), mk.NU
+assert MPC_FORCES_SIZE == OUT_STATUS + 1
+# select_output's memory: the last good first-step forces, 1 if there are any, failed ticks in a row.
+MEM_FORCES, MEM_HAVE_GOOD, MEM_FAILED = slice(0, mk.NU), mk.NU, mk.NU + 1
+MEMORY_SIZE = MEM_FAILED + 1
+_THETA, _P, _V = slice(mk.THETA, mk.THETA + 3), slice(mk.POS, mk.POS + 3), slice(mk.VEL, mk.VEL + 3)
 
 
 def friction_constraints(n_feet: int, mu: float, f_max: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -59,59 +66,65 @@ def friction_constraints(n_feet: int, mu: float, f_max: float) -> tuple[np.ndarr
     return C, lower, upper
 
 
-def condense(Ad: np.ndarray, Bd: np.ndarray, x0: np.ndarray, columns: list[np.ndarray],
-             Su: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """X = Su U + free (Eq. 3.7) for x_{k+1} = Ad_k x_k + Bd_k u_k (Eq. 5.52).
-
-    Ad (N, 13, 13), Bd (N, 13, 12), columns[k] the kept input columns of step k (the stance legs'
-    force components), U those kept inputs stacked over the steps. Returns Su (N, 13, n_u), block
-    lower triangular (Su[k] block j = Ad_k..Ad_{j+1} Bd_j), and free (N, 13) = Ad_k..Ad_0 x0.
-    Su may be passed in preallocated (zeros above the block diagonal are never written).
-    """
-    n = Ad.shape[0]
-    offsets = np.cumsum([0] + [len(c) for c in columns])
-    Su = np.zeros((n, Ad.shape[1], offsets[-1])) if Su is None else Su
-    free = np.empty((n, Ad.shape[1]))
-    x = x0
-    for k in range(n):
-        lo, hi = offsets[k], offsets[k + 1]
-        if k:
-            np.matmul(Ad[k], Su[k - 1, :, :lo], out=Su[k, :, :lo])
-        Su[k, :, lo:hi] = Bd[k][:, columns[k]]
-        x = free[k] = Ad[k] @ x
-    return Su, free
-
-
-def qp_cost(Su: np.ndarray, free: np.ndarray, x_ref: np.ndarray, q_weights: np.ndarray,
-            r_weight: float) -> tuple[np.ndarray, np.ndarray]:
-    """H = 2 (Su^T Q Su + R), g = 2 Su^T Q (free - X_ref) of Eq. 3.9 (tracking form), with Q =
-    diag(q_weights) on every step (13 weights, the 13th on gravity normally 0) and R = r_weight I.
-    Rows of zero weight are skipped (they add nothing)."""
-    rows = np.flatnonzero(q_weights)
-    sq = np.sqrt(q_weights[rows])
-    W = (Su[:, rows, :] * sq[:, None]).reshape(-1, Su.shape[2])
-    e = ((free - x_ref)[:, rows] * sq).ravel()
-    H = W.T @ W
-    H[np.diag_indices_from(H)] += r_weight
-    return 2.0 * H, 2.0 * (W.T @ e)
-
-
 def stance_forces(contact: np.ndarray, mass: float) -> np.ndarray:
     """Weight-carrying forces (4, 3) in G: m g shared equally by the legs in contact, zero if none."""
     on = np.asarray(contact) > 0.5
     out = np.zeros((4, 3))
     if on.any():
-        out[on, 2] = mass * dyn.GRAVITY / on.sum()
+        out[on, 2] = mass * mk.GRAVITY / on.sum()
     return out
+
+
+class ContactMass:
+    """The effective mass for the contacts now, the m of the weight-carrying fallback (`stance_forces`):
+    the robot's mass less the wheels of the legs in contact, which roll on the ground and do not move
+    with the body (5.4.1)."""
+
+    def __init__(self, robot: RobotModel):
+        model = robot.pin_model
+        self.total_mass = robot.total_mass
+        self.wheel_mass = np.array([model.inertias[model.getJointId(n)].mass for n in robot.wheel_joint_names])
+
+    def __call__(self, contact: np.ndarray) -> float:
+        """For contact (4), 1 or 0 per leg; the total mass if contact is not finite."""
+        if not np.isfinite(contact).all():
+            return self.total_mass
+        return float(self.total_mass - (np.asarray(contact) > 0.5) @ self.wheel_mass)
 
 
 def initial_state(estimate_rpy: np.ndarray, position: np.ndarray, omega_G: np.ndarray, velocity: np.ndarray,
                   yaw_ref: float) -> np.ndarray:
     """x_0 (13) from the estimate, with the yaw unwrapped to within pi of the plan's first yaw (the
     planner integrates yaw without wrapping, the estimator wraps it to (-pi, pi])."""
-    x0 = np.concatenate([estimate_rpy, position, omega_G, velocity, [dyn.GRAVITY_STATE]])
-    x0[2] += 2.0 * np.pi * np.round((yaw_ref - x0[2]) / (2.0 * np.pi))
+    x0 = np.concatenate([estimate_rpy, position, omega_G, velocity, [mk.GRAVITY_STATE]])
+    x0[mk.YAW] += 2.0 * np.pi * np.round((yaw_ref - x0[mk.YAW]) / (2.0 * np.pi))
     return x0
+
+
+def inputs_from_ports(n: int, body_plan: np.ndarray, feet_plan: np.ndarray, est: np.ndarray
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float] | None:
+    """(x0, X_ref, P_ref, S_ref, dt) of `MpcSolver.solve` from the MPC block's port values (packed
+    BodyPlan and FeetPlan of horizon n, the estimated_state); None before the first plan (dt = 0).
+
+    P_ref is relative to the planned body (the global track, up to planner.track_distance from the
+    estimate); the moment arms of Eq. 5.43 need the feet relative to the body as it is, so they are
+    shifted by (planned - estimated) body position at the plan's time, keeping the plan's motion.
+    The state command x_cmd (Eq. 5.15) has p and pdot where the body state has them.
+    """
+    plan = BodyPlan.unpack(body_plan, n)
+    if plan.dt == 0.0:
+        return None
+    x_cmd, dt = plan.x_cmd, plan.dt
+    p_ref = FeetPlan.unpack(feet_plan, n).p_ref + (x_cmd[_P] - x_cmd[_V] * dt - est[es.POSITION])[None, None, :]
+    x0 = initial_state(est[es.RPY], est[es.POSITION], est[es.ANGULAR_VELOCITY_G], est[es.VELOCITY],
+                       float(plan.x_ref[0, mk.YAW]))
+    return x0, plan.x_ref, p_ref, plan.s_ref, dt
+
+
+def contact_now_index(n: int) -> np.ndarray:
+    """Where S_ref's first row (the contacts now) sits in a packed body_plan of horizon n, read off
+    BodyPlan.unpack of the indices themselves."""
+    return BodyPlan.unpack(np.arange(BodyPlan.size(n), dtype=float), n).s_ref[0].astype(np.int64)
 
 
 def _kernel_array(a: np.ndarray) -> np.ndarray:
@@ -141,13 +154,12 @@ class _PatternProgram:
 
     def __init__(self, mask: np.ndarray, mu: float, f_max: float):
         n = mask.shape[0]
-        self.columns = [np.flatnonzero(np.repeat(mask[k], 3)) for k in range(n)]
         self.kept = np.flatnonzero(np.repeat(mask.ravel(), 3))  # indices into the (N*12) force vector
         self.n_u = len(self.kept)
-        # The same column map for the kernels (mpc_kernels.condense): column within the step, step starts.
-        self.cols = np.ascontiguousarray(self.kept % dyn.NU, dtype=np.int64)
-        self.offsets = np.cumsum([0] + [len(c) for c in self.columns]).astype(np.int64)
-        self.Su = np.zeros((n, dyn.NX, self.n_u))
+        # The column map of mpc_kernels.condense: each kept input's column within its step, step starts.
+        self.cols = np.ascontiguousarray(self.kept % mk.NU, dtype=np.int64)
+        self.offsets = np.concatenate([[0], np.cumsum(3 * mask.sum(axis=1))]).astype(np.int64)
+        self.Su = np.zeros((n, mk.NX, self.n_u))
         self.prog = MathematicalProgram()
         self.u = self.prog.NewContinuousVariables(self.n_u, "f")
         if self.n_u:
@@ -162,8 +174,7 @@ class MpcSolver:
     def __init__(self, robot: RobotModel, config: MpcConfig):
         self.config = config
         self.horizon = config.horizon_steps
-        self.whole_body = WholeBodyModel(robot, self.horizon)  # the pinocchio reference; masses
-        self._kernel = mk.WholeBodyKernel(robot)  # what `dynamics` runs: the same model, compiled
+        self.whole_body = mk.WholeBodyKernel(robot)
         self.q_weights = np.array(list(config.state_weights) + [0.0])
         self._solver = OsqpSolver()
         self._options = SolverOptions()
@@ -191,22 +202,11 @@ class MpcSolver:
     def dynamics(self, x0: np.ndarray, x_ref: np.ndarray, p_ref: np.ndarray, s_ref: np.ndarray,
                  dt: float) -> tuple[BodyModel, np.ndarray, np.ndarray]:
         """Whole-body model (5.4.1) and the discrete (Ad, Bd) of every step (Eq. 5.43-5.52), by the
-        kernels of mpc_kernels.py (`dynamics_reference` is the same by numpy and pinocchio)."""
-        theta = np.vstack([x0[None, dyn.THETA], x_ref[:-1, dyn.THETA]])
+        kernels mpc_kernels.whole_body and mpc_kernels.discrete_dynamics."""
+        theta = np.vstack([x0[None, _THETA], x_ref[:-1, _THETA]])
         p_ref = _kernel_array(p_ref)
-        R, q, ok, mass, com, inertia = mk.whole_body(theta, p_ref, _kernel_array(s_ref),
-                                                     *self._kernel.constants())
-        Ad, Bd = mk.discrete_dynamics(theta, R, inertia, com, mass, p_ref, float(dt))
-        return BodyModel(mass, com, inertia, q, ok > 0.5, R), Ad, Bd
-
-    def dynamics_reference(self, x0: np.ndarray, x_ref: np.ndarray, p_ref: np.ndarray, s_ref: np.ndarray,
-                           dt: float) -> tuple[BodyModel, np.ndarray, np.ndarray]:
-        """`dynamics` by model/whole_body.py (pinocchio) and mpc_dynamics.py (numpy): the cross-check."""
-        theta = np.vstack([x0[None, dyn.THETA], x_ref[:-1, dyn.THETA]])
-        model = self.whole_body.compute(theta, p_ref, s_ref)
-        r = dyn.moment_arms(model.R, p_ref, model.com)
-        A, B = dyn.continuous_dynamics(theta, r, dyn.world_inertia(model.R, model.inertia), model.mass)
-        Ad, Bd = dyn.discretize(A, B, dt)
+        model = self.whole_body.compute(theta, p_ref, _kernel_array(s_ref))
+        Ad, Bd = mk.discrete_dynamics(theta, model.R, model.inertia, model.com, model.mass, p_ref, float(dt))
         return model, Ad, Bd
 
     def solve(self, x0: np.ndarray, x_ref: np.ndarray, p_ref: np.ndarray, s_ref: np.ndarray,
@@ -218,9 +218,9 @@ class MpcSolver:
         zeros = np.zeros((n, 4, 3))
         if not (dt > 0.0 and np.isfinite(dt) and np.isfinite(x0).all() and np.isfinite(x_ref).all()
                 and np.isfinite(p_ref).all() and np.isfinite(s_ref).all()):
-            return MpcSolution(zeros, np.zeros((n, dyn.NX)), "bad_input", None, {})
+            return MpcSolution(zeros, np.zeros((n, mk.NX)), "bad_input", None, {})
         x0 = _kernel_array(x0)
-        x_ref13 = np.hstack([x_ref, np.full((n, 1), dyn.GRAVITY_STATE)])
+        x_ref13 = np.hstack([x_ref, np.full((n, 1), mk.GRAVITY_STATE)])
         # Rows marked -1 lie past a jump's shrinking horizon (5.1.2, planning/jump_planner.py): the QP
         # is solved over the m rows before them only; the dropped rows' forces are zero.
         m = n if s_ref[-1, 0] > -0.5 else int(np.argmax(s_ref[:, 0] < -0.5))
@@ -240,7 +240,7 @@ class MpcSolver:
             times.update(condense_ms=(time.perf_counter() - t1) * 1e3, solve_ms=0.0)
             return MpcSolution(zeros, free, None, model, times)
         # The cost of Eq. 3.9 scaled by 1 / max(diag H): the same minimiser, and OSQP's tolerances stay
-        # meaningful (mpc_kernels.qp_cost; `qp_cost` above is the same in numpy).
+        # meaningful (mpc_kernels.qp_cost).
         H, g, _ = mk.qp_cost(Su, free, x_ref13, self.q_weights, float(self.config.force_weight), prog.offsets)
         t2 = time.perf_counter()
         prog.cost.evaluator().UpdateCoefficients(H, g, 0.0, True)
@@ -252,7 +252,7 @@ class MpcSolver:
         U = result.GetSolution(prog.u)
         if not np.isfinite(U).all():
             return MpcSolution(zeros, free, "non_finite_solution", model, times)
-        forces = np.zeros(n * 12)
+        forces = np.zeros(n * mk.NU)
         forces[prog.kept] = U
         return MpcSolution(forces.reshape(n, 4, 3), mk.predict(Su, free, U), None, model, times)
 
@@ -261,7 +261,7 @@ class MpcSolver:
         """The QP over a shrunk horizon of m < N rows; forces and x_pred padded back to N rows (the
         last predicted state repeated), as the callers expect."""
         m = free.shape[0]
-        forces = np.zeros(n * 12)
+        forces = np.zeros(n * mk.NU)
         x_pred = np.vstack([free, np.repeat(free[-1:], n - m, axis=0)])
         times = {"model_ms": (t1 - t0) * 1e3}
         if prog.n_u == 0:
@@ -287,20 +287,21 @@ def select_output(solution: MpcSolution, memory: np.ndarray, contact_now: np.nda
                   mass_now: float) -> tuple[np.ndarray, np.ndarray, int]:
     """The block's output after a tick, with the fallback of issue #9.
 
-    memory (14): last good first-step forces (12), 1 if there are any, failed ticks in a row.
-    A good solution is passed on (status 1). After a failure: the last good forces for one more
-    MPC period (the first failed tick), then weight-carrying stance forces (`stance_forces` over
-    contact_now with mass_now); status 0 either way. Returns (mpc_forces (13), new memory, fault
-    code: 0 ok, else 1 + index into FAULT_CAUSES). Nothing non-finite is ever returned.
+    memory (MEMORY_SIZE: MEM_FORCES, MEM_HAVE_GOOD, MEM_FAILED): last good first-step forces, 1 if
+    there are any, failed ticks in a row. A good solution is passed on (status 1). After a failure:
+    the last good forces for one more MPC period (the first failed tick), then weight-carrying stance
+    forces (`stance_forces` over contact_now with mass_now); status 0 either way. Returns (mpc_forces
+    (OUT_FORCES, OUT_STATUS), new memory, fault code: 0 ok, else 1 + index into FAULT_CAUSES).
+    Nothing non-finite is ever returned.
     """
     memory = memory.copy()
     if solution.ok:
         first = solution.forces[0].ravel()
-        memory[:12], memory[12], memory[13] = first, 1.0, 0.0
+        memory[MEM_FORCES], memory[MEM_HAVE_GOOD], memory[MEM_FAILED] = first, 1.0, 0.0
         return np.append(first, 1.0), memory, 0
-    memory[13] += 1.0
-    if memory[12] > 0.5 and memory[13] <= 1.0 and np.isfinite(memory[:12]).all():
-        held = memory[:12]
+    memory[MEM_FAILED] += 1.0
+    if memory[MEM_HAVE_GOOD] > 0.5 and memory[MEM_FAILED] <= 1.0 and np.isfinite(memory[MEM_FORCES]).all():
+        held = memory[MEM_FORCES]
     else:
         contact = contact_now if np.isfinite(contact_now).all() else np.ones(4)
         held = stance_forces(contact, mass_now).ravel()

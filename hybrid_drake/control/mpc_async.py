@@ -29,14 +29,32 @@ import numpy as np
 from pydrake.systems.framework import Context, LeafSystem, State
 
 from hybrid_drake.config.locomotion_config import MpcConfig
-from hybrid_drake.control.mpc import MpcSolution, initial_state, select_output, stance_forces
+from hybrid_drake.control.mpc import (
+    FAULT_CAUSES,
+    MEM_FAILED,
+    MEM_FORCES,
+    MEM_HAVE_GOOD,
+    MEMORY_SIZE,
+    OUT_FORCES,
+    OUT_STATUS,
+    ContactMass,
+    MpcSolution,
+    contact_now_index,
+    inputs_from_ports,
+    select_output,
+    stance_forces,
+)
+from hybrid_drake.control.mpc_kernels import NU
 from hybrid_drake.control.mpc_worker import MpcJob, MpcWorker
 from hybrid_drake.model import estimated_state as es
-from hybrid_drake.model.plan_ports import MPC_FORCES_SIZE, STATE_SIZE, BodyPlan, FeetPlan
+from hybrid_drake.model.plan_ports import MPC_FORCES_SIZE, BodyPlan, FeetPlan
 from hybrid_drake.model.robot_model import RobotModel
 from hybrid_drake.model.tick_timing import TickHistogram
 
-MEMORY_SIZE = 14
+# The trajectory state: the newest good solution's t_for and dt, 1 if there is one, its forces (N, NU).
+T_FOR, T_DT, T_HAVE, T_FORCES = 0, 1, 2, 3
+# The schedule state: the next MPC period's start, the job counter.
+NEXT_SUBMIT, JOB_COUNT = 0, 1
 # submitted, completed, late (an MPC period began with the last solve still running), failed,
 # uses (ticks that published a solution's forces), age_sum_s, age_max_s, shifted (uses at k > 0),
 # solve_ms_sum, solve_ms_max (where the solve ran)
@@ -57,17 +75,12 @@ def force_at(trajectory: np.ndarray, t_for: float, dt: float, t: float) -> tuple
 
 def job_from_inputs(n: int, plan: np.ndarray, feet: np.ndarray, est: np.ndarray, job: int,
                     t: float) -> MpcJob | None:
-    """The MPC problem of this tick's inputs (Mpc._update's preparation), None before a plan."""
-    x_ref = plan[:n * STATE_SIZE].reshape(n, STATE_SIZE)
-    s_ref = plan[n * STATE_SIZE:n * (STATE_SIZE + 4)].reshape(n, 4)
-    dt = float(plan[n * (STATE_SIZE + 4)])
-    if dt == 0.0:
+    """The MPC problem of this tick's inputs (as Mpc prepares it: mpc.inputs_from_ports), None before
+    a plan."""
+    inputs = inputs_from_ports(n, plan, feet, est)
+    if inputs is None:
         return None
-    p_ref = feet[:n * 12].reshape(n, 4, 3)
-    x_cmd = plan[BodyPlan.x_cmd_slice(n)]
-    p_ref = p_ref + (x_cmd[3:6] - x_cmd[9:12] * dt - est[es.POSITION])[None, None, :]
-    x0 = initial_state(est[es.RPY], est[es.POSITION], est[es.ANGULAR_VELOCITY_G], est[es.VELOCITY],
-                       float(x_ref[0, 2]))
+    x0, x_ref, p_ref, s_ref, dt = inputs
     return MpcJob(job, t, x0, x_ref.copy(), p_ref, s_ref.copy(), dt)
 
 
@@ -77,11 +90,10 @@ class MpcAsync(LeafSystem):
     def __init__(self, robot: RobotModel, config: MpcConfig, worker: MpcWorker, mpc_hz: float = 80.0,
                  rate_hz: float = 500.0, offset_s: float = 0.0):
         super().__init__()
-        from hybrid_drake.model.whole_body import WholeBodyModel
-
         self.worker = worker
         self.horizon = n = config.horizon_steps
-        self._whole_body = WholeBodyModel(robot, n)
+        self._mass = ContactMass(robot)
+        self._contact_now = contact_now_index(n)
         self._mpc_period = 1.0 / mpc_hz
         self._body_plan = self.DeclareVectorInputPort("body_plan", BodyPlan.size(n))
         self._feet_plan = self.DeclareVectorInputPort("feet_plan", FeetPlan.size(n))
@@ -89,7 +101,7 @@ class MpcAsync(LeafSystem):
         self._forces = self.DeclareDiscreteState(MPC_FORCES_SIZE)
         self._fault = self.DeclareDiscreteState(1)
         self._memory = self.DeclareDiscreteState(MEMORY_SIZE)
-        self._traj = self.DeclareDiscreteState(3 + 12 * n)  # t_for, dt, have, forces
+        self._traj = self.DeclareDiscreteState(T_FORCES + NU * n)
         self._stats = self.DeclareDiscreteState(STATS_SIZE)
         self._schedule = self.DeclareDiscreteState(np.array([offset_s, 0.0]))  # next submit time, job
         self._age = self.DeclareDiscreteState(AGE.bins)
@@ -97,11 +109,6 @@ class MpcAsync(LeafSystem):
         self.DeclareStateOutputPort("mpc_forces", self._forces)
         self.DeclareStateOutputPort("fault", self._fault)
         self.DeclareStateOutputPort("mpc_async_stats", self._stats)
-
-    def _mass(self, contact: np.ndarray) -> float:
-        if not np.isfinite(contact).all():
-            return self._whole_body.total_mass
-        return float(self._whole_body.contact_mass(contact))
 
     def _update(self, context: Context, state: State) -> None:
         t = context.get_time()
@@ -113,14 +120,15 @@ class MpcAsync(LeafSystem):
         sched = ds(self._schedule).get_mutable_value()
         fault = ds(self._fault).get_mutable_value()
         plan = self._body_plan.Eval(context)
-        contact_now = plan[n * STATE_SIZE:n * STATE_SIZE + 4]
-        if t + 1e-9 >= sched[0]:  # an MPC period begins: a new problem for the worker
-            sched[0] += self._mpc_period * max(1.0, math.floor((t - sched[0]) / self._mpc_period) + 1.0)
+        contact_now = plan[self._contact_now]
+        if t + 1e-9 >= sched[NEXT_SUBMIT]:  # an MPC period begins: a new problem for the worker
+            late_periods = math.floor((t - sched[NEXT_SUBMIT]) / self._mpc_period)
+            sched[NEXT_SUBMIT] += self._mpc_period * max(1.0, late_periods + 1.0)
             job = job_from_inputs(n, plan, self._feet_plan.Eval(context), self._estimate.Eval(context),
-                                  int(sched[1]), t)
+                                  int(sched[JOB_COUNT]), t)
             if job is not None:
                 if self.worker.submit(job):
-                    sched[1] += 1.0
+                    sched[JOB_COUNT] += 1.0
                     stats[S["submitted"]] += 1
                 else:
                     stats[S["late"]] += 1
@@ -133,27 +141,27 @@ class MpcAsync(LeafSystem):
             _, memory[:], code = select_output(sol, memory, contact_now, self._mass(contact_now))
             fault[0] = float(code)
             if code == 0:
-                traj[0], traj[1], traj[2] = result.t_for, result.dt, 1.0
-                traj[3:] = result.forces.ravel()
+                traj[T_FOR], traj[T_DT], traj[T_HAVE] = result.t_for, result.dt, 1.0
+                traj[T_FORCES:] = result.forces.ravel()
             else:
                 stats[S["failed"]] += 1
-                traj[2] = 0.0
+                traj[T_HAVE] = 0.0
         out = ds(self._forces).get_mutable_value()
-        if traj[2] > 0.5:
-            f, k = force_at(traj[3:].reshape(n, 4, 3), traj[0], traj[1], t)
-            out[:12], out[12] = f, 1.0
-            age = t - traj[0]
+        if traj[T_HAVE] > 0.5:
+            f, k = force_at(traj[T_FORCES:].reshape(n, 4, 3), traj[T_FOR], traj[T_DT], t)
+            out[OUT_FORCES], out[OUT_STATUS] = f, 1.0
+            age = t - traj[T_FOR]
             stats[S["uses"]] += 1
             stats[S["age_sum_s"]] += age
             stats[S["age_max_s"]] = max(stats[S["age_max_s"]], age)
             stats[S["shifted"]] += k > 0
             hist = ds(self._age).get_mutable_value()
             hist[min(AGE.bins - 1, int(age * 1e6 / AGE.bin_us))] += 1
-        elif memory[13] > 0.0 and memory[13] <= 1.0 and memory[12] > 0.5:  # one period of held forces
-            out[:12], out[12] = memory[:12], 0.0
+        elif 0.0 < memory[MEM_FAILED] <= 1.0 and memory[MEM_HAVE_GOOD] > 0.5:  # one period of held forces
+            out[OUT_FORCES], out[OUT_STATUS] = memory[MEM_FORCES], 0.0
         else:  # no plan yet, or after a failure: carry the weight
             contact = contact_now if np.isfinite(contact_now).all() else np.ones(4)
-            out[:12], out[12] = stance_forces(contact, self._mass(contact)).ravel(), 0.0
+            out[OUT_FORCES], out[OUT_STATUS] = stance_forces(contact, self._mass(contact)).ravel(), 0.0
 
     def stats(self, context: Context) -> dict:
         """The counters, and the solution age at use: mean, p50, p99, max (ms)."""
@@ -167,6 +175,4 @@ class MpcAsync(LeafSystem):
 
 
 def _cause(code: int) -> str:
-    from hybrid_drake.control.mpc import FAULT_CAUSES
-
     return FAULT_CAUSES[code - 1]

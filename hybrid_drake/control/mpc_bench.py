@@ -23,6 +23,7 @@ import time  # noqa: E402
 import numpy as np  # noqa: E402
 
 from hybrid_drake.config.locomotion_config import MpcConfig  # noqa: E402
+from hybrid_drake.control import mpc_kernels as mk  # noqa: E402
 from hybrid_drake.control.mpc import MpcSolver, initial_state  # noqa: E402
 from hybrid_drake.model.robot_model import RobotModel  # noqa: E402
 
@@ -38,7 +39,7 @@ def _trot_inputs(robot: RobotModel, n: int, t: float, speed: float = 0.5, height
     first = phase < 0.5
     s_ref = np.stack([first, ~first, ~first, first], axis=1).astype(float)
     x_ref = np.zeros((n, 12))
-    x_ref[:, 3], x_ref[:, 5], x_ref[:, 9] = speed * tk, height, speed
+    x_ref[:, mk.POS], x_ref[:, mk.POS + 2], x_ref[:, mk.VEL] = speed * tk, height, speed
     feet = robot.default_stance(height) + robot.leg_geometry.hip_offsets
     p_ref = np.repeat(feet[None], n, axis=0)
     p_ref[:, :, 0] -= speed * (phase[:, None] % 0.5 - 0.25) * GAIT_PERIOD_S

@@ -1,11 +1,12 @@
-"""The MPC tick's math as compiled kernels (hybrid_drake/model/jit.py): whole-body model, discrete
-dynamics, condensing and the QP cost, the same arithmetic as the plain numpy functions they stand
-for (model/whole_body.py, control/mpc_dynamics.py, control/mpc.py `condense` / `qp_cost`), which stay
-as the readable reference and the tests' cross-check (tests/test_mpc_kernels.py).
+"""The MPC tick's math (thesis 5.4), compiled (hybrid_drake/model/jit.py): the whole-body model of
+5.4.1, the discrete single-rigid-body dynamics of 5.4.2/5.4.3, condensing (Eq. 3.7) and the QP cost
+(Eq. 3.9). This is the one implementation; tests/test_mpc_kernels.py checks it against pinocchio,
+scipy's matrix exponential, finite differences of the rigid-body dynamics and brute-force rolls of
+the discrete dynamics.
 
-Why: those functions are ~60 small numpy calls a tick on 3x3-to-60x60 arrays plus ten pinocchio calls;
-in one compiled pass each they cost a few microseconds (issue 10). Everything is batched over the
-N steps of the horizon, indexing as in control/mpc.py.
+Why compiled: written as numpy these are ~60 small calls a tick on 3x3-to-60x60 arrays plus ten
+pinocchio calls; in one compiled pass each they cost a few microseconds (issue 10). Everything is
+batched over the N steps of the horizon, indexing as in control/mpc.py.
 
 `WholeBodyKernel` packs, once, what the whole-body kernel reads from the pinocchio model: for each of
 our legs (FR, FL, HR, HL) its four links (abad, hip, knee, wheel) as joint placement, joint axis and
@@ -16,15 +17,38 @@ the links' inertias (the composite rigid body of 5.4.1) instead of calling pinoc
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
 
 from hybrid_drake.model.jit import kernel, warm_up
+from hybrid_drake.model.plan_ports import STATE_SIZE
 from hybrid_drake.model.robot_model import RobotModel
 
-NX, NU = 13, 12
+# The MPC's state x (Eq. 5.48): the body state of plan_ports (STATE_SIZE, as X_ref carries it: theta =
+# roll, pitch, yaw; p; omega in G; pdot, in G), then the gravity state g_z. Each name is the first of
+# its three rows; the input u is the four legs' 3D forces, leg-major (FR, FL, HR, HL).
+THETA, POS, OMEGA, VEL = 0, 3, 6, 9
+YAW = THETA + 2
+G_Z = STATE_SIZE
+NX = STATE_SIZE + 1
+NU = 12
+GRAVITY = 9.81  # m/s^2
+GRAVITY_STATE = -GRAVITY  # the value of the 13th state: A's (vz, g_z) entry is +1 (Eq. 5.48)
 LINKS = 4  # abad, hip, knee, wheel (the wheel last: left out for a leg in contact, 5.4.1)
+
+
+@dataclass
+class BodyModel:
+    """The whole-body model over the horizon (5.4.1), arrays over the N steps."""
+
+    mass: np.ndarray  # (N,) effective mass m_k, kg
+    com: np.ndarray  # (N, 3) CoM offset from the body origin in B, m
+    inertia: np.ndarray  # (N, 3, 3) composite inertia about the CoM in B, kg m^2
+    q: np.ndarray  # (N, 4, 3) leg joint angles from the inverse kinematics, rad
+    reachable: np.ndarray  # (N, 4) False where a planned foot was out of reach (clamped)
+    R: np.ndarray  # (N, 3, 3) G_R_B of the planned orientations (Eq. 4.1), reused by the dynamics
 
 
 @kernel
@@ -159,9 +183,19 @@ def _add_body(inertial: np.ndarray, rot: np.ndarray, pos: np.ndarray, h: np.ndar
 @kernel
 def discrete_dynamics(theta: np.ndarray, R: np.ndarray, inertia_B: np.ndarray, com_B: np.ndarray,
                       mass: np.ndarray, p_feet: np.ndarray, dt: float):
-    """(Ad (N, 13, 13), Bd (N, 13, 12)): Eq. 5.43-5.48 (moment arms, world inertia G_I = R B_I R^T,
-    A_t and B_t with G_I^{-1} [r]x in the omega rows) and the exact zero-order hold of Eq. 5.50-5.52,
-    A^ = I + dt A + dt^2/2 A^2, B^ = dt B + dt^2/2 A B (M^3 = 0, see mpc_dynamics.discretize)."""
+    """(Ad (N, 13, 13), Bd (N, 13, 12)) of x_{k+1} = Ad_k x_k + Bd_k u_k (Eq. 5.52) for step k's model:
+    theta (N, 3) the orientation it is linearised about, R (N, 3, 3) = rotation_rpy(theta), inertia_B
+    (N, 3, 3) and com_B (N, 3) in B, mass (N,), p_feet (N, 4, 3) in R (whole_body's outputs).
+
+    Continuous (Eq. 5.43-5.48): moment arms r^i = p^i - R p^CoM (Eq. 5.43), G_I = R B_I R^T (Eq. 5.46),
+    A_t with Eq. 5.45's R~(theta) in the (theta, omega) block, I in (p, pdot) and +1 at (vz, g_z); B_t
+    with G_I^{-1} [r^i]x in the omega rows (Eq. 5.44, I omega_dot = sum r x f, solved for omega_dot:
+    Eq. 5.47 prints the inertia without its inverse) and I/m in the pdot rows.
+
+    Exact zero-order hold (Eq. 5.50/5.51): M = [[A, B], [0, 0]] is nilpotent with M^3 = 0 (u drives omega
+    and pdot, omega drives theta, pdot drives p, g_z drives vz, and nothing drives u, omega or g_z: the
+    longest chain, u -> omega -> theta, has two links), so the series of exp(dt M) ends after the
+    square: A^ = I + dt A + dt^2/2 A^2, B^ = dt B + dt^2/2 A B."""
     n = theta.shape[0]
     half = 0.5 * dt * dt
     Ad = np.zeros((n, NX, NX))
@@ -171,11 +205,13 @@ def discrete_dynamics(theta: np.ndarray, R: np.ndarray, inertia_B: np.ndarray, c
         sp, cp = math.sin(theta[k, 1]), math.cos(theta[k, 1])
         sy, cy = math.sin(theta[k, 2]), math.cos(theta[k, 2])
         A = np.zeros((NX, NX))
-        A[0, 6], A[0, 7] = cy / cp, sy / cp  # Eq. 5.45's R~ (mpc_dynamics.euler_rate_matrix)
-        A[1, 6], A[1, 7] = -sy, cy
-        A[2, 6], A[2, 7], A[2, 8] = cy * sp / cp, sy * sp / cp, 1.0
-        A[3, 9] = A[4, 10] = A[5, 11] = 1.0
-        A[11, 12] = 1.0
+        # Eq. 5.45's R~(theta) = R'^{-1} of Eq. 4.3 (pitch and yaw only; singular at |pitch| = pi/2,
+        # which the planners never command)
+        A[THETA, OMEGA], A[THETA, OMEGA + 1] = cy / cp, sy / cp
+        A[THETA + 1, OMEGA], A[THETA + 1, OMEGA + 1] = -sy, cy
+        A[THETA + 2, OMEGA], A[THETA + 2, OMEGA + 1], A[THETA + 2, OMEGA + 2] = cy * sp / cp, sy * sp / cp, 1.0
+        A[POS, VEL] = A[POS + 1, VEL + 1] = A[POS + 2, VEL + 2] = 1.0
+        A[VEL + 2, G_Z] = 1.0
         Rk = R[k]
         _matmul3(Rk, inertia_B[k], tmp)
         for i in range(3):  # G_I = R B_I R^T (Eq. 5.46)
@@ -191,10 +227,10 @@ def discrete_dynamics(theta: np.ndarray, R: np.ndarray, inertia_B: np.ndarray, c
             rz = p_feet[k, leg, 2] - com_G[2]
             for i in range(3):  # G_I^{-1} [r]x
                 a0, a1, a2 = inv_I[i, 0], inv_I[i, 1], inv_I[i, 2]
-                B[6 + i, 3 * leg] = a1 * rz - a2 * ry
-                B[6 + i, 3 * leg + 1] = -a0 * rz + a2 * rx
-                B[6 + i, 3 * leg + 2] = a0 * ry - a1 * rx
-            B[9, 3 * leg] = B[10, 3 * leg + 1] = B[11, 3 * leg + 2] = inv_m
+                B[OMEGA + i, 3 * leg] = a1 * rz - a2 * ry
+                B[OMEGA + i, 3 * leg + 1] = -a0 * rz + a2 * rx
+                B[OMEGA + i, 3 * leg + 2] = a0 * ry - a1 * rx
+            B[VEL, 3 * leg] = B[VEL + 1, 3 * leg + 1] = B[VEL + 2, 3 * leg + 2] = inv_m
         AA = _sparse_left(A, A)
         AB = _sparse_left(A, B)
         for i in range(NX):
@@ -244,8 +280,10 @@ def _sparse_left(A: np.ndarray, X: np.ndarray) -> np.ndarray:
 @kernel
 def condense(Ad: np.ndarray, Bd: np.ndarray, x0: np.ndarray, cols: np.ndarray, offsets: np.ndarray,
              Su: np.ndarray) -> np.ndarray:
-    """X = Su U + free (Eq. 3.7), mpc.condense's arithmetic: fills Su (N, 13, n_u) in place (block
-    lower triangular; above the block diagonal stays as passed, zeros) and returns free (N, 13).
+    """X = Su U + free (Eq. 3.7, the thesis's C-bar and A-hat x_0) for x_{k+1} = Ad_k x_k + Bd_k u_k
+    (Eq. 5.52), X = (x_1..x_N), U the kept inputs (the stance legs' force components) stacked over the
+    steps. Fills Su (N, 13, n_u) in place, block lower triangular (Su[k] block j = Ad_k..Ad_{j+1} Bd_j;
+    above the block diagonal stays as passed, zeros), and returns free (N, 13) = Ad_k..Ad_0 x0.
     cols (n_u,) int64: each kept input's column among the step's 12; offsets (N + 1,) int64: where each
     step's kept inputs start in U."""
     n = Ad.shape[0]
@@ -271,9 +309,13 @@ def condense(Ad: np.ndarray, Bd: np.ndarray, x0: np.ndarray, cols: np.ndarray, o
 @kernel
 def qp_cost(Su: np.ndarray, free: np.ndarray, x_ref: np.ndarray, q_weights: np.ndarray, r_weight: float,
             offsets: np.ndarray):
-    """(H, g, scale): mpc.qp_cost's H = 2 (Su^T Q Su + R), g = 2 Su^T Q (free - X_ref) (Eq. 3.9), both
-    multiplied by scale = 1 / max(diag H) (the normalisation of MpcSolver.solve). Step k's rows of Su
-    are zero past column offsets[k + 1] (block lower triangular), so only those columns are summed."""
+    """(H, g, scale) of the condensed QP min 1/2 U^T H U + g^T U (Eq. 3.8/3.9, tracking form): the cost
+    sum_k (x_k - x_ref_k)^T Q (x_k - x_ref_k) + r |U|^2 with X = Su U + free is, up to a constant,
+    U^T (Su^T Q Su + R) U + 2 (free - X_ref)^T Q Su U, so H = 2 (Su^T Q Su + R) and g = 2 Su^T Q
+    (free - X_ref), Q = diag(q_weights) on every step (13 weights, the 13th on g_z normally 0) and
+    R = r_weight I; both multiplied by scale = 1 / max(diag H), the same minimiser with OSQP's
+    tolerances kept meaningful. Rows of zero weight are skipped; step k's rows of Su are zero past
+    column offsets[k + 1] (block lower triangular), so only those columns are summed."""
     n, n_u = Su.shape[0], Su.shape[2]
     H = np.zeros((n_u, n_u))
     g = np.zeros(n_u)
@@ -356,6 +398,13 @@ class WholeBodyKernel:
     def constants(self) -> tuple[np.ndarray, ...]:
         """The packed model arguments of `whole_body`, after theta, p_ref and s_ref."""
         return self.geom, self.link_rot, self.link_pos, self.link_axis, self.link_inertia, self.base_inertia
+
+    def compute(self, theta: np.ndarray, p_ref: np.ndarray, s_ref: np.ndarray) -> BodyModel:
+        """The model of 5.4.1 at each step (`whole_body`): theta (N, 3) the planned orientations, p_ref
+        (N, 4, 3) feet in R, s_ref (N, 4) contact (1) or swing (0); float64 C-contiguous writeable
+        arrays (anything else is another compiled signature)."""
+        R, q, ok, mass, com, inertia = whole_body(theta, p_ref, s_ref, *self.constants())
+        return BodyModel(mass, com, inertia, q, ok > 0.5, R)
 
 
 def _joint_axis(model: pin.Model, jid: int) -> np.ndarray:

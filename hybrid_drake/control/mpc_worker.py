@@ -32,6 +32,8 @@ import numpy as np
 
 from hybrid_drake.config.locomotion_config import MpcConfig
 from hybrid_drake.control.mpc import FAULT_CAUSES, MpcSolver
+from hybrid_drake.control.mpc_kernels import NU, NX
+from hybrid_drake.model.plan_ports import STATE_SIZE
 
 READY_TIMEOUT = 120.0  # s: the worker imports Drake and builds the whole-body model
 
@@ -68,17 +70,19 @@ def solve_job(solver: MpcSolver, job: MpcJob) -> MpcResult:
 class SharedSlots:
     """The job and the result of the one solve in flight, float64 arrays in one shared memfd.
 
-    job: [job, t_for, dt, x0 (13), x_ref (N, 12), p_ref (N, 4, 3), s_ref (N, 4)]; result: [seq, job,
-    t_for, dt, code, solve_ms, forces (N, 4, 3)]. One writer at a time by protocol: the loop writes a
-    job only when no solve is in flight, the worker a result only for the job it was woken for, the
+    job: [job, t_for, dt, x0 (NX), x_ref (N, STATE_SIZE), p_ref (N, 4, 3), s_ref (N, 4)]; result: [seq,
+    job, t_for, dt, code, solve_ms, forces (N, 4, 3)]. One writer at a time by protocol: the loop writes
+    a job only when no solve is in flight, the worker a result only for the job it was woken for, the
     sequence number last (x86 keeps stores in order; a weakly ordered CPU would need a fence)."""
 
-    JOB_HEAD, RESULT_HEAD = 3, 6
+    J_JOB, J_T_FOR, J_DT = range(3)
+    R_SEQ, R_JOB, R_T_FOR, R_DT, R_CODE, R_SOLVE_MS = range(6)
+    JOB_HEAD, RESULT_HEAD = J_DT + 1, R_SOLVE_MS + 1
 
     def __init__(self, n: int, fd: int | None = None):
         self.n = n
-        self.job_size = self.JOB_HEAD + 13 + n * (12 + 12 + 4)
-        size = 8 * (self.job_size + self.RESULT_HEAD + 12 * n)
+        self.job_size = self.JOB_HEAD + NX + n * (STATE_SIZE + NU + 4)
+        size = 8 * (self.job_size + self.RESULT_HEAD + NU * n)
         if fd is None:
             fd = os.memfd_create("hybrid-drake-mpc")
             os.ftruncate(fd, size)
@@ -87,33 +91,37 @@ class SharedSlots:
         buf = np.frombuffer(self._map, dtype=np.float64)
         self.job, self.result = buf[:self.job_size], buf[self.job_size:]
         a = self.JOB_HEAD
-        self.x0 = self.job[a:a + 13]
-        self.x_ref = self.job[a + 13:a + 13 + 12 * n].reshape(n, 12)
-        a += 13 + 12 * n
-        self.p_ref = self.job[a:a + 12 * n].reshape(n, 4, 3)
-        self.s_ref = self.job[a + 12 * n:a + 16 * n].reshape(n, 4)
+        self.x0 = self.job[a:a + NX]
+        a += NX
+        self.x_ref = self.job[a:a + STATE_SIZE * n].reshape(n, STATE_SIZE)
+        a += STATE_SIZE * n
+        self.p_ref = self.job[a:a + NU * n].reshape(n, 4, 3)
+        a += NU * n
+        self.s_ref = self.job[a:a + 4 * n].reshape(n, 4)
         self.forces = self.result[self.RESULT_HEAD:].reshape(n, 4, 3)
 
     def write_job(self, job: MpcJob) -> None:
-        self.job[0], self.job[1], self.job[2] = job.job, job.t_for, job.dt
+        self.job[self.J_JOB], self.job[self.J_T_FOR], self.job[self.J_DT] = job.job, job.t_for, job.dt
         self.x0[:], self.x_ref[:], self.p_ref[:], self.s_ref[:] = job.x0, job.x_ref, job.p_ref, job.s_ref
 
     def read_job(self) -> MpcJob:
-        return MpcJob(int(self.job[0]), float(self.job[1]), self.x0.copy(), self.x_ref.copy(), self.p_ref.copy(),
-                      self.s_ref.copy(), float(self.job[2]))
+        return MpcJob(int(self.job[self.J_JOB]), float(self.job[self.J_T_FOR]), self.x0.copy(), self.x_ref.copy(),
+                      self.p_ref.copy(), self.s_ref.copy(), float(self.job[self.J_DT]))
 
     def write_result(self, r: MpcResult) -> None:
         res = self.result
-        res[1], res[2], res[3], res[4], res[5] = r.job, r.t_for, r.dt, r.code, r.solve_ms
+        res[self.R_JOB], res[self.R_T_FOR], res[self.R_DT] = r.job, r.t_for, r.dt
+        res[self.R_CODE], res[self.R_SOLVE_MS] = r.code, r.solve_ms
         self.forces[:] = r.forces
-        res[0] += 1.0  # last: the loop reads a result whose sequence number it has not seen
+        res[self.R_SEQ] += 1.0  # last: the loop reads a result whose sequence number it has not seen
 
     def seq(self) -> float:
-        return float(self.result[0])
+        return float(self.result[self.R_SEQ])
 
     def read_result(self) -> MpcResult:
         res = self.result
-        return MpcResult(int(res[1]), float(res[2]), float(res[3]), self.forces.copy(), int(res[4]), float(res[5]))
+        return MpcResult(int(res[self.R_JOB]), float(res[self.R_T_FOR]), float(res[self.R_DT]), self.forces.copy(),
+                         int(res[self.R_CODE]), float(res[self.R_SOLVE_MS]))
 
     def close(self) -> None:
         try:
