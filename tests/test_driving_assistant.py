@@ -1,5 +1,6 @@
 """Driving assistant (thesis 5.3): the utility against Figure 5.7's shape, Eq. 5.37-5.40 at utility 0
-and 1, the filter, the config's checks and the LeafSystem in a small diagram (state in the Context)."""
+and 1, the filter, the config's checks, the whole tick in closed form (legs bent by inverse kinematics)
+and the LeafSystem in a small diagram (state in the Context)."""
 
 from __future__ import annotations
 
@@ -14,27 +15,37 @@ from hybrid_drake.config.locomotion_config import AssistantConfig, PlannerConfig
 from hybrid_drake.config.scenario import GAIT_NAMES
 from hybrid_drake.model.commands import MODIFIED_COMMAND_SIZE, ModifiedCommand
 from hybrid_drake.model.estimated_state import POSITION, RPY, initial_estimate
-from hybrid_drake.model.kinematics import inverse_kinematics, touchdown_point
+from hybrid_drake.model.kinematics import LegGeometry, inverse_kinematics, touchdown_point
 from hybrid_drake.model.robot_model import RobotModel
-from hybrid_drake.planning.contact_planner import gait_target
+from hybrid_drake.model.rotations import rotation_rpy
+from hybrid_drake.planning.contact_planner import gait_target, pack_gait_config, pack_gaits
 from hybrid_drake.planning.driving_assistant import (
+    STATE_SIZE,
+    AssistantLog,
     DrivingAssistant,
     assistant_tick,
-    dynamic_gait,
-    foot_error,
     gait_period,
     leg_utility,
-    low_pass,
+    low_pass_gain,
+    pack_assistant_config,
     phase_fractions,
-    stance_correction,
-    swing_heights,
-    turn_rolling,
+    stance_velocity,
 )
+from hybrid_drake.planning.footstep_kernels import pack_leg_geometry
 from hybrid_drake.planning.footstep_planner import shoulders
 from hybrid_drake.planning.trajectory_contact_system import PLANNER_STATE_SIZE, planner_tick
 
 CFG = AssistantConfig()
 TROT = float(GAIT_NAMES.index("trot"))
+
+
+def tick(cfg: AssistantConfig, pcfg: PlannerConfig, geom: LegGeometry, state: np.ndarray, est: np.ndarray,
+         q: np.ndarray, plan: np.ndarray, cmd: np.ndarray, n: int = 10, dt: float = 1 / 80,
+         plain_z: float = 0.06) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """assistant_tick with the configs packed as DrivingAssistant packs them."""
+    return assistant_tick(pack_assistant_config(cfg), pack_gait_config(pcfg), pack_gaits(), pack_leg_geometry(geom),
+                          float(geom.r), float(geom.b_end), np.ascontiguousarray(shoulders(geom), dtype=float), state,
+                          est, q, plan, cmd, n, dt, plain_z)
 
 
 def _trot_command() -> np.ndarray:
@@ -54,7 +65,8 @@ class UtilityTest(unittest.TestCase):
             self.assertLess(leg_utility(0.0, e, sx, sy), leg_utility(e, 0.0, sx, sy))
         # ... the utility falls monotonically with either error, symmetric in sign, and stays in (0, 1].
         e = np.linspace(0.0, 0.3, 50)
-        for ux in (leg_utility(e, 0.0, CFG.sigma_x, CFG.sigma_y), leg_utility(0.0, e, CFG.sigma_x, CFG.sigma_y)):
+        along, across = [leg_utility(x, 0.0, sx, sy) for x in e], [leg_utility(0.0, y, sx, sy) for y in e]
+        for ux in (np.array(along), np.array(across)):
             self.assertTrue(np.all(np.diff(ux) <= 0.0) and np.all(ux > 0.0) and np.all(ux <= 1.0))
         self.assertAlmostEqual(float(leg_utility(-0.03, 0.01, 0.05, 0.02)), float(leg_utility(0.03, -0.01, 0.05, 0.02)))
         # Eq. 5.36 at one sigma along each axis: exp(-1/2).
@@ -69,70 +81,60 @@ class UtilityTest(unittest.TestCase):
 class DynamicVariablesTest(unittest.TestCase):
     stance_gait = np.array([0.5, 0.5, 0.4, 0.6])
 
-    def test_eq_5_38_to_5_40_at_utility_one(self):
-        u = np.ones(4)
-        np.testing.assert_allclose(swing_heights(u, 0.12), 0.0)
-        phi_c, phi_s = phase_fractions(u, self.stance_gait)
-        np.testing.assert_allclose(phi_c, 1.0)
-        np.testing.assert_allclose(phi_s, 0.0)
-        self.assertAlmostEqual(gait_period(u, 0.8, 0.25, "printed"), 0.8)  # T = mean(u) T^gait
-        self.assertAlmostEqual(gait_period(u, 0.8, 0.25, "prose"), 0.25)  # highest frequency: T_minimum
+    def test_eq_5_39_5_40_at_utility_one(self):
+        for stance in self.stance_gait:
+            self.assertEqual(phase_fractions(1.0, stance), (1.0, 0.0))  # no swing
+        self.assertAlmostEqual(gait_period(1.0, 0.8, 0.25, True), 0.8)  # printed: T = mean(u) T^gait
+        self.assertAlmostEqual(gait_period(1.0, 0.8, 0.25, False), 0.25)  # prose: highest frequency, T_minimum
 
-    def test_eq_5_38_to_5_40_at_utility_zero(self):
-        u = np.zeros(4)
-        np.testing.assert_allclose(swing_heights(u, 0.12), 0.12)
-        phi_c, phi_s = phase_fractions(u, self.stance_gait)
-        np.testing.assert_allclose(phi_c, self.stance_gait)
-        np.testing.assert_allclose(phi_s, 1.0 - self.stance_gait)
-        self.assertAlmostEqual(gait_period(u, 0.8, 0.25, "printed"), 0.25)  # clamped at T_minimum
-        self.assertAlmostEqual(gait_period(u, 0.8, 0.25, "prose"), 0.8)  # the gait's own period
+    def test_eq_5_39_5_40_at_utility_zero(self):
+        for stance in self.stance_gait:
+            self.assertEqual(phase_fractions(0.0, stance), (stance, 1.0 - stance))  # the gait's own
+        self.assertAlmostEqual(gait_period(0.0, 0.8, 0.25, True), 0.25)  # clamped at T_minimum
+        self.assertAlmostEqual(gait_period(0.0, 0.8, 0.25, False), 0.8)  # the gait's own period
 
     def test_period_between_the_ends(self):
-        u = np.array([0.2, 0.4, 0.6, 0.8])  # mean 0.5
-        self.assertAlmostEqual(gait_period(u, 0.8, 0.25, "printed"), 0.4)
-        self.assertAlmostEqual(gait_period(u, 0.8, 0.25, "prose"), 0.4)
-        self.assertAlmostEqual(gait_period(np.full(4, 0.9), 0.8, 0.25, "prose"), 0.25)
+        self.assertAlmostEqual(gait_period(0.5, 0.8, 0.25, True), 0.4)
+        self.assertAlmostEqual(gait_period(0.5, 0.8, 0.25, False), 0.4)
+        self.assertAlmostEqual(gait_period(0.9, 0.8, 0.25, False), 0.25)
         self.assertIn("period_rule", [k for k, _ in AssistantConfig(period_rule="fast").check()])
 
-    def test_period_never_below_minimum(self):
-        for u in np.random.default_rng(0).uniform(0.0, 1.0, (200, 4)):
-            for rule in ("prose", "printed"):
-                self.assertGreaterEqual(gait_period(u, 0.8, CFG.period_min, rule), CFG.period_min)
-            phi_c, phi_s, period = dynamic_gait(CFG, u, self.stance_gait, 0.4)
-            self.assertGreaterEqual(period, CFG.period_min)
-            np.testing.assert_allclose(phi_c + phi_s, 1.0)
-            self.assertTrue(np.all((phi_s == 0.0) | (phi_s * period >= CFG.min_swing_s)))
+    def test_fractions_sum_to_one_and_period_never_below_minimum(self):
+        for u in np.random.default_rng(0).uniform(0.0, 1.0, 200):
+            for printed in (True, False):
+                self.assertGreaterEqual(gait_period(u, 0.8, CFG.period_min, printed), CFG.period_min)
+            for stance in self.stance_gait:
+                phi_c, phi_s = phase_fractions(u, stance)
+                self.assertAlmostEqual(phi_c + phi_s, 1.0, places=15)
+                self.assertTrue(stance <= phi_c <= 1.0)  # utility only lengthens contact (Eq. 5.39)
 
     def test_stance_correction_along_rolling_direction_only(self):
-        err = np.array([[0.02, 0.03, 0.01]] * 4)
-        rpy = np.array([0.0, 0.0, np.pi / 2])  # body x along G's y
-        v = stance_correction(err, rpy, 2.0)
-        np.testing.assert_allclose(v, np.tile([0.0, 0.04, 0.0], (4, 1)), atol=1e-12)
+        rot = rotation_rpy(np.array([0.0, 0.0, np.pi / 2]))  # body x along G's y
+        v = stance_velocity(0.02, rot, 2.0, 0.0, np.zeros(3), False)
+        np.testing.assert_allclose(v, [0.0, 0.04, 0.0], atol=1e-12)
 
     def test_turn_rolling_is_the_differential_of_omega_x_r(self):
         geom = RobotModel.load("wheeled_mini_cheetah").leg_geometry
         p_sh = shoulders(geom)
-        v = turn_rolling(np.zeros(3), p_sh, 0.3)
-        np.testing.assert_allclose(v[:, 0], -0.3 * p_sh[:, 1])  # (omega x r)_x = -omega y: right legs faster
-        np.testing.assert_allclose(v[:, 1:], 0.0)  # nothing across the wheel: it cannot roll sideways
-        turned = turn_rolling(np.array([0.0, 0.0, np.pi / 2]), p_sh, 0.3)  # body x along G's y
-        np.testing.assert_allclose(turned[:, 1], -0.3 * p_sh[:, 1], atol=1e-12)
-        np.testing.assert_allclose(turned[:, [0, 2]], 0.0, atol=1e-12)
-
-    def test_foot_error_in_body_frame(self):
-        rpy = np.array([0.0, 0.0, np.pi / 2])
-        target, feet = np.zeros((4, 3)), np.tile([0.0, -0.01, 0.0], (4, 1))  # foot 1 cm behind along body x
-        np.testing.assert_allclose(foot_error(rpy, target, feet), np.tile([0.01, 0.0, 0.0], (4, 1)), atol=1e-12)
+        for rpy in (np.zeros(3), np.array([0.0, 0.0, np.pi / 2])):  # the second: body x along G's y
+            rot = rotation_rpy(rpy)
+            for p in p_sh:
+                v = stance_velocity(0.0, rot, 2.0, 0.3, rot @ p, True)
+                # (omega x r)_x = -omega y in B: right legs faster; along the body's x only (the wheel
+                # cannot roll sideways), in G.
+                np.testing.assert_allclose(v, rot @ [-0.3 * p[1], 0.0, 0.0], atol=1e-12)
+                self.assertFalse(stance_velocity(0.0, rot, 2.0, 0.3, rot @ p, False).any())  # option off
 
 
 class FilterTest(unittest.TestCase):
     def test_step_response(self):
         tau, dt = 0.05, 1.0 / 80.0
-        y, k = np.zeros(1), 16
+        alpha, y, k = low_pass_gain(dt, tau), 0.0, 16
         for _ in range(k):
-            y = low_pass(y, np.ones(1), dt, tau)
-        self.assertAlmostEqual(float(y[0]), 1.0 - np.exp(-k * dt / tau), places=12)  # exact first-order step
-        self.assertEqual(float(low_pass(np.ones(1), np.ones(1), dt, tau)[0]), 1.0)
+            y += alpha * (1.0 - y)  # Eq. 5.35's f as assistant_tick applies it
+        self.assertAlmostEqual(y, 1.0 - np.exp(-k * dt / tau), places=12)  # exact first-order step
+        self.assertAlmostEqual(low_pass_gain(dt, 1e-9), 1.0)  # no lag
+        self.assertAlmostEqual(low_pass_gain(dt, 1e9), 0.0)
 
 
 class PlannerInputTest(unittest.TestCase):
@@ -156,9 +158,9 @@ class SteppingHandoverTest(unittest.TestCase):
                                1 / 80, 0.0)
         cmd = ModifiedCommand(_trot_command())
         cmd.v_step_x = 0.3
-        _, command, gait, _ = assistant_tick(CFG, pcfg, robot.leg_geometry, np.zeros(33), est,
-                                             np.tile([0.0, -0.8, 1.6], 4), plan.pack(), cmd[:], 10, 1 / 80, 0.06)
-        target = gait_target(pcfg, TROT, 0.5)
+        _, command, gait, _ = tick(CFG, pcfg, robot.leg_geometry, np.zeros(STATE_SIZE), est,
+                                   np.tile([0.0, -0.8, 1.6], 4), plan.pack(), cmd[:])
+        target = gait_target(pack_gait_config(pcfg), pack_gaits(), TROT, 0.5)
         np.testing.assert_allclose(gait, np.concatenate([[target[8]], target[4:8]]))
         np.testing.assert_allclose(command, np.concatenate([np.full(4, 0.06), np.zeros(12)]))
 
@@ -185,14 +187,19 @@ class LegBendTest(unittest.TestCase):
         """Ticks at 80 Hz; body_path(t) -> body position (3,); feet_g(t, p) -> feet in G (4, 3) or None
         (they move with the body). Returns the last log (17)."""
         pcfg, plan, cmd = PlannerConfig(), _plan_all_contact(), _trot_command()
-        state, est, log = np.zeros(33), initial_estimate(), None
+        state, est, log = np.zeros(STATE_SIZE), initial_estimate(), None
         for k in range(int(seconds * 80)):
             t = k / 80
             est[POSITION], est[RPY] = body_path(t), 0.0
             feet = feet_g(t, est[POSITION])
             q = self.q0 if feet is None else inverse_kinematics(self.geom, feet - est[POSITION]
                                                                - self.geom.hip_offsets)[0].ravel()
-            state, _, _, log = assistant_tick(CFG, pcfg, self.geom, state, est, q, plan, cmd, 10, 1 / 80, 0.06)
+            state, _, _, log = tick(CFG, pcfg, self.geom, state, est, q, plan, cmd)
+            # Eq. 5.38 and the shortest swing, on every tick's log.
+            u, z = log[AssistantLog.utility:AssistantLog.utility + 4], log[AssistantLog.z_apex:AssistantLog.z_apex + 4]
+            np.testing.assert_allclose(z, CFG.swing_height * (1.0 - u), atol=1e-15)
+            phi_s = log[AssistantLog.phi_cbar:AssistantLog.phi_cbar + 4]
+            self.assertTrue(np.all((phi_s == 0.0) | (phi_s * log[AssistantLog.period] >= CFG.min_swing_s)))
         return log
 
     def push(self, d: np.ndarray):

@@ -26,6 +26,7 @@ import math
 import numpy as np
 
 from hybrid_drake.config.jump_config import JumpConfig
+from hybrid_drake.model.estimated_state import POSITION, VELOCITY
 from hybrid_drake.model.plan_ports import BodyPlan
 from hybrid_drake.planning.trajectory_planner import euler_rate_matrix
 
@@ -127,7 +128,7 @@ def jump_plan(cfg: JumpConfig, n: int, estimate: np.ndarray, e: float, h_cmd: fl
     driving velocity and acceleration command in G (Eq. 5.18). X_ref row k is at e + (k + 1) dt.
     """
     dt = cfg.duration_s / n
-    p_hat, v_hat = np.asarray(estimate[0:3], dtype=float), np.asarray(estimate[3:6], dtype=float)
+    p_hat, v_hat = np.asarray(estimate[POSITION], dtype=float), np.asarray(estimate[VELOCITY], dtype=float)
     a_j = jump_acceleration(cfg, h_cmd, float(p_hat[2]), float(v_hat[2]), e, min_tau)
     s_ref, active = jump_contact_trajectory(cfg, e, dt, n)
     x_ref = np.empty((n, 12))
@@ -163,7 +164,7 @@ def landing_plan(cfg: JumpConfig, n: int, estimate: np.ndarray, e: float, yaw: f
     swings (the footstep planner stretches them from the tuck back to their lift-off length over
     jump.land_s), the body falls with g, level, on the jump's heading. e: time since T_J."""
     dt = cfg.duration_s / n
-    p_hat, v_hat = np.asarray(estimate[0:3], dtype=float), np.asarray(estimate[3:6], dtype=float)
+    p_hat, v_hat = np.asarray(estimate[POSITION], dtype=float), np.asarray(estimate[VELOCITY], dtype=float)
     x_ref = np.zeros((n, 12))
     for k in range(n):
         tk = (k + 1) * dt
@@ -184,10 +185,3 @@ def landing_plan(cfg: JumpConfig, n: int, estimate: np.ndarray, e: float, yaw: f
     return BodyPlan(x_ref, s_ref, dt, x_cmd, np.asarray(v_drive, dtype=float), np.asarray(a_drive, dtype=float),
                     zero, zero.copy(), np.zeros(4), phase, np.zeros(4), np.full(4, cfg.land_s), 2.0, float(t))
 
-
-def flight_time(cfg: JumpConfig, h_j: float) -> float:
-    """Expected time from the jump's start to touch-down for an apex rise of h_j: the acceleration
-    phase, then up and back down to the take-off height (v = sqrt(2 g (h_j - rise in t_acc)))."""
-    rise_acc = min(cfg.k_j, 1.0) * h_j
-    v = math.sqrt(2.0 * GRAVITY * max(h_j - rise_acc, 0.0))
-    return cfg.t_acc + 2.0 * v / GRAVITY

@@ -18,7 +18,7 @@ import numpy as np
 from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
 
 from hybrid_drake.config.jump_config import JumpConfig
-from hybrid_drake.model.estimated_state import ESTIMATE_SIZE
+from hybrid_drake.model.estimated_state import ESTIMATE_SIZE, EstimatedState
 from hybrid_drake.planning.jump_planner import GRAVITY, acceleration_target
 
 GROUND_SAMPLES = 3  # profile samples that give the ground height under the front wheels
@@ -87,9 +87,9 @@ class JumpTrigger(LeafSystem):
         t = context.get_time()
         if last[0] >= 0.0 and t - last[0] < self._cfg.trigger_cooldown_s:
             return
-        est = self._est.Eval(context)
-        yaw = float(est[12])
-        speed = float(np.cos(yaw) * est[3] + np.sin(yaw) * est[4])
+        est = EstimatedState(self._est.Eval(context))
+        yaw = float(est.yaw)
+        speed = float(np.cos(yaw) * est.vx + np.sin(yaw) * est.vy)
         h_j = decide(self._cfg, self._profile.Eval(context), self._dist, speed)
         if h_j is not None:
             state.set_value(0, np.array([t, h_j]))

@@ -1,10 +1,11 @@
 """Trajectory and contact planner (thesis 5.1.2, 5.1.3) of both behaviours as one planner tick
 (`planner_tick`, numpy in / numpy out) and its LeafSystem `TrajectoryContactPlanner`.
 
-Planner state (PLANNER_STATE_SIZE numbers, in the Context): started flag, tracked xy position and
-heading (Eq. 5.9), the roll/pitch leaky integrals (Eq. 5.10), the ground height under the wheels
-planned in contact, the gait state of contact_planner.py, then the jump's: its phase (JUMP_PHASES),
-the phase's start time, the newest request time handled, h_J, h_J^cmd (absolute) and the heading.
+Planner state (trajectory_planner.PlannerState, PLANNER_STATE_SIZE numbers, in the Context): started
+flag, tracked xy position and heading (Eq. 5.9), the roll/pitch leaky integrals (Eq. 5.10), the ground
+height under the wheels planned in contact, the gait state of contact_planner.py, then the jump's: its
+phase (JUMP_PHASES), the phase's start time, the newest request time handled, h_J, h_J^cmd (absolute),
+the heading and the last vertical velocity.
 
 Driving-jumping (5.1.2, planning/jump_planner.py) runs as three phases after a request (the
 command's jump_time changing with behaviour jump, or the jump_request input): `lower` (driving with
@@ -23,32 +24,42 @@ from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
 
 from hybrid_drake.config.jump_config import JumpConfig
 from hybrid_drake.config.locomotion_config import PlannerConfig
-from hybrid_drake.model.commands import MODIFIED_COMMAND_SIZE, ModifiedCommand
-from hybrid_drake.model.estimated_state import ESTIMATE_SIZE, EstimatedState, initial_estimate
+from hybrid_drake.model.commands import GAIT_NAMES, MODIFIED_COMMAND_SIZE, ModifiedCommand
+from hybrid_drake.model.estimated_state import CONTACT_POINTS, ESTIMATE_SIZE, EstimatedState, initial_estimate
 from hybrid_drake.model.plan_ports import BodyPlan
-from hybrid_drake.planning.contact_planner import GAIT_STATE_SIZE, initial_gait_state
-from hybrid_drake.planning.gait_kernels import (
-    advance_gait_k,
-    gait_target_k,
+from hybrid_drake.planning.contact_planner import (
+    GAIT_STATE_SIZE,
+    GaitTarget,
+    advance_gait,
+    gait_target,
+    initial_gait_state,
     pack_gait_config,
     pack_gaits,
     warm_up_gait,
 )
 from hybrid_drake.planning.jump_planner import GRAVITY, acceleration_target, jump_plan, landing_plan
-from hybrid_drake.planning.trajectory_kernels import (
-    contact_schedule_k,
-    driving_plan_k,
+from hybrid_drake.planning.trajectory_planner import (
+    PLANNER_STATE_SIZE,
+    PlannerState,
+    contact_schedule,
+    driving_plan,
     pack_track_config,
     warm_up_planner,
+    yaw_to_global,
 )
-from hybrid_drake.planning.trajectory_planner import yaw_to_global
 
-_STARTED, _TRACK, _HEADING, _INTEGRAL, _GROUND, _GAIT = 0, slice(1, 3), 3, slice(4, 6), 6, slice(7, 17)
-_J_PHASE, _J_T0, _J_SEEN, _J_H, _J_HCMD, _J_YAW, _J_VZ = 17, 18, 19, 20, 21, 22, 23
-PLANNER_STATE_SIZE = 7 + GAIT_STATE_SIZE + 7
+Q = PlannerState
+_STARTED, _TRACK, _HEADING, _GROUND = Q.started, slice(Q.track, Q.track + 2), Q.heading, Q.ground
+_INTEGRAL, _GAIT = slice(Q.integral, Q.integral + 2), slice(Q.gait, Q.gait + GAIT_STATE_SIZE)
+_J_PHASE, _J_T0, _J_SEEN, _J_H, _J_HCMD = Q.jump_phase, Q.jump_t0, Q.jump_seen, Q.jump_h, Q.jump_h_cmd
+_J_YAW, _J_VZ = Q.jump_yaw, Q.jump_vz
+# The estimate's wheel heights (contact points' z), for the touch-down and the first tick's ground.
+_WHEEL_Z = slice(CONTACT_POINTS.start + 2, CONTACT_POINTS.stop, 3)
+# The driving assistant's assistant_gait input: period T, then the stance fraction per leg.
+_ASSIST_PERIOD, _ASSIST_STANCE = 0, slice(1, 5)
 JUMP_PHASES = ("none", "lower", "jump", "land", "settle")
 _NONE, _LOWER, _JUMP, _LAND, _SETTLE = range(5)
-_STAND = 0.0  # GAIT_NAMES index of stand: all legs in contact while lowering and settling
+_STAND = float(GAIT_NAMES.index("stand"))  # all legs in contact while lowering and settling
 
 
 def touched_down(jcfg: JumpConfig, vz_prev: float, vz: float, wheel_z: np.ndarray, ground: float,
@@ -75,7 +86,7 @@ def jump_step(jcfg: JumpConfig, state: np.ndarray, request: tuple[float, float],
     elif phase == _JUMP and elapsed >= jcfg.duration_s:
         new[_J_PHASE], new[_J_T0] = _LAND, t
     elif phase == _LAND and (elapsed >= jcfg.land_timeout_s or touched_down(
-            jcfg, float(state[_J_VZ]), float(est.vz), est[:][21:31:3], float(state[_GROUND]), dt)):
+            jcfg, float(state[_J_VZ]), float(est.vz), est[:][_WHEEL_Z], float(state[_GROUND]), dt)):
         new[_J_PHASE], new[_J_T0] = _SETTLE, t
     elif phase == _SETTLE and elapsed >= jcfg.settle_s:
         new[_J_PHASE] = _NONE
@@ -124,9 +135,8 @@ def planner_tick_packed(cfg: PlannerConfig, n: int, default_height: float, state
 
     Non-finite command entries count as zero (the arbiter handles the fault); nothing non-finite
     is produced from finite state and estimate.
-    packed: `pack_planner_config(cfg)` for the kernels (gait_kernels.py, trajectory_kernels.py: the
-    arithmetic of contact_planner.py and trajectory_planner.py), packed once by the LeafSystem; None packs
-    them here.
+    packed: `pack_planner_config(cfg)` for the kernels (contact_planner.py, trajectory_planner.py), packed
+    once by the LeafSystem; None packs them here.
     """
     gc, gaits, pk = pack_planner_config(cfg) if packed is None else packed
     c = ModifiedCommand(np.nan_to_num(command))
@@ -147,23 +157,23 @@ def planner_tick_packed(cfg: PlannerConfig, n: int, default_height: float, state
         c = ModifiedCommand(c[:].copy())
         c.v_step_x = c.v_step_y = c.a_step_x = c.a_step_y = c.v_yaw = c.a_yaw = 0.0
         c.gait = _STAND
-    target = gait_target_k(gc, gaits, c.gait, c.gait_character)
+    target = gait_target(gc, gaits, c.gait, c.gait_character)
     if (not jumping and assistant_gait is not None and np.all(np.isfinite(assistant_gait))
-            and assistant_gait[0] > 0.0):
-        target[8], target[4:8] = assistant_gait[0], np.clip(assistant_gait[1:5], 0.0, 1.0)
+            and assistant_gait[_ASSIST_PERIOD] > 0.0):
+        target[GaitTarget.period] = assistant_gait[_ASSIST_PERIOD]
+        target[GaitTarget.stance:GaitTarget.stance + 4] = np.clip(assistant_gait[_ASSIST_STANCE], 0.0, 1.0)
     p_est, yaw_est = np.array([est.x, est.y]), float(est.yaw)
     if state[_STARTED] < 0.5:
         new[_STARTED], new[_TRACK], new[_HEADING] = 1.0, p_est, yaw_est - c.yaw_off
         new[_INTEGRAL], new[_GAIT] = 0.0, initial_gait_state(target)
-        new[_GROUND] = float(np.mean(estimate[19:31].reshape(4, 3)[:, 2]))
+        new[_GROUND] = float(np.mean(estimate[_WHEEL_Z]))
         new[_J_SEEN] = c.jump_time  # a request made before the start is not replayed
     else:
-        new[_GAIT] = advance_gait_k(gc, state[_GAIT], target, dt_tick)
+        new[_GAIT] = advance_gait(gc, state[_GAIT], target, dt_tick)
     heading = float(new[_HEADING])
     if j_phase in (_JUMP, _LAND):
-        v_drive_y = np.array([c.v_drive_x, c.v_drive_y])
-        v_drive, a_drive = yaw_to_global(v_drive_y, heading), yaw_to_global(np.array([c.a_drive_x, c.a_drive_y]),
-                                                                            heading)
+        v_drive, a_drive = yaw_to_global(c.v_drive_x, c.v_drive_y, heading), yaw_to_global(c.a_drive_x, c.a_drive_y,
+                                                                                            heading)
         if j_phase == _JUMP:
             plan = jump_plan(jcfg, n, estimate, t - new[_J_T0], float(new[_J_HCMD]), float(new[_J_YAW]), v_drive,
                              a_drive, t, dt_tick)
@@ -172,8 +182,8 @@ def planner_tick_packed(cfg: PlannerConfig, n: int, default_height: float, state
         new[_TRACK] = p_est  # the track follows the estimate through the flight (Eq. 5.20 plans from it)
         return new, plan.pack()
     low, low_rate = _lowering(jcfg, new, t)  # the jump's lowered default pose (5.1.2)
-    return driving_plan_k(pk, gc, state, new, c[:], estimate, target, default_height, float(low), float(low_rate), n,
-                          dt_tick, float(t), j_phase == _SETTLE, 1.0 if jumping else 0.0)
+    return driving_plan(pk, gc, state, new, c[:], estimate, target, default_height, float(low), float(low_rate), n,
+                        dt_tick, float(t), j_phase == _SETTLE, 1.0 if jumping else 0.0)
 
 
 class TrajectoryContactPlanner(LeafSystem):
@@ -192,7 +202,7 @@ class TrajectoryContactPlanner(LeafSystem):
       contact_schedule (8): s_phi per leg then the sub-phase (-1 for legs that never swing), the
         estimator's input (Eq. 4.8/4.9).
     State (Context only): the planner state (planner_tick), the published body_plan and contact_schedule.
-    planner_tick runs its gait and X_ref arithmetic as kernels (gait_kernels.py, trajectory_kernels.py).
+    planner_tick runs its gait and X_ref arithmetic as kernels (contact_planner.py, trajectory_planner.py).
     """
 
     def __init__(self, cfg: PlannerConfig, horizon_steps: int, default_height: float, rate_hz: float,
@@ -227,4 +237,4 @@ class TrajectoryContactPlanner(LeafSystem):
                                         request, self._packed)
         discrete_state.set_value(self._state, new)
         discrete_state.set_value(self._plan, plan)
-        discrete_state.set_value(self._schedule, contact_schedule_k(plan, self._n))
+        discrete_state.set_value(self._schedule, contact_schedule(plan, self._n))
