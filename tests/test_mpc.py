@@ -25,6 +25,7 @@ from hybrid_drake.control.mpc import (
     select_output,
 )
 from hybrid_drake.control.mpc_system import Mpc
+from hybrid_drake.control.mpc_whole_body import WholeBodyKernel
 from hybrid_drake.model import estimated_state as es
 from hybrid_drake.model import kinematics as kin
 from hybrid_drake.model.plan_ports import BodyPlan, FeetPlan
@@ -99,7 +100,7 @@ class WholeBodyTest(unittest.TestCase):
 
     def test_against_hand_sum_and_wheel_masses(self):
         rng = np.random.default_rng(3)
-        wb = mk.WholeBodyKernel(ROBOT)
+        wb = WholeBodyKernel(ROBOT)
         theta = rng.uniform(-0.3, 0.3, (N, 3))
         feet_B = ROBOT.default_stance(HEIGHT) + ROBOT.leg_geometry.hip_offsets
         feet_B = feet_B[None] + rng.uniform(-0.06, 0.06, (N, 4, 3))

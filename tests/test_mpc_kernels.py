@@ -15,6 +15,7 @@ import scipy.linalg
 from hybrid_drake.config.locomotion_config import MpcConfig
 from hybrid_drake.control import mpc_kernels as mk
 from hybrid_drake.control.mpc import MpcSolver
+from hybrid_drake.control.mpc_whole_body import WholeBodyKernel
 from hybrid_drake.model import kinematics as kin
 from hybrid_drake.model.robot_model import RobotModel
 
@@ -45,7 +46,7 @@ class WholeBodyTest(unittest.TestCase):
 
     @classmethod
     def setUpClass(cls):
-        cls.wb = mk.WholeBodyKernel(ROBOT)
+        cls.wb = WholeBodyKernel(ROBOT)
         base = ROBOT.pin_model
         cls.wheels = [base.getJointId(n) for n in ROBOT.wheel_joint_names]
         cls.q_index = [base.joints[base.getJointId(n)].idx_q for n in ROBOT.leg_joint_names]

@@ -5,8 +5,8 @@ rigid-body dynamics of Eq. 5.47/5.48 linearised about the planned orientations a
 exactly (Eq. 5.50-5.52), condensing (Eq. 3.7) into the QP of Eq. 3.8/3.9 with only the stance legs'
 forces as variables, the friction pyramid and force bounds of Eq. 5.49, and a solve by OSQP through
 Drake's solver interface. The per-tick arithmetic (whole-body model, dynamics, condensing, cost,
-prediction) is the compiled kernels of control/mpc_kernels.py, with the equations in their
-docstrings; this module builds the programs and calls them.
+prediction) is the compiled kernels of control/mpc_whole_body.py (5.4.1) and control/mpc_kernels.py
+(5.4.2/5.4.3), with the equations in their docstrings; this module builds the programs and calls them.
 
 Indexing: step k = 0..N-1 of the horizon takes u_k from x_k to x_{k+1}; x_0 is the estimate and
 X_ref rows are x_1..x_N (plan_ports.BodyPlan; the state layout is mpc_kernels' THETA, POS, OMEGA,
@@ -40,7 +40,7 @@ from pydrake.solvers import MathematicalProgram, OsqpSolver, SolverOptions
 
 from hybrid_drake.config.locomotion_config import MpcConfig
 from hybrid_drake.control import mpc_kernels as mk
-from hybrid_drake.control.mpc_kernels import BodyModel
+from hybrid_drake.control.mpc_whole_body import BodyModel, WholeBodyKernel
 from hybrid_drake.model import estimated_state as es
 from hybrid_drake.model.plan_ports import MPC_FORCES_SIZE, BodyPlan, FeetPlan
 from hybrid_drake.model.robot_model import RobotModel
@@ -174,7 +174,8 @@ class MpcSolver:
     def __init__(self, robot: RobotModel, config: MpcConfig):
         self.config = config
         self.horizon = config.horizon_steps
-        self.whole_body = mk.WholeBodyKernel(robot)
+        self.whole_body = WholeBodyKernel(robot)
+        mk.warm_up_kernels()
         self.q_weights = np.array(list(config.state_weights) + [0.0])
         self._solver = OsqpSolver()
         self._options = SolverOptions()
@@ -202,7 +203,7 @@ class MpcSolver:
     def dynamics(self, x0: np.ndarray, x_ref: np.ndarray, p_ref: np.ndarray, s_ref: np.ndarray,
                  dt: float) -> tuple[BodyModel, np.ndarray, np.ndarray]:
         """Whole-body model (5.4.1) and the discrete (Ad, Bd) of every step (Eq. 5.43-5.52), by the
-        kernels mpc_kernels.whole_body and mpc_kernels.discrete_dynamics."""
+        kernels mpc_whole_body.whole_body and mpc_kernels.discrete_dynamics."""
         theta = np.vstack([x0[None, _THETA], x_ref[:-1, _THETA]])
         p_ref = _kernel_array(p_ref)
         model = self.whole_body.compute(theta, p_ref, _kernel_array(s_ref))
