@@ -6,7 +6,7 @@ contact planner (5.1.2-5.1.3, `planner_tick`) at the planner rate and the footst
 `footstep_tick`) at the WBIC rate, fed a fixed modified command (5.1.1) and an estimate that follows
 the plan (the body on the planned state command, the wheels on the feet command). Once the gait has
 settled, one plan's horizon (N dt = one gait cycle: X_ref, S_ref and P_ref) goes through the
-whole-body kinematic model of 5.4.1 (`mpc_kernels.WholeBodyKernel`) exactly as the MPC calls it: the
+whole-body kinematic model of 5.4.1 (`mpc_whole_body.WholeBodyKernel`) exactly as the MPC calls it: the
 effective mass m_k, the composite inertia B_I_k and the CoM offset p_k^CoM in B, the inputs of the
 time-varying dynamics of Eq. 5.41-5.47.
 
@@ -30,7 +30,7 @@ import numpy as np  # noqa: E402
 from hybrid_drake.config.controller_config import ControllerConfig  # noqa: E402
 from hybrid_drake.config.typed_yaml import ConfigError  # noqa: E402
 from hybrid_drake.control.mpc import ContactMass  # noqa: E402
-from hybrid_drake.control.mpc_kernels import WholeBodyKernel  # noqa: E402
+from hybrid_drake.control.mpc_whole_body import WholeBodyKernel  # noqa: E402
 from hybrid_drake.model.commands import (  # noqa: E402
     GAIT_NAMES,
     MODIFIED_COMMAND_SIZE,
