@@ -11,7 +11,7 @@ from pydrake.systems.primitives import ConstantVectorSource
 
 from hybrid_drake.config.controller_config import InputModifierConfig, StandHoldConfig
 from hybrid_drake.config.scenario import CommandEntry, Disturbance, PoseOffset
-from hybrid_drake.control.stand_hold import StandHold, gravity_feedforward, smoothstep, wheel_speeds
+from hybrid_drake.control.stand_hold import StandHold, gravity_feedforward, smoothstep
 from hybrid_drake.model import kinematics
 from hybrid_drake.model.commands import GAIT_NAMES, MODIFIED_COMMAND_SIZE, ModifiedCommand, UserCommand
 from hybrid_drake.model.robot_model import RobotModel
@@ -222,10 +222,15 @@ class StandHoldTest(unittest.TestCase):
         np.testing.assert_allclose(tau @ dq + dp @ f, 0.0, atol=2e-3)
 
     def test_wheel_speeds_roll_forward_and_turn(self):
-        w = wheel_speeds(1.0, 0.0, np.array([-0.1, 0.1, -0.1, 0.1]), np.full(4, 0.05))
-        np.testing.assert_allclose(w, -20.0)  # negative joint rate rolls forward (axis -y)
-        w = wheel_speeds(0.0, 1.0, np.array([-0.1, 0.1, -0.1, 0.1]), np.full(4, 0.05))
-        self.assertTrue(w[0] < 0 < w[1])  # spinning CCW: right wheels roll forward, left ones back
+        rest = np.tile(self.robot.params.rest_pose, 4)
+        cmd = ModifiedCommand(np.zeros(MODIFIED_COMMAND_SIZE))
+        cmd.v_drive_x = 1.0
+        ramp = self.hold.start_ramp(0.0, rest, cmd[:])
+        w = self.hold.targets(5.0, ramp, cmd[:])[0][16 + 3::4]
+        self.assertTrue(np.all(w < 0.0))  # negative joint rate rolls forward (axis -y)
+        cmd.v_drive_x, cmd.v_yaw = 0.0, 1.0
+        w = self.hold.targets(5.0, ramp, cmd[:])[0][16 + 3::4]
+        self.assertTrue(w[0] < 0 < w[1] and w[2] < 0 < w[3])  # spinning CCW: right wheels roll forward, left back
 
 
 class WheelPllTest(unittest.TestCase):

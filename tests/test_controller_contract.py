@@ -20,7 +20,7 @@ from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 from hybrid_drake.app.metrics import check_expect
 from hybrid_drake.config.controller_config import load_controller_config
 from hybrid_drake.config.scenario import Expect
-from hybrid_drake.control.arbiter import MODES, CommandArbiter, check_command, choose_mode, damping_command
+from hybrid_drake.control.arbiter import GAIN_MAX, MODES, CommandArbiter, check_command, choose_mode, damping_command
 from hybrid_drake.diagrams.controller import build_controller
 from hybrid_drake.diagrams.locomotion import STAGES
 from hybrid_drake.model.commands import MODIFIED_COMMAND_SIZE, default_command
@@ -129,14 +129,15 @@ class ArbiterTest(unittest.TestCase):
     def test_check_command(self):
         v, tau = ROBOT.velocity_limits, ROBOT.effort_limits
         good = np.concatenate([self.q_ok, np.zeros(N_JOINTS)])
-        self.assertEqual(check_command(good, np.zeros(N_JOINTS), self.q_lo, self.q_hi, v, tau), 0)
+        gains = (np.zeros(2 * N_JOINTS), *GAIN_MAX)
+        self.assertEqual(check_command(good, np.zeros(N_JOINTS), self.q_lo, self.q_hi, v, tau, *gains), 0)
         bad = good.copy()
         bad[3] = np.nan
-        self.assertEqual(check_command(bad, np.zeros(N_JOINTS), self.q_lo, self.q_hi, v, tau), 1)
+        self.assertEqual(check_command(bad, np.zeros(N_JOINTS), self.q_lo, self.q_hi, v, tau, *gains), 1)
         far = good.copy()
         far[0] = self.q_hi[0] + 0.1
-        self.assertEqual(check_command(far, np.zeros(N_JOINTS), self.q_lo, self.q_hi, v, tau), 2)
-        self.assertEqual(check_command(good, tau * 1.01, self.q_lo, self.q_hi, v, tau), 2)
+        self.assertEqual(check_command(far, np.zeros(N_JOINTS), self.q_lo, self.q_hi, v, tau, *gains), 2)
+        self.assertEqual(check_command(good, tau * 1.01, self.q_lo, self.q_hi, v, tau, *gains), 2)
 
     def test_policy(self):
         self.assertEqual(MODES[choose_mode(True, True, {}, True)], "locomotion")

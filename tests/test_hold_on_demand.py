@@ -1,8 +1,10 @@
 """Stand/hold computes its command only when read (issue 10), and the arbiter reads it only when it
 may use it: the command read at any tick, after any stretch unread, equals the eager computation
-(the plain functions `start_ramp`, `update_goal`, `targets`, `integrate_wheel` tick by tick), and
-the arbiter leaves it unread in locomotion past the blend; the arbiter's check kernel against
-`check_command`."""
+(`start_ramp`, `update_goal`, `targets` and the wheel integrator `hold_tick`, tick by tick), and the
+arbiter leaves it unread in locomotion past the blend. Stand/hold's targets against independent
+sources (finite differences of the ramp and of model/kinematics.touchdown_point for the stance
+Jacobian, rolling_radius and the URDF damping for the wheels); the arbiter's `check_command` on
+commands whose verdict is known by construction."""
 
 from __future__ import annotations
 
@@ -14,9 +16,23 @@ from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, Sine
 
 from hybrid_drake.config.controller_config import StandHoldConfig, WheelConfig
-from hybrid_drake.control.arbiter import GAIN_MAX, CommandArbiter, check_command, check_command_kernel
-from hybrid_drake.control.stand_hold import StandHold, integrate_wheel
+from hybrid_drake.control.arbiter import GAIN_MAX, CommandArbiter, check_command
+from hybrid_drake.control.stand_hold import (
+    RAMP_HEIGHT,
+    RAMP_Q_GOAL,
+    RAMP_Q_START,
+    RAMP_SIZE,
+    RAMP_T0,
+    RAMP_TAU_GOAL,
+    SAMPLE_SIZE,
+    SAMPLE_WHEEL_Q,
+    StandHold,
+    hold_tick,
+    smoothstep,
+)
+from hybrid_drake.model import kinematics
 from hybrid_drake.model.commands import MODIFIED_COMMAND_SIZE, ModifiedCommand
+from hybrid_drake.model.contact_velocity import rolling_radius
 from hybrid_drake.model.robot_interface import N_JOINTS
 from hybrid_drake.model.robot_model import RobotModel
 
@@ -45,20 +61,22 @@ def build_hold(log_every_tick: bool):
 
 
 def eager_reference(hold: StandHold, until: float) -> tuple[np.ndarray, np.ndarray]:
-    """What the block computed every tick before issue 10 (its plain functions, in its old order), over
-    the ticks before `until` (Simulator.AdvanceTo(until) leaves the update at `until` for the next step)."""
+    """What the block computed every tick before issue 10 (the command every tick, the wheel angles
+    integrated from the rates it sends), over the ticks before `until` (Simulator.AdvanceTo(until)
+    leaves the update at `until` for the next step)."""
     cmd, dt = command(), 1.0 / RATE
-    ramp, wheel_q = None, np.zeros(4)
+    ramp, sample = None, np.zeros(SAMPLE_SIZE)
     for k in range(int(round(until * RATE)) + 1):
         t = k * dt
         if t > until - 1e-9:
             break
         ramp = hold.start_ramp(t, np.tile(ROBOT.params.rest_pose, 4), cmd) if ramp is None \
             else hold.update_goal(ramp, cmd)
-        desired, tau = hold.targets_reference(t, ramp, cmd)
+        desired, tau = hold.targets(t, ramp, cmd)
         measured = WHEEL_AMPLITUDE * np.sin(WHEEL_FREQUENCY * t) * np.ones(4)
-        wheel_q = integrate_wheel(wheel_q, desired[16 + 3::4], measured, dt, WheelConfig().integrator_limit)
-        desired[3:16:4] = wheel_q
+        holding = smoothstep((t - ramp[RAMP_T0]) / hold._cfg.stand_up_duration)[0] >= 1.0
+        sample = hold_tick(holding, t, ramp, cmd, hold._tick_consts, sample, measured)
+        desired[3:16:4] = sample[SAMPLE_WHEEL_Q:]
     return desired, tau
 
 
@@ -99,16 +117,40 @@ class HoldOnDemandTest(unittest.TestCase):
         np.testing.assert_array_equal(hold.GetOutputPort("joint_feedforward_torque").Eval(ctx), 0.0)
 
 
-class TargetsKernelTest(unittest.TestCase):
-    def test_kernel_equals_the_numpy_reference(self):
-        """`targets` (kernel) against `targets_reference` (numpy, kinematics.jacobian): standing up, holding,
-        changing height, driving and turning, bad commands, both feed-forwards off."""
+def stance_jacobian(q: np.ndarray, h: float = 1e-6) -> np.ndarray:
+    """d p_cp / d q (4, 3, 3) by central differences of model/kinematics.touchdown_point."""
+    geom = ROBOT.leg_geometry
+    J = np.empty((4, 3, 3))
+    for j in range(3):
+        dq = np.zeros(3)
+        dq[j] = h
+        J[:, :, j] = (kinematics.touchdown_point(geom, q + dq) - kinematics.touchdown_point(geom, q - dq)) / (2 * h)
+    return J
+
+
+class TargetsTest(unittest.TestCase):
+    def test_standing_up_and_holding_against_independent_sources(self):
+        """`targets` (the kernel `hold_targets`) for random commands and ramps, both feed-forwards on and
+        off, bad commands: always finite and within limits. Standing up: the legs start at q_start and
+        move at the rate of the ramp (central differences in time), the wheels still, the torques the
+        gravity feed-forward -J^T (0, 0, m g / 4) with J from the kinematics by finite differences.
+        Holding: the goal pose with its feed-forward, J qdot = (0, 0, -height_rate), and wheel rates
+        that roll each wheel at v - yaw_rate y (rolling_radius), with the URDF damping times the rate."""
         rng = np.random.default_rng(8)
         rest = np.tile(ROBOT.params.rest_pose, 4)
+        geom = ROBOT.leg_geometry
+        wheel_y = geom.hip_offsets[:, 1] + geom.l1
+        fz = ROBOT.total_mass * 9.81 / 4
+        v_max, tau_max = ROBOT.velocity_limits, ROBOT.effort_limits
+        lo, hi = (np.concatenate([lim, np.full((4, 1), np.inf * sgn)], axis=1).ravel()
+                  for lim, sgn in zip(ROBOT.leg_position_limits, (-1, 1), strict=True))
+        leg = np.arange(N_JOINTS) % 4 != 3
         holds = [StandHold(ROBOT, StandHoldConfig(), RATE, WheelConfig()),
                  StandHold(ROBOT, StandHoldConfig(gravity_feedforward=False), RATE, WheelConfig(feedforward=False))]
+        duration = StandHoldConfig().stand_up_duration
+        checked = {"up": 0, "hold": 0}
         for i in range(300):
-            hold = holds[i % 2]
+            hold, feedforward = holds[i % 2], i % 2 == 0
             cmd = ModifiedCommand(np.zeros(MODIFIED_COMMAND_SIZE))
             cmd.v_drive_x, cmd.v_yaw = rng.uniform(-3.0, 3.0), rng.uniform(-2.0, 2.0)
             cmd.height_off, cmd.height_rate = rng.uniform(-0.08, 0.05), rng.choice([0.0, rng.uniform(-0.3, 0.3)])
@@ -118,11 +160,47 @@ class TargetsKernelTest(unittest.TestCase):
             if i % 13 == 0:
                 c[5] = 1e6  # a wheel rate past its limit
             ramp = hold.start_ramp(0.0, rest + rng.uniform(-0.2, 0.2, 12), c)
-            t = rng.choice([0.0, rng.uniform(0.0, 1.0), 1.0, rng.uniform(1.0, 5.0)])
+            self.assertEqual(len(ramp), RAMP_SIZE)
+            t = rng.choice([0.0, rng.uniform(0.01, 0.99), 1.0, rng.uniform(1.0, 5.0)])
             desired, tau = hold.targets(t, ramp, c)
-            ref_desired, ref_tau = hold.targets_reference(t, ramp, c)
-            np.testing.assert_allclose(desired, ref_desired, rtol=1e-12, atol=1e-12, err_msg=str(i))
-            np.testing.assert_allclose(tau, ref_tau, rtol=1e-12, atol=1e-12, err_msg=str(i))
+            q_d, v_d = desired[:N_JOINTS], desired[N_JOINTS:]
+            self.assertTrue(np.all(np.isfinite(desired)) and np.all(np.isfinite(tau)), i)
+            self.assertTrue(np.all((q_d >= lo) & (q_d <= hi)), i)
+            self.assertTrue(np.all(np.abs(v_d) <= v_max) and np.all(np.abs(tau) <= tau_max), i)
+            if not np.all(np.isfinite(ramp[RAMP_HEIGHT:])):  # an infinite height command: no goal pose
+                continue
+            cf = ModifiedCommand(np.where(np.isfinite(c), c, 0.0))  # non-finite entries count as 0
+            q_goal = ramp[RAMP_Q_GOAL:RAMP_TAU_GOAL].reshape(4, 3)
+            if t >= duration:
+                checked["hold"] += 1
+                np.testing.assert_array_equal(q_d[leg], q_goal.ravel())
+                np.testing.assert_array_equal(tau[leg], np.clip(ramp[RAMP_TAU_GOAL:], -tau_max[leg], tau_max[leg]))
+                J_v = np.einsum("lij,lj->li", stance_jacobian(q_goal), v_d[leg].reshape(4, 3))
+                np.testing.assert_allclose(J_v, np.tile([0.0, 0.0, -cf.height_rate], (4, 1)), atol=1e-8)
+                rate = -(cf.v_drive_x - cf.v_yaw * wheel_y) / rolling_radius(geom, q_goal[:, 0], 0.0)
+                np.testing.assert_allclose(v_d[3::4], np.clip(rate, -v_max[3::4], v_max[3::4]), rtol=1e-12, atol=1e-12)
+                damping = ROBOT.joint_damping[3::4] if feedforward else np.zeros(4)
+                want = np.clip(damping * rate, -tau_max[3::4], tau_max[3::4])
+                np.testing.assert_allclose(tau[3::4], want, rtol=1e-12, atol=1e-15)
+            else:
+                checked["up"] += 1
+                np.testing.assert_array_equal(v_d[~leg], 0.0)
+                np.testing.assert_array_equal(tau[~leg], 0.0)
+                q_start = ramp[RAMP_Q_START:RAMP_HEIGHT]
+                # Legs whose ramp passes a joint limit (the random start may lie beyond one) are clamped
+                # there; the rate and torque checks are for the others.
+                free = np.repeat(np.all(((q_d[leg] > lo[leg]) & (q_d[leg] < hi[leg])).reshape(4, 3), axis=1), 3)
+                if t == 0.0:
+                    np.testing.assert_array_equal(q_d[leg], np.clip(q_start, lo[leg], hi[leg]))
+                    np.testing.assert_array_equal(v_d[leg], 0.0)
+                else:
+                    dt = 1e-6
+                    rate = (hold.targets(t + dt, ramp, c)[0][:N_JOINTS] - hold.targets(t - dt, ramp, c)[0][:N_JOINTS])
+                    np.testing.assert_allclose(v_d[leg][free], rate[leg][free] / (2 * dt), atol=1e-6)
+                J = stance_jacobian(q_d[leg].reshape(4, 3))
+                want = -np.einsum("lij,i->lj", J, [0.0, 0.0, fz]) if feedforward else np.zeros((4, 3))
+                np.testing.assert_allclose(tau[leg][free], want.ravel()[free], atol=1e-6)
+        self.assertGreater(min(checked.values()), 50)
 
 
 class CountingSource(LeafSystem):
@@ -169,33 +247,46 @@ class ArbiterReadsHoldOnlyWhenNeededTest(unittest.TestCase):
         self.assertEqual(arb.GetOutputPort("controller_mode").Eval(ctx)[0], 1.0)
 
 
-class CheckKernelTest(unittest.TestCase):
-    def test_kernel_equals_check_command(self):
+class CheckCommandTest(unittest.TestCase):
+    def test_codes_of_commands_built_within_beyond_and_without_numbers(self):
+        """Random commands within every limit pass (0); one entry moved past its limit (well beyond the
+        1e-9 tolerance) or a gain outside [0, GAIN_MAX] is out of limits (2); a non-finite entry
+        anywhere is non-finite (1), also when another entry is out of limits."""
         lo, hi = ROBOT.leg_position_limits
         q_lo = np.concatenate([lo, np.full((4, 1), -np.inf)], axis=1).ravel()
         q_hi = np.concatenate([hi, np.full((4, 1), np.inf)], axis=1).ravel()
         v_max, tau_max = ROBOT.velocity_limits, ROBOT.effort_limits
+        g_max = np.r_[np.full(N_JOINTS, GAIN_MAX[0]), np.full(N_JOINTS, GAIN_MAX[1])]
+
+        def check(desired: np.ndarray, tau: np.ndarray, gains: np.ndarray) -> int:
+            return check_command(desired, tau, q_lo, q_hi, v_max, tau_max, gains, *GAIN_MAX)
+
         rng = np.random.default_rng(4)
-        codes = set()
-        for i in range(600):
-            desired = np.concatenate([rng.uniform(q_lo.clip(-3, 3) - 0.02, q_hi.clip(-3, 3) + 0.02),
-                                      rng.uniform(-1.02, 1.02, N_JOINTS) * v_max])
-            tau = rng.uniform(-1.02, 1.02, N_JOINTS) * tau_max
-            gains = np.concatenate([rng.uniform(-1.0, GAIN_MAX[0] + 1.0, N_JOINTS),
-                                    rng.uniform(-0.1, GAIN_MAX[1] + 0.1, N_JOINTS)])
-            if i % 3:  # mostly within limits, so every branch is reached
-                desired = np.clip(desired, np.concatenate([q_lo, -v_max]), np.concatenate([q_hi, v_max]))
-                tau, gains = np.clip(tau, -tau_max, tau_max), np.clip(gains, 0.0, GAIN_MAX[0] * (np.arange(32) < 16)
-                                                                       + GAIN_MAX[1] * (np.arange(32) >= 16))
-            if i % 7 == 0:
-                (desired, tau, gains)[i % 3][rng.integers(0, 16)] = rng.choice([np.nan, np.inf, -np.inf])
-            if i % 5 == 0:
-                desired[rng.integers(0, 32)] += rng.choice([-1.0, 1.0]) * 50.0
-            expected = check_command(desired, tau, q_lo, q_hi, v_max, tau_max, gains)
-            codes.add(expected)
-            self.assertEqual(check_command_kernel(desired, tau, gains, q_lo, q_hi, v_max, tau_max, *GAIN_MAX),
-                             expected, i)
-        self.assertEqual(codes, {0, 1, 2})
+        for i in range(300):
+            desired = np.r_[rng.uniform(np.clip(q_lo, -3, 3), np.clip(q_hi, -3, 3)), rng.uniform(-v_max, v_max)]
+            tau, gains = rng.uniform(-tau_max, tau_max), rng.uniform(0.0, g_max)
+            if i % 10 == 0:  # exactly at the limits
+                desired[:N_JOINTS] = np.where(np.isfinite(q_hi), q_hi, 1e6)
+                desired[N_JOINTS:], tau, gains = -v_max, tau_max, g_max
+            self.assertEqual(check(desired, tau, gains), 0, i)
+            bad = [a.copy() for a in (desired, tau, gains)]
+            j, k, sign = rng.choice(np.flatnonzero(np.isfinite(q_hi))), rng.integers(0, 2 * N_JOINTS), (-1) ** i
+            kind = i % 5
+            if kind == 0:  # a leg joint's angle
+                bad[0][j] = (q_hi[j] + 1e-6) if sign > 0 else (q_lo[j] - 1e-6)
+            elif kind == 1:  # a rate
+                bad[0][N_JOINTS + j] = sign * (v_max[j] + 1e-6)
+            elif kind == 2:
+                bad[1][j] = sign * (tau_max[j] + 1e-6)
+            else:  # a gain below 0 or above its maximum
+                bad[2][k] = -1e-6 if kind == 3 else g_max[k] + 1e-6
+            self.assertEqual(check(*bad), 2, i)
+            nan = rng.choice([np.nan, np.inf, -np.inf])
+            which, j = rng.integers(0, 3), rng.integers(0, N_JOINTS)
+            bad[which][j] = nan
+            self.assertEqual(check(*bad), 1, i)
+        within = np.r_[np.where(np.isfinite(q_hi), q_hi + 5e-10, 1e9), np.zeros(N_JOINTS)]  # inside the tolerance
+        self.assertEqual(check(within, np.zeros(N_JOINTS), np.zeros(2 * N_JOINTS)), 0)
 
 
 if __name__ == "__main__":

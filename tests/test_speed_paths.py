@@ -1,5 +1,5 @@
-"""The per-tick fast paths of issue 10 give the same bits as the forms they replace (cross-checked
-against numpy's own functions, pinocchio and a dense assembly of the QP matrix)."""
+"""The per-tick fast paths of issue 10 against numpy's own functions, pinocchio and a dense assembly
+of the QP matrix."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ import numpy as np
 import pinocchio as pin
 import scipy.sparse as sp
 
-from hybrid_drake.control.stand_hold import integrate_wheel, nan_to_num_scalar
+from hybrid_drake.control.stand_hold import nan_to_num_scalar
 from hybrid_drake.control.wbic_qp import N_BASE, ReactionForceQp
 from hybrid_drake.model.contact_velocity import wheel_aware_matrix, wheel_centre_matrix
 from hybrid_drake.model.kinematics import LegConstants
@@ -26,19 +26,6 @@ class NanToNumScalarTest(unittest.TestCase):
             got, want = nan_to_num_scalar(x), float(np.nan_to_num(x))
             self.assertEqual(got, want, x)
             self.assertEqual(math.copysign(1.0, got), math.copysign(1.0, want), x)
-
-
-class IntegrateWheelTest(unittest.TestCase):
-    def test_same_bits_as_np_clip(self):
-        rng = np.random.default_rng(3)
-        for _ in range(200):
-            q_prev, v_des, q_meas = rng.normal(size=4) * 3, rng.normal(size=4) * 20, rng.normal(size=4) * 3
-            q_meas[rng.random(4) < 0.2] = np.nan
-            dt, limit = 0.002, 0.5
-            q = q_prev + v_des * dt
-            ref = np.where(np.isfinite(q_meas), q_meas, q)
-            want = np.clip(q, ref - limit, ref + limit)
-            np.testing.assert_array_equal(integrate_wheel(q_prev, v_des, q_meas, dt, limit), want)
 
 
 class QuaternionRotationTest(unittest.TestCase):

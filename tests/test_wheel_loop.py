@@ -12,7 +12,7 @@ import numpy as np
 from hybrid_drake.app.metrics import SPEED_SETTLE_S, speed_error_pct
 from hybrid_drake.config.controller_config import ControllerConfig, StandHoldConfig, WheelConfig
 from hybrid_drake.config.typed_yaml import ConfigError, load_typed
-from hybrid_drake.control.stand_hold import StandHold, integrate_wheel
+from hybrid_drake.control.stand_hold import SAMPLE_SIZE, SAMPLE_WHEEL_Q, StandHold, hold_tick
 from hybrid_drake.model.commands import MODIFIED_COMMAND_SIZE, ModifiedCommand
 from hybrid_drake.model.contact_velocity import rolling_radius
 from hybrid_drake.model.robot_model import RobotModel
@@ -21,20 +21,37 @@ ROBOT = RobotModel.load("wheeled_mini_cheetah")
 
 
 class IntegratorTest(unittest.TestCase):
+    """Stand/hold's wheel integrator (`hold_tick`) on the rates its command sends while holding."""
+
+    def setUp(self):
+        self.hold = StandHold(ROBOT, StandHoldConfig(), 500.0, WheelConfig())
+        cmd = ModifiedCommand(np.zeros(MODIFIED_COMMAND_SIZE))
+        cmd.v_drive_x, cmd.v_yaw = 1.0, 0.5
+        self.cmd = cmd[:]
+        self.ramp = self.hold.start_ramp(0.0, np.tile(ROBOT.params.rest_pose, 4), self.cmd)
+        self.rate = self.hold.targets(5.0, self.ramp, self.cmd)[0][16 + 3::4]  # the desired wheel rates sent
+
+    def run_ticks(self, n: int, measured, sample: np.ndarray | None = None, holding: bool = True) -> np.ndarray:
+        sample = np.zeros(SAMPLE_SIZE) if sample is None else sample
+        for k in range(n):
+            sample = hold_tick(holding, 5.0 + k * 0.002, self.ramp, self.cmd, self.hold._tick_consts, sample,
+                               np.asarray(measured(k), dtype=float))
+        return sample
+
     def test_integrates_the_desired_rate(self):
-        q = np.zeros(4)
-        v = np.array([-40.0, -40.0, 10.0, 0.0])
-        for k in range(100):
-            q = integrate_wheel(q, v, v * (k + 1) * 0.002, 0.002, 0.5)  # the wheel follows exactly
-        np.testing.assert_allclose(q, v * 0.2, atol=1e-12)
+        self.assertTrue(np.all(self.rate != 0.0) and self.rate[0] != self.rate[1])  # turning: right != left
+        sample = self.run_ticks(100, lambda k: self.rate * (k + 1) * 0.002)  # the wheels follow exactly
+        np.testing.assert_allclose(sample[SAMPLE_WHEEL_Q:], self.rate * 0.2, rtol=1e-12)
+        sample = self.run_ticks(10, lambda k: np.zeros(4), holding=False)  # standing up: the wheels held
+        np.testing.assert_array_equal(sample[SAMPLE_WHEEL_Q:], 0.0)
 
     def test_anti_windup_holds_within_the_limit_of_the_measured_angle(self):
-        q = np.zeros(4)
-        for _ in range(1000):  # blocked wheels: the integral would grow to 80 rad
-            q = integrate_wheel(q, np.full(4, -40.0), np.zeros(4), 0.002, 0.5)
-        np.testing.assert_allclose(q, -0.5)
-        q = integrate_wheel(q, np.zeros(4), np.array([np.nan, 0.0, 0.0, 0.0]), 0.002, 0.5)
-        self.assertTrue(np.all(np.isfinite(q)))
+        limit = WheelConfig().integrator_limit
+        sample = self.run_ticks(1000, lambda k: np.zeros(4))  # blocked wheels: the integral would grow far
+        np.testing.assert_allclose(sample[SAMPLE_WHEEL_Q:], np.sign(self.rate) * limit, rtol=1e-12)
+        sample = self.run_ticks(1, lambda k: [np.nan, 0.0, 0.0, 0.0], sample)
+        self.assertTrue(np.all(np.isfinite(sample)))
+        self.assertEqual(sample[SAMPLE_WHEEL_Q], np.sign(self.rate[0]) * limit + self.rate[0] * 0.002)
 
 
 class FeedForwardAndRadiusTest(unittest.TestCase):

@@ -58,32 +58,13 @@ class FaultTable:
         return sorted(out, key=lambda f: f["t"])
 
 
-def check_command(desired: np.ndarray, tau: np.ndarray, q_lo: np.ndarray, q_hi: np.ndarray,
-                  v_max: np.ndarray, tau_max: np.ndarray, gains: np.ndarray | None = None) -> int:
-    """0 if the command is finite and within limits, else the 1-based index into COMMAND_CAUSES.
-    Gains (kp 16, kd 16) must be finite and in [0, GAIN_MAX]."""
-    # Array methods rather than np.all/np.any: the same answers without the dispatch (500 Hz, twice a tick).
-    if not (np.isfinite(desired).all() and np.isfinite(tau).all()):
-        return 1
-    if gains is not None:
-        if not np.isfinite(gains).all():
-            return 1
-        if (gains < 0.0).any() or (gains[:N_JOINTS] > GAIN_MAX[0]).any() or (gains[N_JOINTS:] > GAIN_MAX[1]).any():
-            return 2
-    q, v = desired[:N_JOINTS], desired[N_JOINTS:]
-    tol = 1e-9
-    if (q < q_lo - tol).any() or (q > q_hi + tol).any() or (np.abs(v) > v_max + tol).any() \
-            or (np.abs(tau) > tau_max + tol).any():
-        return 2
-    return 0
-
-
 @kernel
-def check_command_kernel(desired: np.ndarray, tau: np.ndarray, gains: np.ndarray, q_lo: np.ndarray,
-                         q_hi: np.ndarray, v_max: np.ndarray, tau_max: np.ndarray, kp_max: float,
-                         kd_max: float) -> int:
-    """`check_command` with gains, compiled: 0 fine, 1 non-finite, 2 out of limits (the same checks in
-    the same order: any non-finite entry of desired/tau, then of the gains, before any limit)."""
+def check_command(desired: np.ndarray, tau: np.ndarray, q_lo: np.ndarray, q_hi: np.ndarray, v_max: np.ndarray,
+                  tau_max: np.ndarray, gains: np.ndarray, kp_max: float, kd_max: float) -> int:
+    """0 if a joint command (desired q then qdot, tau; gains kp then kd) is finite and within limits,
+    else the 1-based index into COMMAND_CAUSES: 1 when any entry of desired, tau or the gains is not
+    finite (checked before any limit), 2 when a gain is outside [0, kp_max] / [0, kd_max] or q, qdot,
+    tau are beyond the limits (by more than 1e-9)."""
     n = tau.shape[0]
     for x in desired:
         if not math.isfinite(x):
@@ -187,7 +168,7 @@ class CommandArbiter(LeafSystem):
         self._limits = tuple(np.ascontiguousarray(a, dtype=float) for a in (self._q_lo, self._q_hi, self._v_max,
                                                                               self._tau_max))
         ok = np.zeros(N_JOINTS)
-        warm_up((check_command_kernel, (np.zeros(2 * N_JOINTS), ok, np.zeros(2 * N_JOINTS), *self._limits, *GAIN_MAX)))
+        warm_up((check_command, (np.zeros(2 * N_JOINTS), ok, *self._limits, np.zeros(2 * N_JOINTS), *GAIN_MAX)))
         self.DeclareStateOutputPort("joint_desired_state", self._desired)
         self.DeclareStateOutputPort("joint_feedforward_torque", self._ff)
         self.DeclareStateOutputPort("joint_gains", self._gains)
@@ -210,9 +191,9 @@ class CommandArbiter(LeafSystem):
         return tuple(port.Eval(context) for port in ports)
 
     def _check(self, candidate: tuple[np.ndarray, ...]) -> int:
-        """`check_command` of a candidate (desired, tau, schedule, gains), by its kernel."""
+        """`check_command` of a candidate (desired, tau, schedule, gains)."""
         desired, tau, _, gains = candidate
-        return int(check_command_kernel(desired, tau, gains, *self._limits, *GAIN_MAX))
+        return int(check_command(desired, tau, *self._limits, gains, *GAIN_MAX))
 
     def _update(self, context: Context, state: DiscreteValues) -> None:
         t = context.get_time()
