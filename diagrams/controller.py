@@ -49,8 +49,8 @@ def build_controller(robot: RobotModel, cfg: ControllerConfig, *, estimators: bo
     """Assembles the blocks of Figure 5.1 behind the fixed port set. `estimators=False` (benchmarks)
     leaves out the state estimator and with it the locomotion controller, which reads it;
     `locomotion=False` leaves the robot on stand/hold; `shadow=False` leaves out the second
-    estimator and its `*_shadow` ports (scenario `estimator.shadow`); `mpc` replaces the MPC block
-    by one with its ports (the hardware's MpcAsync)."""
+    estimator and its `*_shadow` ports (`estimator.shadow` of a scenario or hardware config); `mpc`
+    replaces the MPC block by one with its ports (the hardware's MpcAsync)."""
     builder = DiagramBuilder()
     d = cfg.rates.event_stagger_s
     bus = InputBus({**ROBOT_OUTPUTS, "user_command": USER_COMMAND_SIZE})  # the diagram's inputs

@@ -1,5 +1,6 @@
-"""The hardware run's real-time loop (`run_loop`) and what it runs on: the station that
-`hardware.build_hardware_diagram` builds, the handle an `on_tick` hook gets, the loop's result.
+"""The hardware run's real-time loop (`run_loop`) and what it runs on: the run's parts (`Session`),
+the station that `hardware.build_hardware_diagram` builds, the handle an `on_tick` hook gets, the
+loop's result.
 
 The loop runs the station's diagram under Drake's Simulator from a successful start-up until the
 first way out (the end of the run, a fault's damping done, a signal, an exception); the monitor
@@ -11,7 +12,7 @@ from __future__ import annotations
 import gc
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.systems.analysis import Simulator
@@ -20,12 +21,15 @@ from pydrake.systems.primitives import ConstantVectorSource
 
 from hybrid_drake.control.mpc_async import MpcAsync
 from hybrid_drake.diagrams.controller import ControllerParts
+from hybrid_drake.hardware.config import HardwareConfig
+from hybrid_drake.hardware.protocols.imu import ImuDriver
 from hybrid_drake.hardware.robot.fault_injection import CONTROLLER_FAULTS, apply_robot_faults
 from hybrid_drake.hardware.robot.robot_hardware import RobotHardware
-from hybrid_drake.hardware.robot.safety import Mode
-from hybrid_drake.hardware.robot.session import GcSlot, sleep_until
+from hybrid_drake.hardware.robot.safety import JointLimits, Mode
+from hybrid_drake.hardware.robot.session import GcSlot, LoopClock, sleep_pump, sleep_until
 from hybrid_drake.hardware.robot.stop import EXIT_FAULT, EXIT_SIGNAL_BASE, StopReason, StopSignals, exception_reason
 from hybrid_drake.hardware.timing.loop_timing import loop_timing
+from hybrid_drake.model.robot_model import RobotModel
 
 
 @dataclass
@@ -58,6 +62,23 @@ OnTick = Callable[[float, RunHandle], None]
 
 
 @dataclass
+class Session:
+    """One hardware run's parts (`hardware.run_session` fills in the buses, IMU and robot it opens)."""
+
+    cfg: HardwareConfig
+    robot: RobotModel
+    limits: JointLimits
+    duration: float | None  # s of loop time; None: until stopped
+    on_tick: OnTick | None
+    stop: StopSignals
+    buses: dict = field(default_factory=dict)  # name -> can.BusABC
+    imu: ImuDriver | None = None
+    vrobot: object | None = None  # VirtualRobot (lock-step) or VirtualRobotProcess; None on the robot
+    pump: Callable[[float], None] = sleep_pump  # lets dt of robot time pass (start-up, shutdown)
+    clock: LoopClock | None = None  # lock-step: the loop clock that leaves out the simulated robot
+
+
+@dataclass
 class LoopResult:
     summary: dict
     timing: dict
@@ -69,9 +90,10 @@ class LoopResult:
     q_last: np.ndarray
 
 
-def run_loop(cfg, station: HardwareStation, start, vrobot, clock, duration, on_tick, stop: StopSignals) -> LoopResult:
+def run_loop(s: Session, station: HardwareStation, start) -> LoopResult:
     """The real-time loop, from a successful start-up until the first way out: the end of the
     run, a fault's damping done (mode OFF), a signal, or an exception in any block."""
+    cfg, vrobot, clock, duration, on_tick, stop = s.cfg, s.vrobot, s.clock, s.duration, s.on_tick, s.stop
     hw = station.hardware
     simulator = Simulator(station.diagram)
     context = simulator.get_mutable_context()

@@ -20,12 +20,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Literal
 
-from hybrid_drake.config.scenario import CommandEntry, TireCollision
+from hybrid_drake.config.controller_config import ControllerConfig
+from hybrid_drake.config.estimator_config import EstimatorChoice
+from hybrid_drake.config.scenario import CommandEntry, PlantConfig, check_timeline
 from hybrid_drake.config.sensors_config import ImuNoise
-from hybrid_drake.config.typed_yaml import load_file
 from hybrid_drake.hardware.protocols import odrive
 from hybrid_drake.hardware.protocols.mini_cheetah_motor import MotorRanges
 from hybrid_drake.hardware.timing.realtime import RealtimeConfig
@@ -175,6 +175,13 @@ class SafetyConfig:
 
 
 @dataclass
+class VirtualSensors:
+    """The scenario's `sensors:` keys the simulated robot behind the virtual bus has: its IMU."""
+
+    imu: ImuNoise = field(default_factory=ImuNoise)
+
+
+@dataclass
 class VirtualConfig:
     """The simulated robot behind the virtual bus (`--bus virtual`)."""
 
@@ -183,14 +190,14 @@ class VirtualConfig:
     position_noise: float = 0.0005  # rad, std of reported positions
     velocity_noise: float = 0.01  # rad/s
     torque_noise: float = 0.05  # N m
-    # The simulated IMU's errors: the scenario's `sensors.imu` section, same defaults.
-    imu_noise: ImuNoise = field(default_factory=ImuNoise)
+    # The simulated robot's plant: the scenario's `plant:` section, the same keys and defaults
+    # (time_step, contact_model, discrete_contact_approximation, friction, tire_collision).
+    plant: PlantConfig = field(default_factory=PlantConfig)
+    # Its IMU's errors: the scenario's `sensors:` section (its IMU part: the drives report the encoders).
+    sensors: VirtualSensors = field(default_factory=lambda: VirtualSensors())
     imu_rate_hz: float = 500.0  # the 3DM-GX5 streams up to 1 kHz
     encoder_rate_ms: int = 2  # ODrive cyclic Get_Encoder_Estimates period
     heartbeat_rate_ms: int = 100
-    plant_time_step: float = 0.001  # s (1 kHz, DESIGN.md)
-    # The tires' collision geometry, as the scenario key plant.tire_collision (models/<robot>/README.md).
-    tire_collision: TireCollision = "hull"
     seed: int = 0
     # `--bus virtual` (the robot in its own process): the CAN links between the processes.
     # udp_multicast: python-can's msgpack-over-UDP, no privileges (hardware/virtual/virtual_link.py);
@@ -212,25 +219,16 @@ class VirtualConfig:
                 + _within("imu_rate_hz", self.imu_rate_hz, 1.0, 4000.0, "Hz")
                 + _within("encoder_rate_ms", self.encoder_rate_ms, 1, 100, "ms")
                 + _within("heartbeat_rate_ms", self.heartbeat_rate_ms, 1, 1000, "ms")
-                + _within("plant_time_step", self.plant_time_step, 1e-5, 0.005, "s")
                 + _within("seed", self.seed, 0, 2**32 - 1, "")
                 + _within("fifo_priority", self.fifo_priority, 0, 98, "(0: normal)")
                 + ([] if self.udp_group.startswith("239.") and self.udp_group.count(".") == 3
                    else [("udp_group", "must be an IPv4 group in 239.0.0.0/8, e.g. 239.74.163.2")]))
 
 
-@dataclass
-class HostControllerConfig:
-    """Which controller runs on the robot's clock, and how (`controller:` of the hardware config)."""
-
-    # The driving-stepping controller of Figure 5.1 (planner, footstep planner, MPC, WBIC, wheel
-    # controller) behind the arbiter; false: stand/hold and the estimators only.
-    locomotion: bool = False
-    shadow_estimator: bool = True  # the second estimator beside the selected one (diagnostics only)
-    # The MPC beside the 500 Hz loop (thesis 5.5: 80 Hz in parallel with the WBIC): "process", a
-    # worker process; "thread", a thread (the GIL: see control/mpc_async.py); "sync", inside the
-    # loop's tick as in simulation.
-    mpc_execution: Literal["process", "thread", "sync"] = "process"
+# The MPC beside the 500 Hz loop (thesis 5.5: 80 Hz in parallel with the WBIC): "process", a worker
+# process; "thread", a thread (the GIL: see control/mpc_async.py); "sync", inside the loop's tick as
+# in simulation.
+MpcExecution = Literal["process", "thread", "sync"]
 
 
 @dataclass
@@ -270,10 +268,18 @@ class HardwareConfig:
     realtime: RealtimeConfig = field(default_factory=RealtimeConfig)  # scheduling of the loop (robot only)
     # Faults injected on purpose (virtual bus only), e.g. [{kind: nan_command, t: 1.0, joint: FR_knee}].
     faults: list[InjectedFault] = field(default_factory=list)
-    controller: HostControllerConfig = field(default_factory=HostControllerConfig)
+    # The driving-stepping controller of Figure 5.1 (planner, footstep planner, MPC, WBIC, wheel
+    # controller) behind the arbiter; false: stand/hold and the estimators only.
+    locomotion: bool = False
+    mpc_execution: MpcExecution = "process"
+    # The scenario's sections, the same keys: `controller:` layered over models/<robot>/controller.yaml
+    # (hardware/loading.py, as a scenario's), `estimator:` the variant and the shadow.
+    controller: ControllerConfig = field(default_factory=ControllerConfig)
+    estimator: EstimatorChoice = field(default_factory=EstimatorChoice)
 
     def check(self) -> list[tuple[str, str]]:
-        out = (_within("loop_rate_hz", self.loop_rate_hz, 50.0, 2000.0, "Hz")
+        out = (check_timeline(self.commands)
+               + _within("loop_rate_hz", self.loop_rate_hz, 50.0, 2000.0, "Hz")
                + _within("realtime_rate", self.realtime_rate, 0.0, 10.0, "(0: unpaced, tests only)")
                + _within("host_id", self.host_id, 0, 0x7FF, "(an 11-bit CAN id)"))
         names = {j.joint for j in self.joints}
@@ -305,15 +311,14 @@ class HardwareConfig:
 @dataclass
 class RunTimeline:
     """`hybrid-drake hardware CONFIG --commands FILE`: a run's user commands (and the controller
-    they need) kept apart from the robot's configuration; they replace the config's sections."""
+    they need) kept apart from the robot's configuration. Each section it has replaces the config's;
+    `controller:` is layered over the robot's controller.yaml as the config's is (hardware/loading.py)."""
 
     commands: list[CommandEntry]
-    controller: HostControllerConfig | None = None
+    locomotion: bool | None = None
+    mpc_execution: MpcExecution | None = None
+    controller: ControllerConfig | None = None
+    estimator: EstimatorChoice | None = None
 
-
-def with_timeline(cfg: HardwareConfig, path: str | Path) -> HardwareConfig:
-    """`cfg` with the `commands` (and `controller`, if given) of the timeline file at `path`."""
-    import dataclasses
-
-    timeline = load_file(RunTimeline, path)
-    return dataclasses.replace(cfg, commands=timeline.commands, controller=timeline.controller or cfg.controller)
+    def check(self) -> list[tuple[str, str]]:
+        return check_timeline(self.commands)

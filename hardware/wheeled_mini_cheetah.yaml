@@ -69,7 +69,7 @@ virtual:
   position_noise: 0.0005
   velocity_noise: 0.01
   torque_noise: 0.05
-  plant_time_step: 0.001      # s, 1 kHz
+  # The simulated robot's plant: a scenario's `plant:` section, the same keys and defaults.
   # The tires' collision geometry (models/wheeled_mini_cheetah/README.md): the spheroid, not the
   # scenarios' hull, because the robot's process must keep up with the wall clock on this 2-core
   # machine beside the loop and the MPC worker, and the spheroid is within issue 10's accuracy
@@ -77,10 +77,14 @@ virtual:
   # the robot 0.54 s of CPU per robot second lying limp against the hull's 0.61, 0.71-0.78 against
   # 0.75-0.84 with the trotting controller's traffic, and it kept up through 4 of 4 12 s budget runs
   # (hardware_bench --budget) against the hull's 1 of 4 (2026-12-15, machine load 2.3-7.9).
-  tire_collision: spheroid
+  plant: {time_step: 0.001, tire_collision: spheroid}   # s: 1 kHz
   seed: 0
   # --bus virtual: the robot's own process, its CAN links (udp_multicast here; socketcan on
   # vcan0..3 where the kernel has vcan) and its priority: the physics (~0.75 s CPU per second)
   # must not fall behind the controller it serves, or its late replies trip the watchdog.
   interface: udp_multicast
   fifo_priority: 70
+# A scenario's `estimator:` section, the same keys (and `controller:`, overrides of
+# models/<robot>/controller.yaml, would be a scenario's too). The shadow beside the selected variant
+# is diagnostics only; stand/hold runs keep it, trot_then_drive.yaml takes it off the 500 Hz path.
+estimator: {variant: wheel_aware, shadow: true}

@@ -183,7 +183,7 @@ class DriveTimeoutTest(unittest.TestCase):
                             actions={1.0: lambda r, _: killed.setdefault("t", r.vrobot.time)})
         s = run.vrobot.drive_states()
         sc = CFG.safety
-        dt = CFG.virtual.plant_time_step
+        dt = CFG.virtual.plant.time_step
         for i, j in enumerate(CFG.joints):
             timeout = sc.odrive_watchdog_timeout if i in WHEELS else sc.mini_cheetah_can_timeout
             # The last frame reached the drive within a tick of the kill; its own stop one

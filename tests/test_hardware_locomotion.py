@@ -9,14 +9,13 @@ import numpy as np
 import test_hardware_virtual as hv
 
 from hybrid_drake.config.controller_config import load_controller_config
+from hybrid_drake.config.estimator_config import EstimatorChoice
 from hybrid_drake.config.scenario import CommandEntry
-from hybrid_drake.hardware.config import HostControllerConfig, with_timeline
-from hybrid_drake.hardware.loading import bundled_config_path, load_hardware_config
+from hybrid_drake.hardware.loading import bundled_config_path, load_hardware_config, with_timeline
 from hybrid_drake.hardware.protocols import mini_cheetah_motor as mc
 
 CFG = load_hardware_config(bundled_config_path())
-LOCO = dataclasses.replace(CFG, controller=HostControllerConfig(locomotion=True, shadow_estimator=False,
-                                                                mpc_execution="sync"))
+LOCO = dataclasses.replace(CFG, locomotion=True, mpc_execution="sync", estimator=EstimatorChoice(shadow=False))
 
 
 class LocomotionOnHardwareTest(unittest.TestCase):
@@ -59,7 +58,8 @@ class LocomotionOnHardwareTest(unittest.TestCase):
 
     def test_bundled_timeline_loads(self):
         cfg = with_timeline(CFG, bundled_config_path().parent / "trot_then_drive.yaml")
-        self.assertTrue(cfg.controller.locomotion)
+        self.assertTrue(cfg.locomotion)
+        self.assertEqual((cfg.mpc_execution, cfg.estimator.shadow), ("process", False))
         self.assertEqual([e.gait for e in cfg.commands], ["stand", "trot", "stand"])
         self.assertTrue(np.allclose(cfg.commands[-1].drive_velocity, [1.0, 0.0]))
 

@@ -145,10 +145,13 @@ class SeparateProcessTest(unittest.TestCase):
         self.assertTrue(s["virtual"]["died"])
 
     def test_needs_real_time(self):
+        from hybrid_drake.app.hardware_run import check_run
         from hybrid_drake.config.typed_yaml import ConfigError
 
-        with self.assertRaises(ConfigError):
-            run_session(CFG, "virtual", 0.1, realtime_rate=0.0)
+        with self.assertRaises(ConfigError) as ctx:
+            check_run(dataclasses.replace(CFG, realtime_rate=0.0), "hw.yaml", "virtual", 0.1)
+        self.assertEqual((ctx.exception.file, ctx.exception.key), ("hw.yaml", "realtime_rate"))
+        check_run(dataclasses.replace(CFG, realtime_rate=0.0), "hw.yaml", "virtual-lockstep", 0.1)
 
 
 if __name__ == "__main__":

@@ -69,8 +69,7 @@ class NoAllocationTest(unittest.TestCase):
 
         # The MPC in its worker process, as on the robot: its program memo (one condensed QP per
         # contact pattern, numpy buffers of tens of kB, least recently used dropped) is not the loop's.
-        cfg = dataclasses.replace(LOCO, commands=TROT, controller=dataclasses.replace(LOCO.controller,
-                                                                                      mpc_execution="process"))
+        cfg = dataclasses.replace(LOCO, commands=TROT, mpc_execution="process")
         try:
             s = run_session(cfg, "virtual-lockstep", 21.05, realtime_rate=0.0, on_tick=on_tick)
         finally:

@@ -20,10 +20,11 @@ import numpy as np
 from pydrake.systems.framework import DiagramBuilder
 
 from hybrid_drake.app.hardware_bench import run_loop_benchmark
+from hybrid_drake.app.hardware_run import run_hardware
 from hybrid_drake.config.controller_config import JointGains, load_controller_config
 from hybrid_drake.config.scenario import CommandEntry, PlantConfig
 from hybrid_drake.config.sensors_config import SensorsConfig
-from hybrid_drake.diagrams.hardware import build_hardware_diagram, run_hardware, run_session
+from hybrid_drake.diagrams.hardware import build_hardware_diagram, run_session
 from hybrid_drake.hardware.loading import bundled_config_path, load_hardware_config
 from hybrid_drake.hardware.protocols import mini_cheetah_motor as mc
 from hybrid_drake.hardware.protocols import odrive

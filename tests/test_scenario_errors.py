@@ -24,7 +24,7 @@ BAD = [
     ("unknown key", "name: x\nduration: 1.0\nduraton: 2.0\n", "duraton", "unknown key; allowed"),
     ("nested unknown key", "name: x\nduration: 1\nplant: {time_stp: 0.001}\n", "plant.time_stp", "allowed: time_step"),
     ("wrong type", "name: x\nduration: fast\n", "duration", "must be a number"),
-    ("negative duration", "name: x\nduration: -1.0\n", "duration", "must be > 0"),
+    ("negative duration", "name: x\nduration: -1.0\n", "duration", "must be >= 0.01 s"),
     ("unknown gait", "name: x\nduration: 1\ncommands:\n  - {t: 0.0, gait: moonwalk}\n",
      "commands[0].gait", "allowed: stand, trot"),
     ("zero-size obstacle",
@@ -51,6 +51,16 @@ BAD = [
      "allowed: hull, spheroid"),
     ("unknown robot", "name: x\nduration: 1\nrobot: spot\n", "robot", "available: wheeled_mini_cheetah"),
     ("yaml syntax", "name: x\nduration: [1\n", "", "invalid YAML"),
+    ("variant in the controller", "name: x\nduration: 1\ncontroller: {estimator: {variant: baseline}}\n",
+     "controller.estimator.variant", "it is `estimator.variant`"),
+]
+# The malformed-input corpus's last holes (issue 23, part 9), each checked through the CLI too.
+HOLES = [
+    ("tiny duration", "name: x\nduration: 1e-12\n", "duration", "must be >= 0.01 s"),  # was a ZeroDivisionError
+    ("robot named by the file", "name: x\nduration: 1\nrobot: spot\n", "robot", "no model folder 'spot'"),
+    ("controller not a mapping", "name: x\nduration: 1\ncontroller: []\n", "controller", "must be a mapping"),
+    ("tiny plant step", "name: x\nduration: 1\nplant: {time_step: 1e-9}\n", "plant.time_step",
+     "must be in [0.0001, 0.002] s"),  # was accepted, then ran for ever
 ]
 
 
@@ -69,18 +79,24 @@ class ScenarioErrorTest(unittest.TestCase):
         self.assertEqual(sc.commands[0].gait, "trot")
 
     def test_each_bad_file_names_its_key(self):
-        for label, text, key, words in BAD:
+        for label, text, key, words in BAD + HOLES:
             with self.subTest(label):
                 path = self.write(text)
                 with self.assertRaises(ConfigError) as ctx:
                     load_scenario(path)
                 message = str(ctx.exception)
-                if key == "robot":
-                    self.assertIn("robot", message)
-                else:
-                    self.assertIn(str(path), message)
-                    self.assertEqual(ctx.exception.key, key)
+                self.assertIn(str(path), message)
+                self.assertEqual(ctx.exception.key, key)
                 self.assertIn(words, message)
+
+    def test_each_hole_is_closed_at_its_bound(self):
+        """The bounds themselves load: the shortest run and the finest plant step a user could mean."""
+        path = self.write("name: x\nduration: 0.01\nplant: {time_step: 0.0001}\ncontroller: null\n")
+        sc = load_scenario(path)
+        self.assertEqual((sc.duration, sc.plant.time_step), (0.01, 1e-4))
+        for key in ("duration=0.0099", "plant.time_step=0.000099", "controller=0", "controller=[]"):
+            with self.subTest(key), self.assertRaises(ConfigError):
+                load_scenario(path, [key])
 
     def test_missing_file(self):
         with self.assertRaises(ConfigError) as ctx:
@@ -121,6 +137,20 @@ class CliBadInputTest(unittest.TestCase):
                     self.assertEqual(len(lines), 1, proc.stderr)
                     self.assertIn(words, lines[0])
                     self.assertNotIn("Traceback", proc.stderr)
+
+    def test_the_holes_exit_2_naming_file_and_key(self):
+        with tempfile.TemporaryDirectory() as d:
+            for label, text, key, words in HOLES:
+                with self.subTest(label):
+                    path = Path(d) / "hole.yaml"
+                    path.write_text(text)
+                    proc = self.run_cli("run", str(path), "--quiet", "--out", str(Path(d) / "out"))
+                    self.assertEqual(proc.returncode, 2, proc.stderr)
+                    lines = [ln for ln in proc.stderr.splitlines() if ln.strip() and not ln.startswith("INFO:")]
+                    self.assertEqual(len(lines), 1, proc.stderr)
+                    self.assertTrue(lines[0].startswith(f"error: {path}: {key}: "), lines[0])
+                    self.assertIn(words, lines[0])
+                    self.assertFalse((Path(d) / "out").exists())
 
     def test_missing_file_exit_2(self):
         proc = self.run_cli("run", "/nonexistent/scenario.yaml")

@@ -1,4 +1,4 @@
-"""The tire collision choice (scenario `plant.tire_collision`, hardware `virtual.tire_collision`)
+"""The tire collision choice (scenario `plant.tire_collision`, hardware `virtual.plant.tire_collision`)
 reaches the plant: the geometry SceneGraph holds for each wheel is the chosen one."""
 
 from __future__ import annotations
@@ -91,7 +91,8 @@ class VirtualRobotTireTest(unittest.TestCase):
         robot = RobotModel.load(cfg.robot)
         kinds = {}
         for tire in TIRE_COLLISIONS:
-            c = dataclasses.replace(cfg, virtual=dataclasses.replace(cfg.virtual, tire_collision=tire))
+            plant = dataclasses.replace(cfg.virtual.plant, tire_collision=tire)
+            c = dataclasses.replace(cfg, virtual=dataclasses.replace(cfg.virtual, plant=plant))
             vrobot = VirtualRobot(c, robot, f"tire-test-{tire}")
             try:
                 sg = vrobot.diagram.GetSubsystemByName("scene_graph")
@@ -103,7 +104,7 @@ class VirtualRobotTireTest(unittest.TestCase):
 
     def test_a_bad_value_is_one_line_and_exit_2(self):
         data = yaml.safe_load(HARDWARE.read_text())
-        data["virtual"]["tire_collision"] = "torus"
+        data["virtual"]["plant"]["tire_collision"] = "torus"
         with tempfile.TemporaryDirectory() as d:
             path = Path(d) / "bad.yaml"
             path.write_text(yaml.safe_dump(data))
@@ -114,7 +115,7 @@ class VirtualRobotTireTest(unittest.TestCase):
         self.assertEqual(run.returncode, 2, run.stderr)
         lines = run.stderr.strip().splitlines()
         self.assertEqual(len(lines), 1, run.stderr)
-        for word in (str(path), "virtual.tire_collision", "allowed: hull, spheroid"):
+        for word in (str(path), "virtual.plant.tire_collision", "allowed: hull, spheroid"):
             self.assertIn(word, lines[0])
 
 

@@ -98,7 +98,7 @@ def run_latency_check(config_path: str, seconds: float, with_load: bool = False)
         print(format_latency(r, got))
         return 0
     work = min(LOOP_WORK_S, 0.9 / cfg.loop_rate_hz)  # a tick's work within its period
-    duties = neighbours(cfg.virtual.plant_time_step, cfg.virtual.fifo_priority,
+    duties = neighbours(cfg.virtual.plant.time_step, cfg.virtual.fifo_priority,
                         mpc_worker_priority(cfg.realtime.fifo_priority))
     with Load(duties, seconds) as load:
         with realtime(cfg.realtime, apply=True) as got:

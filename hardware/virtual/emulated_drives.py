@@ -98,7 +98,7 @@ class EmulatedDrives(LeafSystem):
         self._qi, self._vi = q_index, v_index
         self._hall = hall_pulses
         self._R_BI = mounting_rotation(cfg.imu.mounting_rpy)
-        self._dt = cfg.virtual.plant_time_step
+        self._dt = cfg.virtual.plant.time_step
         self._mc = {(j.bus, j.id): i for i, j in enumerate(drives.joints) if j.driver == "mini_cheetah"}
         self._od = {(j.bus, j.id): i for i, j in enumerate(drives.joints) if j.driver == "odrive"}
         self._wheels = np.flatnonzero(drives.is_wheel)

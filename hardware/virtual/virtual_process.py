@@ -84,7 +84,7 @@ def robot_main(cfg: HardwareConfig, spec: LinkSpec, ctrl: Connection, imu_out: s
     buses = open_side(spec, "robot")
     imu = StreamedImu(imu_out)
     vrobot = VirtualRobot(cfg, RobotModel.load(cfg.robot), "", buses=buses, imu=imu)
-    dt = cfg.virtual.plant_time_step
+    dt = cfg.virtual.plant.time_step
     scheduler = "normal"
     if cfg.virtual.fifo_priority > 0:
         try:

@@ -15,8 +15,6 @@ import numpy as np
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
-from hybrid_drake.config.controller_config import load_controller_config
-from hybrid_drake.config.scenario import PlantConfig
 from hybrid_drake.config.sensors_config import SensorsConfig
 from hybrid_drake.hardware.config import HardwareConfig
 from hybrid_drake.hardware.protocols.can_io import send_batch
@@ -51,18 +49,17 @@ class VirtualRobot:
         self.buses = buses if buses is not None else {
             name: can.Bus(interface="virtual", channel=f"{prefix}-{name}") for name in cfg.buses}
         self.imu = imu if imu is not None else SimulatedImu()
-        ctrl = load_controller_config(robot.name)
+        ctrl = cfg.controller  # the drives' gains: the controller's, as in simulation
         builder = DiagramBuilder()
-        plant, scene_graph, instance = add_plant(builder, PlantConfig(
-            time_step=cfg.virtual.plant_time_step, tire_collision=cfg.virtual.tire_collision), robot)
+        plant, scene_graph, instance = add_plant(builder, cfg.virtual.plant, robot)
         set_joint_gains(plant, robot, ctrl)
         plant.Finalize()
-        set_friction(plant, scene_graph, PlantConfig().friction)
+        set_friction(plant, scene_graph, cfg.virtual.plant.friction)
         check_actuator_order(plant, instance, robot)
         # Only the IMU: the drives report their own encoders (the simulation's joint and wheel
         # encoder systems would cost ~0.1 s of CPU per robot second for nothing).
         imu = add_imu(builder, plant, robot, 1.0 / cfg.virtual.imu_rate_hz, cfg.virtual.seed,
-                          SensorsConfig(imu=cfg.virtual.imu_noise))
+                          SensorsConfig(imu=cfg.virtual.sensors.imu))
         sensors = {imu.get_output_port(i).get_name(): imu.get_output_port(i) for i in range(imu.num_output_ports())}
         nq = plant.num_positions()
         joints = [plant.GetJointByName(n) for n in robot.joint_names]

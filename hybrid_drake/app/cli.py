@@ -82,7 +82,7 @@ def _cmd_hardware(args: argparse.Namespace) -> int:
               file=sys.stderr)
         return EXIT_BAD_INPUT
     try:
-        from hybrid_drake.diagrams.hardware import run_hardware
+        from hybrid_drake.app.hardware_run import run_hardware
     except ImportError as err:
         print(f"hardware support is not available: {err}", file=sys.stderr)
         return EXIT_BAD_INPUT
@@ -146,8 +146,9 @@ def build_parser() -> argparse.ArgumentParser:
                          "loop (deterministic, for tests)")
     hw.add_argument("--duration", type=float, default=None, help="stop after S seconds")
     hw.add_argument("--commands", metavar="FILE", default=None,
-                    help="a run's timeline: `commands:` (scenario format) and optionally `controller:` "
-                         "(e.g. locomotion: true), replacing the config's; e.g. hardware/trot_then_drive.yaml")
+                    help="a run's timeline: `commands:` (scenario format) and optionally `locomotion:`, "
+                         "`mpc_execution:`, `controller:` and `estimator:` (as a scenario's), replacing the "
+                         "config's; e.g. hardware/trot_then_drive.yaml")
     hw.add_argument("--latency-check", type=float, metavar="S", default=None,
                     help="no robot: run an empty loop for S seconds at the config's rate and real-time "
                          "scheduling and print the machine's floor (wake-up lateness, deadline misses)")

@@ -28,8 +28,7 @@ import sys
 import threading
 import time
 
-from hybrid_drake.hardware.config import with_timeline
-from hybrid_drake.hardware.loading import bundled_config_path, load_hardware_config
+from hybrid_drake.hardware.loading import bundled_config_path, load_hardware_config, with_timeline
 
 
 def run_loop_benchmark(seconds: float = 3.0, config_path: str | None = None) -> dict:
@@ -67,7 +66,7 @@ def run_timing_budget(seconds: float, bus: str = "virtual", commands: str | None
     if commands:
         cfg = with_timeline(cfg, commands)
     if mpc_execution:
-        cfg = dataclasses.replace(cfg, controller=dataclasses.replace(cfg.controller, mpc_execution=mpc_execution))
+        cfg = dataclasses.replace(cfg, mpc_execution=mpc_execution)
     cfg = dataclasses.replace(cfg, realtime_rate=1.0,
                               safety=dataclasses.replace(cfg.safety, max_missed_deadlines=1_000_000))
     hog = subprocess.Popen([sys.executable, "-c", "while 1: pass"]) if neighbour else None
@@ -82,8 +81,8 @@ def run_timing_budget(seconds: float, bus: str = "virtual", commands: str | None
     keys = ("tick_cpu_p50_ms", "tick_cpu_p99_ms", "tick_cpu_max_ms", "tick_span_p50_ms", "tick_span_p99_ms",
             "tick_span_max_ms", "p50_ms", "p99_ms", "max_ms", "deadline_misses", "misses_per_min", "overruns")
     mpc = loop.get("mpc", {})
-    return {"bus": bus, "controller": "locomotion" if cfg.controller.locomotion else "hold",
-            "mpc": mpc.get("execution", cfg.controller.mpc_execution if cfg.controller.locomotion else None),
+    return {"bus": bus, "controller": "locomotion" if cfg.locomotion else "hold",
+            "mpc": mpc.get("execution", cfg.mpc_execution if cfg.locomotion else None),
             "neighbour": neighbour, "load_1min_before": round(load0, 2), "load_1min_after": os.getloadavg()[0],
             "loop_s": loop.get("duration_s"), **{k: t.get(k) for k in keys},
             "mpc_age_p50_ms": mpc.get("age_p50_ms"), "mpc_age_p99_ms": mpc.get("age_p99_ms"),

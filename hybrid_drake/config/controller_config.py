@@ -8,9 +8,12 @@ jump (config/jump_config.py: driving-jumping and its trigger, issue #12).
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
 
-from hybrid_drake.config.estimator_config import EstimatorConfig
+from hybrid_drake.config.estimator_config import EstimatorChoice, EstimatorConfig
 from hybrid_drake.config.jump_config import JumpConfig
 from hybrid_drake.config.locomotion_config import (
     AssistantConfig,
@@ -20,7 +23,8 @@ from hybrid_drake.config.locomotion_config import (
     WbicConfig,
 )
 from hybrid_drake.config.resources import robot_dir
-from hybrid_drake.config.typed_yaml import load_typed, merge, read_yaml
+from hybrid_drake.config.strict_yaml import short_repr
+from hybrid_drake.config.typed_yaml import ConfigError, load_typed, merge, read_yaml
 
 
 @dataclass
@@ -175,3 +179,28 @@ def load_controller_config(robot: str, overrides: dict | None = None, source: st
     if not overrides:
         return load_typed(ControllerConfig, defaults, robot_dir(robot) / "controller.yaml")
     return load_typed(ControllerConfig, merge(defaults, overrides), source, prefix="controller")
+
+
+def layer_controller(data: Any, path: str | Path, default_robot: str | None = None) -> Any:
+    """A scenario's or a hardware config's parsed top level (a copy of it) with its `controller:`
+    mapping layered over its robot's controller.yaml: the one way both get their controller tree.
+    `robot` must name a model folder, `controller` be a mapping (or absent/null); ConfigErrors name
+    `path`. Data that is not a mapping, or names no robot, is left to the typed load to refuse."""
+    if not isinstance(data, dict):
+        return data
+    robot = data.get("robot", default_robot)
+    if robot is None:
+        return data
+    robot_dir(robot, path)
+    user = data.get("controller")
+    if user is None:
+        user = {}
+    elif not isinstance(user, dict):
+        raise ConfigError(path, "controller", f"must be a mapping (overrides of models/{robot}/controller.yaml), "
+                                              f"got {short_repr(user)}")
+    return {**data, "controller": merge(controller_defaults(robot), user)}
+
+
+def choose_estimator(cfg: ControllerConfig, choice: EstimatorChoice) -> ControllerConfig:
+    """`cfg` whose estimator runs `choice.variant` (the `estimator:` section: its only source)."""
+    return dataclasses.replace(cfg, estimator=choice.apply(cfg.estimator))

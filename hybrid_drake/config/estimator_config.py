@@ -1,10 +1,19 @@
 """Typed configuration of the state estimator (thesis 4.3): the Kalman filter's noise figures
-and the contact-probability shape of Eq. 4.9. The `controller.estimator` section."""
+and the contact-probability shape of Eq. 4.9. The `controller.estimator` section.
+
+Which variant runs, and whether the other runs beside it, is not here: it is the scenario's (and the
+hardware config's) `estimator:` section, `EstimatorChoice`, the one place it is written.
+"""
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 from typing import Literal
+
+from hybrid_drake.config.typed_yaml import FROM
+
+EstimatorVariant = Literal["wheel_aware", "baseline"]
 
 
 @dataclass(frozen=True)
@@ -40,7 +49,9 @@ class EstimatorConfig:
     (reference/mini_cheetah.md) converted to explicit units: process noise is a random-walk
     density (variance per second, Q = value * dt), sensor noise a per-sample variance."""
 
-    variant: Literal["wheel_aware", "baseline"] = "wheel_aware"
+    # The estimator block's variant: not a key of `controller.estimator`; the loaders fill it in from
+    # `estimator.variant` (EstimatorChoice.apply).
+    variant: EstimatorVariant = field(default="wheel_aware", metadata={FROM: "estimator.variant"})
     kappa: float = 120.0  # -, noise gain for untrusted contacts, xi = I + kappa (I - P_c) (Eq. 4.15)
     gravity: float = 9.81  # m/s^2, as in the plant
     # Process noise (Eq. 4.21). Cheetah: 0.02 * dt/20 on p, 0.02 * 9.8 dt/20 on pdot, 0.002 dt on feet.
@@ -92,3 +103,21 @@ class EstimatorConfig:
             if not 0.0 < getattr(self, name) <= 1e3:
                 out.append((name, "must be in (0, 1e3]"))
         return out
+
+
+@dataclass
+class EstimatorChoice:
+    """`estimator:` of a scenario and of a hardware config (the same keys in both): which variant
+    feeds the controller, and whether the other runs beside it as the shadow. The variant's
+    parameters are the `controller.estimator` section (EstimatorConfig)."""
+
+    variant: EstimatorVariant = "wheel_aware"
+    # Run the other variant beside it (metrics.json `estimator_shadow`, null without it; on the robot,
+    # diagnostics only). It never steers the robot, so the default is off (issue 10: its 500 Hz update
+    # is ~70 ms of CPU per simulated s); the estimator scenarios turn it on.
+    shadow: bool = False
+
+    def apply(self, cfg: EstimatorConfig) -> EstimatorConfig:
+        """`cfg` running this choice's variant (its only source)."""
+        return dataclasses.replace(cfg, variant=self.variant)
+

@@ -6,10 +6,14 @@ pyproject's package-dir), so importlib.resources finds them either way.
 
 from __future__ import annotations
 
+import re
 from importlib import resources
 from pathlib import Path
 
+from hybrid_drake.config.strict_yaml import short_repr
 from hybrid_drake.config.typed_yaml import ConfigError
+
+SAFE_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,63}")  # usable as a folder name
 
 
 def models_dir() -> Path:
@@ -24,12 +28,16 @@ def sweeps_dir() -> Path:
     return Path(str(resources.files("hybrid_drake.sweeps")))
 
 
-def robot_dir(robot: str) -> Path:
-    """The model folder of `robot`; a ConfigError lists the robots there are."""
+def robot_dir(robot: str, file: str | Path | None = None) -> Path:
+    """The model folder of `robot`; a ConfigError (naming `file`, the config that names the robot)
+    lists the robots there are."""
+    have = sorted(p.name for p in models_dir().iterdir() if (p / "params.yaml").is_file())
+    if not isinstance(robot, str) or not SAFE_NAME.fullmatch(robot):
+        raise ConfigError(file, "robot", f"must be a model folder name, got {short_repr(robot)}; "
+                                         f"available: {', '.join(have)}")
     path = models_dir() / robot
     if not (path / "params.yaml").is_file():
-        have = sorted(p.name for p in models_dir().iterdir() if (p / "params.yaml").is_file())
-        raise ConfigError(None, "robot", f"no model folder {robot!r}; available: {', '.join(have)}")
+        raise ConfigError(file, "robot", f"no model folder {robot!r}; available: {', '.join(have)}")
     return path
 
 

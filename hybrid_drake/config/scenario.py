@@ -7,24 +7,31 @@ every problem is a ConfigError naming the file, the key and what is allowed.
 
 from __future__ import annotations
 
+import dataclasses
 import math
-import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal, get_args
 
-from hybrid_drake.config.controller_config import ControllerConfig, controller_defaults
+from hybrid_drake.config.controller_config import ControllerConfig, choose_estimator, layer_controller
+from hybrid_drake.config.estimator_config import EstimatorChoice
+from hybrid_drake.config.resources import SAFE_NAME
 from hybrid_drake.config.sensors_config import SensorsConfig
 from hybrid_drake.config.strict_yaml import short_repr
-from hybrid_drake.config.typed_yaml import ConfigError, load_typed, merge, read_yaml, set_override
+from hybrid_drake.config.typed_yaml import load_typed, read_yaml, set_override
 
 # Ranges wide enough for any meaningful scenario, narrow enough that nothing downstream hangs
 # (a 1e300 s duration) or overflows. The typed loader already rejects NaN and inf.
 MAX_TIME_S = 1e4  # command times, disturbance start and length
+# A run of a few log samples (2 ms apart) at least: the metrics need two (1e-12 s divided by zero).
+MIN_DURATION_S = 0.01
 MAX_DURATION_S = 600.0
+# The plant at 10 kHz at most: 10x the step every result is made with, 6 million steps in the longest
+# run. A 1e-9 s step was accepted and then ran for ever.
+MIN_TIME_STEP_S = 1e-4
+MAX_TIME_STEP_S = 0.002  # 500 Hz, the controller's rate
 MAX_COORD_M = 1e4
 MAX_ITEMS = 10_000  # commands, obstacles, disturbances
-SAFE_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,63}")  # usable as a folder name
 
 
 def _vec(value: list[float] | None, n: int, key: str, bound: float | None = None,
@@ -71,10 +78,9 @@ class PlantConfig:
     tire_collision: TireCollision = "hull"
 
     def check(self) -> list[tuple[str, str]]:
-        out = []
-        if not 0.0 < self.time_step <= 0.002:
-            out.append(("time_step", "must be in (0, 0.002] s (the plant runs at 500 Hz or faster)"))
-        return out + _within(self.friction, 0.0, 5.0, "friction", open_low=True)
+        return (_within(self.time_step, MIN_TIME_STEP_S, MAX_TIME_STEP_S, "time_step",
+                        " s (the plant at 500 Hz to 10 kHz)")
+                + _within(self.friction, 0.0, 5.0, "friction", open_low=True))
 
 
 @dataclass
@@ -177,16 +183,13 @@ class CommandEntry:
         return out
 
 
-@dataclass
-class EstimatorChoice:
-    """Which estimator variant feeds the controller; the other runs beside it as the shadow.
-    Its parameters are the `controller.estimator` section."""
-
-    variant: Literal["wheel_aware", "baseline"] = "wheel_aware"
-    # Run the other variant beside it (metrics.json `estimator_shadow`, null without it). It never
-    # steers the robot, so the default is off (issue 10: its 500 Hz update is ~70 ms of CPU per
-    # simulated s); the estimator scenarios turn it on.
-    shadow: bool = False
+def check_timeline(commands: list[CommandEntry]) -> list[tuple[str, str]]:
+    """The problems of a `commands:` timeline as a whole, a scenario's or a hardware run's."""
+    times = [c.t for c in commands]  # finite: the loader rejects NaN
+    out = _count(commands, "commands")
+    if any(b < a for a, b in zip(times, times[1:], strict=False)):
+        out.append(("commands", "entries must be in increasing t"))
+    return out
 
 
 @dataclass
@@ -281,16 +284,12 @@ class Scenario:
         if not SAFE_NAME.fullmatch(self.name):
             out.append(("name", f"{short_repr(self.name)} is not a safe folder name: 1-64 of A-Z a-z 0-9 _ . -, "
                                 "starting with a letter or digit"))
-        if not 0.0 < self.duration <= MAX_DURATION_S:
-            out.append(("duration", f"must be > 0 s and <= {MAX_DURATION_S:g} s, got {self.duration:g}"))
+        if not MIN_DURATION_S <= self.duration <= MAX_DURATION_S:
+            out.append(("duration", f"must be >= {MIN_DURATION_S:g} s and <= {MAX_DURATION_S:g} s, "
+                                    f"got {self.duration:g}"))
         if not 0 <= self.seed <= 2**31 - 1:
             out.append(("seed", "must be in [0, 2**31 - 1]"))
-        if not SAFE_NAME.fullmatch(self.robot):
-            out.append(("robot", f"{short_repr(self.robot)} is not a model folder name"))
-        times = [c.t for c in self.commands]  # finite: the loader rejects NaN
-        if any(b < a for a, b in zip(times, times[1:], strict=False)):
-            out.append(("commands", "entries must be in increasing t"))
-        return (out + _count(self.commands, "commands") + _count(self.disturbances, "disturbances")
+        return (out + check_timeline(self.commands) + _count(self.disturbances, "disturbances")
                 + _count(self.sensor_faults, "sensor_faults"))
 
 
@@ -302,16 +301,5 @@ def load_scenario(path: str | Path, overrides: list[str] | tuple[str, ...] = ())
         data = {} if data is None else data
     for assignment in overrides:
         data = set_override(data, assignment, str(path))
-    if isinstance(data, dict):
-        data = dict(data)
-        robot = data.get("robot", Scenario.robot)
-        if not isinstance(robot, str) or not SAFE_NAME.fullmatch(robot):
-            raise ConfigError(path, "robot", f"must be a model folder name, got {short_repr(robot)}")
-        user = data.get("controller") or {}
-        if not isinstance(user, dict):
-            raise ConfigError(path, "controller", f"must be a mapping, got {short_repr(user)}")
-        data["controller"] = merge(controller_defaults(robot), user)
-        variant = (data.get("estimator") or {}).get("variant") if isinstance(data.get("estimator"), dict) else None
-        if variant is not None:  # the scenario's choice selects the variant the controller's estimator runs
-            data["controller"] = merge(data["controller"], {"estimator": {"variant": variant}})
-    return load_typed(Scenario, data, path)
+    sc = load_typed(Scenario, layer_controller(data, path, Scenario.robot), path)
+    return dataclasses.replace(sc, controller=choose_estimator(sc.controller, sc.estimator))

@@ -9,7 +9,9 @@ the file, the full key path and what is allowed, and every range checked, so the
 `check()` hook below) is done here. Supported
 field types: dataclasses, float, int, bool, str, list[T], dict[str, T], Optional[T] and
 Literal[...]. A dataclass may define `check(self) -> list[tuple[str, str]]` returning
-(key, problem) pairs for impossible values; they are raised with the key path prefixed.
+(key, problem) pairs for impossible values; they are raised with the key path prefixed. A field
+with `metadata={FROM: "<key>"}` is not a key of the file: its value is the one written at <key>
+(one place for one setting), filled in by the loader that owns <key>.
 Every number must be finite (NaN and inf are errors everywhere) and every string at most
 MAX_TEXT characters; error messages print values cut short (see strict_yaml.short_repr).
 """
@@ -30,6 +32,7 @@ from hybrid_drake.config.strict_yaml import MAX_BYTES, StrictYamlError, parse_by
 T = TypeVar("T")
 MAX_TEXT = 1000  # characters in any string field
 MAX_INT = 2**63  # |int| beyond this is never a meaningful setting
+FROM = "hybrid_drake.from"  # dataclass field metadata: the key this field's value is written at
 # `--set` keys: dotted names, each optionally followed by [index]s.
 _SET_KEY = re.compile(r"[A-Za-z_][A-Za-z0-9_]*(\[[0-9]{1,6}\])*(\.[A-Za-z_][A-Za-z0-9_]*(\[[0-9]{1,6}\])*)*")
 
@@ -134,7 +137,12 @@ def _load(cls: type[T], data: Any, prefix: str, file: str | None) -> T:
     if not isinstance(data, dict):
         raise ConfigError(file, prefix, f"must be a mapping, got {short_repr(data)}")
     hints = typing.get_type_hints(cls)
-    fields = {f.name: f for f in dataclasses.fields(cls)}
+    fields = {f.name: f for f in dataclasses.fields(cls) if FROM not in f.metadata}
+    derived = {f.name: f.metadata[FROM] for f in dataclasses.fields(cls) if FROM in f.metadata}
+    for k in data:
+        if k in derived:
+            key = f"{prefix}.{k}" if prefix else str(k)
+            raise ConfigError(file, key, f"is not set here: it is `{derived[k]}` (one place for it)")
     unknown = [k for k in data if k not in fields]
     if unknown:
         key = f"{prefix}.{unknown[0]}" if prefix else str(unknown[0])

@@ -23,7 +23,7 @@ A_END = 0.05  # wheel radius, thesis 4.2
 B_END = 0.02  # tire (rim rounding) radius: thesis leaves it open; 40 mm wide tire
 # Tire collision geometry (issue 10; measured cost, errors and scenario results: README.md), one
 # URDF per choice, the same in every other element; the scenario key `plant.tire_collision` (and
-# the hardware config's `virtual.tire_collision`) picks one, params.yaml `tire_collisions` names them:
+# the hardware config's `virtual.plant.tire_collision`) picks one, params.yaml `tire_collisions` names them:
 # "hull": the torus wheel.obj as a Drake convex hull (1632 hull vertices, about 140 ms of CPU per
 #   simulated second), the geometry every scenario's results were made with: the model of record.
 # "spheroid": one Drake ellipsoid about the spin axis y with the wheel radius a_end in the wheel

@@ -3,7 +3,7 @@
 # wheeled_mini_cheetah.urdf, never copied here.
 urdf: wheeled_mini_cheetah.urdf
 # The plant's URDF per tire collision geometry (scenario `plant.tire_collision`, hardware
-# `virtual.tire_collision`); generate.py writes both, identical but for the tires' collision
+# `virtual.plant.tire_collision`); generate.py writes both, identical but for the tires' collision
 # elements. The controller always reads `urdf` (the tire's a_end, b_end are the same in both).
 tire_collisions: {hull: wheeled_mini_cheetah.urdf, spheroid: wheeled_mini_cheetah_spheroid.urdf}
 scene: scene.dmd.yaml

@@ -1,4 +1,4 @@
-"""The hardware run's summary as the lines `hybrid-drake hardware` prints (diagrams/hardware.py)."""
+"""The hardware run's summary (diagrams/hardware.py run_session) as the lines `hybrid-drake hardware` prints."""
 
 from __future__ import annotations
 
