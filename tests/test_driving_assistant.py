@@ -31,8 +31,7 @@ from hybrid_drake.planning.driving_assistant import (
     phase_fractions,
     stance_velocity,
 )
-from hybrid_drake.planning.footstep_kernels import pack_leg_geometry
-from hybrid_drake.planning.footstep_planner import shoulders
+from hybrid_drake.planning.footstep_kernels import pack_leg_geometry, shoulders
 from hybrid_drake.planning.trajectory_contact_system import PLANNER_STATE_SIZE, planner_tick
 
 CFG = AssistantConfig()

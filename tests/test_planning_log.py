@@ -25,8 +25,7 @@ from hybrid_drake.model.kinematics import inverse_kinematics
 from hybrid_drake.model.robot_model import RobotModel
 from hybrid_drake.planning.contact_planner import pack_gait_config, pack_gaits
 from hybrid_drake.planning.driving_assistant import STATE_SIZE, assistant_tick, pack_assistant_config
-from hybrid_drake.planning.footstep_kernels import pack_leg_geometry
-from hybrid_drake.planning.footstep_planner import shoulders
+from hybrid_drake.planning.footstep_kernels import pack_leg_geometry, shoulders
 from hybrid_drake.planning.input_modifier import modify, pack_modifier_config
 from hybrid_drake.planning.trajectory_contact_system import (
     PLANNER_STATE_SIZE,

@@ -46,6 +46,10 @@ GaitTarget = IntEnum("GaitTarget", {"offset": 0, "stance": 4, "period": 8})
 GAIT_TARGET_SIZE = 9
 # A row of the packed gait table (`pack_gaits`): the target's 9 numbers, then dynamic (1/0).
 GaitRow = IntEnum("GaitRow", {"offset": 0, "stance": 4, "period": 8, "dynamic": 9})
+# The driving assistant's assistant_gait port (Eq. 5.39, 5.40): a period, then the stance fraction per
+# leg, which replace a GaitTarget's (trajectory_contact_system.planner_tick).
+AssistantGait = IntEnum("AssistantGait", {"period": 0, "stance": 1})
+ASSISTANT_GAIT_SIZE = 5
 # pack_gait_config's layout.
 GaitParam = IntEnum("GaitParam", ["offset_rate", "stance_rate", "character_stretch", "stance_min", "stance_max"],
                     start=0)

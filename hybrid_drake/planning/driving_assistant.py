@@ -59,20 +59,34 @@ from hybrid_drake.model.kinematics import LegGeometry
 from hybrid_drake.model.layout import field_indices
 from hybrid_drake.model.plan_ports import BodyPlan
 from hybrid_drake.model.rotations import rotation_rpy
-from hybrid_drake.planning.contact_planner import GaitTarget, finite_or_zero, gait_target, pack_gait_config, pack_gaits
-from hybrid_drake.planning.footstep_kernels import pack_leg_geometry, plan_layout, rotate_rows, touchdown_points
-from hybrid_drake.planning.footstep_planner import shoulders
-from hybrid_drake.planning.footstep_system import ASSISTANT_SIZE
+from hybrid_drake.planning.contact_planner import (
+    ASSISTANT_GAIT_SIZE,
+    AssistantGait,
+    GaitTarget,
+    finite_or_zero,
+    gait_target,
+    pack_gait_config,
+    pack_gaits,
+)
+from hybrid_drake.planning.footstep_kernels import (
+    A_V_ASSIST,
+    A_Z_APEX,
+    ASSISTANT_SIZE,
+    P_CONTACT,
+    P_V_STEP,
+    PLAN_STEP,
+    pack_leg_geometry,
+    rotate_rows,
+    shoulders,
+    touchdown_points,
+)
 
 M = field_indices(ModifiedCommand)
 E = field_indices(EstimatedState)
 T = GaitTarget
-ASSISTANT_GAIT_SIZE = 5  # gait period T, then the stance fraction phi_c per leg (Eq. 5.39, 5.40)
 # Logged: utility (4), z_apex (4), contact phase phi_c (4), swing phase phi_cbar (4), period T.
 AssistantLog = IntEnum("AssistantLog", {"utility": 0, "z_apex": 4, "phi_c": 8, "phi_cbar": 12, "period": 16})
 ASSISTANT_LOG_SIZE = 17
-# assistant_command: z_apex per leg, then p_dot_assistant (4, 3) in G (FootstepPlanner's input).
-AssistantCommand = IntEnum("AssistantCommand", {"z_apex": 0, "velocity": 4})
 # State: started, p_hat (4, 3) R, filtered error (4, 3) B, held utility (4), last contact (4).
 AssistantState = IntEnum("AssistantState", {"started": 0, "anchor": 1, "error": 13, "utility": 25, "contact": 29})
 STATE_SIZE = 33
@@ -81,7 +95,7 @@ AssistantParam = IntEnum("AssistantParam", [
     "sigma_x", "sigma_y", "filter_time_constant", "k_p", "anchor_time_constant", "swing_height", "period_min",
     "printed", "turn_feedforward", "min_swing_s", "step_threshold"], start=0)
 A, L, S = AssistantParam, AssistantLog, AssistantState
-assert AssistantCommand.velocity + 12 == ASSISTANT_SIZE and E.roll + 2 == E.yaw
+assert E.roll + 2 == E.yaw
 
 
 def pack_assistant_config(cfg: AssistantConfig) -> np.ndarray:
@@ -153,8 +167,8 @@ def assistant_tick(ac: np.ndarray, gc: np.ndarray, gaits: np.ndarray, legs: np.n
     command asks for (a swing shorter than min_swing_s becomes full contact), or the plain gait while
     stepping.
     """
-    o = plan_layout(n)
-    v_step = plan[o[6]:o[6] + 3]
+    tail = PLAN_STEP * n  # the packed BodyPlan's fields at tail + P_*
+    v_step = plan[tail + P_V_STEP:tail + P_V_STEP + 3]
     rot = rotation_rpy(est[E.roll:E.roll + 3])
     feet = touchdown_points(legs, r, b_end, est, q)
     rsh = rotate_rows(p_sh, rot)
@@ -169,7 +183,7 @@ def assistant_tick(ac: np.ndarray, gc: np.ndarray, gaits: np.ndarray, legs: np.n
     v_assist = np.zeros((4, 3))
     sh, rel, p_hat, raw, d = np.empty(3), np.empty(3), np.empty(3), np.empty(3), np.empty(3)
     for i in range(4):
-        now_c[i] = plan[o[8] + i] > 0.5
+        now_c[i] = plan[tail + P_CONTACT + i] > 0.5
         for j in range(3):
             sh[j] = est[E.x + j] + rsh[i, j]  # the measured shoulder, G
             rel[j] = feet[i, j] - sh[j]
@@ -210,11 +224,11 @@ def assistant_tick(ac: np.ndarray, gc: np.ndarray, gaits: np.ndarray, legs: np.n
         period = target[T.period]
         v_assist[:, :] = 0.0
     command_out = np.empty(ASSISTANT_SIZE)
-    command_out[AssistantCommand.z_apex:AssistantCommand.z_apex + 4] = z_apex
-    command_out[AssistantCommand.velocity:AssistantCommand.velocity + 12] = v_assist.ravel()
+    command_out[A_Z_APEX:A_Z_APEX + 4] = z_apex
+    command_out[A_V_ASSIST:A_V_ASSIST + 12] = v_assist.ravel()
     gait = np.empty(ASSISTANT_GAIT_SIZE)
-    gait[0] = period
-    gait[1:5] = phi_c
+    gait[AssistantGait.period] = period
+    gait[AssistantGait.stance:AssistantGait.stance + 4] = phi_c
     log = np.empty(ASSISTANT_LOG_SIZE)
     log[L.utility:L.utility + 4], log[L.z_apex:L.z_apex + 4] = u, z_apex
     log[L.phi_c:L.phi_c + 4], log[L.phi_cbar:L.phi_cbar + 4], log[L.period] = phi_c, phi_s, period
@@ -230,10 +244,10 @@ class DrivingAssistant(LeafSystem):
       body_plan (BodyPlan.size(N)): contact now and v_g (the stance target, Eq. 5.30).
       modified_command (ModifiedCommand layout): the gait and its dynamic character (phi^gait, T^gait).
     Output ports (state outputs, written by the periodic update):
-      assistant_command (16, AssistantCommand): z_apex per leg (Eq. 5.38), then p_dot_assistant (4, 3) in G
+      assistant_command (16, footstep_kernels.A_*): z_apex per leg (Eq. 5.38), then p_dot_assistant (4, 3) in G
         (Eq. 5.37), for FootstepPlanner's input of that name.
-      assistant_gait (5): gait period T (Eq. 5.40), then the stance fraction phi_c per leg (Eq. 5.39),
-        for TrajectoryContactPlanner's input of that name.
+      assistant_gait (5, contact_planner.AssistantGait): gait period T (Eq. 5.40), then the stance fraction
+        phi_c per leg (Eq. 5.39), for TrajectoryContactPlanner's input of that name.
       assistant_log (17, AssistantLog): utilities, swing heights, phi_c, phi_cbar (4 each) and T.
     State (Context only): stance targets p_hat, the low-pass filter state, held utilities, last contact.
     The tick runs as the kernel `assistant_tick`.

@@ -22,16 +22,22 @@ Deviations, on purpose:
 from __future__ import annotations
 
 import math
+from enum import IntEnum
 
 import numpy as np
 
 from hybrid_drake.config.jump_config import JumpConfig
 from hybrid_drake.model.estimated_state import POSITION, VELOCITY
-from hybrid_drake.model.plan_ports import BodyPlan
+from hybrid_drake.model.plan_ports import STATE_SIZE, BodyPlan
+from hybrid_drake.planning.footstep_kernels import X_OMEGA, X_P, X_P_DOT, X_THETA
 from hybrid_drake.planning.trajectory_planner import euler_rate_matrix
 
 GRAVITY = 9.81  # m/s^2
+# The JumpTrigger's jump_request port, the planner's input: the request's time (-1 before any) and h_J.
+JumpRequest = IntEnum("JumpRequest", {"time": 0, "height": 1})
+JUMP_REQUEST_SIZE = 2
 FRONT = np.array([True, True, False, False])  # FR, FL, HR, HL
+_THETA, _P, _OMEGA, _P_DOT = (slice(at, at + 3) for at in (X_THETA, X_P, X_OMEGA, X_P_DOT))  # an X_ref row
 OUTSIDE = -1.0  # S_ref entry of a row past the shrinking horizon (control/mpc.py drops those rows)
 
 
@@ -131,7 +137,7 @@ def jump_plan(cfg: JumpConfig, n: int, estimate: np.ndarray, e: float, h_cmd: fl
     p_hat, v_hat = np.asarray(estimate[POSITION], dtype=float), np.asarray(estimate[VELOCITY], dtype=float)
     a_j = jump_acceleration(cfg, h_cmd, float(p_hat[2]), float(v_hat[2]), e, min_tau)
     s_ref, active = jump_contact_trajectory(cfg, e, dt, n)
-    x_ref = np.empty((n, 12))
+    x_ref = np.empty((n, STATE_SIZE))
     z, vz = float(p_hat[2]), float(v_hat[2])
     xy = p_hat[:2].copy()
     for k in range(n):
@@ -141,10 +147,10 @@ def jump_plan(cfg: JumpConfig, n: int, estimate: np.ndarray, e: float, h_cmd: fl
             xy = xy + v_drive[:2] * dt
         theta = np.array([0.0, tilt(cfg, min(tb, cfg.duration_s))[0], yaw])
         rate = np.array([0.0, tilt(cfg, min(tb, cfg.duration_s))[1], 0.0])  # Eq. 5.17
-        x_ref[k, 0:3] = theta
-        x_ref[k, 3:6] = (xy[0], xy[1], z)
-        x_ref[k, 6:9] = euler_rate_matrix(theta) @ rate
-        x_ref[k, 9:12] = (v_drive[0], v_drive[1], vz)  # Eq. 5.18
+        x_ref[k, _THETA] = theta
+        x_ref[k, _P] = (xy[0], xy[1], z)
+        x_ref[k, _OMEGA] = euler_rate_matrix(theta) @ rate
+        x_ref[k, _P_DOT] = (v_drive[0], v_drive[1], vz)  # Eq. 5.18
     th0, th_dot0, th_ddot0 = tilt(cfg, e)
     theta_dot = np.array([0.0, th_dot0, 0.0])
     p_dot = np.array([v_drive[0], v_drive[1], v_hat[2]])
@@ -165,13 +171,13 @@ def landing_plan(cfg: JumpConfig, n: int, estimate: np.ndarray, e: float, yaw: f
     jump.land_s), the body falls with g, level, on the jump's heading. e: time since T_J."""
     dt = cfg.duration_s / n
     p_hat, v_hat = np.asarray(estimate[POSITION], dtype=float), np.asarray(estimate[VELOCITY], dtype=float)
-    x_ref = np.zeros((n, 12))
+    x_ref = np.zeros((n, STATE_SIZE))
     for k in range(n):
         tk = (k + 1) * dt
-        x_ref[k, 0:3] = (0.0, 0.0, yaw)
-        x_ref[k, 3:6] = (p_hat[0] + v_drive[0] * tk, p_hat[1] + v_drive[1] * tk,
-                         p_hat[2] + v_hat[2] * tk - 0.5 * GRAVITY * tk * tk)
-        x_ref[k, 9:12] = (v_drive[0], v_drive[1], v_hat[2] - GRAVITY * tk)
+        x_ref[k, _THETA] = (0.0, 0.0, yaw)
+        x_ref[k, _P] = (p_hat[0] + v_drive[0] * tk, p_hat[1] + v_drive[1] * tk,
+                        p_hat[2] + v_hat[2] * tk - 0.5 * GRAVITY * tk * tk)
+        x_ref[k, _P_DOT] = (v_drive[0], v_drive[1], v_hat[2] - GRAVITY * tk)
     p_dot = np.array([v_drive[0], v_drive[1], v_hat[2]])
     x_cmd = np.concatenate([[0.0, 0.0, yaw], p_hat + p_dot * dt, np.zeros(3), p_dot, np.zeros(3),
                             [a_drive[0], a_drive[1], -GRAVITY]])

@@ -19,7 +19,7 @@ from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
 
 from hybrid_drake.config.jump_config import JumpConfig
 from hybrid_drake.model.estimated_state import ESTIMATE_SIZE, EstimatedState
-from hybrid_drake.planning.jump_planner import GRAVITY, acceleration_target
+from hybrid_drake.planning.jump_planner import GRAVITY, JUMP_REQUEST_SIZE, JumpRequest, acceleration_target
 
 GROUND_SAMPLES = 3  # profile samples that give the ground height under the front wheels
 
@@ -66,7 +66,7 @@ class JumpTrigger(LeafSystem):
       terrain_profile (JumpConfig.profile_samples): ground heights ahead along the heading, m (G).
       estimated_state (EstimatedState layout).
     Output ports (from discrete state):
-      jump_request (2): (time, h_J) of the newest request; time -1 before any.
+      jump_request (2, jump_planner.JumpRequest): (time, h_J) of the newest request; time -1 before any.
     State: the published request.
     """
 
@@ -76,7 +76,9 @@ class JumpTrigger(LeafSystem):
         self._dist = cfg.profile_start + cfg.profile_resolution * np.arange(cfg.profile_samples)
         self._profile = self.DeclareVectorInputPort("terrain_profile", cfg.profile_samples)
         self._est = self.DeclareVectorInputPort("estimated_state", ESTIMATE_SIZE)
-        out = self.DeclareDiscreteState(np.array([-1.0, 0.0]))
+        none = np.zeros(JUMP_REQUEST_SIZE)
+        none[JumpRequest.time] = -1.0
+        out = self.DeclareDiscreteState(none)
         self.DeclarePeriodicDiscreteUpdateEvent(1.0 / rate_hz, offset_s, self._update)
         self.DeclareStateOutputPort("jump_request", out)
 
@@ -85,11 +87,13 @@ class JumpTrigger(LeafSystem):
             return
         last = context.get_discrete_state(0).get_value()
         t = context.get_time()
-        if last[0] >= 0.0 and t - last[0] < self._cfg.trigger_cooldown_s:
+        if last[JumpRequest.time] >= 0.0 and t - last[JumpRequest.time] < self._cfg.trigger_cooldown_s:
             return
         est = EstimatedState(self._est.Eval(context))
         yaw = float(est.yaw)
         speed = float(np.cos(yaw) * est.vx + np.sin(yaw) * est.vy)
         h_j = decide(self._cfg, self._profile.Eval(context), self._dist, speed)
         if h_j is not None:
-            state.set_value(0, np.array([t, h_j]))
+            request = np.empty(JUMP_REQUEST_SIZE)
+            request[JumpRequest.time], request[JumpRequest.height] = t, h_j
+            state.set_value(0, request)

@@ -28,7 +28,9 @@ from hybrid_drake.model.commands import GAIT_NAMES, MODIFIED_COMMAND_SIZE, Modif
 from hybrid_drake.model.estimated_state import CONTACT_POINTS, ESTIMATE_SIZE, EstimatedState, initial_estimate
 from hybrid_drake.model.plan_ports import BodyPlan
 from hybrid_drake.planning.contact_planner import (
+    ASSISTANT_GAIT_SIZE,
     GAIT_STATE_SIZE,
+    AssistantGait,
     GaitTarget,
     advance_gait,
     gait_target,
@@ -37,7 +39,14 @@ from hybrid_drake.planning.contact_planner import (
     pack_gaits,
     warm_up_gait,
 )
-from hybrid_drake.planning.jump_planner import GRAVITY, acceleration_target, jump_plan, landing_plan
+from hybrid_drake.planning.jump_planner import (
+    GRAVITY,
+    JUMP_REQUEST_SIZE,
+    JumpRequest,
+    acceleration_target,
+    jump_plan,
+    landing_plan,
+)
 from hybrid_drake.planning.trajectory_planner import (
     PLANNER_STATE_SIZE,
     PlannerState,
@@ -55,8 +64,7 @@ _J_PHASE, _J_T0, _J_SEEN, _J_H, _J_HCMD = Q.jump_phase, Q.jump_t0, Q.jump_seen, 
 _J_YAW, _J_VZ = Q.jump_yaw, Q.jump_vz
 # The estimate's wheel heights (contact points' z), for the touch-down and the first tick's ground.
 _WHEEL_Z = slice(CONTACT_POINTS.start + 2, CONTACT_POINTS.stop, 3)
-# The driving assistant's assistant_gait input: period T, then the stance fraction per leg.
-_ASSIST_PERIOD, _ASSIST_STANCE = 0, slice(1, 5)
+_ASSIST_PERIOD, _ASSIST_STANCE = AssistantGait.period, slice(AssistantGait.stance, AssistantGait.stance + 4)
 JUMP_PHASES = ("none", "lower", "jump", "land", "settle")
 _NONE, _LOWER, _JUMP, _LAND, _SETTLE = range(5)
 _STAND = float(GAIT_NAMES.index("stand"))  # all legs in contact while lowering and settling
@@ -145,8 +153,9 @@ def planner_tick_packed(cfg: PlannerConfig, n: int, default_height: float, state
     new = state.copy()
     if state[_STARTED] >= 0.5:
         request = (c.jump_time, c.jump_height) if int(round(c.behavior)) == 1 else (-1.0, 0.0)
-        if jump_request is not None and np.all(np.isfinite(jump_request)) and jump_request[0] > request[0]:
-            request = (float(jump_request[0]), float(jump_request[1]))
+        if (jump_request is not None and np.all(np.isfinite(jump_request))
+                and jump_request[JumpRequest.time] > request[0]):
+            request = (float(jump_request[JumpRequest.time]), float(jump_request[JumpRequest.height]))
         new = jump_step(jcfg, state, request, est, t, dt_tick)
     new[_J_VZ] = float(est.vz)
     j_phase = int(new[_J_PHASE])
@@ -215,8 +224,8 @@ class TrajectoryContactPlanner(LeafSystem):
         warm_up_planner(*self._packed, self._n)
         self._cmd = self.DeclareVectorInputPort("modified_command", MODIFIED_COMMAND_SIZE)
         self._est = self.DeclareVectorInputPort("estimated_state", ESTIMATE_SIZE)
-        self._assist = self.DeclareVectorInputPort("assistant_gait", 5)
-        self._request = self.DeclareVectorInputPort("jump_request", 2)
+        self._assist = self.DeclareVectorInputPort("assistant_gait", ASSISTANT_GAIT_SIZE)
+        self._request = self.DeclareVectorInputPort("jump_request", JUMP_REQUEST_SIZE)
         self._state = self.DeclareDiscreteState(PLANNER_STATE_SIZE)
         # Until the first tick: a stand plan at the origin (finite, dt > 0), so readers need no special case.
         _, plan = planner_tick_packed(cfg, self._n, self._h, np.zeros(PLANNER_STATE_SIZE),

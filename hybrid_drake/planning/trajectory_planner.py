@@ -31,7 +31,18 @@ from hybrid_drake.model.commands import MODIFIED_COMMAND_SIZE, ModifiedCommand
 from hybrid_drake.model.estimated_state import ESTIMATE_SIZE, EstimatedState
 from hybrid_drake.model.jit import kernel, warm_up
 from hybrid_drake.model.layout import field_indices
-from hybrid_drake.model.plan_ports import BodyPlan
+from hybrid_drake.model.plan_ports import (
+    CMD_P,
+    CMD_P_DDOT,
+    CMD_P_DOT,
+    CMD_THETA,
+    CMD_THETA_DDOT,
+    CMD_THETA_DOT,
+    COMMAND_SIZE,
+    STATE_SIZE,
+    BodyPlan,
+)
+from hybrid_drake.model.robot_interface import CONTACT_SCHEDULE_SIZE
 from hybrid_drake.planning.contact_planner import (
     GAIT_STATE_SIZE,
     GaitState,
@@ -40,7 +51,25 @@ from hybrid_drake.planning.contact_planner import (
     gait_target,
     leg_phases,
 )
-from hybrid_drake.planning.footstep_kernels import plan_layout
+from hybrid_drake.planning.footstep_kernels import (
+    P_A_DRIVE,
+    P_A_STEP,
+    P_BEHAVIOR,
+    P_CONTACT,
+    P_DT,
+    P_PHASE,
+    P_STANCE,
+    P_SWING,
+    P_T_PLAN,
+    P_V_DRIVE,
+    P_V_STEP,
+    P_X_CMD,
+    PLAN_STEP,
+    X_OMEGA,
+    X_P,
+    X_P_DOT,
+    X_THETA,
+)
 
 M = field_indices(ModifiedCommand)
 E = field_indices(EstimatedState)
@@ -55,6 +84,7 @@ PlannerState = IntEnum("PlannerState", {
     "jump_vz": 13 + GAIT_STATE_SIZE})
 PLANNER_STATE_SIZE = 14 + GAIT_STATE_SIZE
 Q = PlannerState
+_SCHEDULE_PHASE = CONTACT_SCHEDULE_SIZE // 2  # contact_schedule: s_phi per leg, then the phase
 # pack_track_config's layout.
 TrackParam = IntEnum("TrackParam", ["track_distance", "track_angle", "comp_time_constant", "comp_gain",
                                     "comp_speed", "comp_max"], start=0)
@@ -99,7 +129,7 @@ def state_trajectory(theta0: np.ndarray, p0: np.ndarray, theta_dot_pose: np.ndar
     """
     theta_dot = theta_dot_pose.copy()
     theta_dot[2] += yaw_rate  # Eq. 5.11
-    x = np.empty((n, 12))
+    x = np.empty((n, STATE_SIZE))
     p = p0.copy()
     a = yaw_rate * dt
     if abs(a) < 1e-9:  # the arc's integral, straight in the limit
@@ -113,17 +143,17 @@ def state_trajectory(theta0: np.ndarray, p0: np.ndarray, theta_dot_pose: np.ndar
         inc = (c * l0 - s * l1, s * l0 + c * l1, 0.0)
         for j in range(3):
             p[j] = p[j] + inc[j] + p_dot_pose[j] * dt  # Eq. 5.13, exact
-            x[k, j] = theta0[j] + theta_dot[j] * ((k + 1) * dt)
-            x[k, 3 + j] = p[j]
-        cp, sp = math.cos(x[k, 1]), math.sin(x[k, 1])
-        cy, sy = math.cos(x[k, 2]), math.sin(x[k, 2])
-        x[k, 6] = cp * cy * theta_dot[0] + -sy * theta_dot[1] + 0.0 * theta_dot[2]
-        x[k, 7] = cp * sy * theta_dot[0] + cy * theta_dot[1] + 0.0 * theta_dot[2]
-        x[k, 8] = -sp * theta_dot[0] + 0.0 * theta_dot[1] + 1.0 * theta_dot[2]
+            x[k, X_THETA + j] = theta0[j] + theta_dot[j] * ((k + 1) * dt)
+            x[k, X_P + j] = p[j]
+        cp, sp = math.cos(x[k, X_THETA + 1]), math.sin(x[k, X_THETA + 1])
+        cy, sy = math.cos(x[k, X_THETA + 2]), math.sin(x[k, X_THETA + 2])
+        x[k, X_OMEGA] = cp * cy * theta_dot[0] + -sy * theta_dot[1] + 0.0 * theta_dot[2]
+        x[k, X_OMEGA + 1] = cp * sy * theta_dot[0] + cy * theta_dot[1] + 0.0 * theta_dot[2]
+        x[k, X_OMEGA + 2] = -sp * theta_dot[0] + 0.0 * theta_dot[1] + 1.0 * theta_dot[2]
         c, s = math.cos(heading + yaw_rate * dt), math.sin(heading + yaw_rate * dt)  # Eq. 5.12 at t_{k+1}
-        x[k, 9] = p_dot_pose[0] + (c * v_yaw[0] - s * v_yaw[1])
-        x[k, 10] = p_dot_pose[1] + (s * v_yaw[0] + c * v_yaw[1])
-        x[k, 11] = p_dot_pose[2] + 0.0
+        x[k, X_P_DOT] = p_dot_pose[0] + (c * v_yaw[0] - s * v_yaw[1])
+        x[k, X_P_DOT + 1] = p_dot_pose[1] + (s * v_yaw[0] + c * v_yaw[1])
+        x[k, X_P_DOT + 2] = p_dot_pose[2] + 0.0
     return x
 
 
@@ -194,23 +224,24 @@ def driving_plan(pk: np.ndarray, gc: np.ndarray, state: np.ndarray, new: np.ndar
         theta0[j] += min(max(alpha * new[Q.integral + j], -pk[K.comp_max]), pk[K.comp_max])
     v_yaw = np.array([cmd[M.v_step_x] + cmd[M.v_drive_x], cmd[M.v_step_y] + cmd[M.v_drive_y]])
     x_ref = state_trajectory(theta0, p_pose, rpy_rate, p_dot_pose, v_yaw, heading, cmd[M.v_yaw], n, dt)
-    o = plan_layout(n)
-    out = np.empty(o[12] + 2)
-    out[o[0]:o[1]] = x_ref.ravel()
-    out[o[1]:o[2]] = s_ref.ravel()
-    out[o[2]] = dt
-    x = out[o[3]:o[4]]  # x_cmd of Eq. 5.15
+    tail = PLAN_STEP * n  # the packed BodyPlan: X_ref, S_ref, then the fields at tail + P_*
+    out = np.empty(tail + P_T_PLAN + 1)
+    out[:STATE_SIZE * n] = x_ref.ravel()
+    out[STATE_SIZE * n:tail] = s_ref.ravel()
+    out[tail + P_DT] = dt
+    x = out[tail + P_X_CMD:tail + P_X_CMD + COMMAND_SIZE]  # x_cmd of Eq. 5.15
     for j in range(3):
         theta_dot = rpy_rate[j] + (cmd[M.v_yaw] if j == 2 else 0.0)  # Eq. 5.11
         p_dot = p_dot_pose[j] + v_step[j] + v_drive[j]  # Eq. 5.12
-        x[j], x[3 + j] = theta_pose[j] + theta_dot * dt, p_pose[j] + p_dot * dt
-        x[6 + j], x[9 + j], x[12 + j], x[15 + j] = theta_dot, p_dot, 0.0, a_step[j] + a_drive[j]
-    x[14] = cmd[M.a_yaw]
-    for at, part in ((o[4], v_drive), (o[5], a_drive), (o[6], v_step), (o[7], a_step)):
-        out[at:at + 3] = part
-    for at, part in ((o[8], contact), (o[9], sub), (o[10], stance_s), (o[11], swing_s)):
-        out[at:at + 4] = part
-    out[o[12]], out[o[12] + 1] = behavior, t
+        x[CMD_THETA + j], x[CMD_P + j] = theta_pose[j] + theta_dot * dt, p_pose[j] + p_dot * dt
+        x[CMD_THETA_DOT + j], x[CMD_P_DOT + j] = theta_dot, p_dot
+        x[CMD_THETA_DDOT + j], x[CMD_P_DDOT + j] = 0.0, a_step[j] + a_drive[j]
+    x[CMD_THETA_DDOT + 2] = cmd[M.a_yaw]
+    for at, part in ((P_V_DRIVE, v_drive), (P_A_DRIVE, a_drive), (P_V_STEP, v_step), (P_A_STEP, a_step)):
+        out[tail + at:tail + at + 3] = part
+    for at, part in ((P_CONTACT, contact), (P_PHASE, sub), (P_STANCE, stance_s), (P_SWING, swing_s)):
+        out[tail + at:tail + at + 4] = part
+    out[tail + P_BEHAVIOR], out[tail + P_T_PLAN] = behavior, t
     return new, out
 
 
@@ -218,12 +249,12 @@ def driving_plan(pk: np.ndarray, gc: np.ndarray, state: np.ndarray, new: np.ndar
 def contact_schedule(plan: np.ndarray, n: int) -> np.ndarray:
     """The contact_schedule output (8) from a packed BodyPlan: s_phi per leg, then the sub-phase, or -1
     ("no phase", P(c) = s_phi) for legs that never swing (stand), so pure driving is trusted as contact."""
-    o = plan_layout(n)
-    out = np.empty(8)
+    tail = PLAN_STEP * n
+    out = np.empty(CONTACT_SCHEDULE_SIZE)
     for i in range(4):
-        c, swing_s = plan[o[8] + i], plan[o[11] + i]
+        c, swing_s = plan[tail + P_CONTACT + i], plan[tail + P_SWING + i]
         out[i] = c
-        out[4 + i] = -1.0 if swing_s <= 0.0 and c > 0.5 else plan[o[9] + i]
+        out[_SCHEDULE_PHASE + i] = -1.0 if swing_s <= 0.0 and c > 0.5 else plan[tail + P_PHASE + i]
     return out
 
 
