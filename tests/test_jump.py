@@ -1,5 +1,5 @@
 """Driving-jumping (thesis 5.1.2, 5.1.3, 5.2.3; issue #12): the plain functions of
-planning/jump_planner.py, the jump's flight swing, the MPC's shrinking horizon and the jump metrics."""
+planning/jump_planner.py, the MPC's shrinking horizon and the jump metrics (the flight swing: test_footstep.py)."""
 
 from __future__ import annotations
 
@@ -9,11 +9,10 @@ import numpy as np
 
 from hybrid_drake.app import jump_metrics as jm
 from hybrid_drake.config.jump_config import JumpConfig
-from hybrid_drake.config.locomotion_config import FootstepConfig, PlannerConfig
+from hybrid_drake.config.locomotion_config import PlannerConfig
 from hybrid_drake.model.commands import MODIFIED_COMMAND_SIZE, ModifiedCommand
 from hybrid_drake.model.estimated_state import initial_estimate
 from hybrid_drake.planning import jump_planner as jp
-from hybrid_drake.planning.swing_trajectory import f_swing_jump
 from hybrid_drake.planning.trajectory_contact_system import PLANNER_STATE_SIZE, planner_tick
 
 
@@ -112,24 +111,6 @@ class PlanTest(unittest.TestCase):
             self.assertAlmostEqual(plan.x_ref[k, 11], vz, places=3)
             self.assertAlmostEqual(plan.x_ref[k, 3], (k + 1) * dt, places=9)  # v_d only in xy (Eq. 5.18)
         np.testing.assert_allclose(plan.v_step, 0.0)
-
-
-class FlightSwingTest(unittest.TestCase):
-    def test_cubic_z_to_the_tuck(self):
-        cfg = FootstepConfig()
-        p1 = np.array([[0.0, 0.0, -0.3]] * 4)
-        p2 = np.array([[0.05, 0.0, -0.3]] * 4)
-        target = np.array([0.0, 0.0, 0.06])
-        pos0, vel0, _ = f_swing_jump(cfg, np.zeros(4), p1, p2, target)
-        pos1, vel1, _ = f_swing_jump(cfg, np.ones(4), p1, p2, target)
-        np.testing.assert_allclose(pos0, p1)
-        np.testing.assert_allclose(pos1, p2 + target)
-        np.testing.assert_allclose(vel0[:, 2], 0.0)
-        np.testing.assert_allclose(vel1[:, 2], 0.0)
-        phi = np.full(4, 0.5)
-        h = 1e-6
-        d = (f_swing_jump(cfg, phi + h, p1, p2, target)[0] - f_swing_jump(cfg, phi - h, p1, p2, target)[0]) / (2 * h)
-        np.testing.assert_allclose(d, f_swing_jump(cfg, phi, p1, p2, target)[1], atol=1e-6)
 
 
 class PlannerTickTest(unittest.TestCase):

@@ -26,9 +26,8 @@ from hybrid_drake.planning.contact_planner import (
     pack_gait_config,
     pack_gaits,
 )
-from hybrid_drake.planning.footstep_planner import feet_command, landing_offset, shoulders
-from hybrid_drake.planning.footstep_system import _LAND, FootstepPlanner, footstep_state_size, footstep_tick
-from hybrid_drake.planning.swing_trajectory import f_swing
+from hybrid_drake.planning.footstep_kernels import shoulders
+from hybrid_drake.planning.footstep_system import FootstepPlanner
 from hybrid_drake.planning.trajectory_contact_system import (
     PLANNER_STATE_SIZE,
     TrajectoryContactPlanner,
@@ -117,7 +116,7 @@ class ContactPlannerTest(unittest.TestCase):
                 self.assertTrue((step > 0.0).all() and (step <= (1 + PC.offset_rate) * dt / 0.4 + 1e-9).all())
                 c, sub, _, swing_s = leg_phases(state)
                 # Inside a sub-phase the progress only grows; a switch starts the next one from ~0.
-                # (Legs standing, now or a tick ago, have no sub-phase to keep: schedule_phase says -1.)
+                # (Legs standing, now or a tick ago, have no sub-phase to keep: contact_schedule says -1.)
                 cyclic = (swing_s > 0) & (prev_swing > 0)
                 same = (c == prev_c) & cyclic
                 self.assertTrue((sub[same] >= prev_sub[same] - 1e-9).all(), (name, sub, prev_sub))
@@ -253,130 +252,6 @@ class TrajectoryPlannerTest(unittest.TestCase):
         np.testing.assert_allclose(plan.x_ref[:, 4], 1.2 * plan.dt * np.arange(1, N + 1), atol=1e-12)
         self.assertTrue(np.isfinite(plan.pack()).all())
         self.assertEqual(plan.pack().size, BodyPlan.size(N))
-
-
-class SwingTrajectoryTest(unittest.TestCase):
-    def setUp(self):
-        self.p1 = np.array([[0.0, 0.0, -0.32], [0.1, 0.0, -0.32], [-0.05, 0.02, -0.30], [0.0, 0.0, -0.32]])
-        self.p2 = np.array([[0.1, 0.05, -0.32], [0.2, -0.1, -0.32], [0.05, 0.0, -0.32], [0.0, 0.0, -0.32]])
-        self.h = np.full(4, 0.06)
-
-    def at(self, phi: float):
-        return f_swing(FC, np.full(4, phi), self.p1, self.p2, self.h)
-
-    def test_endpoints_apex_and_zero_end_velocities(self):
-        p, v, _ = self.at(0.0)
-        np.testing.assert_allclose(p, self.p1)
-        np.testing.assert_allclose(v, 0.0, atol=1e-12)
-        p, v, _ = self.at(1.0)
-        np.testing.assert_allclose(p, self.p2)
-        np.testing.assert_allclose(v, 0.0, atol=1e-12)
-        p, v, _ = self.at(FC.phi_apex)
-        np.testing.assert_allclose(p[:, 2], np.maximum(self.p1[:, 2], self.p2[:, 2]) + 0.06)
-        np.testing.assert_allclose(v[:, 2], 0.0, atol=1e-12)
-        zs = np.array([self.at(phi)[0][:, 2] for phi in np.linspace(0, 1, 201)])
-        np.testing.assert_allclose(zs.max(axis=0), np.maximum(self.p1[:, 2], self.p2[:, 2]) + 0.06)
-
-    def test_derivatives_match_finite_differences(self):
-        eps = 1e-6
-        for phi in (0.1, 0.3, 0.5, 0.7, 0.9):
-            p_m, v_m, _ = self.at(phi - eps)
-            p_p, v_p, _ = self.at(phi + eps)
-            _, v, a = self.at(phi)
-            np.testing.assert_allclose(v, (p_p - p_m) / (2 * eps), atol=1e-6)
-            np.testing.assert_allclose(a, (v_p - v_m) / (2 * eps), atol=1e-4)
-
-    def test_xy_finishes_before_z(self):
-        p, v, _ = self.at(0.5 * (FC.xy_finish + 1.0))
-        np.testing.assert_allclose(p[:, :2], self.p2[:, :2])
-        np.testing.assert_allclose(v[:, :2], 0.0)
-        self.assertTrue((p[:, 2] > self.p2[:, 2] + 1e-4).all())  # still in the air
-
-
-class FootstepPlannerTest(unittest.TestCase):
-    @classmethod
-    def setUpClass(cls):
-        cls.geom = RobotModel.load("wheeled_mini_cheetah").leg_geometry
-        cls.p_sh = shoulders(cls.geom)
-
-    def test_symmetry_and_centrifugal_terms_by_hand(self):
-        t_st = np.full(4, 0.2)
-        p_dot, omega = np.array([0.5, 0.1, 0.0]), np.array([0.0, 0.0, 0.8])
-        v_g, v_d = np.array([0.3, 0.0, 0.0]), np.array([0.1, 0.0, 0.0])
-        off = landing_offset(FC, t_st, p_dot, omega, np.zeros(3), v_g, v_d, self.p_sh, 0.3)
-        x_sh, y_sh = self.p_sh[0, 0], self.p_sh[0, 1]
-        v_sh = np.array([-0.8 * y_sh, 0.8 * x_sh])  # omega x p_sh
-        v_hat = np.array([0.4, 0.1])  # p_dot - v_d
-        hand = 0.1 * (v_hat + v_sh) + FC.k1 * (v_hat - [0.3, 0.0]) + FC.k2 * v_sh
-        hand += 0.3 / (2 * 9.81) * np.array([0.1 * 0.8, -0.5 * 0.8])  # p_dot x omega
-        np.testing.assert_allclose(off[0, :2], hand, atol=1e-12)
-        self.assertEqual(off[0, 2], 0.0)
-        big = landing_offset(FC, t_st, np.array([9.0, 0.0, 0.0]), np.zeros(3), np.zeros(3), np.zeros(3),
-                             np.zeros(3), self.p_sh, 0.3)
-        np.testing.assert_allclose(big[:, 0], FC.max_offset)
-
-    def run_ticks(self, cmd: np.ndarray, seconds: float, v_body: float):
-        est = EstimatedState(standing_estimate(self.p_sh))
-        ps, fs = np.zeros(PLANNER_STATE_SIZE), np.zeros(footstep_state_size(N))
-        assist = np.concatenate([np.full(4, FC.swing_height), np.zeros(12)])
-        outs = []
-        for i in range(int(seconds * 80)):
-            t = i / 80
-            ps, plan = planner_tick(PC, N, 0.32, ps, cmd, est[:], 1 / 80, t)
-            for j in range(6):
-                fs, out = footstep_tick(FC, self.p_sh, fs, plan.pack(), est[:], assist, N, t + j / 500, 1 / 500)
-                outs.append((plan, FeetPlan.unpack(out, N)))
-            est.x += v_body / 80
-            est.vx = v_body
-        return outs
-
-    def test_contact_feet_move_with_the_driving_velocity(self):
-        outs = self.run_ticks(command("stand", drive=0.8), 1.0, 0.8)
-        (_, a), (_, b) = outs[-7], outs[-1]
-        np.testing.assert_allclose(b.v_cmd, np.tile([0.8, 0.0, 0.0], (4, 1)), atol=1e-12)
-        np.testing.assert_allclose(b.p_cmd[:, 0] - a.p_cmd[:, 0], 0.8 * 6 / 500, atol=1e-12)
-        np.testing.assert_allclose(b.p_cmd[:, 2], 0.0, atol=1e-12)
-        plan, fp = outs[-1]
-        contact_plan = feet_command(FC, plan, 0.0, self.p_sh, np.ones(4), np.zeros(4), fp.p_cmd, fp.p_cmd,
-                                    fp.p_cmd, np.zeros(4), np.zeros((4, 3)))
-        np.testing.assert_allclose(contact_plan[1], np.tile(plan.v_drive, (4, 1)))
-
-    def test_landing_from_estimate_moves_the_target_with_the_body(self):
-        # A trot plan, then one tick with the body 5 cm to the left of where the plan has it: the swing
-        # legs' landing targets (R frame, from the planned shoulder) move by those 5 cm with the option,
-        # and not without it.
-        est = standing_estimate(self.p_sh)
-        ps, fs = np.zeros(PLANNER_STATE_SIZE), np.zeros(footstep_state_size(N))
-        assist = np.concatenate([np.full(4, FC.swing_height), np.zeros(12)])
-        cmd = command("trot")
-        for i in range(12):  # 0.15 s: one diagonal is in the first half of its swing
-            ps, plan = planner_tick(PC, N, 0.32, ps, cmd, est, 1 / 80, i / 80)
-            fs, _ = footstep_tick(FC, self.p_sh, fs, plan.pack(), est, assist, N, i / 80, 1 / 80)
-        moved = est.copy()
-        moved[1] += 0.05
-        t = 12 / 80
-        lands = []
-        for flag in (False, True):
-            cfg = FootstepConfig(landing_from_estimate=flag)
-            new, _ = footstep_tick(cfg, self.p_sh, fs, plan.pack(), moved, assist, N, t, 1 / 80)
-            lands.append(new[_LAND].reshape(4, 3))
-        swinging = plan.contact < 0.5
-        self.assertTrue(swinging.any())
-        np.testing.assert_allclose(lands[1][swinging, 1] - lands[0][swinging, 1], 0.05, atol=1e-9)
-        np.testing.assert_allclose(lands[1][swinging, 0], lands[0][swinging, 0], atol=1e-9)
-
-    def test_trot_feet_touch_down_on_the_ground(self):
-        outs = self.run_ticks(command("trot", drive=0.5, step=0.2), 1.5, 0.7)
-        z = np.array([fp.p_cmd[:, 2] for _, fp in outs])
-        self.assertTrue(np.isfinite(z).all())
-        self.assertGreater(z.max(), 0.05)  # swings lift by about z_apex
-        self.assertLess(z.max(), FC.swing_height + 0.01)
-        ends = np.diff((z > 1e-6).astype(int), axis=0) == -1  # air -> ground: touch-down ticks
-        self.assertTrue(ends.any())
-        self.assertTrue((np.abs(z[1:][ends]) < 2e-3).all())
-        self.assertTrue((np.abs(z[:-1][ends]) < 2e-3).all())  # arrives slowly, no jump onto the ground
-        p_ref = outs[-1][1].p_ref
-        self.assertTrue(np.isfinite(p_ref).all())
 
 
 class LeafSystemTest(unittest.TestCase):

@@ -49,8 +49,13 @@ from hybrid_drake.model.estimated_state import (  # noqa: E402
 from hybrid_drake.model.plan_ports import BodyPlan, FeetPlan  # noqa: E402
 from hybrid_drake.model.robot_model import RobotModel  # noqa: E402
 from hybrid_drake.model.rotations import rotation_rpy_batch as rotation_rpy  # noqa: E402
-from hybrid_drake.planning.footstep_planner import plan_origin, shoulders  # noqa: E402
-from hybrid_drake.planning.footstep_system import footstep_state_size, footstep_tick  # noqa: E402
+from hybrid_drake.planning.footstep_kernels import (  # noqa: E402
+    footstep_state_size,
+    footstep_tick,
+    pack_footstep_config,
+    plan_origin,
+    shoulders,
+)
 from hybrid_drake.planning.trajectory_contact_system import PLANNER_STATE_SIZE, planner_tick  # noqa: E402
 
 FIGURE_GAITS = ("trot", "bound", "pronk", "pace")  # the columns of Figure 6.6
@@ -102,7 +107,7 @@ def _quaternion(rpy: np.ndarray) -> np.ndarray:
 def following_estimate(plan: BodyPlan, t: float, feet_g: np.ndarray) -> np.ndarray:
     """An estimated_state that follows the plan: the body on the state command (Eq. 5.15) t - t_plan
     after the plan, the wheels' contact points on the feet command feet_g (4, 3) in G (Eq. 5.31)."""
-    theta0, p0, theta_dot, p_dot = plan_origin(plan)
+    theta0, p0, theta_dot, p_dot = plan_origin(plan.pack(), plan.x_ref.shape[0])
     tau = max(0.0, t - plan.t_plan)
     est = initial_estimate()
     rpy = theta0 + theta_dot * tau
@@ -129,7 +134,7 @@ def gait_model(robot: RobotModel, cfg: ControllerConfig, gait: str, v_step: floa
     where it never swings, the first plan after them)."""
     n = cfg.mpc.horizon_steps
     dt_p, dt_w = 1.0 / cfg.rates.planner_hz, 1.0 / cfg.rates.wbic_hz
-    p_sh = shoulders(robot.leg_geometry)
+    p_sh, fc = np.ascontiguousarray(shoulders(robot.leg_geometry)), pack_footstep_config(cfg.footstep)
     h = robot.params.default_height
     wb = whole_body or WholeBodyKernel(robot)
     command = gait_command(gait, v_step)
@@ -157,13 +162,14 @@ def gait_model(robot: RobotModel, cfg: ControllerConfig, gait: str, v_step: floa
             prev_fr = plan.contact[0]
             continue
         est = following_estimate(plan, t_w, feet_g)
-        f_state, out = footstep_tick(cfg.footstep, p_sh, f_state, plan.pack(), est, assist, n, t_w, dt_w)
+        f_state, out = footstep_tick(fc, p_sh, f_state, plan.pack(), est, assist, n, t_w, dt_w, np.zeros((4, 3)),
+                                     False, np.zeros(3))
         feet = FeetPlan.unpack(out, n)
         feet_g = feet.p_cmd.copy()
         i_w += 1
         if chosen is not None:  # the first footstep tick after the chosen plan computed its P_ref
             break
-    theta0 = plan_origin(chosen)[0]
+    theta0 = plan_origin(chosen.pack(), n)[0]
     theta = np.vstack([theta0[None, :], chosen.x_ref[:-1, 0:3]])  # as Mpc.dynamics: step k from its start
     model = wb.compute(theta, np.require(feet.p_ref, float, ("C", "W")), np.require(chosen.s_ref, float, ("C", "W")))
     feet_b = np.einsum("nji,nlj->nli", model.R, feet.p_ref)

@@ -65,7 +65,7 @@ class FootstepConfig:
     max_offset: float = 0.3  # m, |p_off| per xy axis (Eq. 5.23 clamped as Cheetah-Software does): leg reach
     # Swing-leg retraction: xy splines end at this swing phase, z lands at 1 (thesis 5.2.3 gives no value).
     xy_finish: float = 0.8  # -
-    # Free parameter c of the z quartics u(s) = (3 + c) s^2 - (2 + 2c) s^3 + c s^4 (swing_trajectory.py):
+    # Free parameter c of the z quartics u(s) = (3 + c) s^2 - (2 + 2c) s^3 + c s^4 (footstep_kernels.swing_leg):
     # c = 0 is the cubic, c in [-3, 3] keeps u monotone. Lift-off: u"(0) = 2 (3 + c), the foot leaves fast;
     # landing, apex -> ground: |u"(1)| = 6 - 2c at touch-down, the foot arrives softly.
     lift_shape: float = 2.0  # -, u''(0) = 10 instead of the cubic's 6

@@ -1,43 +1,100 @@
-"""The footstep planner's tick (thesis 5.2) as compiled kernels (hybrid_drake/model/jit.py, issue 10).
+"""The footstep planner of the driving-stepping behaviour (thesis 5.2) as compiled kernels
+(model/jit.py): landing offsets (Eq. 5.23-5.27), the swing trajectory f_swing (5.2.3), the feet
+trajectory P_ref (Eq. 5.28-5.30) and the feet command (Eq. 5.31-5.33), leg by leg over the four
+legs (FR, FL, HR, HL). The FootstepPlanner (footstep_system.py) runs `footstep_update` every tick.
 
-The same arithmetic as the numpy functions of footstep_planner.py, swing_trajectory.py and
-footstep_system.footstep_tick, leg by leg in loops: those stay the readable reference that the
-tests hold these kernels to (tests/test_planning_kernels.py). Arguments are float64 arrays and
-floats: the FootstepConfig packed once by `pack_footstep_config`, the packed BodyPlan vector and
-the estimate as they arrive on the ports.
+Frames: G (world); R = body origin with G's axes. p_sh (4, 3) are the shoulders in B: the abad
+joints moved sideways by l1 into the wheel planes (`shoulders`), so a zero landing offset puts the
+wheel straight under its shoulder, where the default stance has it.
 
-`touchdown_points` repeats Eq. 4.4 of model/kinematics.touchdown_point (that module is not a
-kernel), for the measured feet of the footstep planner and the driving assistant.
+Stance feet: Eq. 5.30 moves a contact foot by -v_g dt in R, i.e. "only with the driving velocity
+in G" as the thesis explains it. We integrate exactly that statement in G (anchor += v_d dt, z on
+the ground under the wheel), so a stance wheel does not slide when the body turns or changes height
+(Eq. 5.30 as printed would carry it round with R(theta_k) p_sh); for a body that neither turns nor
+moves vertically the two agree.
+
+Arguments are float64 arrays and floats: the FootstepConfig packed once (`pack_footstep_config`,
+read through `Param`), the packed BodyPlan vector and the estimate as they arrive on the ports. Every
+index into them comes from the layouts (model/plan_ports, model/estimated_state), computed here
+once. Everything numba compiles into these kernels lives in this file or in model/ (the cache of a
+kernel is keyed on its own file and model/, not on the files of the kernels it calls).
 """
 
 from __future__ import annotations
 
 import math
+from enum import IntEnum
+from itertools import accumulate
 
 import numpy as np
 
 from hybrid_drake.config.locomotion_config import FootstepConfig
-from hybrid_drake.model.jit import kernel
+from hybrid_drake.model.estimated_state import ESTIMATE_SIZE, EstimatedState
+from hybrid_drake.model.jit import kernel, read_only, warm_up
 from hybrid_drake.model.kinematics import LegGeometry
+from hybrid_drake.model.layout import field_indices
+from hybrid_drake.model.plan_ports import (
+    CMD_P,
+    CMD_P_DDOT,
+    CMD_P_DOT,
+    CMD_THETA,
+    CMD_THETA_DOT,
+    COMMAND_SIZE,
+    STATE_SIZE,
+    BodyPlan,
+    FeetPlan,
+)
 from hybrid_drake.model.rotations import rotation_rpy
 
-GRAVITY = 9.81  # m/s^2, as footstep_planner.GRAVITY
+GRAVITY = 9.81  # m/s^2
 
-# pack_footstep_config's layout.
-_SWING_H, _PHI_APEX, _K1, _K2, _MAX_OFF, _XY_FIN, _LIFT_SHAPE, _LAND_SHAPE = range(8)
-_LAND_OFF, _REANCHOR, _FROM_EST = 8, 11, 12
-FOOTSTEP_CONFIG_SIZE = 13
-# footstep_system's state layout (its _ANCHOR ... _P_REF).
-_S_ANCHOR, _S_LIFT, _S_LAND, _S_GROUND, _S_CONTACT, _S_STARTED, _S_T_PLAN, _S_P_REF = 0, 12, 24, 36, 40, 44, 45, 46
-# estimated_state's layout.
-_E_POS, _E_VEL, _E_RPY, _E_OMEGA, _E_CP = 0, 3, 10, 13, 19
+E = field_indices(EstimatedState)
+# Where each 3-vector starts in Eq. 5.6's body state x = (theta, p, omega, p_dot), a row of X_ref
+# (plan_ports.STATE_SIZE; the state command's are plan_ports.CMD_*).
+X_THETA, X_P, X_OMEGA, X_P_DOT = range(0, STATE_SIZE, 3)
+
+# A packed BodyPlan of horizon n: X_ref's rows at STATE_SIZE k, then S_ref, then the fields below at
+# PLAN_STEP n + P_*; read off the layout by unpacking a plan whose every number is its own index.
+_PLAN = BodyPlan.unpack(np.arange(BodyPlan.size(0), dtype=float), 0)
+PLAN_STEP = BodyPlan.size(1) - BodyPlan.size(0)  # an X_ref row and an S_ref row
+P_DT, P_X_CMD, P_V_DRIVE, P_A_DRIVE, P_V_STEP, P_A_STEP, P_CONTACT, P_PHASE, P_STANCE, P_SWING, P_BEHAVIOR, \
+    P_T_PLAN = (int(v) for v in (_PLAN.dt, _PLAN.x_cmd[0], _PLAN.v_drive[0], _PLAN.a_drive[0], _PLAN.v_step[0],
+                                 _PLAN.a_step[0], _PLAN.contact[0], _PLAN.phase[0], _PLAN.stance_s[0],
+                                 _PLAN.swing_s[0], _PLAN.behavior, _PLAN.t_plan))
+_TWO = BodyPlan.unpack(np.arange(BodyPlan.size(2), dtype=float), 2)  # the same reading at n = 2
+assert (_TWO.x_ref[1, 0], _TWO.dt, _TWO.swing_s[0], _TWO.t_plan) == (STATE_SIZE, 2 * PLAN_STEP + P_DT,
+                                                                     2 * PLAN_STEP + P_SWING, 2 * PLAN_STEP + P_T_PLAN)
+# A packed FeetPlan: P_ref (n, 4, 3) first, then the feet command and z_apex at FEET_STEP n + F_*.
+_FEET = FeetPlan.unpack(np.arange(FeetPlan.size(0), dtype=float), 0)
+FEET_STEP = FeetPlan.size(1) - FeetPlan.size(0)
+F_P_CMD, F_V_CMD, F_A_CMD, F_SWING_HEIGHT = (int(v) for v in (_FEET.p_cmd[0, 0], _FEET.v_cmd[0, 0], _FEET.a_cmd[0, 0],
+                                                              _FEET.swing_height[0]))
+FEET_TAIL = FeetPlan.size(0)
+# The assistant_command port (the driving assistant's, 5.3): z_apex per leg, then the corrective foot
+# velocity p_dot_assistant (4, 3) in G of Eq. 5.37.
+A_Z_APEX, A_V_ASSIST, ASSISTANT_SIZE = accumulate((4, 12), initial=0)
+
+# The footstep state (the FootstepPlanner's Context): stance anchors (4, 3) G, lift-off points (4, 3)
+# R, landing targets (4, 3) R, ground heights (4), last contact (4), started, t_plan of the cached
+# P_ref, then P_ref (N, 4, 3).
+S_ANCHOR, S_LIFT, S_LAND, S_GROUND, S_CONTACT, S_STARTED, S_T_PLAN, S_P_REF = accumulate((12, 12, 12, 4, 4, 1, 1),
+                                                                                         initial=0)
+
+# pack_footstep_config's layout: fc[Param.k1] ...
+Param = IntEnum("FootstepParam", ["phi_apex", "k1", "k2", "max_offset", "xy_finish", "lift_shape", "land_shape",
+                              "landing_offset_x", "landing_offset_y", "landing_offset_z", "reanchor_distance",
+                              "landing_from_estimate"], start=0)
+
+
+def footstep_state_size(n: int) -> int:
+    return S_P_REF + 12 * n
 
 
 def pack_footstep_config(cfg: FootstepConfig) -> np.ndarray:
-    """The config as the kernels read it (once, in a constructor)."""
-    return np.array([cfg.swing_height, cfg.phi_apex, cfg.k1, cfg.k2, cfg.max_offset, cfg.xy_finish, cfg.lift_shape,
-                     cfg.land_shape, *cfg.landing_offset, cfg.reanchor_distance,
-                     1.0 if cfg.landing_from_estimate else 0.0], dtype=float)
+    """The config as the kernels read it, `Param`'s order (once, in a constructor)."""
+    return np.array([cfg.phi_apex, cfg.k1, cfg.k2, cfg.max_offset, cfg.xy_finish, cfg.lift_shape, cfg.land_shape,
+                     *cfg.landing_offset, cfg.reanchor_distance, 1.0 if cfg.landing_from_estimate else 0.0],
+                    dtype=float)
 
 
 def pack_leg_geometry(geom: LegGeometry) -> np.ndarray:
@@ -45,12 +102,18 @@ def pack_leg_geometry(geom: LegGeometry) -> np.ndarray:
     return np.ascontiguousarray(np.column_stack([geom.hip_offsets, geom.l1, geom.l2, geom.l3]), dtype=float)
 
 
+def shoulders(geom: LegGeometry) -> np.ndarray:
+    """p_sh (4, 3) in B: abad joints plus the lateral offset l1 into each wheel plane."""
+    out = np.array(geom.hip_offsets, dtype=float)
+    out[:, 1] += geom.l1
+    return out
+
+
 @kernel
 def touchdown_points(legs: np.ndarray, r: float, b_end: float, est: np.ndarray, q: np.ndarray) -> np.ndarray:
     """Measured touch-down points (4, 3) in G: Eq. 4.4 on the joint angles q (12), plus the hip offsets,
-    rotated and moved by the estimated pose (Eq. 4.1); footstep_system.measured_feet. legs:
-    pack_leg_geometry; r = a_end - b_end."""
-    rot = rotation_rpy(est[_E_RPY:_E_RPY + 3])
+    rotated and moved by the estimated pose (Eq. 4.1). legs: `pack_leg_geometry`; r = a_end - b_end."""
+    rot = rotation_rpy(est[E.roll:E.roll + 3])
     out = np.empty((4, 3))
     p_b = np.empty(3)
     for i in range(4):
@@ -58,12 +121,12 @@ def touchdown_points(legs: np.ndarray, r: float, b_end: float, est: np.ndarray, 
         s1, c1, s2, c2 = math.sin(q1), math.cos(q1), math.sin(q2), math.cos(q2)
         s23, c23 = math.sin(q2 + q3), math.cos(q2 + q3)
         l1, l2, l3 = legs[i, 3], legs[i, 4], legs[i, 5]
-        h = l3 * c23 + l2 * c2 + r
+        h = l3 * c23 + l2 * c2 + r  # leg length in the wheel plane, down to the tire-circle centre
         p_b[0] = l3 * s23 + l2 * s2 + legs[i, 0]
         p_b[1] = l1 * c1 + h * s1 + legs[i, 1]
         p_b[2] = l1 * s1 - h * c1 - b_end + legs[i, 2]
         for k in range(3):
-            out[i, k] = est[_E_POS + k] + (p_b[0] * rot[k, 0] + p_b[1] * rot[k, 1] + p_b[2] * rot[k, 2])
+            out[i, k] = est[E.x + k] + (p_b[0] * rot[k, 0] + p_b[1] * rot[k, 1] + p_b[2] * rot[k, 2])
     return out
 
 
@@ -79,7 +142,7 @@ def rotate_rows(p: np.ndarray, rot: np.ndarray) -> np.ndarray:
 
 @kernel
 def _cubic(phi: float, end: float) -> tuple[float, float, float]:
-    """swing_trajectory._cubic for one phase."""
+    """3 s^2 - 2 s^3 with s = phi / end, held at 1 after end, and its derivatives in phi."""
     s = min(max(phi / end, 0.0), 1.0)
     moving = 1.0 if phi < end else 0.0
     return 3.0 * s**2 - 2.0 * s**3, moving * (6.0 * s - 6.0 * s**2) / end, moving * (6.0 - 12.0 * s) / end**2
@@ -88,12 +151,27 @@ def _cubic(phi: float, end: float) -> tuple[float, float, float]:
 @kernel
 def swing_leg(fc: np.ndarray, phi: float, p1: np.ndarray, p2: np.ndarray, z_apex: float, jump: bool,
               p_planner: np.ndarray, pos: np.ndarray, vel: np.ndarray, acc: np.ndarray) -> None:
-    """f_swing (jump False, z_apex) or f_swing_jump (jump True, p_planner) of one leg, Eq. 5.34 and
-    swing_trajectory.py: fills pos, vel, acc (3) with f, f', f'' in the phase."""
+    """f_swing(phi, p1, p2) of one leg (thesis 5.2.3, Figure 5.6): fills pos, vel, acc (3) with f and
+    its first two derivatives in the swing phase phi (divide by T_swing, T_swing^2 for time).
+
+    Both behaviours run from p1 to p_target = p2 + p_planner (Eq. 5.34); p_planner is the config's
+    landing_offset while stepping (jump False), the jump's tuck (JumpConfig.swing_target: the most
+    ground clearance in flight) while jumping (jump True).
+    - xy: cubics with zero velocity at both ends that finish at phi = xy_finish < 1 (swing-leg
+      retraction): the foot has stopped in xy before it touches down, so an early touch-down does
+      not push the wheel along the direction of travel.
+    - z, jumping: one such cubic over the whole swing.
+    - z, stepping: two quartics meeting at (phi_apex, z_top) with zero velocity at lift-off, apex
+      and touch-down, z_top = max(z_start, z_target) + z_apex. Each is z_from + (z_to - z_from) u_c(s)
+      with u_c(s) = (3 + c) s^2 - (2 + 2c) s^3 + c s^4: u(0) = 0, u(1) = 1, u'(0) = u'(1) = 0 leave one
+      free parameter c (c = 0 is the cubic); u' = s (1 - s) (6 + 2c - 4 c s) >= 0 for c in [-3, 3].
+      u''(0) = 2 (3 + c), u''(1) = 2c - 6: with c > 0 the foot leaves the ground fast (lift_shape)
+      and arrives at it slowly (land_shape), as the thesis configures them.
+    """
     phi = min(max(phi, 0.0), 1.0)
-    u, du, ddu = _cubic(phi, fc[_XY_FIN])
+    u, du, ddu = _cubic(phi, fc[Param.xy_finish])
     for k in range(2):
-        target = p2[k] + (p_planner[k] if jump else fc[_LAND_OFF + k])
+        target = p2[k] + (p_planner[k] if jump else fc[Param.landing_offset_x + k])
         d = target - p1[k]
         pos[k] = p1[k] + d * u
         vel[k] = d * du
@@ -106,13 +184,13 @@ def swing_leg(fc: np.ndarray, phi: float, p1: np.ndarray, p2: np.ndarray, z_apex
         vel[2] = d_z * du
         acc[2] = d_z * ddu
         return
-    z0, zt = p1[2], p2[2] + fc[_LAND_OFF + 2]
+    z0, zt = p1[2], p2[2] + fc[Param.landing_offset_z]
     z_top = max(z0, zt) + z_apex
-    pa = fc[_PHI_APEX]
+    pa = fc[Param.phi_apex]
     rising = phi < pa
     s = phi / pa if rising else (phi - pa) / (1.0 - pa)
-    c = fc[_LIFT_SHAPE] if rising else fc[_LAND_SHAPE]
-    u = (3.0 + c) * s**2 - (2.0 + 2.0 * c) * s**3 + c * s**4  # swing_trajectory.quartic
+    c = fc[Param.lift_shape] if rising else fc[Param.land_shape]
+    u = (3.0 + c) * s**2 - (2.0 + 2.0 * c) * s**3 + c * s**4
     du = 2.0 * (3.0 + c) * s - 3.0 * (2.0 + 2.0 * c) * s**2 + 4.0 * c * s**3
     ddu = 2.0 * (3.0 + c) - 6.0 * (2.0 + 2.0 * c) * s + 12.0 * c * s**2
     h = z_top - z0 if rising else zt - z_top
@@ -123,9 +201,16 @@ def swing_leg(fc: np.ndarray, phi: float, p1: np.ndarray, p2: np.ndarray, z_apex
 
 
 @kernel
-def landing_offsets_one(fc: np.ndarray, t_stance: np.ndarray, p_dot: np.ndarray, omega: np.ndarray,
-                        rsh: np.ndarray, v_step: np.ndarray, v_drive: np.ndarray, height: float) -> np.ndarray:
-    """p_off (4, 3) of Eq. 5.23-5.27 for one body state (footstep_planner.landing_offsets)."""
+def landing_offsets(fc: np.ndarray, t_stance: np.ndarray, p_dot: np.ndarray, omega: np.ndarray,
+                    rsh: np.ndarray, v_step: np.ndarray, v_drive: np.ndarray, height: float) -> np.ndarray:
+    """p_off (4, 3) of Eq. 5.23-5.27 for one body state, R frame, relative to the shoulder at touch-down.
+
+    p_sym = t_stance / 2 (v_hat + v_sh) + k1 (v_hat - v_g^cmd) + k2 v_sh (Eq. 5.24), v_hat = p_dot - v_d^cmd
+    (Eq. 5.26), v_sh = omega x rsh with rsh = R(theta) p_sh (Eq. 5.27); p_cen = h / (2 g) p_dot x omega
+    (Eq. 5.25). Only xy is an offset (z is left 0: the landing height is the ground's, the caller's);
+    each axis clamped to +-max_offset, as Cheetah-Software clamps its footstep, so no target leaves the
+    leg's reach.
+    """
     out = np.zeros((4, 3))
     v_hat = np.empty(3)
     for k in range(3):
@@ -133,35 +218,40 @@ def landing_offsets_one(fc: np.ndarray, t_stance: np.ndarray, p_dot: np.ndarray,
     scale = height / (2.0 * GRAVITY)
     cen = np.array([p_dot[1] * omega[2] - p_dot[2] * omega[1], p_dot[2] * omega[0] - p_dot[0] * omega[2],
                     p_dot[0] * omega[1] - p_dot[1] * omega[0]])
-    lim = fc[_MAX_OFF]
+    lim = fc[Param.max_offset]
     for i in range(4):
         v_sh = (omega[1] * rsh[i, 2] - omega[2] * rsh[i, 1], omega[2] * rsh[i, 0] - omega[0] * rsh[i, 2])
         for k in range(2):
-            sym = 0.5 * t_stance[i] * (v_hat[k] + v_sh[k]) + fc[_K1] * (v_hat[k] - v_step[k]) + fc[_K2] * v_sh[k]
+            sym = 0.5 * t_stance[i] * (v_hat[k] + v_sh[k]) + fc[Param.k1] * (v_hat[k] - v_step[k]) \
+                + fc[Param.k2] * v_sh[k]
             out[i, k] = min(max(sym + scale * cen[k], -lim), lim)
     return out
 
 
 @kernel
-def plan_layout(n: int) -> tuple[int, int, int, int, int, int, int, int, int, int, int, int, int]:
-    """Offsets in a packed BodyPlan (plan_ports.BodyPlan.pack): x_ref, s_ref, dt, x_cmd, v_drive, a_drive,
-    v_step, a_step, contact, phase, stance_s, swing_s, behavior (t_plan follows it)."""
-    dt = n * 16
-    x_cmd = dt + 1
-    v_drive = x_cmd + 18
-    contact = v_drive + 12
-    return 0, n * 12, dt, x_cmd, v_drive, v_drive + 3, v_drive + 6, v_drive + 9, contact, contact + 4, \
-        contact + 8, contact + 12, contact + 16
+def plan_origin(plan: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(theta, p, theta_dot, p_dot) of the body command at the packed plan's t_plan: its x_cmd
+    (Eq. 5.15, one step dt ahead) taken one step back."""
+    tail = PLAN_STEP * n
+    dt = plan[tail + P_DT]
+    x_cmd = plan[tail + P_X_CMD:tail + P_X_CMD + COMMAND_SIZE]
+    theta_dot, p_dot = x_cmd[CMD_THETA_DOT:CMD_THETA_DOT + 3], x_cmd[CMD_P_DOT:CMD_P_DOT + 3]
+    return x_cmd[CMD_THETA:CMD_THETA + 3] - theta_dot * dt, x_cmd[CMD_P:CMD_P + 3] - p_dot * dt, theta_dot, p_dot
 
 
 @kernel
-def phase_now(plan: np.ndarray, n: int, tau: float) -> tuple[np.ndarray, np.ndarray]:
-    """footstep_planner.phase_at on a packed plan: (contact, sub-phase) tau s after the plan."""
-    o = plan_layout(n)
+def phase_at(plan: np.ndarray, n: int, tau: float) -> tuple[np.ndarray, np.ndarray]:
+    """(contact, sub-phase) of each leg tau s after the packed plan, between two planner ticks.
+
+    Runs the plan's sub-phase on at its duration; a sub-phase that ends before the next plan hands
+    over to the other one (once: a planner period is shorter than any sub-phase). A leg that never
+    swings (swing_s 0) is in contact throughout.
+    """
+    tail = PLAN_STEP * n
     contact, phase = np.empty(4), np.empty(4)
     for i in range(4):
-        c0, ph0 = plan[o[8] + i], plan[o[9] + i]
-        stance_s, swing_s = plan[o[10] + i], plan[o[11] + i]
+        c0, ph0 = plan[tail + P_CONTACT + i], plan[tail + P_PHASE + i]
+        stance_s, swing_s = plan[tail + P_STANCE + i], plan[tail + P_SWING + i]
         dur = stance_s if c0 > 0.5 else swing_s
         ph = ph0 + tau / max(dur, 1e-9)
         c = c0
@@ -177,48 +267,58 @@ def phase_now(plan: np.ndarray, n: int, tau: float) -> tuple[np.ndarray, np.ndar
 
 
 @kernel
-def feet_trajectory_k(fc: np.ndarray, plan: np.ndarray, n: int, p_sh: np.ndarray, anchor0: np.ndarray,
-                      lift_off0: np.ndarray, landing0: np.ndarray, ground: np.ndarray, z_apex: np.ndarray,
-                      jump_target: np.ndarray) -> np.ndarray:
-    """P_ref (N, 4, 3) of Eq. 5.28-5.30, R frame: footstep_planner.feet_trajectory on a packed plan, from
-    the plan's contact and sub-phases (leg_timeline), the lift-off/touch-down recursion step by step."""
-    o = plan_layout(n)
-    dt = plan[o[2]]
-    behavior = plan[o[12]]
-    x_cmd = plan[o[3]:o[3] + 18]
-    theta0 = x_cmd[0:3] - x_cmd[6:9] * dt
-    p0 = x_cmd[3:6] - x_cmd[9:12] * dt
+def feet_trajectory(fc: np.ndarray, plan: np.ndarray, n: int, p_sh: np.ndarray, anchor0: np.ndarray,
+                    lift_off0: np.ndarray, landing0: np.ndarray, ground: np.ndarray, z_apex: np.ndarray,
+                    jump_target: np.ndarray) -> np.ndarray:
+    """P_ref (N, 4, 3) of Eq. 5.28-5.30, R frame, at the times of X_ref (t_plan + (k + 1) dt).
+
+    anchor0 (4, 3): planned stance points in G now; lift_off0 (4, 3): p_hat at the lift-off of the legs
+    swinging now; landing0 (4, 3): their landing targets (R, relative to the shoulder); ground (4):
+    ground height under each wheel, G. The legs' sub-phases run on from the plan's contact and phase
+    with the durations of now (a gait change in progress shows up in S_ref, and in P_ref from the next
+    plan on), and the lift-off/touch-down recursion goes step by step: stance feet per the module
+    docstring, swing feet at R(theta_k) p_sh + f_swing (Eq. 5.29). Later swings land at Eq. 5.23's
+    offset from X_ref's step of their lift-off (thesis 5.2.1), on the same ground. While jumping
+    (behavior 1) the flight is f_swing towards jump_target (Eq. 5.34's p_planner), landing at the
+    height relative to the shoulder it lifted off at.
+    """
+    tail = PLAN_STEP * n
+    dt = plan[tail + P_DT]
+    behavior = plan[tail + P_BEHAVIOR]
+    theta0, p0, _, _ = plan_origin(plan, n)
     g_mean = (ground[0] + ground[1] + ground[2] + ground[3]) / 4.0
     anchor, lift_off, landing = anchor0.copy(), lift_off0.copy(), landing0.copy()
     prev_c = np.empty(4, dtype=np.bool_)
     for i in range(4):
-        prev_c[i] = plan[o[8] + i] > 0.5
+        prev_c[i] = plan[tail + P_CONTACT + i] > 0.5
     prev_p = p0.copy()
     prev_rsh = rotate_rows(p_sh, rotation_rpy(theta0))
     out = np.empty((n, 4, 3))
     turn_rpy = np.zeros(3)
     v_d, v_g = np.empty(3), np.empty(3)
     pos, vel, acc = np.empty(3), np.empty(3), np.empty(3)
-    v_drive, v_step = plan[o[4]:o[4] + 3], plan[o[6]:o[6] + 3]
-    stance_s, swing_s = plan[o[10]:o[10] + 4], plan[o[11]:o[11] + 4]
+    v_drive, v_step = plan[tail + P_V_DRIVE:tail + P_V_DRIVE + 3], plan[tail + P_V_STEP:tail + P_V_STEP + 3]
+    stance_s, swing_s = plan[tail + P_STANCE:tail + P_STANCE + 4], plan[tail + P_SWING:tail + P_SWING + 4]
     jump = behavior > 0.5
     for k in range(n):
-        x = plan[o[0] + 12 * k:o[0] + 12 * k + 12]
-        p_k = x[3:6]
-        rsh = rotate_rows(p_sh, rotation_rpy(x[0:3]))
+        x = plan[STATE_SIZE * k:STATE_SIZE * (k + 1)]
+        p_k = x[X_P:X_P + 3]
+        rsh = rotate_rows(p_sh, rotation_rpy(x[X_THETA:X_THETA + 3]))
         # Driving and stepping velocities along the planned heading (Eq. 5.2 on the turning track).
-        turn_rpy[2] = x[2] - theta0[2]
+        turn_rpy[2] = x[X_THETA + 2] - theta0[2]
         turn = rotation_rpy(turn_rpy)
         for j in range(3):
             v_d[j] = turn[j, 0] * v_drive[0] + turn[j, 1] * v_drive[1] + turn[j, 2] * v_drive[2]
             v_g[j] = turn[j, 0] * v_step[0] + turn[j, 1] * v_step[1] + turn[j, 2] * v_step[2]
-        future = landing_offsets_one(fc, stance_s, x[9:12], x[6:9], rsh, v_g, v_d, x[5] - g_mean)
+        future = landing_offsets(fc, stance_s, x[X_P_DOT:X_P_DOT + 3], x[X_OMEGA:X_OMEGA + 3], rsh, v_g, v_d,
+                                 x[X_P + 2] - g_mean)
         t_k = dt * (k + 1.0)
         for i in range(4):
-            # leg_timeline: contact and swing phase t_k after the plan.
+            # Contact and swing phase t_k after the plan: the time since the start of the current
+            # cycle, counted from the start of a swing.
             sw = max(swing_s[i], 1e-9)
-            since = (sw + plan[o[9] + i] * stance_s[i] if plan[o[8] + i] > 0.5 else
-                     plan[o[9] + i] * swing_s[i]) + t_k
+            since = (sw + plan[tail + P_PHASE + i] * stance_s[i] if plan[tail + P_CONTACT + i] > 0.5 else
+                     plan[tail + P_PHASE + i] * swing_s[i]) + t_k
             cyc = since % (stance_s[i] + sw)
             c = swing_s[i] <= 0.0 or not cyc < sw
             phi = 0.0 if c else cyc / sw
@@ -232,7 +332,7 @@ def feet_trajectory_k(fc: np.ndarray, plan: np.ndarray, n: int, p_sh: np.ndarray
             anchor[i, 2] = ground[i]
             if lift:
                 landing[i, 0], landing[i, 1] = future[i, 0], future[i, 1]
-                landing[i, 2] = ground[i] - x[5] - rsh[i, 2]
+                landing[i, 2] = ground[i] - x[X_P + 2] - rsh[i, 2]
             if c:
                 for j in range(3):
                     out[k, i, j] = anchor[i, j] - p_k[j]
@@ -250,36 +350,44 @@ def feet_trajectory_k(fc: np.ndarray, plan: np.ndarray, n: int, p_sh: np.ndarray
     return out
 
 
-
 @kernel
-def footstep_tick_k(fc: np.ndarray, p_sh: np.ndarray, state: np.ndarray, plan: np.ndarray, est: np.ndarray,
-                    assist: np.ndarray, n: int, t: float, dt_tick: float, feet: np.ndarray, has_feet: bool,
-                    jump_target: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """footstep_system.footstep_tick: (new footstep state, FeetPlan vector) at time t. feet (4, 3): the
-    measured touch-down points (`touchdown_points`) if has_feet, else the estimate's contact points."""
-    o = plan_layout(n)
-    dt, behavior, t_plan = plan[o[2]], plan[o[12]], plan[o[12] + 1]
-    x_cmd = plan[o[3]:o[3] + 18]
-    v_drive, a_drive, v_step = plan[o[4]:o[4] + 3], plan[o[5]:o[5] + 3], plan[o[6]:o[6] + 3]
-    stance_s, swing_s = plan[o[10]:o[10] + 4], plan[o[11]:o[11] + 4]
+def footstep_tick(fc: np.ndarray, p_sh: np.ndarray, state: np.ndarray, plan: np.ndarray, est: np.ndarray,
+                  assist: np.ndarray, n: int, t: float, dt_tick: float, feet: np.ndarray, has_feet: bool,
+                  jump_target: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """One tick at time t: (new footstep state (S_*), FeetPlan vector).
+
+    feet (4, 3): the measured touch-down points in G (`touchdown_points`) if has_feet, else the
+    estimate's contact points are used. assist (16): z_apex per leg, then p_dot_assistant (4, 3) in G
+    (Eq. 5.37). jump_target (3): p_planner of Eq. 5.34 for a jump's flight (5.2.3).
+    Stance anchors per the module docstring, re-anchored on the measured wheel at touch-down, after a
+    slip, and every tick when the kinematics are available; landing targets of the swinging legs from
+    Eq. 5.23 on the estimate; P_ref (`feet_trajectory`) recomputed when a new plan arrives; then the
+    feet command (Eq. 5.31-5.33): contact p on the anchor, p_dot = v_d^cmd + p_dot_assistant, p_ddot =
+    a_d^cmd; swing the body command + R(theta) p_sh + f_swing, with f' / T_swing and f'' / T_swing^2.
+    """
+    tail = PLAN_STEP * n
+    behavior, t_plan = plan[tail + P_BEHAVIOR], plan[tail + P_T_PLAN]
+    x_cmd = plan[tail + P_X_CMD:tail + P_X_CMD + COMMAND_SIZE]
+    v_drive, a_drive = plan[tail + P_V_DRIVE:tail + P_V_DRIVE + 3], plan[tail + P_A_DRIVE:tail + P_A_DRIVE + 3]
+    v_step = plan[tail + P_V_STEP:tail + P_V_STEP + 3]
+    stance_s, swing_s = plan[tail + P_STANCE:tail + P_STANCE + 4], plan[tail + P_SWING:tail + P_SWING + 4]
     tau = max(0.0, t - t_plan)
-    contact, phase = phase_now(plan, n, tau)
+    contact, phase = phase_at(plan, n, tau)
     s = state.copy()
-    anchor = s[_S_ANCHOR:_S_ANCHOR + 12].copy().reshape(4, 3)
-    lift_off = s[_S_LIFT:_S_LIFT + 12].copy().reshape(4, 3)
-    landing = s[_S_LAND:_S_LAND + 12].copy().reshape(4, 3)
-    ground = s[_S_GROUND:_S_GROUND + 4].copy()
-    cp = feet.copy() if has_feet else est[_E_CP:_E_CP + 12].copy().reshape(4, 3)
-    p_est = est[_E_POS:_E_POS + 3]
-    rsh_est = rotate_rows(p_sh, rotation_rpy(est[_E_RPY:_E_RPY + 3]))
+    anchor = s[S_ANCHOR:S_ANCHOR + 12].copy().reshape(4, 3)
+    lift_off = s[S_LIFT:S_LIFT + 12].copy().reshape(4, 3)
+    landing = s[S_LAND:S_LAND + 12].copy().reshape(4, 3)
+    ground = s[S_GROUND:S_GROUND + 4].copy()
+    cp = feet.copy() if has_feet else est[E.cp_FR_x:E.cp_FR_x + 12].copy().reshape(4, 3)
+    p_est = est[E.x:E.x + 3]
+    # The shoulders now, R frame (also Eq. 5.27's lever arms), and p_hat of the wheels now.
+    rsh_est = rotate_rows(p_sh, rotation_rpy(est[E.roll:E.roll + 3]))
     measured_rel = np.empty((4, 3))
     for i in range(4):
         for j in range(3):
             measured_rel[i, j] = cp[i, j] - p_est[j] - rsh_est[i, j]
-    theta0 = x_cmd[0:3] - x_cmd[6:9] * dt
-    p0 = x_cmd[3:6] - x_cmd[9:12] * dt
-    theta_dot, p_dot = x_cmd[6:9], x_cmd[9:12]
-    started = not state[_S_STARTED] < 0.5
+    theta0, p0, theta_dot, p_dot = plan_origin(plan, n)
+    started = not state[S_STARTED] < 0.5
     now_c, prev_c = np.empty(4, dtype=np.bool_), np.empty(4, dtype=np.bool_)
     lift, touch = np.empty(4, dtype=np.bool_), np.empty(4, dtype=np.bool_)
     for i in range(4):
@@ -290,7 +398,7 @@ def footstep_tick_k(fc: np.ndarray, p_sh: np.ndarray, state: np.ndarray, plan: n
             ground[i] = cp[i, 2]
             prev_c[i] = now_c[i]
         else:
-            prev_c[i] = s[_S_CONTACT + i] > 0.5
+            prev_c[i] = s[S_CONTACT + i] > 0.5
         lift[i] = prev_c[i] and not now_c[i]
         touch[i] = now_c[i] and not prev_c[i]
         if lift[i] or touch[i]:
@@ -302,50 +410,53 @@ def footstep_tick_k(fc: np.ndarray, p_sh: np.ndarray, state: np.ndarray, plan: n
         if prev_c[i] and now_c[i]:
             for j in range(3):
                 anchor[i, j] = anchor[i, j] + v_drive[j] * dt_tick
-        slip = math.sqrt((anchor[i, 0] - cp[i, 0]) ** 2 + (anchor[i, 1] - cp[i, 1]) ** 2) > fc[_REANCHOR]
+        slip = math.sqrt((anchor[i, 0] - cp[i, 0]) ** 2 + (anchor[i, 1] - cp[i, 1]) ** 2) \
+            > fc[Param.reanchor_distance]
         if touch[i] or slip or (has_feet and now_c[i]):
             anchor[i, :] = cp[i, :]
         if now_c[i]:
             anchor[i, 2] = ground[i]
     if not started:
-        s[_S_STARTED] = 1.0
+        s[S_STARTED] = 1.0
 
     # Landing target of the swinging legs (Eq. 5.23 from the estimate), frozen once xy has arrived.
     p_body = p0 + p_dot * tau
     rsh = rotate_rows(p_sh, rotation_rpy(theta0 + theta_dot * tau))
     height = p_body[2] - (ground[0] + ground[1] + ground[2] + ground[3]) / 4.0
-    off = landing_offsets_one(fc, stance_s, est[_E_VEL:_E_VEL + 3], est[_E_OMEGA:_E_OMEGA + 3], rsh_est, v_step,
-                              v_drive, height)
+    off = landing_offsets(fc, stance_s, est[E.vx:E.vx + 3], est[E.wx_G:E.wx_G + 3], rsh_est, v_step, v_drive,
+                          height)
     for i in range(4):
         if behavior > 0.5:  # a jump lands at the leg's height below the shoulder at lift-off (5.2.3)
             off[i, 2] = measured_rel[i, 2] if lift[i] else lift_off[i, 2]
         else:
             off[i, 2] = ground[i] - p_body[2] - rsh[i, 2]
-        if fc[_FROM_EST] > 0.5:  # from the shoulder where the body is, not where the plan has it
+        # From the shoulder where the body is, not where the plan has it (FootstepConfig).
+        if fc[Param.landing_from_estimate] > 0.5:
             for j in range(2):
                 off[i, j] += p_est[j] + rsh_est[i, j] - p_body[j] - rsh[i, j]
-        if (not now_c[i] and phase[i] < fc[_XY_FIN]) or lift[i]:
+        if (not now_c[i] and phase[i] < fc[Param.xy_finish]) or lift[i]:
             landing[i, :] = off[i, :]
 
-    z_apex = assist[0:4].copy()
-    if not started or state[_S_T_PLAN] != t_plan:
-        p_ref = feet_trajectory_k(fc, plan, n, p_sh, anchor, lift_off, landing, ground, z_apex, jump_target)
-        s[_S_P_REF:] = p_ref.ravel()
-        s[_S_T_PLAN] = t_plan
+    z_apex = assist[A_Z_APEX:A_Z_APEX + 4].copy()
+    if not started or state[S_T_PLAN] != t_plan:
+        p_ref = feet_trajectory(fc, plan, n, p_sh, anchor, lift_off, landing, ground, z_apex, jump_target)
+        s[S_P_REF:] = p_ref.ravel()
+        s[S_T_PLAN] = t_plan
 
     # Feet command (Eq. 5.31-5.33): stance on the anchor, swing along f_swing from the body command.
-    out = np.empty(12 * n + 40)
-    out[:12 * n] = s[_S_P_REF:]
+    out = np.empty(FEET_STEP * n + FEET_TAIL)
+    out[:FEET_STEP * n] = s[S_P_REF:]
     sw_pos, sw_vel, sw_acc = np.empty(3), np.empty(3), np.empty(3)
     zeros = np.zeros(3)
-    a_body = x_cmd[15:18]
+    a_body = x_cmd[CMD_P_DDOT:CMD_P_DDOT + 3]
     for i in range(4):
-        at = 12 * n + 3 * i
+        at = FEET_STEP * n + 3 * i
+        p_at, v_at, a_at = at + F_P_CMD, at + F_V_CMD, at + F_A_CMD
         if now_c[i]:
             for j in range(3):
-                out[at + j] = anchor[i, j]
-                out[at + 12 + j] = v_drive[j] + assist[4 + 3 * i + j]
-                out[at + 24 + j] = a_drive[j]
+                out[p_at + j] = anchor[i, j]
+                out[v_at + j] = v_drive[j] + assist[A_V_ASSIST + 3 * i + j]
+                out[a_at + j] = a_drive[j]
             continue
         sw = max(swing_s[i], 1e-9)
         if behavior > 1.5:  # landing (jump_planner.landing_plan): from the tuck back to the lift-off length
@@ -356,39 +467,38 @@ def footstep_tick_k(fc: np.ndarray, p_sh: np.ndarray, state: np.ndarray, plan: n
         else:
             swing_leg(fc, phase[i], lift_off[i], landing[i], z_apex[i], False, zeros, sw_pos, sw_vel, sw_acc)
         for j in range(3):
-            out[at + j] = p_body[j] + rsh[i, j] + sw_pos[j]
-            out[at + 12 + j] = p_dot[j] + sw_vel[j] / sw
-            out[at + 24 + j] = a_body[j] + sw_acc[j] / sw**2
-    out[12 * n + 36:] = z_apex
-    s[_S_ANCHOR:_S_ANCHOR + 12] = anchor.ravel()
-    s[_S_LIFT:_S_LIFT + 12] = lift_off.ravel()
-    s[_S_LAND:_S_LAND + 12] = landing.ravel()
-    s[_S_GROUND:_S_GROUND + 4] = ground
-    s[_S_CONTACT:_S_CONTACT + 4] = contact
+            out[p_at + j] = p_body[j] + rsh[i, j] + sw_pos[j]
+            out[v_at + j] = p_dot[j] + sw_vel[j] / sw
+            out[a_at + j] = a_body[j] + sw_acc[j] / sw**2
+    out[FEET_STEP * n + F_SWING_HEIGHT:] = z_apex
+    s[S_ANCHOR:S_ANCHOR + 12] = anchor.ravel()
+    s[S_LIFT:S_LIFT + 12] = lift_off.ravel()
+    s[S_LAND:S_LAND + 12] = landing.ravel()
+    s[S_GROUND:S_GROUND + 4] = ground
+    s[S_CONTACT:S_CONTACT + 4] = contact
     return s, out
 
 
 @kernel
-def footstep_update_k(fc: np.ndarray, p_sh: np.ndarray, legs: np.ndarray, r: float, b_end: float, state: np.ndarray,
-                      plan: np.ndarray, est: np.ndarray, assist: np.ndarray, q: np.ndarray, has_q: bool, n: int,
-                      t: float, dt_tick: float, jump_target: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def footstep_update(fc: np.ndarray, p_sh: np.ndarray, legs: np.ndarray, r: float, b_end: float, state: np.ndarray,
+                    plan: np.ndarray, est: np.ndarray, assist: np.ndarray, q: np.ndarray, has_q: bool, n: int,
+                    t: float, dt_tick: float, jump_target: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The FootstepPlanner's update in one call: the measured feet from the encoders q (12) if has_q and
-    every angle is finite (`touchdown_points`), else the estimate's contact points; then `footstep_tick_k`."""
+    every angle is finite (`touchdown_points`), else the estimate's contact points; then `footstep_tick`.
+
+    The kinematic form is exact at touch-down, where the estimator's contact states still carry their
+    large swing-phase variance, and it is what the stance anchors (the MPC's moment arms) follow.
+    """
     finite = has_q
     for v in q:
         finite = finite and np.isfinite(v)
     feet = touchdown_points(legs, r, b_end, est, q) if finite else np.zeros((4, 3))
-    return footstep_tick_k(fc, p_sh, state, plan, est, assist, n, t, dt_tick, feet, finite, jump_target)
+    return footstep_tick(fc, p_sh, state, plan, est, assist, n, t, dt_tick, feet, finite, jump_target)
 
 
 def warm_up_footstep(fc: np.ndarray, p_sh: np.ndarray, n: int, legs: np.ndarray, r: float, b_end: float) -> None:
-    """Compile (or load) the footstep kernels with the signatures of the 500 Hz loop."""
-    from hybrid_drake.model.estimated_state import ESTIMATE_SIZE
-    from hybrid_drake.model.jit import warm_up
-    from hybrid_drake.model.plan_ports import BodyPlan
-
-    est, plan = np.zeros(ESTIMATE_SIZE), np.zeros(BodyPlan.size(n))
-    state = np.zeros(_S_P_REF + 12 * n)
-    state.flags.writeable = False  # as Drake's discrete state get_value() hands it over (one signature)
-    warm_up((footstep_update_k, (fc, p_sh, legs, r, b_end, state, plan, est, np.zeros(16), np.zeros(12), True, n, 0.0,
-                                 0.002, np.zeros(3))))
+    """Compile (or load) the footstep kernels with the signatures of the 500 Hz loop (the state as
+    Drake's get_value() hands it over: read-only)."""
+    state = read_only(np.zeros(footstep_state_size(n)))
+    warm_up((footstep_update, (fc, p_sh, legs, r, b_end, state, np.zeros(BodyPlan.size(n)), np.zeros(ESTIMATE_SIZE),
+                               np.zeros(ASSISTANT_SIZE), np.zeros(12), True, n, 0.0, 0.002, np.zeros(3))))
