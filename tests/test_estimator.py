@@ -16,14 +16,22 @@ from pydrake.systems.primitives import ConstantVectorSource
 from synthetic_driving import drive_straight
 
 from hybrid_drake.app.estimator_metrics import estimator_metrics, final_position_error_m, position_rmse_m
-from hybrid_drake.config.estimator_config import EstimatorConfig
+from hybrid_drake.config.estimator_config import EstimatorChoice, EstimatorConfig
 from hybrid_drake.config.resources import find_scenario
 from hybrid_drake.config.scenario import load_scenario
 from hybrid_drake.config.typed_yaml import ConfigError, load_typed
 from hybrid_drake.diagrams.controller import build_controller
 from hybrid_drake.estimation.kalman import KalmanEstimator, SensorSample
 from hybrid_drake.estimation.state_estimator import add_estimators
-from hybrid_drake.model.estimated_state import CONTACT_POINTS, ESTIMATE_SIZE, EstimatedState, rpy_from_rotation
+from hybrid_drake.model.estimated_state import (
+    CONTACT_POINTS,
+    ESTIMATE_SIZE,
+    POSITION,
+    QUATERNION,
+    VELOCITY,
+    EstimatedState,
+    rpy_from_rotation,
+)
 from hybrid_drake.model.robot_model import RobotModel
 from hybrid_drake.model.rotations import quaternion_to_rotation
 
@@ -58,13 +66,13 @@ class DrivingTest(unittest.TestCase):
     def test_wheel_aware_tracks_and_baseline_drifts(self):
         est_w, state_w = run_filter(make("wheel_aware"), self.data.samples)
         est_b, _ = run_filter(make("baseline"), self.data.samples)
-        rmse_w = position_rmse_m(est_w[:, 0:3], self.data.position)
-        rmse_b = position_rmse_m(est_b[:, 0:3], self.data.position)
+        rmse_w = position_rmse_m(est_w[:, POSITION], self.data.position)
+        rmse_b = position_rmse_m(est_b[:, POSITION], self.data.position)
         self.assertLess(rmse_w, 0.01)
-        self.assertLess(final_position_error_m(est_w[:, 0:3], self.data.position), 0.02)
+        self.assertLess(final_position_error_m(est_w[:, POSITION], self.data.position), 0.02)
         self.assertGreater(rmse_b, 3 * rmse_w)
         self.assertGreater(rmse_b, 0.5)  # blind to rolling: the wheel centres look still
-        vel_err = np.linalg.norm(est_w[:, 3:6] - self.data.velocity, axis=1)
+        vel_err = np.linalg.norm(est_w[:, VELOCITY] - self.data.velocity, axis=1)
         self.assertLess(np.sqrt(np.mean(vel_err[50:] ** 2)), 0.05)
         self.assertEqual(state_w.rejected, (0, 0, 0))
         # Contact points in G: on the ground, and moving with the robot.
@@ -91,7 +99,7 @@ class DrivingTest(unittest.TestCase):
             self.assertTrue(np.isfinite(est).all())
         clean, _ = run_filter(make("wheel_aware"), self.data.samples)
         est, _ = run_filter(make("wheel_aware"), samples)
-        self.assertLess(np.abs(est[:, 0:3] - clean[:, 0:3]).max(), 0.01)
+        self.assertLess(np.abs(est[:, POSITION] - clean[:, POSITION]).max(), 0.01)
 
     def test_scheduled_swing_leg_is_ignored(self):
         """A leg whose encoders lie is harmless when the schedule says it swings (xi, Eq. 4.15)."""
@@ -103,8 +111,8 @@ class DrivingTest(unittest.TestCase):
         stance = np.array([1, 1, 1, 1, -1, -1, -1, -1.0])
         est_swing, _ = run_filter(make("wheel_aware"), [corrupt(s, swing) for s in self.data.samples])
         est_stance, _ = run_filter(make("wheel_aware"), [corrupt(s, stance) for s in self.data.samples])
-        rmse_swing = position_rmse_m(est_swing[:, 0:3], self.data.position)
-        rmse_stance = position_rmse_m(est_stance[:, 0:3], self.data.position)
+        rmse_swing = position_rmse_m(est_swing[:, POSITION], self.data.position)
+        rmse_stance = position_rmse_m(est_stance[:, POSITION], self.data.position)
         self.assertLess(rmse_swing, 0.015)
         self.assertGreater(rmse_stance, 2 * rmse_swing)
 
@@ -161,14 +169,17 @@ class FullMatrixEquivalenceTest(unittest.TestCase):
 
 class ConfigTest(unittest.TestCase):
     def test_defaults_and_strict_loading(self):
-        cfg = load_typed(EstimatorConfig, {"variant": "baseline", "contact": {"sigma_c0": 0.1}})
+        cfg = load_typed(EstimatorConfig, {"contact": {"sigma_c0": 0.1}})
         self.assertEqual(cfg.kappa, 120.0)
         self.assertEqual(cfg.contact.sigma_c0, 0.1)
         with self.assertRaises(ConfigError) as err:
             load_typed(EstimatorConfig, {"kapa": 1.0})
         self.assertIn("kapa", str(err.exception))
+        with self.assertRaises(ConfigError):  # the variant is `estimator.variant`'s, one place
+            load_typed(EstimatorConfig, {"variant": "baseline"})
+        self.assertEqual(load_typed(EstimatorChoice, {"variant": "baseline"}).apply(cfg).variant, "baseline")
         with self.assertRaises(ConfigError):
-            load_typed(EstimatorConfig, {"variant": "magic"})
+            load_typed(EstimatorChoice, {"variant": "magic"})
         with self.assertRaises(ConfigError):
             load_typed(EstimatorConfig, {"process_noise_velocity": -1.0})
 
@@ -229,9 +240,9 @@ class MetricsTest(unittest.TestCase):
         true_p = np.column_stack([np.linspace(5, 6, n), np.full(n, 2.0), np.full(n, 0.3)])
         true_v = np.tile([1.0, 0, 0], (n, 1))
         est = np.zeros((n, ESTIMATE_SIZE))
-        est[:, 0:3] = true_p - [5.0, 2.0, 0.0] + [0.03, 0.04, 0.0]  # G starts under the robot
-        est[:, 3:6] = true_v + [0.0, 0.1, 0.0]
-        est[:, 6] = 1.0
+        est[:, POSITION] = true_p - [5.0, 2.0, 0.0] + [0.03, 0.04, 0.0]  # G starts under the robot
+        est[:, VELOCITY] = true_v + [0.0, 0.1, 0.0]
+        est[:, QUATERNION.start] = 1.0
         m = estimator_metrics("wheel_aware", est, true_p, true_v, np.array([[1, 2, 3, 6]]))
         self.assertAlmostEqual(m["position_rmse_m"], 0.05)
         self.assertAlmostEqual(m["final_position_error_m"], 0.05)

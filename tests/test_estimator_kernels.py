@@ -1,5 +1,7 @@
 """The estimator's kernels (estimation/kalman_kernels.py) against independent sources: numpy's solver,
-scipy's erf, Drake's Euler angles, and the filter's stated behaviour on a poisoned state."""
+the textbook covariance update with numpy's inverse (the kernels solve by Cholesky and symmetrise),
+the covariance's invariants, the normal CDF for the noise gains, Drake's Euler angles, and the
+filter's stated behaviour on a poisoned state."""
 
 from __future__ import annotations
 
@@ -9,11 +11,12 @@ import unittest
 import numpy as np
 from pydrake.common.eigen_geometry import Quaternion
 from pydrake.math import RollPitchYaw, RotationMatrix
+from scipy.stats import norm
 from synthetic_driving import drive_straight
 
 from hybrid_drake.config.estimator_config import ContactProbabilityParams, EstimatorConfig
 from hybrid_drake.estimation import kalman_kernels as kk
-from hybrid_drake.estimation.contact_probability import contact_probability, noise_gains, pack_params
+from hybrid_drake.estimation.contact_probability import noise_gains, pack_params
 from hybrid_drake.estimation.kalman import FilterState, KalmanEstimator
 from hybrid_drake.model.estimated_state import CONTACT_POINTS, POSITION, QUATERNION, RPY, VELOCITY
 from hybrid_drake.model.robot_model import RobotModel
@@ -55,15 +58,46 @@ class SolveTest(unittest.TestCase):
         np.testing.assert_allclose(Pc, (np.eye(8) - K @ H) @ P, rtol=1e-9, atol=1e-12)
         np.testing.assert_array_equal(Pc, Pc.T)
 
+    def test_covariance_stays_symmetric_positive_definite_and_a_measurement_shrinks_it(self):
+        """Over a drive, per axis and model: F P F^T + Q and the corrected P are symmetric (the latter
+        bit for bit) positive definite, and the correction takes information only: P_predicted - P_corrected >= 0."""
+        samples = drive_straight(ROBOT, speed=1.0, duration=0.3, ramp_s=0.1, yaw=0.2).samples
+        schedule = np.array([1, 0, 1, 1, 0.3, 0.5, -1, 0.9])
+        for variant in ("wheel_aware", "baseline"):
+            kf = make(variant)
+            xi = noise_gains(schedule, kf.cfg[kk.C_CONTACT:], kf.config.kappa)
+            q = kf.q_dt.copy()
+            q[kf.model.contact_rows] *= xi
+            r = kf.model.r_base * xi[kf.model.r_leg]
+            state = kf.initial_state()
+            for k, s in enumerate(samples):
+                state = kf.step(state, s)
+                if k % 15:
+                    continue
+                for a in range(3):
+                    pred, post, KT = np.empty((kf.model.n, kf.model.n)), None, np.empty((kf.model.m, kf.model.n))
+                    kk._predict_covariance(kf.F, state.P[a], q, pred)
+                    post = pred.copy()
+                    kk._correct_covariance(kf.H[a], r, post, KT)
+                    np.testing.assert_allclose(pred, pred.T, rtol=1e-14, atol=0.0)  # F P F^T + Q, as summed
+                    for M in (post, state.P[a]):  # symmetrised by the correction
+                        np.testing.assert_array_equal(M, M.T)
+                    for M in (pred, post, state.P[a]):
+                        self.assertGreater(np.linalg.eigvalsh(M).min(), 0.0)
+                    shrink = np.linalg.eigvalsh(pred - post)
+                    self.assertGreater(shrink.min(), -1e-12 * np.abs(shrink).max(), (variant, k, a))
+                    self.assertGreater(shrink.max(), 0.0)  # and it does take some
+
 
 class NoiseGainTest(unittest.TestCase):
-    def test_matches_the_vector_probability(self):
-        params = ContactProbabilityParams(mu_c0=0.1, sigma_s1=0.08)
-        rng = np.random.default_rng(3)
-        for _ in range(50):
-            s, phase = rng.integers(0, 2, 4).astype(float), rng.uniform(0, 1, 4)
-            xi = noise_gains(np.concatenate([s, phase]), pack_params(params), 120.0)
-            np.testing.assert_allclose(xi, 1.0 + 120.0 * (1.0 - contact_probability(s, phase, params)), atol=1e-9)
+    def test_one_plus_kappa_times_the_contact_doubt(self):
+        """xi = 1 + kappa (1 - P(c)) (Eq. 4.15) where P(c) of Eq. 4.9 is a normal CDF: one sigma past
+        the touch-down of a stance, one sigma past the lift-off of a swing, mid-stance, at a switch."""
+        p = ContactProbabilityParams(mu_c0=0.1, sigma_c0=0.04, sigma_s0=0.08)
+        schedule = np.array([1, 0, 1, 0, p.mu_c0 + p.sigma_c0, p.mu_s0 + p.sigma_s0, 0.5, p.mu_s1])
+        xi = noise_gains(schedule, pack_params(p), 120.0)
+        want_p = [norm.cdf(1.0), norm.cdf(-1.0), 1.0, 0.5]
+        np.testing.assert_allclose(xi, 1.0 + 120.0 * (1.0 - np.array(want_p)), rtol=0.0, atol=1e-11)
 
     def test_no_phase_and_non_finite_entries(self):
         schedule = np.array([0.3, 2.0, np.nan, 1.0, -1.0, -1.0, 0.5, np.inf])
@@ -83,7 +117,8 @@ class OutputsTest(unittest.TestCase):
                                    atol=1e-12)
         np.testing.assert_allclose(est[POSITION], state.x[0] + 0.01 * state.x[1], atol=1e-15)
         np.testing.assert_allclose(est[VELOCITY], state.x[1], atol=0.0)
-        np.testing.assert_allclose(est[CONTACT_POINTS], (state.x[4:8] + state.x[2]).ravel(), atol=1e-15)
+        m = kf.model  # wheel-aware: the contact points are leg-fixed, plus the driving displacement p_w
+        np.testing.assert_allclose(est[CONTACT_POINTS], (state.x[m.contact_rows] + state.x[m.PW]).ravel(), atol=1e-15)
 
 
 class PoisonedStateTest(unittest.TestCase):
@@ -96,7 +131,8 @@ class PoisonedStateTest(unittest.TestCase):
             for s in samples[:-1]:
                 state = kf.step(state, s)
             vec = state.vec.copy()
-            vec[0] = vec[3] = 1.797e308  # x[0, 0] and x[1, 0]: the next p = p + dt v overflows
+            x = vec[:3 * kf.model.n].reshape(kf.model.n, 3)
+            x[kf.model.P, 0] = x[kf.model.PDOT, 0] = 1.797e308  # the next p = p + dt v overflows
             state = FilterState(vec, kf.model.n, kf.model.m)
             after = kf.step(state, samples[-1])
             self.assertEqual(after.rejected, (1, 0, 0), variant)
@@ -116,7 +152,9 @@ if __name__ == "__main__":
 
 class LeafSystemStateTest(unittest.TestCase):
     def test_context_state_is_the_python_filter_step_for_step(self):
-        """The LeafSystem's in-place update of its discrete state gives the same bits as `step`."""
+        """The LeafSystem feeds the kernel its ports in order and keeps the state in place: its Context
+        holds the bits `KalmanEstimator.step` (the same kernel, called from Python) gives on the
+        same samples. A port read in the wrong order or a state written back wrongly would differ."""
         from pydrake.systems.analysis import Simulator
         from pydrake.systems.framework import DiagramBuilder
         from pydrake.systems.primitives import ConstantVectorSource

@@ -19,7 +19,6 @@ from hybrid_drake.diagrams.simulation import build_simulation
 from hybrid_drake.model.robot_model import RobotModel
 from hybrid_drake.sim.plant import add_plant, add_sensors, initial_state
 from hybrid_drake.sim.sensors import JointEncoders, WheelEncoders, joint_encoder_sample, wheel_encoder_sample
-from hybrid_drake.sim.wheel_pll import pll_step
 
 SCENARIO = """
 name: sensors
@@ -85,30 +84,39 @@ class JointEncoderTest(unittest.TestCase):
 
 
 class EncoderKernelTest(unittest.TestCase):
-    def test_joint_encoder_kernel_is_the_numpy_formula(self):
+    def test_joint_encoder_kernel_reads_whole_counts_below_the_noisy_angle(self):
         rng = np.random.default_rng(8)
         x, qi, vi = rng.normal(size=40), rng.permutation(40)[:12], rng.permutation(40)[:12]
         q_noise, v_noise = rng.normal(size=(5, 12)) * 1e-3, rng.normal(size=(5, 12)) * 1e-2
         q, v = np.empty(12), np.empty(12)
         joint_encoder_sample(x, qi, vi, q_noise, v_noise, 3, 0.01, q, v)
-        np.testing.assert_array_equal(q, np.floor((x[qi] + q_noise[3]) / 0.01) * 0.01)
-        np.testing.assert_array_equal(v, x[vi] + v_noise[3])
+        noisy = x[qi] + q_noise[3]  # the angle the encoder sees, with row 3 of the noise table
+        np.testing.assert_allclose(q / 0.01, np.round(q / 0.01), rtol=0.0, atol=1e-9)  # whole counts
+        self.assertTrue(np.all((q <= noisy + 1e-12) & (noisy < q + 0.01 + 1e-12)))  # the count below
+        np.testing.assert_array_equal(v, x[vi] + v_noise[3])  # velocity: true + white noise, unquantised
         joint_encoder_sample(x, qi, vi, np.zeros((0, 12)), v_noise, 3, 0.0, q, v)  # no noise, no quantisation
         np.testing.assert_array_equal(q, x[qi])
 
-    def test_wheel_encoder_kernel_is_counts_and_the_pll(self):
-        rng = np.random.default_rng(9)
-        x, qi, count = rng.normal(size=40) * 10, rng.permutation(40)[:4], 2 * np.pi / 84
-        pll = rng.normal(size=8)
-        out, q, v = np.empty(8), np.empty(4), np.empty(4)
-        wheel_encoder_sample(x, qi, count, pll, 100.0, 0.002, out, q, v)
-        measured = np.floor(x[qi] / count) * count
-        pos, vel = pll_step.py_func(pll[:4], pll[4:], measured, 100.0, 0.002)  # the interpreted numpy original
-        np.testing.assert_array_equal(q, measured)
-        np.testing.assert_array_equal(out, np.concatenate([pos, vel]))
-        np.testing.assert_array_equal(v, vel)
-        enc = WheelEncoders(0.002, qi, 40, 84, 100.0)
-        np.testing.assert_array_equal(enc.quantise(x[qi]), measured)
+    def test_wheel_encoder_kernel_counts_and_its_pll_follows_a_steady_wheel(self):
+        """Hall counts below the true angle; the PLL (bandwidth 100 rad/s) locks onto a wheel
+        turning at 20 rad/s: after 0.5 s its mean velocity is the wheel's within 1 %, its
+        position within a count, though one count is 37 rad/s of velocity at 500 Hz."""
+        qi, count, dt, rate = np.array([3, 7, 11, 15]), 2 * np.pi / 84, 0.002, np.array([20.0, -20.0, 5.0, 0.0])
+        x = np.zeros(16)
+        pll, out, q, v = np.zeros(8), np.empty(8), np.empty(4), np.empty(4)
+        vel = []
+        for k in range(250):
+            x[qi] = 0.3 + rate * k * dt
+            wheel_encoder_sample(x, qi, count, pll, 100.0, dt, out, q, v)
+            np.testing.assert_allclose(q / count, np.round(q / count), rtol=0.0, atol=1e-9)
+            self.assertTrue(np.all((q <= x[qi] + 1e-12) & (x[qi] < q + count + 1e-12)))
+            np.testing.assert_array_equal(v, out[4:])  # the velocity output is the PLL's
+            pll = out.copy()
+            vel.append(v.copy())
+        np.testing.assert_allclose(np.mean(vel[-50:], axis=0), rate, rtol=0.01, atol=0.05)
+        self.assertLess(np.abs(pll[:4] - x[qi]).max(), count)
+        enc = WheelEncoders(dt, qi, 16, 84, 100.0)
+        np.testing.assert_array_equal(enc.quantise(x[qi]), q)
 
 
 class PllStabilityTest(unittest.TestCase):

@@ -27,13 +27,14 @@ import numpy as np
 
 from hybrid_drake.config.estimator_config import EstimatorConfig
 from hybrid_drake.estimation import kalman_kernels as kk
-from hybrid_drake.estimation.contact_probability import noise_gains, pack_params
+from hybrid_drake.estimation.contact_probability import pack_params
+from hybrid_drake.estimation.kalman_kernels import DIAGNOSTICS_SIZE, REJECTION_CAUSES  # noqa: F401 (re-export)
 from hybrid_drake.model.estimated_state import ESTIMATE_SIZE
 from hybrid_drake.model.jit import warm_up
 from hybrid_drake.model.kinematics import LegConstants, LegGeometry
 
-# estimator_diagnostics output: rejected sample counts by cause, then their total.
-REJECTION_CAUSES = ("non_finite", "stale_imu", "wheel_jump")
+# No schedule known: every leg in contact, no phase (P(c) = s_phi = 1).
+DEFAULT_SCHEDULE = np.array([1.0] * kk.N_LEGS + [-1.0] * kk.N_LEGS)
 
 
 @dataclass(frozen=True)
@@ -48,7 +49,7 @@ class SensorSample:
     wheel_position: np.ndarray  # (4,) rad
     wheel_velocity: np.ndarray  # (4,) rad/s
     # (8,) planned contact s_phi (4) then phase in the sub-phase (4); phase < 0: P = s_phi.
-    contact_schedule: np.ndarray = field(default_factory=lambda: np.array([1.0] * 4 + [-1.0] * 4))
+    contact_schedule: np.ndarray = field(default_factory=lambda: DEFAULT_SCHEDULE.copy())
 
 
 class FilterState:
@@ -58,18 +59,18 @@ class FilterState:
     A value: the filter never writes into a FilterState, it makes a new one (so a Context clone
     may share it)."""
 
-    __slots__ = ("vec", "n", "m", "_o")
+    __slots__ = ("vec", "n", "m", "_p", "_quat", "_gyro", "_gain", "_gain_xi", "_meta0")
 
     def __init__(self, vec: np.ndarray, n: int, m: int):
         vec.flags.writeable = False
         self.vec, self.n, self.m = vec, n, m
-        self._o = kk.state_offsets(n, m)
+        _, self._p, self._quat, self._gyro, _, _, self._gain, self._gain_xi, self._meta0, _ = kk.state_offsets(n, m)
 
     def __deepcopy__(self, memo) -> FilterState:
         return self
 
     def _meta(self, k: int) -> float:
-        return float(self.vec[self._o[8] + k])
+        return float(self.vec[self._meta0 + k])
 
     @property
     def x(self) -> np.ndarray:
@@ -79,37 +80,27 @@ class FilterState:
     @property
     def P(self) -> np.ndarray:  # noqa: N802 (the thesis's name)
         """(3, n, n) its covariance per axis (Eq. 4.13)."""
-        return self.vec[self._o[1]:self._o[2]].reshape(3, self.n, self.n)
+        return self.vec[self._p:self._quat].reshape(3, self.n, self.n)
 
     @property
     def quaternion(self) -> np.ndarray:
         """(4,) the last good IMU orientation (w, x, y, z), normalised."""
-        return self.vec[self._o[2]:self._o[2] + 4]
+        return self.vec[self._quat:self._gyro]
 
     @property
     def gyro(self) -> np.ndarray:
         """(3,) the last good gyro (w_B), rad/s."""
-        return self.vec[self._o[3]:self._o[3] + 3]
-
-    @property
-    def last_imu(self) -> np.ndarray | None:
-        """(10,) the raw last accepted IMU sample (stale detection), None before one."""
-        return self.vec[self._o[4]:self._o[4] + 10] if self._meta(kk.M_HAS_IMU) else None
-
-    @property
-    def last_wheel(self) -> np.ndarray | None:
-        """(4,) the last finite wheel angles (jump detection), None before them."""
-        return self.vec[self._o[5]:self._o[5] + 4] if self._meta(kk.M_HAS_WHEEL) else None
+        return self.vec[self._gyro:self._gyro + 3]
 
     @property
     def gain(self) -> np.ndarray | None:
         """(3, m, n) K^T of the last correction, None when the last tick did not correct."""
-        return self.vec[self._o[6]:self._o[7]].reshape(3, self.m, self.n) if self._meta(kk.M_HAS_GAIN) else None
+        return self.vec[self._gain:self._gain_xi].reshape(3, self.m, self.n) if self._meta(kk.M_HAS_GAIN) else None
 
     @property
     def gain_xi(self) -> np.ndarray | None:
         """(4,) the noise gains xi the held gain is steady for (P and K held while xi stays), or None."""
-        return self.vec[self._o[7]:self._o[7] + 4] if self._meta(kk.M_HAS_GAIN_XI) else None
+        return self.vec[self._gain_xi:self._meta0] if self._meta(kk.M_HAS_GAIN_XI) else None
 
     @property
     def rejected(self) -> tuple[int, int, int]:
@@ -144,24 +135,25 @@ class WheelAwareModel:
 
     variant, code = "wheel_aware", kk.WHEEL_AWARE
     rows = ("p", "pdot", "p_w", "pdot_w", "p_cp1", "p_cp2", "p_cp3", "p_cp4")  # x rows, one column per axis
+    P, PDOT, PW, PDOTW, CP = range(5)  # rows of x; the contact points from CP on
     n, m = 8, 12  # per axis: states, measurements (p_rel x4, v_kin x4, v_drive x4)
-    pairs = ((0, 1), (2, 3))  # (position, velocity) rows integrated by F (Eq. 4.19)
-    contact_rows = slice(4, 8)
+    pairs = ((P, PDOT), (PW, PDOTW))  # (position, velocity) rows integrated by F (Eq. 4.19)
+    contact_rows = slice(CP, CP + kk.N_LEGS)
 
     def __init__(self, geom: LegGeometry, cfg: EstimatorConfig):
         self.legs = LegConstants(geom)
         H = np.zeros((self.m, self.n))
-        for i in range(4):
-            H[i, [0, 2, 4 + i]] = (-1.0, 1.0, 1.0)  # p_cp^i + p_w - p
-            H[4 + i, [1, 3]] = (-1.0, 1.0)  # pdot_w - pdot
-            H[8 + i, 3] = 1.0  # pdot_w
+        for i in range(kk.N_LEGS):
+            H[kk.Z_REL + i, [self.P, self.PW, self.CP + i]] = (-1.0, 1.0, 1.0)  # p_cp^i + p_w - p
+            H[kk.Z_VEL + i, [self.PDOT, self.PDOTW]] = (-1.0, 1.0)  # pdot_w - pdot
+            H[kk.Z_DRIVE + i, self.PDOTW] = 1.0  # pdot_w
         self.H = _stack(H)
         self.q_base = np.array([cfg.process_noise_position, cfg.process_noise_velocity,
                                 cfg.process_noise_drive_position, cfg.process_noise_drive_velocity]
                                + [cfg.process_noise_contact] * 4)
         self.r_base = np.repeat([cfg.sensor_noise_contact_position, cfg.sensor_noise_kinematic_velocity,
-                                 cfg.sensor_noise_drive_velocity], 4)
-        self.r_leg = np.tile(np.arange(4), 3)  # leg of each measurement row
+                                 cfg.sensor_noise_drive_velocity], kk.N_LEGS)
+        self.r_leg = np.tile(np.arange(kk.N_LEGS), 3)  # leg of each measurement row
         self.p0 = np.array([cfg.initial_position_variance, cfg.initial_velocity_variance,
                             cfg.initial_position_variance, cfg.initial_velocity_variance]
                            + [cfg.initial_contact_variance] * 4)
@@ -171,30 +163,30 @@ class WheelAwareModel:
         return _measure(self.code, self.legs, R, w_B, q, qd, wheel_rate)
 
 
-
 class WheelCentreModel:
     """The open Mini Cheetah estimator on the wheeled robot: the wheel centre is the foot."""
 
     variant, code = "baseline", kk.BASELINE
     rows = ("p", "pdot", "p_foot1", "p_foot2", "p_foot3", "p_foot4")
+    P, PDOT, CP = range(3)  # rows of x; the feet from CP on
     n, m = 6, 12  # per axis; measurements p_rel x4, v_rel x4, foot height x4 (z axis only)
-    pairs = ((0, 1),)
-    contact_rows = slice(2, 6)
+    pairs = ((P, PDOT),)
+    contact_rows = slice(CP, CP + kk.N_LEGS)
 
     def __init__(self, geom: LegGeometry, cfg: EstimatorConfig):
         self.legs = LegConstants(geom)
         H = np.zeros((self.m, self.n))
-        for i in range(4):
-            H[i, [0, 2 + i]] = (-1.0, 1.0)  # p_foot^i - p
-            H[4 + i, 1] = -1.0  # a still foot: its velocity relative to the body is -pdot
+        for i in range(kk.N_LEGS):
+            H[kk.Z_REL + i, [self.P, self.CP + i]] = (-1.0, 1.0)  # p_foot^i - p
+            H[kk.Z_VEL + i, self.PDOT] = -1.0  # a still foot: its velocity relative to the body is -pdot
         self.H = _stack(H)
-        for i in range(4):
-            self.H[2, 8 + i, 2 + i] = 1.0  # foot height, z only (rows of x and y carry nothing)
+        for i in range(kk.N_LEGS):  # foot height, z only (rows of x and y carry nothing)
+            self.H[2, kk.Z_DRIVE + i, self.CP + i] = 1.0
         self.q_base = np.array([cfg.process_noise_position, cfg.process_noise_velocity]
                                + [cfg.process_noise_contact] * 4)
         self.r_base = np.repeat([cfg.sensor_noise_contact_position, cfg.sensor_noise_kinematic_velocity,
-                                 cfg.sensor_noise_contact_height], 4)
-        self.r_leg = np.tile(np.arange(4), 3)
+                                 cfg.sensor_noise_contact_height], kk.N_LEGS)
+        self.r_leg = np.tile(np.arange(kk.N_LEGS), 3)
         self.p0 = np.array([cfg.initial_position_variance, cfg.initial_velocity_variance]
                            + [cfg.initial_contact_variance] * 4)
 
@@ -224,8 +216,9 @@ class KalmanEstimator:
         self.model = MODELS[config.variant](geom, config)
         self.dt = 1.0 / rate_hz
         m, dt = self.model, self.dt
-        # The kernels' layout: the contact rows are the last four of x, measurement row j is leg j % 4.
-        assert m.contact_rows == slice(m.n - 4, m.n) and (m.r_leg == np.arange(m.m) % 4).all()
+        # The kernels' layout: p, pdot (and p_w) first, the contact rows last, measurement row j is leg j % 4.
+        assert (m.P, m.PDOT, getattr(m, "PW", kk.X_PW)) == (kk.X_P, kk.X_PDOT, kk.X_PW)
+        assert m.contact_rows == slice(m.n - kk.N_LEGS, m.n) and (m.r_leg == np.arange(m.m) % kk.N_LEGS).all()
         self.F = np.eye(m.n)  # Eq. 4.19, per axis
         for i, j in m.pairs:
             self.F[i, j] = dt
@@ -248,9 +241,9 @@ class KalmanEstimator:
         """Compile (or load) the tick's kernels for the argument types of the loop: a read-only prior
         (as a Context's state and a FilterState give it), writable sensor arrays and outputs."""
         prior = self.initial_state().vec
-        post, est, diag = np.empty(self.size), np.empty(ESTIMATE_SIZE), np.empty(4)
+        post, est, diag = np.empty(self.size), np.empty(ESTIMATE_SIZE), np.empty(DIAGNOSTICS_SIZE)
         sensors = (np.array([1.0, 0, 0, 0]), np.zeros(3), np.zeros(3), np.zeros(12), np.zeros(12), np.zeros(4),
-                   np.zeros(4), np.array([1.0] * 4 + [-1.0] * 4))
+                   np.zeros(4), DEFAULT_SCHEDULE.copy())
         warm_up((kk.filter_step, (*self._kernel_args, prior, *sensors, post)),
                 (kk.filter_outputs, (self.cfg, prior, est, diag)))
 
@@ -266,14 +259,10 @@ class KalmanEstimator:
     def initial_state(self) -> FilterState:
         m = self.model
         vec = np.zeros(self.size)
-        o = kk.state_offsets(m.n, m.m)
-        vec[o[1]:o[2]] = np.repeat(np.eye(m.n)[None], 3, axis=0).ravel()
-        vec[o[2]] = 1.0  # identity orientation
+        _, p, quat, *_ = kk.state_offsets(m.n, m.m)
+        vec[p:quat] = np.repeat(np.eye(m.n)[None], 3, axis=0).ravel()
+        vec[quat] = 1.0  # identity orientation (w first)
         return FilterState(vec, m.n, m.m)
-
-    def noise_gain(self, schedule: np.ndarray) -> np.ndarray:
-        """xi per leg (4,): 1 + kappa (1 - P(c | s_phi, phi)) (Eq. 4.15, the diagonal of Eq. 4.14)."""
-        return noise_gains(_f64(schedule), self.cfg[kk.C_CONTACT:], self.config.kappa)
 
     def step(self, state: FilterState, s: SensorSample) -> FilterState:
         """One filter tick: validate the sample, predict with the IMU, correct with the legs and wheels.
@@ -293,12 +282,17 @@ class KalmanEstimator:
                        _f64(s.wheel_position), _f64(s.wheel_velocity), _f64(s.contact_schedule), post)
         return FilterState(post, self.model.n, self.model.m)
 
-    def estimate(self, state: FilterState) -> np.ndarray:
-        """The estimated_state vector in the layout of model/estimated_state.py."""
-        out, diag = np.empty(ESTIMATE_SIZE), np.empty(4)
+    def outputs(self, state: FilterState) -> tuple[np.ndarray, np.ndarray]:
+        """(estimated_state in the layout of model/estimated_state.py, diagnostics: rejected sample
+        counts by REJECTION_CAUSES, then their total) of a state."""
+        out, diag = np.empty(ESTIMATE_SIZE), np.empty(DIAGNOSTICS_SIZE)
         self.outputs_into(state.vec, out, diag)
-        return out
+        return out, diag
+
+    def estimate(self, state: FilterState) -> np.ndarray:
+        """The estimated_state vector of a state (`outputs`)."""
+        return self.outputs(state)[0]
 
     def diagnostics(self, state: FilterState) -> np.ndarray:
-        """Rejected sample counts by REJECTION_CAUSES, then their total."""
-        return np.array(list(state.rejected) + [sum(state.rejected)], dtype=float)
+        """The diagnostics vector of a state (`outputs`)."""
+        return self.outputs(state)[1]

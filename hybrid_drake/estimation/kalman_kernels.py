@@ -17,31 +17,35 @@ import math
 
 import numpy as np
 
-from hybrid_drake.estimation.contact_probability import noise_gains
+from hybrid_drake.estimation.contact_probability import N_PARAMS, noise_gains
 from hybrid_drake.model.contact_velocity import wheel_aware_columns, wheel_centre_columns
-from hybrid_drake.model.estimated_state import (
-    ANGULAR_VELOCITY_B,
-    ANGULAR_VELOCITY_G,
-    CONTACT_POINTS,
-    POSITION,
-    QUATERNION,
-    RPY,
-    VELOCITY,
-)
+from hybrid_drake.model.estimated_state import LEGS, EstimatedState
 from hybrid_drake.model.jit import kernel
+from hybrid_drake.model.layout import field_indices
 from hybrid_drake.model.linalg_kernels import cholesky_into
 from hybrid_drake.model.rotations import quaternion_to_rotation
 
 WHEEL_AWARE, BASELINE = 0, 1  # cfg[C_VARIANT]: the measurement model
-# cfg layout: scalars, then the 8 contact-probability parameters (contact_probability.PARAM_ORDER).
+# cfg layout: scalars, then the contact-probability parameters (contact_probability.PARAM_ORDER).
 C_VARIANT, C_N, C_M, C_DT, C_MAX_STEP, C_MAX_SPEED, C_GRAVITY, C_KAPPA, C_LEAD, C_CONTACT = range(10)
-CFG_SIZE = C_CONTACT + 8
-# meta block of the state: flags (1/0) then the rejection counts by kalman.REJECTION_CAUSES.
+CFG_SIZE = C_CONTACT + N_PARAMS
+# estimator_diagnostics output: rejected sample counts by cause, then their total.
+REJECTION_CAUSES = ("non_finite", "stale_imu", "wheel_jump")
+D_TOTAL = len(REJECTION_CAUSES)
+DIAGNOSTICS_SIZE = D_TOTAL + 1
+# meta block of the state: flags (1/0) then the rejection counts by REJECTION_CAUSES.
 M_INITIALIZED, M_HAS_IMU, M_HAS_WHEEL, M_HAS_GAIN, M_HAS_GAIN_XI, M_BAD, M_STALE, M_JUMP = range(8)
 META_SIZE = 8
-# The estimate's layout (model/estimated_state.py) as plain ints for the kernels.
-E_POS, E_VEL, E_QUAT, E_RPY = POSITION.start, VELOCITY.start, QUATERNION.start, RPY.start
-E_WG, E_WB, E_CP = ANGULAR_VELOCITY_G.start, ANGULAR_VELOCITY_B.start, CONTACT_POINTS.start
+# The last accepted IMU sample in the state: orientation (w, x, y, z), gyro, accelerometer.
+I_QUAT, I_GYRO, I_ACCEL, IMU_SIZE = 0, 4, 7, 10
+N_LEGS = len(LEGS)
+# Rows of x shared by both measurement models (kalman.WheelAwareModel.rows, WheelCentreModel.rows):
+# p and pdot first, the wheel-aware model's p_w next; the contact rows are the last N_LEGS of x.
+X_P, X_PDOT, X_PW = 0, 1, 2
+# Rows of the measurement z (Eq. 4.22): blocks of one row per leg, p_rel, then v_kin (the baseline's
+# v_rel), then v_drive (the baseline's foot height); row Z_* + leg.
+Z_REL, Z_VEL, Z_DRIVE = 0, N_LEGS, 2 * N_LEGS
+E = field_indices(EstimatedState)  # the estimate's layout (model/estimated_state.py)
 
 
 @kernel
@@ -54,10 +58,10 @@ def state_offsets(n: int, m: int):
     quat = p + 3 * n * n
     gyro = quat + 4
     imu = gyro + 3
-    wheel = imu + 10
-    gain = wheel + 4
+    wheel = imu + IMU_SIZE
+    gain = wheel + N_LEGS
     gain_xi = gain + 3 * m * n
-    meta = gain_xi + 4
+    meta = gain_xi + N_LEGS
     return x, p, quat, gyro, imu, wheel, gain, gain_xi, meta, meta + META_SIZE
 
 
@@ -68,8 +72,8 @@ def measure_columns(variant: int, legs: np.ndarray, R: np.ndarray, w_B: np.ndarr
     v_drive of each leg; baseline: the wheel centre's p_rel and v_rel, then 0 (feet on the ground)."""
     if variant == WHEEL_AWARE:
         return wheel_aware_columns(legs, R, w_B, q, qd, wheel_rate)
-    out = np.zeros((3, 12))
-    out[:, 0:8] = wheel_centre_columns(legs, R, w_B, q, qd)
+    out = np.zeros((3, 3 * N_LEGS))
+    out[:, Z_REL:Z_DRIVE] = wheel_centre_columns(legs, R, w_B, q, qd)
     return out
 
 
@@ -134,12 +138,12 @@ def filter_step(cfg: np.ndarray, F: np.ndarray, H: np.ndarray, q_dt: np.ndarray,
     if not imu_ok:
         n_bad += 1.0
     elif prior[om + M_HAS_IMU] != 0.0:
-        last = prior[oi:oi + 10]
+        last = prior[oi:oi + IMU_SIZE]
         same = True
         for j in range(4):
-            same = same and imu_q[j] == last[j]
+            same = same and imu_q[j] == last[I_QUAT + j]
         for j in range(3):
-            same = same and imu_w[j] == last[4 + j] and imu_a[j] == last[7 + j]
+            same = same and imu_w[j] == last[I_GYRO + j] and imu_a[j] == last[I_ACCEL + j]
         if same:
             n_stale += 1.0
             imu_ok = False
@@ -149,29 +153,29 @@ def filter_step(cfg: np.ndarray, F: np.ndarray, H: np.ndarray, q_dt: np.ndarray,
         n_bad += 1.0
     else:
         step, speed = 0.0, 0.0
-        for j in range(4):
+        for j in range(N_LEGS):
             if prior[om + M_HAS_WHEEL] != 0.0:
                 step = max(step, abs(wheel_pos[j] - prior[ow + j]))
             speed = max(speed, abs(wheel_vel[j]))
         if step > cfg[C_MAX_STEP] or speed > cfg[C_MAX_SPEED]:
             n_jump += 1.0
             measured = False
-        post[ow:ow + 4] = wheel_pos
+        post[ow:ow + N_LEGS] = wheel_pos
         post[om + M_HAS_WHEEL] = 1.0
     if imu_ok:
         scale = math.sqrt(norm2)
         for j in range(4):
             post[oq + j] = imu_q[j] / scale
-            post[oi + j] = imu_q[j]
+            post[oi + I_QUAT + j] = imu_q[j]
         for j in range(3):
             post[og + j] = imu_w[j]
-            post[oi + 4 + j] = imu_w[j]
-            post[oi + 7 + j] = imu_a[j]
+            post[oi + I_GYRO + j] = imu_w[j]
+            post[oi + I_ACCEL + j] = imu_a[j]
         post[om + M_HAS_IMU] = 1.0
     post[om + M_BAD], post[om + M_STALE], post[om + M_JUMP] = n_bad, n_stale, n_jump
     quat, w_B = post[oq:oq + 4].copy(), post[og:og + 3].copy()
     R = quaternion_to_rotation(quat)
-    variant, cs = int(cfg[C_VARIANT]), n - 4  # the contact rows are the last four of x
+    variant, cs = int(cfg[C_VARIANT]), n - N_LEGS  # the contact rows are the last N_LEGS of x
     x = post[ox:ox + 3 * n].reshape((n, 3))
     P = post[op:op + 3 * n * n].reshape((3, n, n))
     if prior[om + M_INITIALIZED] == 0.0:
@@ -180,17 +184,17 @@ def filter_step(cfg: np.ndarray, F: np.ndarray, H: np.ndarray, q_dt: np.ndarray,
         if imu_ok and measured:  # first good sample: contact points on the ground, G's origin under the body
             Z = measure_columns(variant, legs, R, w_B, q, qd, wheel_vel)
             x[:] = 0.0
-            x[0, 2] = -(Z[2, 0] + Z[2, 1] + Z[2, 2] + Z[2, 3]) / 4.0
-            for i in range(4):
+            x[X_P, 2] = -(Z[2, Z_REL] + Z[2, Z_REL + 1] + Z[2, Z_REL + 2] + Z[2, Z_REL + 3]) / 4.0
+            for i in range(N_LEGS):
                 for a in range(3):
-                    x[cs + i, a] = x[0, a] + Z[a, i]
+                    x[cs + i, a] = x[X_P, a] + Z[a, Z_REL + i]
             P[:] = 0.0
             for a in range(3):
                 for r in range(n):
                     P[a, r, r] = p0[r]
             post[om + M_INITIALIZED] = 1.0
         return
-    xi = noise_gains(schedule, cfg[C_CONTACT:C_CONTACT + 8], cfg[C_KAPPA])
+    xi = noise_gains(schedule, cfg[C_CONTACT:C_CONTACT + N_PARAMS], cfg[C_KAPPA])
     u = np.zeros(3)  # Eq. 4.16: the acceleration in G; without the IMU, constant velocity
     if imu_ok:
         for a in range(3):
@@ -204,9 +208,9 @@ def filter_step(cfg: np.ndarray, F: np.ndarray, H: np.ndarray, q_dt: np.ndarray,
                 v += F[r, c] * x0[c, a]
             x[r, a] = v
     for a in range(3):
-        x[1, a] += cfg[C_DT] * u[a]
+        x[X_PDOT, a] += cfg[C_DT] * u[a]
     steady = measured and prior[om + M_HAS_GAIN_XI] != 0.0
-    for i in range(4):
+    for i in range(N_LEGS):
         steady = steady and xi[i] == prior[oxi + i]
     KT = post[ok:ok + 3 * m * n].reshape((3, m, n))
     if steady:  # P and K settled for these noise gains: x += K (z - H x) with the held gain
@@ -215,7 +219,7 @@ def filter_step(cfg: np.ndarray, F: np.ndarray, H: np.ndarray, q_dt: np.ndarray,
     else:
         P0 = prior[op:op + 3 * n * n].reshape((3, n, n))
         q_proc = q_dt.copy()  # Eq. 4.21: the contact rows' process noise scaled by xi
-        for i in range(4):
+        for i in range(N_LEGS):
             q_proc[cs + i] *= xi[i]
         # The axes share F, Q and R (and, but for the baseline's foot height on z, H): an axis whose
         # prior P is bit for bit the previous axis's gets that axis's results, the same bits.
@@ -233,7 +237,7 @@ def filter_step(cfg: np.ndarray, F: np.ndarray, H: np.ndarray, q_dt: np.ndarray,
             Z = measure_columns(variant, legs, R, w_B, q, qd, wheel_vel)
             r_diag = np.empty(m)
             for j in range(m):
-                r_diag[j] = r_base[j] * xi[j % 4]
+                r_diag[j] = r_base[j] * xi[j % N_LEGS]  # row j measures leg j % N_LEGS
             for a in range(3):
                 if shared[a] and _same(H[a], H[a - 1]):
                     P[a] = P[a - 1]
@@ -249,7 +253,7 @@ def filter_step(cfg: np.ndarray, F: np.ndarray, H: np.ndarray, q_dt: np.ndarray,
                     change = max(change, abs(v - KT0[j]))
                     size = max(size, abs(v))
                 if change < 1e-9 * size:
-                    post[oxi:oxi + 4] = xi
+                    post[oxi:oxi + N_LEGS] = xi
                     post[om + M_HAS_GAIN_XI] = 1.0
     if not (_all_finite(x) and _all_finite(P)):  # never publish a poisoned state
         post[ox:oq] = prior[ox:oq]  # x and P as they were; the sensor memory as updated
@@ -355,23 +359,24 @@ def filter_outputs(cfg: np.ndarray, state: np.ndarray, estimate: np.ndarray, dia
     ox, _, oq, og, _, _, _, _, om, _ = state_offsets(n, m)
     estimate[:] = 0.0
     quat = state[oq:oq + 4].copy()
-    estimate[E_QUAT:E_QUAT + 4] = quat
+    estimate[E.qw:E.qw + 4] = quat
     R = quaternion_to_rotation(quat)
-    estimate[E_RPY] = math.atan2(R[2, 1], R[2, 2])  # Eq. 4.1: R = Rz(yaw) Ry(pitch) Rx(roll)
-    estimate[E_RPY + 1] = math.asin(max(-1.0, min(1.0, -R[2, 0])))
-    estimate[E_RPY + 2] = math.atan2(R[1, 0], R[0, 0])
-    for j in range(3):
+    estimate[E.roll] = math.atan2(R[2, 1], R[2, 2])  # Eq. 4.1: R = Rz(yaw) Ry(pitch) Rx(roll)
+    estimate[E.pitch] = math.asin(max(-1.0, min(1.0, -R[2, 0])))
+    estimate[E.yaw] = math.atan2(R[1, 0], R[0, 0])
+    for j in range(D_TOTAL):
         diagnostics[j] = state[om + M_BAD + j]
-    diagnostics[3] = diagnostics[0] + diagnostics[1] + diagnostics[2]
+    diagnostics[D_TOTAL] = diagnostics[0] + diagnostics[1] + diagnostics[2]
     if state[om + M_INITIALIZED] == 0.0:
         return
     x = state[ox:ox + 3 * n].reshape((n, 3))
     lead = cfg[C_LEAD]
     wheel_aware = int(cfg[C_VARIANT]) == WHEEL_AWARE
+    cs = n - N_LEGS
     for a in range(3):
-        estimate[E_POS + a] = x[0, a] + x[1, a] * lead
-        estimate[E_VEL + a] = x[1, a]
-        estimate[E_WG + a] = R[a, 0] * state[og] + R[a, 1] * state[og + 1] + R[a, 2] * state[og + 2]
-        estimate[E_WB + a] = state[og + a]
-        for i in range(4):  # wheel-aware: leg-fixed points plus the driving displacement p_w
-            estimate[E_CP + 3 * i + a] = x[4 + i, a] + x[2, a] if wheel_aware else x[2 + i, a]
+        estimate[E.x + a] = x[X_P, a] + x[X_PDOT, a] * lead
+        estimate[E.vx + a] = x[X_PDOT, a]
+        estimate[E.wx_G + a] = R[a, 0] * state[og] + R[a, 1] * state[og + 1] + R[a, 2] * state[og + 2]
+        estimate[E.wx_B + a] = state[og + a]
+        for i in range(N_LEGS):  # wheel-aware: leg-fixed points plus the driving displacement p_w
+            estimate[E.cp_FR_x + 3 * i + a] = x[cs + i, a] + x[X_PW, a] if wheel_aware else x[cs + i, a]

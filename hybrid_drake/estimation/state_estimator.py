@@ -33,14 +33,14 @@ import numpy as np
 from pydrake.systems.framework import Context, DiagramBuilder, LeafSystem, OutputPort, State
 
 from hybrid_drake.config.estimator_config import EstimatorConfig
-from hybrid_drake.estimation.kalman import FilterState, KalmanEstimator
+from hybrid_drake.estimation.kalman import DEFAULT_SCHEDULE, FilterState, KalmanEstimator
+from hybrid_drake.estimation.kalman_kernels import D_TOTAL
 from hybrid_drake.model.estimated_state import ESTIMATED_STATE_FIELDS, EstimatedState  # noqa: F401 (re-export)
 from hybrid_drake.model.input_bus import BusSignal, connect
 from hybrid_drake.model.robot_interface import CONTACT_SCHEDULE_SIZE, ROBOT_OUTPUTS
 from hybrid_drake.model.robot_model import RobotModel
 from hybrid_drake.model.tick_timing import TickHistogram
 
-DEFAULT_SCHEDULE = np.array([1.0] * 4 + [-1.0] * 4)
 TIMING = TickHistogram(bin_us=2.0)  # update-time histogram: 2 us bins up to 4 ms
 SENSOR_PORTS = tuple(ROBOT_OUTPUTS)
 FAULT_CAUSES = ("samples_rejected",)
@@ -51,7 +51,8 @@ class StateEstimator(LeafSystem):
 
     def __init__(self, robot: RobotModel, config: EstimatorConfig, rate_hz: float = 500.0, offset_s: float = 0.0):
         super().__init__()
-        wheel_limit = float(np.min(robot.velocity_limits[3::4]))
+        wheels = [robot.joint_names.index(name) for name in robot.wheel_joint_names]
+        wheel_limit = float(np.min(robot.velocity_limits[wheels]))
         self._kf = KalmanEstimator(robot.leg_geometry, config, wheel_limit, robot.params.hall_pulses_per_rev, rate_hz)
         self.variant = config.variant
         self._inputs = [self.DeclareVectorInputPort(name, size) for name, size in ROBOT_OUTPUTS.items()]
@@ -85,15 +86,15 @@ class StateEstimator(LeafSystem):
         sensors = [port.Eval(context) for port in self._inputs]
         schedule = self._schedule.Eval(context) if self._schedule.HasValue(context) else DEFAULT_SCHEDULE
         diagnostics = state.get_mutable_value(self._diagnostics_index)
-        rejected_before = float(diagnostics[3])
+        rejected_before = float(diagnostics[D_TOTAL])
         self._kf.step_into(context.get_discrete_state(self._filter_index).get_value(), *sensors, schedule,
                            state.get_mutable_value(self._filter_index))
         self._kf.outputs_into(state.get_value(self._filter_index), state.get_mutable_value(self._estimate_index),
                               diagnostics)
         run = state.get_mutable_value(self._run_index)
-        run[0] = run[0] + 1.0 if diagnostics[3] > rejected_before else 0.0
-        if run[0] >= self._max_rejections:
-            state.get_mutable_value(self._fault_index)[0] = 1.0
+        run[0] = run[0] + 1.0 if diagnostics[D_TOTAL] > rejected_before else 0.0
+        if run[0] >= self._max_rejections:  # 1 + the index of FAULT_CAUSES' samples_rejected
+            state.get_mutable_value(self._fault_index)[0] = 1.0 + FAULT_CAUSES.index("samples_rejected")
         hist = state.get_mutable_vector(self._timing_index)
         b = TIMING.bin_of(time.perf_counter() - start)
         hist.SetAtIndex(b, hist.GetAtIndex(b) + 1.0)
