@@ -117,22 +117,22 @@ class Imu(LeafSystem):
         self._gyro = self.DeclareVectorInputPort("angular_velocity", 3)
         self._accel = self.DeclareVectorInputPort("linear_acceleration", 3)
         self._tick = self.DeclareDiscreteState(1)
-        quat = self.DeclareDiscreteState(np.array([1.0, 0.0, 0.0, 0.0]))
-        gyro = self.DeclareDiscreteState(3)
-        accel = self.DeclareDiscreteState(np.array([0.0, 0.0, 9.81]))
+        self._quat = self.DeclareDiscreteState(np.array([1.0, 0.0, 0.0, 0.0]))
+        self._gyro_out = self.DeclareDiscreteState(3)
+        self._accel_out = self.DeclareDiscreteState(np.array([0.0, 0.0, 9.81]))
         self.DeclareInitializationDiscreteUpdateEvent(self._update)  # valid before the first tick
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
-        self.DeclareStateOutputPort("imu_orientation", quat)
-        self.DeclareStateOutputPort("imu_angular_velocity", gyro)
-        self.DeclareStateOutputPort("imu_linear_acceleration", accel)
+        self.DeclareStateOutputPort("imu_orientation", self._quat)
+        self.DeclareStateOutputPort("imu_angular_velocity", self._gyro_out)
+        self.DeclareStateOutputPort("imu_linear_acceleration", self._accel_out)
 
     def _update(self, context: Context, state: DiscreteValues) -> None:
-        tick = state.get_mutable_value(0)  # the update's state starts as the Context's
+        tick = state.get_mutable_value(self._tick)  # the update's state starts as the Context's
         row = int(tick[0]) % NOISE_TABLE
         tick[0] += 1.0
-        state.set_value(1, self._pose.Eval(context).rotation().ToQuaternion().wxyz())
+        state.set_value(self._quat, self._pose.Eval(context).rotation().ToQuaternion().wxyz())
         imu_sample(self._gyro.Eval(context), self._accel.Eval(context), self._bias, self._noise, row,
-                   state.get_mutable_value(2), state.get_mutable_value(3))
+                   state.get_mutable_value(self._gyro_out), state.get_mutable_value(self._accel_out))
 
 
 class JointEncoders(LeafSystem):
@@ -158,19 +158,19 @@ class JointEncoders(LeafSystem):
                                         self._resolution, np.zeros(len(q_index)), np.zeros(len(v_index)))))
         self._x = self.DeclareVectorInputPort("plant_state", nx)
         self._tick = self.DeclareDiscreteState(1)
-        q = self.DeclareDiscreteState(len(q_index))
-        v = self.DeclareDiscreteState(len(v_index))
+        self._q = self.DeclareDiscreteState(len(q_index))
+        self._v = self.DeclareDiscreteState(len(v_index))
         self.DeclareInitializationDiscreteUpdateEvent(self._update)
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
-        self.DeclareStateOutputPort("leg_joint_position", q)
-        self.DeclareStateOutputPort("leg_joint_velocity", v)
+        self.DeclareStateOutputPort("leg_joint_position", self._q)
+        self.DeclareStateOutputPort("leg_joint_velocity", self._v)
 
     def _update(self, context: Context, state: DiscreteValues) -> None:
-        tick = state.get_mutable_value(0)  # the update's state starts as the Context's
+        tick = state.get_mutable_value(self._tick)  # the update's state starts as the Context's
         row = int(tick[0]) % NOISE_TABLE
         tick[0] += 1.0
         joint_encoder_sample(self._x.Eval(context), self._q_index, self._v_index, self._q_noise, self._noise, row,
-                             self._resolution, state.get_mutable_value(1), state.get_mutable_value(2))
+                             self._resolution, state.get_mutable_value(self._q), state.get_mutable_value(self._v))
 
 
 class WheelEncoders(LeafSystem):
@@ -197,24 +197,25 @@ class WheelEncoders(LeafSystem):
                                         self._dt, np.zeros(2 * n), np.zeros(n), np.zeros(n))),
                 (quantise, (np.zeros(n), self._count)))
         self._x = self.DeclareVectorInputPort("plant_state", nx)
-        self._pll = self.DeclareDiscreteState(8)  # PLL position (4), velocity (4)
-        q = self.DeclareDiscreteState(4)
-        v = self.DeclareDiscreteState(4)
+        self._pll = self.DeclareDiscreteState(2 * n)  # PLL position (n), velocity (n)
+        self._q = self.DeclareDiscreteState(n)
+        self._v = self.DeclareDiscreteState(n)
         self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
-        self.DeclareStateOutputPort("wheel_position", q)
-        self.DeclareStateOutputPort("wheel_velocity", v)
+        self.DeclareStateOutputPort("wheel_position", self._q)
+        self.DeclareStateOutputPort("wheel_velocity", self._v)
 
     def quantise(self, angle: np.ndarray) -> np.ndarray:
         return quantise(np.ascontiguousarray(angle, dtype=np.float64), self._count)
 
     def _initialize(self, context: Context, state: DiscreteValues) -> None:
         measured = self.quantise(self._x.Eval(context)[self._q_index])
-        state.set_value(0, np.concatenate([measured, np.zeros(4)]))
-        state.set_value(1, measured)
-        state.set_value(2, np.zeros(4))
+        state.set_value(self._pll, np.concatenate([measured, np.zeros(len(measured))]))  # at rest
+        state.set_value(self._q, measured)
+        state.set_value(self._v, np.zeros(len(measured)))
 
     def _update(self, context: Context, state: DiscreteValues) -> None:
-        pll = context.get_discrete_state(0).get_value()  # read-only, as warmed up
+        pll = context.get_discrete_state(self._pll).get_value()  # read-only, as warmed up
         wheel_encoder_sample(self._x.Eval(context), self._q_index, self._count, pll, self._bandwidth, self._dt,
-                             state.get_mutable_value(0), state.get_mutable_value(1), state.get_mutable_value(2))
+                             state.get_mutable_value(self._pll), state.get_mutable_value(self._q),
+                             state.get_mutable_value(self._v))
