@@ -28,6 +28,11 @@ from hybrid_drake.model.jit import kernel, warm_up
 from hybrid_drake.model.robot_model import RobotModel
 
 LINKS = 4  # abad, hip, knee, wheel (the wheel last: left out for a leg in contact, 5.4.1)
+# A leg's packed geometry (WholeBodyKernel.geom): hip offset in B (3), l1, l2, l3, wheel radius r, b_end.
+GEO_HIP, GEO_L1, GEO_L2, GEO_L3, GEO_R, GEO_B_END = 0, 3, 4, 5, 6, 7
+# A body's packed inertia (`_pack_inertia`): mass, CoM in the body frame (3), inertia about the CoM.
+IN_MASS, IN_COM, IN_XX, IN_XY, IN_YY, IN_XZ, IN_YZ, IN_ZZ = 0, 1, 4, 5, 6, 7, 8, 9
+BASE_JOINT = 1  # pinocchio's joint 0 is the universe; the floating base is the first joint
 
 
 @dataclass
@@ -80,10 +85,9 @@ def whole_body(theta: np.ndarray, p_ref: np.ndarray, s_ref: np.ndarray, geom: np
     R = rotation_rpy(theta_k) (Eq. 4.1); feet into B (p_B = R^T p_ref) and each hip frame; the inverse
     of Eq. 4.4 (`leg_ik`); forward kinematics of the links with the base at identity; the links'
     inertias summed about the base origin and shifted to the CoM (parallel axes), the wheels of legs
-    in contact left out. geom (4, 8): hip offset (3), l1, l2, l3, r, b_end per leg; link_rot (4, 4, 3, 3)
-    / link_pos (4, 4, 3) / link_axis (4, 4, 3): joint placement in the parent and joint axis;
-    link_inertia (4, 4, 10) and base_inertia (10): mass, CoM in the link frame (3), inertia about the
-    CoM (xx, xy, yy, xz, yz, zz)."""
+    in contact left out. geom (4, 8): each leg's GEO_* fields; link_rot (4, 4, 3, 3) / link_pos (4, 4, 3)
+    / link_axis (4, 4, 3): joint placement in the parent and joint axis; link_inertia (4, 4, 10) and
+    base_inertia (10): the IN_* fields."""
     n = theta.shape[0]
     R = np.empty((n, 3, 3))
     q = np.empty((n, 4, 3))
@@ -112,8 +116,9 @@ def whole_body(theta: np.ndarray, p_ref: np.ndarray, s_ref: np.ndarray, geom: np
         for leg in range(4):
             for i in range(3):  # R^T p_ref, relative to the hip
                 p_hip[i] = Rk[0, i] * p_ref[k, leg, 0] + Rk[1, i] * p_ref[k, leg, 1] + Rk[2, i] * p_ref[k, leg, 2] \
-                    - geom[leg, i]
-            q1, q2, q3, reach = leg_ik(p_hip, geom[leg, 3], geom[leg, 4], geom[leg, 5], geom[leg, 6], geom[leg, 7])
+                    - geom[leg, GEO_HIP + i]
+            q1, q2, q3, reach = leg_ik(p_hip, geom[leg, GEO_L1], geom[leg, GEO_L2], geom[leg, GEO_L3], geom[leg, GEO_R],
+                                       geom[leg, GEO_B_END])
             q[k, leg, 0], q[k, leg, 1], q[k, leg, 2] = q1, q2, q3
             ok[k, leg] = 1.0 if reach else 0.0
             angles[0], angles[1], angles[2] = q1, q2, q3
@@ -144,12 +149,13 @@ def _add_body(inertial: np.ndarray, rot: np.ndarray, pos: np.ndarray, h: np.ndar
     """Adds one body at pose (rot, pos) in B to h (sum of m c) and Io (inertia about the origin,
     parallel-axis theorem); returns its mass. inertial: mass, CoM in the body frame (3), inertia
     about the CoM (xx, xy, yy, xz, yz, zz)."""
-    m = inertial[0]
-    r0, r1, r2 = rotate3(rot, inertial[1:4])
+    m = inertial[IN_MASS]
+    r0, r1, r2 = rotate3(rot, inertial[IN_COM:IN_COM + 3])
     c = (pos[0] + r0, pos[1] + r1, pos[2] + r2)
     for a in range(3):
         h[a] += m * c[a]
-    xx, xy, yy, xz, yz, zz = inertial[4], inertial[5], inertial[6], inertial[7], inertial[8], inertial[9]
+    xx, xy, yy = inertial[IN_XX], inertial[IN_XY], inertial[IN_YY]
+    xz, yz, zz = inertial[IN_XZ], inertial[IN_YZ], inertial[IN_ZZ]
     cc = c[0] * c[0] + c[1] * c[1] + c[2] * c[2]
     for a in range(3):
         # (rot L)[a, :] with L the local inertia, then times rot^T
@@ -178,13 +184,13 @@ class WholeBodyKernel:
         for leg in range(4):
             joints = [model.getJointId(n) for n in names[leg]] + [model.getJointId(robot.wheel_joint_names[leg])]
             for i, jid in enumerate(joints):
-                assert model.parents[jid] == (1 if i == 0 else joints[i - 1]), "a leg is a chain off the base"
+                assert model.parents[jid] == (BASE_JOINT if i == 0 else joints[i - 1]), "a leg is a chain off the base"
                 placement = model.jointPlacements[jid]
                 self.link_rot[leg, i] = placement.rotation
                 self.link_pos[leg, i] = placement.translation
                 self.link_axis[leg, i] = _joint_axis(model, jid)
                 self.link_inertia[leg, i] = _pack_inertia(model.inertias[jid])
-        self.base_inertia = _pack_inertia(model.inertias[1])
+        self.base_inertia = _pack_inertia(model.inertias[BASE_JOINT])
         n = 2
         warm_up((whole_body, (np.zeros((n, 3)), np.zeros((n, 4, 3)) + [0.0, 0.0, -0.3], np.ones((n, 4)),
                               *self.constants())))
