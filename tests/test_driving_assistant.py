@@ -182,16 +182,17 @@ class LegBendTest(unittest.TestCase):
         cls.q0 = np.tile([0.0, -0.8, 1.6], 4)
         cls.feet_b = touchdown_point(cls.geom, cls.q0.reshape(4, 3)) + cls.geom.hip_offsets
 
-    def run_ticks(self, body_path, feet_g, seconds: float = 0.4):
+    def run_ticks(self, body_path, feet_g, seconds: float = 0.4, yaw: float = 0.0):
         """Ticks at 80 Hz; body_path(t) -> body position (3,); feet_g(t, p) -> feet in G (4, 3) or None
-        (they move with the body). Returns the last log (17)."""
+        (they move with the body); the body turned by yaw. Returns the last log (17)."""
         pcfg, plan, cmd = PlannerConfig(), _plan_all_contact(), _trot_command()
         state, est, log = np.zeros(STATE_SIZE), initial_estimate(), None
+        rot = rotation_rpy(np.array([0.0, 0.0, yaw]))
         for k in range(int(seconds * 80)):
             t = k / 80
-            est[POSITION], est[RPY] = body_path(t), 0.0
+            est[POSITION], est[RPY] = body_path(t), (0.0, 0.0, yaw)
             feet = feet_g(t, est[POSITION])
-            q = self.q0 if feet is None else inverse_kinematics(self.geom, feet - est[POSITION]
+            q = self.q0 if feet is None else inverse_kinematics(self.geom, (feet - est[POSITION]) @ rot
                                                                - self.geom.hip_offsets)[0].ravel()
             state, _, _, log = tick(CFG, pcfg, self.geom, state, est, q, plan, cmd)
             # Eq. 5.38 and the shortest swing, on every tick's log.
@@ -201,11 +202,12 @@ class LegBendTest(unittest.TestCase):
             self.assertTrue(np.all((phi_s == 0.0) | (phi_s * log[AssistantLog.period] >= CFG.min_swing_s)))
         return log
 
-    def push(self, d: np.ndarray):
-        """The body moves by d within 0.1 s (then stays), the wheels stay where they were."""
+    def push(self, d: np.ndarray, yaw: float = 0.0):
+        """The body (turned by yaw) moves by d (G) within 0.1 s, then stays; the wheels stay where they were."""
         start = np.array([0.0, 0.0, 0.32])
+        feet = start + self.feet_b @ rotation_rpy(np.array([0.0, 0.0, yaw])).T
         path = lambda t: start + d * min(1.0, t / 0.1)  # noqa: E731
-        return self.run_ticks(path, lambda t, p: start + self.feet_b)
+        return self.run_ticks(path, lambda t, p: feet, yaw=yaw)
 
     def test_driving_bends_no_leg(self):
         log = self.run_ticks(lambda t: np.array([1.5 * t, 0.0, 0.32]), lambda t, p: None, seconds=1.0)
@@ -221,6 +223,16 @@ class LegBendTest(unittest.TestCase):
         self.assertTrue(np.all(across[4:8] > 0.4 * CFG.swing_height))  # ... and high (Eq. 5.38)
         self.assertTrue(np.all(along[:4] > 0.9))  # 3 cm along the wheels: no swing
         np.testing.assert_allclose(along[8:12], 1.0)
+
+    def test_the_bend_is_judged_in_the_body_frame(self):
+        """Eq. 5.35 rotates the error into B: the same pushes with the body turned by 90 degrees (its x along
+        G's y) cost the same utilities."""
+        along, across = self.push(np.array([0.03, 0.0, 0.0])), self.push(np.array([0.0, 0.03, 0.0]))
+        turned_along = self.push(np.array([0.0, 0.03, 0.0]), yaw=np.pi / 2)
+        turned_across = self.push(np.array([-0.03, 0.0, 0.0]), yaw=np.pi / 2)  # G's -x is the body's y
+        np.testing.assert_allclose(turned_along[:4], along[:4], atol=1e-9)
+        np.testing.assert_allclose(turned_across[:4], across[:4], atol=1e-9)
+        self.assertTrue(np.all(turned_across[:4] < turned_along[:4]))
 
     def test_stuck_wheel_only_that_leg(self):
         start = np.array([0.0, 0.0, 0.32])
