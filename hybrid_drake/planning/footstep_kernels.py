@@ -87,14 +87,18 @@ Param = IntEnum("FootstepParam", ["phi_apex", "k1", "k2", "max_offset", "xy_fini
 
 
 def footstep_state_size(n: int) -> int:
-    return S_P_REF + 12 * n
+    return S_P_REF + FEET_STEP * n  # P_ref as the FeetPlan carries it
 
 
 def pack_footstep_config(cfg: FootstepConfig) -> np.ndarray:
-    """The config as the kernels read it, `Param`'s order (once, in a constructor)."""
-    return np.array([cfg.phi_apex, cfg.k1, cfg.k2, cfg.max_offset, cfg.xy_finish, cfg.lift_shape, cfg.land_shape,
-                     *cfg.landing_offset, cfg.reanchor_distance, 1.0 if cfg.landing_from_estimate else 0.0],
-                    dtype=float)
+    """The config as the kernels read it, fc[Param.<name>] (once, in a constructor)."""
+    x, y, z = cfg.landing_offset
+    values = {"phi_apex": cfg.phi_apex, "k1": cfg.k1, "k2": cfg.k2, "max_offset": cfg.max_offset,
+              "xy_finish": cfg.xy_finish, "lift_shape": cfg.lift_shape, "land_shape": cfg.land_shape,
+              "landing_offset_x": x, "landing_offset_y": y, "landing_offset_z": z,
+              "reanchor_distance": cfg.reanchor_distance,
+              "landing_from_estimate": 1.0 if cfg.landing_from_estimate else 0.0}
+    return np.array([values[p.name] for p in Param], dtype=float)
 
 
 def pack_leg_geometry(geom: LegGeometry) -> np.ndarray:
