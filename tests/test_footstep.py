@@ -269,9 +269,9 @@ class FootstepTickTest(unittest.TestCase):
         for i in range(12):  # 0.15 s: one diagonal is in the first half of its swing
             ps, plan = planner_tick(PC, N, 0.32, ps, command("trot"), est, 1 / 80, i / 80)
             fs, _ = tick(fs, plan.pack(), est, i / 80, 1 / 80)
-        moved = est.copy()
-        moved[1] += 0.05
-        lands = [tick(fs, plan.pack(), moved, 12 / 80, 1 / 80, FootstepConfig(landing_from_estimate=flag))[0]
+        moved = EstimatedState(est.copy())
+        moved.y += 0.05
+        lands = [tick(fs, plan.pack(), moved[:], 12 / 80, 1 / 80, FootstepConfig(landing_from_estimate=flag))[0]
                  [S_LAND:S_LAND + 12].reshape(4, 3) for flag in (False, True)]
         swinging = plan.contact < 0.5
         self.assertTrue(swinging.any())
