@@ -1,6 +1,7 @@
 """The compiled frame work (hardware/protocols/frame_kernels.py) against its independent references: the
 hand-packed Mini Cheetah protocol (mini_cheetah_motor.py) and cantools' own encode/decode of the
-DBC, bit for bit; and Drives' batched paths against its per-frame ones."""
+DBC, bit for bit; Drives' batched paths against its per-frame ones; the emulated drives' torque and
+timeouts by worked values."""
 
 from __future__ import annotations
 
@@ -183,28 +184,45 @@ class DrivesBatchTest(unittest.TestCase):
 
 
 class EmulatedDriveKernelTest(unittest.TestCase):
-    """The emulated drives' compiled per-step checks against the numpy forms they replaced, bit for bit."""
+    """The emulated drives' compiled per-step checks: worked values and their bounds."""
 
     def test_torque_is_the_saturated_pd_of_each_drive(self):
+        q, v = np.array([0.1, 0.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0, 0.0])
+        q_d, v_d = np.array([0.3, 0.0, 5.0, 0.0]), np.array([0.0, 3.0, 0.0, 0.0])
+        tau_ff, kp = np.array([0.5, 0.0, 0.0, 9.0]), np.array([10.0, 0.0, 10.0, 0.0])
+        kd = np.array([1.0, 99.0, 0.0, 0.0])
+        wheel_kd, effort = np.array([0.0, 0.25, 0.0, 0.0]), np.array([20.0, 20.0, 20.0, 20.0])
+        active, wheel = np.array([True, True, True, False]), np.array([False, True, False, False])
+        out = np.full(4, np.nan)
+        drive_torque(q, v, active, wheel, q_d, v_d, tau_ff, kp, kd, wheel_kd, effort, out)
+        # 10 x 0.2 + 1 x 0 + 0.5; a wheel: its velocity gain 0.25 x 2, not kd; 10 x 5 saturated at 20; inactive.
+        np.testing.assert_allclose(out, [2.5, 0.5, 20.0, 0.0], rtol=1e-15, atol=0.0)
+        q_d[0] = np.nan  # a NaN set-point is not clamped into a torque (the frames never carry one)
+        drive_torque(q, v, active, wheel, q_d, v_d, tau_ff, kp, kd, wheel_kd, effort, out)
+        self.assertTrue(np.isnan(out[0]))
         rng = np.random.default_rng(3)
-        for k in range(500):
-            q, v, q_d, v_d, tau_ff, kp, kd, wheel_kd = (10.0 * rng.normal(size=16) for _ in range(8))
+        for _ in range(200):
+            args = [10.0 * rng.normal(size=16) for _ in range(8)]
             active, wheel = rng.random(16) < 0.7, rng.random(16) < 0.25
             effort = 20.0 * np.abs(rng.normal(size=16))
-            if k % 10 == 0:
-                q_d[k % 16] = np.nan  # passes through as numpy's clip lets it
-            gain = np.where(wheel, wheel_kd, kd)
-            ref = np.where(active, np.clip(kp * (q_d - q) + gain * (v_d - v) + tau_ff, -effort, effort), 0.0)
             out = np.empty(16)
-            drive_torque(q, v, active, wheel, q_d, v_d, tau_ff, kp, kd, wheel_kd, effort, out)
-            self.assertEqual(out.tobytes(), ref.tobytes())
+            drive_torque(*args[:2], active, wheel, *args[2:], effort, out)
+            self.assertTrue(np.all(np.abs(out) <= effort))
+            self.assertTrue(np.all(out[~active] == 0.0))
 
     def test_stale_is_any_active_drive_unheard_for_longer_than_the_timeout(self):
-        rng = np.random.default_rng(4)
-        for _ in range(500):
-            last_rx = np.where(rng.random(16) < 0.2, -np.inf, rng.uniform(0.0, 1.0, 16))
-            active, t, shortest = rng.random(16) < 0.5, 1.0, rng.choice([0.05, 0.5, np.inf])
-            self.assertEqual(any_stale(t, last_rx, active, shortest), bool(np.any(t - last_rx[active] > shortest)))
+        t, shortest = 1.0, 0.05
+        last_rx, active = np.full(16, t - 0.01), np.ones(16, bool)
+        self.assertFalse(any_stale(t, last_rx, active, shortest))
+        last_rx[5] = t - shortest * (1 - 1e-9)
+        self.assertFalse(any_stale(t, last_rx, active, shortest))
+        last_rx[5] = t - shortest * (1 + 1e-9)
+        self.assertTrue(any_stale(t, last_rx, active, shortest))
+        active[5] = False  # an inactive drive is not waited for
+        self.assertFalse(any_stale(t, last_rx, active, shortest))
+        last_rx[9] = -np.inf  # never heard
+        self.assertTrue(any_stale(t, last_rx, active, shortest))
+        self.assertFalse(any_stale(t, last_rx, active, np.inf))  # no timeout
 
 
 if __name__ == "__main__":

@@ -316,48 +316,7 @@ class SafetyTest(unittest.TestCase):
         cfg = load_hardware_config(bundled_config_path())
         cls.lim = safety.JointLimits.from_config(cfg, RobotModel.load(cfg.robot))
 
-    def test_limit_command_clamps_and_counts(self):
-        lim = self.lim
-        q = np.zeros(16)
-        q[2] = 5.0  # knee above its upper limit
-        v = np.zeros(16)
-        v[1] = 1000.0
-        tau = np.zeros(16)
-        tau[3] = -50.0  # wheel torque
-        kp, kd = lim.kp.copy(), lim.kd.copy()
-        kp[5] = 1e4
-        (q2, v2, tau2, kp2, kd2), n = safety.limit_command(lim, q, v, tau, kp, kd)
-        self.assertEqual(q2[2], lim.q_upper[2])
-        self.assertEqual(q2[0], 0.0)
-        self.assertEqual(v2[1], lim.v_max[1])
-        self.assertEqual(tau2[3], -lim.tau_max[3])
-        self.assertEqual(kp2[5], lim.kp[5])
-        # knee q (0 -> lower 0.45, and 5 -> upper) for 4 knees, v, tau, kp
-        self.assertEqual(n, 4 + 1 + 1 + 1)
-        for i in range(16):
-            self.assertEqual(safety.within_limits(lim, i, q2[i], v2[i], tau2[i], kp2[i], kd2[i]), [])
-
-    def test_non_finite_command_is_refused_not_clamped(self):
-        # NaN used to become the lower limit (kp 60 toward the joint stop); now it has no
-        # limited reading at all: the loop latches a fault and damps (test_hardware_virtual).
-        lim = self.lim
-        z = np.zeros(16)
-        for bad in (float("nan"), float("inf"), float("-inf")):
-            for k in range(3):
-                args = [z.copy(), z.copy(), z.copy(), lim.kp.copy(), lim.kd.copy()]
-                args[k][5] = bad
-                with self.assertRaises(ValueError):
-                    safety.limit_command(lim, *args)
-        desired, ff = np.zeros(32), np.zeros(16)
-        self.assertEqual(safety.nonfinite_fields(lim.names, desired, ff), [])
-        desired[2], desired[16 + 3], ff[15] = np.nan, np.inf, -np.inf
-        self.assertEqual(safety.nonfinite_fields(lim.names, desired, ff),
-                         ["FR_knee position=nan", "FR_wheel velocity=inf", "HL_wheel torque=-inf"])
-
-    def test_watchdog_and_deadlines(self):
-        names = ["a", "b", "imu"]
-        heard = np.array([0.99, 0.97, -np.inf])
-        self.assertEqual(safety.watchdog(1.0, heard, names, 0.02), ["b", "imu"])
+    def test_deadlines(self):  # the limits, the watchdog and the measured limits: test_hardware_safety_kernels
         # (missed slots, streak): late beyond the slack, at least one slot; floor(lateness/period) of them.
         self.assertEqual(safety.deadline_step(0.0015, 0.002, 0.5, 3), (1, 4))
         self.assertEqual(safety.deadline_step(0.0071, 0.002, 1.0, 1), (3, 4))
@@ -367,15 +326,10 @@ class SafetyTest(unittest.TestCase):
         # The schedule drops whole periods only: less than one late, it stands.
         self.assertEqual([safety.skipped_periods(x, 0.002) for x in (0.0015, 0.0021, 0.0071)], [0, 1, 3])
 
-    def test_damping_and_measured_faults(self):
+    def test_damping(self):
         q, v, tau, kp, kd = safety.damping_command(self.lim, np.full(16, 0.5))
         self.assertTrue(np.all(kp == 0.0) and np.all(tau == 0.0) and np.all(v == 0.0))
         self.assertTrue(np.all(kd > 0.0))
-        q = np.full(16, 0.5)
-        q[1] = 3.0
-        faults = safety.measured_limit_faults(self.lim, q, np.zeros(16), 0.15, 1.5)
-        self.assertEqual(len(faults), 1)
-        self.assertIn("FR_hip", faults[0])
 
 
 if __name__ == "__main__":

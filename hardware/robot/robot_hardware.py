@@ -8,7 +8,6 @@ itself is one periodic unrestricted update at the configured rate.
 
 from __future__ import annotations
 
-import dataclasses
 import time
 from collections.abc import Callable
 
@@ -36,13 +35,18 @@ from hybrid_drake.hardware.robot.safety import (
     Mode,
     damping_command,
     deadline_step,
-    limit_command,
-    measured_limit_faults,
+    measured_limit_causes,
     nonfinite_fields,
+    silent_names,
     skipped_periods,
-    watchdog,
 )
-from hybrid_drake.hardware.robot.safety_kernels import NOT_FINITE, anything_wrong, limited_command, warm_up_safety
+from hybrid_drake.hardware.robot.safety_kernels import (
+    MEASUREMENT_NOT_FINITE,
+    NOT_FINITE,
+    fault_flags,
+    limited_command,
+    warm_up_safety,
+)
 from hybrid_drake.model.robot_interface import ROBOT_INPUTS, ROBOT_OUTPUTS
 
 # The sensor outputs' discrete state groups: ROBOT_OUTPUTS in order, from group 0.
@@ -100,6 +104,7 @@ class RobotHardware(LeafSystem):
         self._wheel_mask = self.drives.is_wheel.astype(float)
         self._no_gains = np.zeros(32)
         self._command_out = np.zeros((5, 16))
+        self._silent, self._outside = np.zeros(len(self._names)), np.zeros(16)
         warm_up_safety(self._v_limit, *limits.command_bounds)
         self._desired = self.DeclareVectorInputPort("joint_desired_state", ROBOT_INPUTS["joint_desired_state"])
         self._ff = self.DeclareVectorInputPort("joint_feedforward_torque", ROBOT_INPUTS["joint_feedforward_torque"])
@@ -182,13 +187,6 @@ class RobotHardware(LeafSystem):
     def measured_leg_positions(self, context: Context) -> np.ndarray:
         return context.get_discrete_state(LEG_Q).get_value().copy()
 
-    def request_shutdown(self, context: Context, cause: str) -> None:
-        """From outside the loop (Ctrl-C): damping now, out of motor mode after the damping time."""
-        st = self.status(context)
-        new = dataclasses.replace(st, faults=list(st.faults))
-        self._begin_shutdown(new, context.get_time(), cause)
-        context.get_mutable_abstract_state(self._status).set_value(new)
-
     # --- the loop ----------------------------------------------------------------------------
     def _sensor_values(self, discrete: DiscreteValues) -> list[np.ndarray]:
         """The sensor groups' mutable values, in ROBOT_OUTPUTS order."""
@@ -234,29 +232,34 @@ class RobotHardware(LeafSystem):
             heard[-1] = t
             cnt[C["imu_samples"]] += 1
 
-        s = self.cfg.safety
         q, v = self._measured(sensors)  # joint order; the sensors do not change below
         if self._estop.HasValue(context) and self._estop.Eval(context)[0] > 0.5:
             self._begin_shutdown(st, t, "e-stop", estop=True)
-        # One compiled test when nothing is wrong; the numpy functions name what is.
-        if st.mode is Mode.RUN and (cnt[C["consecutive_late"]] >= s.max_missed_deadlines or anything_wrong(
-                t, heard, s.motor_timeout, s.imu_timeout, q, v, self.limits.q_lower, self.limits.q_upper,
-                s.position_margin, self._v_limit)):
-            silent = watchdog(t, heard[:-1], self._names[:-1], s.motor_timeout)
-            silent += ["imu"] if t - heard[-1] > s.imu_timeout else []
-            if silent:
-                self._damp(st, t, f"silent > {1e3 * s.motor_timeout:.0f} ms: {', '.join(silent)}")
-            elif cnt[C["consecutive_late"]] >= s.max_missed_deadlines:
-                self._damp(st, t, f"loop missed {int(cnt[C['consecutive_late']])} deadlines in a row")
-            else:
-                causes = measured_limit_faults(self.limits, q, v, s.position_margin, s.velocity_margin)
-                if causes:
-                    self._damp(st, t, "; ".join(causes))
-
+        self._check_faults(st, t, heard, q, v, cnt)
         frames = self._frames(context, st, t, q, cnt)
         sent, failed = send_frames(self._buses, frames)
         cnt[C["frames_sent"]] += sent
         cnt[C["send_errors"]] += failed
+
+    def _check_faults(self, st: Status, t: float, heard: np.ndarray, q: np.ndarray, v: np.ndarray,
+                      cnt: np.ndarray) -> None:
+        """In RUN, the watchdog (silent drives or IMU, then the loop's deadlines) and the measured
+        limits: the first that has something to say latches a fault (`_damp`)."""
+        s = self.cfg.safety
+        late = cnt[C["consecutive_late"]] >= s.max_missed_deadlines
+        if st.mode is not Mode.RUN or not (fault_flags(
+                t, heard, s.motor_timeout, s.imu_timeout, q, v, self.limits.q_lower, self.limits.q_upper,
+                s.position_margin, self._v_limit, self._silent, self._outside) or late):
+            return
+        silent = silent_names(self._names, self._silent)
+        if silent:
+            self._damp(st, t, f"silent > {1e3 * s.motor_timeout:.0f} ms: {', '.join(silent)}")
+        elif late:
+            self._damp(st, t, f"loop missed {int(cnt[C['consecutive_late']])} deadlines in a row")
+        else:
+            causes = measured_limit_causes(self.limits, self._outside, q, v, s.velocity_margin)
+            if causes:
+                self._damp(st, t, "; ".join(causes))
 
     def _damp(self, st: Status, t: float, cause: str) -> None:
         """Latches a fault: damping from this tick on, out of motor mode after the damping time."""
@@ -373,30 +376,17 @@ class RobotHardware(LeafSystem):
         has_gains = self._gains.HasValue(context)
         lo, hi = self.limits.command_bounds
         out = self._command_out
-        n = limited_command(desired, ff, self._gains.Eval(context) if has_gains else self._no_gains, has_gains,
-                            q_meas, self._wheel_mask, self.cfg.safety.max_position_error, self.limits.kp,
-                            self.limits.kd, lo, hi, out)
-        if n != NOT_FINITE:
-            cnt[C["limit_clamps"]] += n
-            return tuple(out)
-        # Something is not finite: the numpy form names it (and damps) or raises, as always.
-        bad = nonfinite_fields(self._names, desired, ff)
-        if self._gains.HasValue(context):
-            gains = self._gains.Eval(context)
-            kp = np.where(self.drives.is_wheel, 0.0, gains[:16])  # wheels: velocity mode, no position loop
-            kd = gains[16:]
-            if not np.isfinite(gains).all():
-                bad += [f"{self._names[i]} {f}={x[i]}" for x, f in ((kp, "kp"), (kd, "kd"))
-                        for i in np.flatnonzero(~np.isfinite(x))]
-        else:
-            kp, kd = self.limits.kp, self.limits.kd
-        if bad:
+        gains = self._gains.Eval(context) if has_gains else self._no_gains
+        n = limited_command(desired, ff, gains, has_gains, q_meas, self._wheel_mask,
+                            self.cfg.safety.max_position_error, self.limits.kp, self.limits.kd, lo, hi, out)
+        if n == NOT_FINITE:  # out marks the values: damp instead of clamping NaN to a limit's edge
+            values = np.array([desired[:16], desired[16:32], ff, gains[:16], gains[16:]])
+            bad = nonfinite_fields(self._names, out, values)
             more = f" (+{len(bad) - 3} more)" if len(bad) > 3 else ""
             self._damp(st, t, f"non-finite command: {', '.join(bad[:3])}{more}")
             return None
-        e = self.cfg.safety.max_position_error
-        q_d = np.where(self.drives.is_wheel, desired[:16], np.clip(desired[:16], q_meas - e, q_meas + e))
-        n = int(np.count_nonzero(q_d != desired[:16]))
-        cmd, m = limit_command(self.limits, q_d, desired[16:], ff, kp, kd)
-        cnt[C["limit_clamps"]] += n + m
-        return cmd
+        if n == MEASUREMENT_NOT_FINITE:
+            legs = [self._names[i] for i in self._leg if not np.isfinite(q_meas[i])]
+            raise ValueError(f"non-finite measured position of {', '.join(legs)}: no command to track it")
+        cnt[C["limit_clamps"]] += n
+        return tuple(out)

@@ -1,8 +1,10 @@
 """Safety logic of the robot side, as plain data and functions (no Drake, no bus).
 
 - `JointLimits`: per-joint position/velocity/torque limits (URDF, tightened by the yaml)
-  and the allowed gains; `limit_command` applies them to a command before it is packed.
-- `watchdog`: which drives or the IMU have been silent longer than allowed.
+  and the allowed gains, as the bounds of a limited command (`command_bounds`), which
+  safety_kernels.limited_command applies before a command is packed.
+- The words for what safety_kernels' flags and codes say is wrong (`nonfinite_fields`,
+  `measured_limit_causes`, `silent_names`).
 - `DeadlineMonitor`-style counting as a pure function (`deadline_step`).
 - `Fault` and `Mode`: what went wrong when, and the mode the drives are in.
 """
@@ -20,6 +22,7 @@ from hybrid_drake.config.controller_config import JointGains, load_controller_co
 from hybrid_drake.config.typed_yaml import ConfigError
 from hybrid_drake.hardware.config import HardwareConfig
 from hybrid_drake.hardware.robot.drives import Drives
+from hybrid_drake.hardware.robot.safety_kernels import COMMAND_FIELDS, POSITION_OUTSIDE, SPEED_OUTSIDE
 
 
 class Mode(IntEnum):
@@ -68,7 +71,7 @@ class JointLimits:
 
     @functools.cached_property
     def command_bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        """(lower, upper), (5, 16): position, velocity, torque, kp and kd of a limited command."""
+        """(lower, upper), (5, 16): the bounds of a limited command's COMMAND_FIELDS (safety_kernels)."""
         z = np.zeros(16)
         return (np.array([self.q_lower, -self.v_max, -self.tau_max, z, z]),
                 np.array([self.q_upper, self.v_max, self.tau_max, self.kp, np.maximum(self.kd, self.damping_kd)]))
@@ -111,29 +114,10 @@ class JointLimits:
         return lim
 
 
-def nonfinite_fields(names: list[str] | tuple[str, ...], desired: np.ndarray, ff: np.ndarray) -> list[str]:
-    """'<joint> <field>=<value>' for every NaN or inf in a command (desired positions and
-    velocities, 32, then feed-forward torques, 16). Such a command has no safe reading:
-    the caller latches a fault and damps instead of limiting it."""
-    if np.isfinite(desired[:32]).all() and np.isfinite(ff).all():  # every tick: one test, no strings
-        return []
-    out = []
-    for x, field in ((desired[:16], "position"), (desired[16:32], "velocity"), (ff, "torque")):
-        out += [f"{names[i]} {field}={x[i]}" for i in np.flatnonzero(~np.isfinite(x))]
-    return out
-
-
-def limit_command(lim: JointLimits, q: np.ndarray, v: np.ndarray, tau: np.ndarray,
-                  kp: np.ndarray, kd: np.ndarray) -> tuple[tuple[np.ndarray, ...], int]:
-    """Clamps a finite joint-side command (arrays of 16) into the limits; returns it and how
-    many values had to be changed. A non-finite value raises ValueError: clamping NaN would
-    turn it into a limit-edge command (check with `nonfinite_fields` first)."""
-    x = np.array((q, v, tau, kp, kd), dtype=float)  # one (5, 16) array: one test, one clip a tick
-    if not np.isfinite(x).all():
-        raise ValueError(f"non-finite command value(s) {x[~np.isfinite(x)]}: damp instead")
-    lo, hi = lim.command_bounds
-    y = np.clip(x, lo, hi)
-    return tuple(y), int(np.count_nonzero(y != x))
+def nonfinite_fields(names: list[str] | tuple[str, ...], mask: np.ndarray, values: np.ndarray) -> list[str]:
+    """'<joint> <field>=<value>' for every value safety_kernels.limited_command's NOT_FINITE `mask`
+    (5, 16: COMMAND_FIELDS) marks; `values` (5, 16) the command as it came, field by field."""
+    return [f"{names[i]} {COMMAND_FIELDS[r]}={values[r, i]}" for r, i in np.argwhere(mask != 0.0)]
 
 
 def damping_command(lim: JointLimits, q_meas: np.ndarray) -> tuple[np.ndarray, ...]:
@@ -142,13 +126,6 @@ def damping_command(lim: JointLimits, q_meas: np.ndarray) -> tuple[np.ndarray, .
                 np.where(np.isfinite(lim.q_upper), lim.q_upper, 1e9))
     z = np.zeros(16)
     return q, z, z.copy(), z.copy(), lim.damping_kd.copy()
-
-
-def watchdog(now: float, last_heard: np.ndarray, names: list[str], timeout: float) -> list[str]:
-    """Names whose last message is older than `timeout` (never heard = -inf)."""
-    if not (now - last_heard > timeout).any():  # every tick: one test
-        return []
-    return [n for n, t in zip(names, last_heard, strict=True) if now - t > timeout]
 
 
 def deadline_step(lateness: float, period: float, slack: float, consecutive: int) -> tuple[int, int]:
@@ -170,33 +147,28 @@ def skipped_periods(lateness: float, period: float) -> int:
     return max(0, int(lateness // period))
 
 
-def measured_limit_faults(lim: JointLimits, q: np.ndarray, v: np.ndarray, pos_margin: float,
+def silent_names(names: list[str], silent: np.ndarray) -> list[str]:
+    """The names of the drives and the IMU safety_kernels.fault_flags flags as silent."""
+    return [n for n, flag in zip(names, silent, strict=True) if flag]
+
+
+def measured_limit_causes(lim: JointLimits, outside: np.ndarray, q: np.ndarray, v: np.ndarray,
                           vel_margin: float) -> list[str]:
-    """Causes for joints measured outside their limits (with margins)."""
-    if not ((q < lim.q_lower - pos_margin) | (q > lim.q_upper + pos_margin)
-            | (np.abs(v) > vel_margin * lim.v_max)).any():  # every tick: one test, the loop below names them
-        return []
+    """Causes for the joints safety_kernels.fault_flags found measured outside their limits."""
     out = []
-    for i, name in enumerate(lim.names):
-        if q[i] < lim.q_lower[i] - pos_margin or q[i] > lim.q_upper[i] + pos_margin:
+    for i in np.flatnonzero(outside):
+        name = lim.names[i]
+        if outside[i] == POSITION_OUTSIDE:
             out.append(f"{name} at {q[i]:.3f} rad, outside [{lim.q_lower[i]:.2f}, {lim.q_upper[i]:.2f}]")
-        elif abs(v[i]) > vel_margin * lim.v_max[i]:
+        elif outside[i] == SPEED_OUTSIDE:
             out.append(f"{name} at {v[i]:.1f} rad/s, above {vel_margin} x {lim.v_max[i]:.1f}")
     return out
 
 
 def within_limits(lim: JointLimits, i: int, q: float, v: float, tau: float, kp: float, kd: float,
                   tol: tuple[float, float, float, float, float] = (0.0, 0.0, 0.0, 0.0, 0.0)) -> list[str]:
-    """What a (decoded) command to joint i violates, within per-field tolerances (one LSB)."""
-    bad = []
-    if not lim.q_lower[i] - tol[0] <= q <= lim.q_upper[i] + tol[0]:
-        bad.append(f"position {q}")
-    if abs(v) > lim.v_max[i] + tol[1]:
-        bad.append(f"velocity {v}")
-    if abs(tau) > lim.tau_max[i] + tol[2]:
-        bad.append(f"torque {tau}")
-    if not -tol[3] <= kp <= lim.kp[i] + tol[3]:
-        bad.append(f"kp {kp}")
-    if not -tol[4] <= kd <= max(lim.kd[i], lim.damping_kd[i]) + tol[4]:
-        bad.append(f"kd {kd}")
-    return bad
+    """What a (decoded) command to joint i violates of `command_bounds`, within per-field
+    tolerances (one LSB), as '<field> <value>'; a NaN violates every bound."""
+    lo, hi = lim.command_bounds
+    return [f"{COMMAND_FIELDS[r]} {x}" for r, x in enumerate((q, v, tau, kp, kd))
+            if not lo[r, i] - tol[r] <= x <= hi[r, i] + tol[r]]

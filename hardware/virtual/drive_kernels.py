@@ -1,6 +1,6 @@
 """The emulated drives' compiled per-step arithmetic (emulated_drives.py): what the plant's PD
 actuators need, the drives' own torque, and the timeouts' early out. Plain functions of arrays,
-testable without a Context (tests/test_hardware_frame_kernels.py checks them against numpy)."""
+testable without a Context (tests/test_hardware_frame_kernels.py)."""
 
 from __future__ import annotations
 
