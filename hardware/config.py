@@ -225,6 +225,8 @@ class VirtualConfig:
                    else [("udp_group", "must be an IPv4 group in 239.0.0.0/8, e.g. 239.74.163.2")]))
 
 
+MIN_REALTIME_RATE = 0.01  # a paced run at a hundredth of real time at the slowest
+
 # The MPC beside the 500 Hz loop (thesis 5.5: 80 Hz in parallel with the WBIC): "process", a worker
 # process; "thread", a thread (the GIL: see control/mpc_async.py); "sync", inside the loop's tick as
 # in simulation.
@@ -280,7 +282,9 @@ class HardwareConfig:
     def check(self) -> list[tuple[str, str]]:
         out = (check_timeline(self.commands)
                + _within("loop_rate_hz", self.loop_rate_hz, 50.0, 2000.0, "Hz")
-               + _within("realtime_rate", self.realtime_rate, 0.0, 10.0, "(0: unpaced, tests only)")
+               # 0 or 0.01x at least: a rate of 1e-12 paced the loop to a tick per 60 years.
+               + ([] if self.realtime_rate == 0.0 else _within("realtime_rate", self.realtime_rate, MIN_REALTIME_RATE,
+                                                               10.0, "(or 0: unpaced, tests only)"))
                + _within("host_id", self.host_id, 0, 0x7FF, "(an 11-bit CAN id)"))
         names = {j.joint for j in self.joints}
         for k, f in enumerate(self.faults):

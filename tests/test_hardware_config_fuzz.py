@@ -89,7 +89,9 @@ class ConfigFuzzTest(unittest.TestCase):
         cases = {("safety", "motor_timeout"): math.nan, ("safety", "deadline_slack"): math.nan,
                  ("loop_rate_hz",): math.inf, ("safety", "shutdown_damping"): math.nan,
                  ("safety", "damping_kd"): -1.0, ("host_id",): -1,
-                 ("joints", 2, "gear_ratio"): math.nan}
+                 ("joints", 2, "gear_ratio"): math.nan,
+                 # issue 23: paced at 1e-12 x real time, the loop waited ~60 years for its first tick.
+                 ("realtime_rate",): 1e-12, ("virtual", "plant", "time_step"): 1e-9}
         with tempfile.TemporaryDirectory() as d:
             p = Path(d) / "bad.yaml"
             for path, value in cases.items():
@@ -97,6 +99,9 @@ class ConfigFuzzTest(unittest.TestCase):
                 with self.assertRaises(ConfigError, msg=key_name(path)) as ctx:
                     load_hardware_config(p)
                 self.assertIn(str(path[-1]), str(ctx.exception))
+            for rate in (0.0, 0.01):  # unpaced (tests), and the slowest paced run
+                p.write_text(yaml.safe_dump(replaced(("realtime_rate",), rate)))
+                self.assertEqual(load_hardware_config(p).realtime_rate, rate)
 
 
 if __name__ == "__main__":
