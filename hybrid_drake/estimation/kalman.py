@@ -207,7 +207,7 @@ class KalmanEstimator:
     per-axis filters that share their structure: x is kept as (n, 3) -- x.ravel() is the
     state vector of Eq. 4.12 -- and P as (3, n, n), the per-axis blocks of Eq. 4.13 (the full
     covariance has no cross-axis terms). Same equations, 27 times fewer flops. The tick is
-    `kalman_kernels.filter_step` on the constants packed here (`kernel_constants`).
+    `kalman_kernels.filter_step` on the constants packed here once (`_kernel_args`).
     """
 
     def __init__(self, geom: LegGeometry, config: EstimatorConfig, wheel_speed_limit: float,
