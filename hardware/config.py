@@ -12,8 +12,11 @@ the Mini Cheetah; the drive itself already reports at its gearbox output). ODriv
 quantities are in turns, so wheels also convert rad <-> turns.
 
 Limits come from the URDF (via RobotModel); a joint may tighten them here, never widen.
-The joint PD gains are not here: they are the robot's controller config (`gains:` of
-models/<robot>/controller.yaml, the same the simulated plant uses), which JointLimits reads.
+The joint PD gains are the controller tree's `gains:` (models/<robot>/controller.yaml, the same the
+simulated plant uses; `controller:` here overrides it as a scenario's does), which JointLimits gets.
+
+What a run does is written as in a scenario, with the scenario's dataclasses: `commands:`,
+`controller:`, `estimator:`, and for the simulated robot `virtual.plant` and `virtual.sensors.imu`.
 """
 
 from __future__ import annotations
