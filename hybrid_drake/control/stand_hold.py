@@ -68,15 +68,25 @@ def gravity_feedforward(geom: kinematics.LegGeometry, q: np.ndarray, mass: float
 
 
 @kernel
+def wheel_rate(v_forward: float, yaw_rate: float, y: float, r: float, b_end: float, q_abad: float) -> float:
+    """Wheel joint rate (rad/s) for skid-steer driving at v_forward with yaw_rate, the body level: a
+    wheel at lateral position y moves at v - yaw_rate y along the body's x axis, and the wheel joint
+    turns about -y, so rolling forward is a negative rate: Eq. 4.10's driving term v = -sigma r_eff
+    solved for the rate, r_eff = r + b_end cos(q_abad) (contact_velocity.rolling_radius, roll 0)."""
+    return -(v_forward - yaw_rate * y) / (r + b_end * math.cos(q_abad + 0.0))
+
+
+@kernel
 def hold_tick(holding: bool, t: float, ramp: np.ndarray, cmd: np.ndarray, consts: np.ndarray, sample: np.ndarray,
               q_meas: np.ndarray) -> np.ndarray:
     """The next `sample` (SAMPLE_*: t, cmd, wheel angles (4)): one tick of the wheel integrator with
-    the desired wheel rates `hold_targets` sends (zero while standing up, `holding` False; non-finite
-    command entries count as 0), clamped to the wheels' velocity limits. The desired angle is the
-    integral of the desired rate, so the drive's position gain on q_des - q is the ODrive's velocity
-    integrator ki * integral(v_des - v); anti-windup: when the integrated error passes the limit (a
-    blocked or slipping wheel), q_des is pulled back to within the limit of the measured angle, and a
-    non-finite measurement leaves q_des unbounded for that tick. consts: TICK_*."""
+    the desired wheel rates `hold_targets` sends (`wheel_rate` at the goal's abad angles, zero while
+    standing up, `holding` False; non-finite command entries count as 0), clamped to the wheels'
+    velocity limits. The desired angle is the integral of the desired rate, so the drive's position
+    gain on q_des - q is the ODrive's velocity integrator ki * integral(v_des - v); anti-windup: when
+    the integrated error passes the limit (a blocked or slipping wheel), q_des is pulled back to
+    within the limit of the measured angle, and a non-finite measurement leaves q_des unbounded for
+    that tick. consts: TICK_*."""
     n_cmd = cmd.shape[0]
     out = np.empty(SAMPLE_SIZE)
     out[SAMPLE_T] = t
@@ -87,7 +97,7 @@ def hold_tick(holding: bool, t: float, ramp: np.ndarray, cmd: np.ndarray, consts
     for i in range(4):
         v = 0.0
         if holding:
-            v = -(vx - wz * consts[TICK_WHEEL_Y + i]) / (r + b_end * math.cos(ramp[RAMP_Q_GOAL + 3 * i] + 0.0))
+            v = wheel_rate(vx, wz, consts[TICK_WHEEL_Y + i], r, b_end, ramp[RAMP_Q_GOAL + 3 * i])
             v = v if math.isfinite(v) else 0.0
             v = min(max(v, -consts[TICK_V_MAX + i]), consts[TICK_V_MAX + i])
         q = sample[SAMPLE_WHEEL_Q + i] + v * dt
@@ -104,10 +114,8 @@ def hold_targets(s: float, ds: float, ramp: np.ndarray, cmd: np.ndarray, legs: n
     Standing up (s < 1): the legs from q_start to q_goal along the smoothstep, wheels still, tau the
     gravity feed-forward -J^T (0, 0, m g / 4) (`gravity_feedforward`). Holding: q_goal with its
     feed-forward, joint rates from the height rate through the stance Jacobian (J qdot = (0, 0, -rate)),
-    and skid-steer wheel rates: a wheel at lateral position y moves at v - yaw_rate y along x, and the
-    wheel joint turns about -y, so qdot = -(v - yaw_rate y) / r_eff (Eq. 4.10's driving term; r_eff
-    = r + b_end cos(q_abad) of contact_velocity.rolling_radius, the body level), plus the wheels'
-    damping feed-forward. The stance Jacobian is Eq. 4.6 as model/kinematics.py `jacobian` has it.
+    and the skid-steer wheel rates of `wheel_rate` at the goal's abad angles, plus the wheels' damping
+    feed-forward. The stance Jacobian is Eq. 4.6 as model/kinematics.py `jacobian` has it.
     Then every entry within the limits, a non-finite one replaced by the safe value (q_safe, zero rate,
     zero torque). legs (4, 5): l1, l2, l3, wheel lateral position, wheel damping (0 without the wheel
     feed-forward); limits (5, 16): q_lo, q_hi, v_max, tau_max, q_safe; scalars: stand-up duration,
@@ -146,7 +154,7 @@ def hold_targets(s: float, ds: float, ramp: np.ndarray, cmd: np.ndarray, legs: n
             if h_rate != 0.0:  # joint rates from the pose rate through the stance Jacobian
                 rhs[2] = -h_rate
                 v = np.linalg.solve(J, rhs)
-            wheel_v = -(vx - wz * legs[leg, 3]) / (r + b_end * math.cos(q[0] + 0.0))
+            wheel_v = wheel_rate(vx, wz, legs[leg, 3], r, b_end, q[0])
         elif ff_on > 0.5:  # tau = -J^T f for f = (0, 0, m g / 4)
             for j in range(3):
                 tau[j] = -(J[0, j] * 0.0 + J[1, j] * 0.0 + J[2, j] * fz)
