@@ -61,10 +61,36 @@ def nan_to_num_scalar(x: float) -> float:
     return 0.0 if math.isnan(x) else math.copysign(sys.float_info.max, x)
 
 
+@kernel
+def stance_jacobian_into(l1: float, l2: float, l3: float, r: float, q: np.ndarray, J: np.ndarray) -> None:
+    """d p_cp / d q (3, 3) of one leg at joint angles q (3), Eq. 4.6 as model/kinematics.py `jacobian`
+    has it (the end-effector terms in the first column)."""
+    s1, c1, s2, c2 = math.sin(q[0]), math.cos(q[0]), math.sin(q[1]), math.cos(q[1])
+    s23, c23 = math.sin(q[1] + q[2]), math.cos(q[1] + q[2])
+    h = l3 * c23 + l2 * c2 + r
+    dh2, dh3 = -l3 * s23 - l2 * s2, -l3 * s23
+    J[0, 0], J[0, 1], J[0, 2] = 0.0, l3 * c23 + l2 * c2, l3 * c23
+    J[1, 0], J[1, 1], J[1, 2] = -l1 * s1 + h * c1, dh2 * s1, dh3 * s1
+    J[2, 0], J[2, 1], J[2, 2] = l1 * c1 + h * s1, -dh2 * c1, -dh3 * c1
+
+
+@kernel
+def gravity_torques_into(J: np.ndarray, fz: float, tau: np.ndarray) -> None:
+    """tau = -J^T f for f = (0, 0, fz) on the wheel: the leg joint torques that hold it."""
+    for j in range(3):
+        tau[j] = -(J[0, j] * 0.0 + J[1, j] * 0.0 + J[2, j] * fz)
+
+
 def gravity_feedforward(geom: kinematics.LegGeometry, q: np.ndarray, mass: float) -> np.ndarray:
-    """Leg joint torques (4, 3) that hold m g / 4 on each wheel: tau = -J^T f_ground."""
-    f_ground = np.array([0.0, 0.0, mass * GRAVITY / 4.0])
-    return -np.einsum("lij,i->lj", kinematics.jacobian(geom, q), f_ground)
+    """Leg joint torques (4, 3) that hold m g / 4 on each wheel at joint angles q (4, 3):
+    `gravity_torques_into` with the stance Jacobian, as `hold_targets` computes them."""
+    tau, J = np.empty((4, 3)), np.empty((3, 3))
+    fz = mass * GRAVITY / 4.0
+    for leg in range(4):
+        stance_jacobian_into(geom.l1[leg], geom.l2[leg], geom.l3[leg], geom.r,
+                             np.ascontiguousarray(q[leg], dtype=float), J)
+        gravity_torques_into(J, fz, tau[leg])
+    return tau
 
 
 @kernel
@@ -112,10 +138,10 @@ def hold_targets(s: float, ds: float, ramp: np.ndarray, cmd: np.ndarray, legs: n
     """`StandHold.targets`: desired (32) then torque (16), for the smoothstep value s and slope ds
     (`smoothstep`, computed by the caller so that the stand-up's end is decided by one function).
     Standing up (s < 1): the legs from q_start to q_goal along the smoothstep, wheels still, tau the
-    gravity feed-forward -J^T (0, 0, m g / 4) (`gravity_feedforward`). Holding: q_goal with its
+    gravity feed-forward -J^T (0, 0, m g / 4) (`gravity_torques_into`). Holding: q_goal with its
     feed-forward, joint rates from the height rate through the stance Jacobian (J qdot = (0, 0, -rate)),
     and the skid-steer wheel rates of `wheel_rate` at the goal's abad angles, plus the wheels' damping
-    feed-forward. The stance Jacobian is Eq. 4.6 as model/kinematics.py `jacobian` has it.
+    feed-forward. The stance Jacobian is `stance_jacobian_into` (Eq. 4.6).
     Then every entry within the limits, a non-finite one replaced by the safe value (q_safe, zero rate,
     zero torque). legs (4, 5): l1, l2, l3, wheel lateral position, wheel damping (0 without the wheel
     feed-forward); limits (5, 16): q_lo, q_hi, v_max, tau_max, q_safe; scalars: stand-up duration,
@@ -139,13 +165,7 @@ def hold_targets(s: float, ds: float, ramp: np.ndarray, cmd: np.ndarray, legs: n
             else:
                 q[j] = q_start + s * (q_goal - q_start)
                 v[j] = ds / duration * (q_goal - q_start)
-        s1, c1, s2, c2 = math.sin(q[0]), math.cos(q[0]), math.sin(q[1]), math.cos(q[1])
-        s23, c23 = math.sin(q[1] + q[2]), math.cos(q[1] + q[2])
-        h = l3 * c23 + l2 * c2 + r
-        dh2, dh3 = -l3 * s23 - l2 * s2, -l3 * s23
-        J[0, 0], J[0, 1], J[0, 2] = 0.0, l3 * c23 + l2 * c2, l3 * c23
-        J[1, 0], J[1, 1], J[1, 2] = -l1 * s1 + h * c1, dh2 * s1, dh3 * s1
-        J[2, 0], J[2, 1], J[2, 2] = l1 * c1 + h * s1, -dh2 * c1, -dh3 * c1
+        stance_jacobian_into(l1, l2, l3, r, q, J)
         wheel_v = 0.0
         tau = np.zeros(3)
         if holding:
@@ -156,8 +176,7 @@ def hold_targets(s: float, ds: float, ramp: np.ndarray, cmd: np.ndarray, legs: n
                 v = np.linalg.solve(J, rhs)
             wheel_v = wheel_rate(vx, wz, legs[leg, 3], r, b_end, q[0])
         elif ff_on > 0.5:  # tau = -J^T f for f = (0, 0, m g / 4)
-            for j in range(3):
-                tau[j] = -(J[0, j] * 0.0 + J[1, j] * 0.0 + J[2, j] * fz)
+            gravity_torques_into(J, fz, tau)
         for j in range(4):  # non-finite -> safe value, then the limits
             i = 4 * leg + j
             qi = q[j] if j < 3 else 0.0
@@ -259,6 +278,7 @@ class StandHold(LeafSystem):
                  for ramp, sample in ((ramp_rw, sample_rw), (ramp_rw, sample_ro), (ramp_ro, sample_ro))]
         calls += [(hold_targets, (1.0, 0.0, ramp, cmd, *self._target_consts))
                   for ramp in (ramp_rw, ramp_ro) for cmd in (cmd_rw, cmd_ro)]
+        calls += [(gravity_feedforward, (self._geom, self._rest, self._mass))]
         warm_up(*calls)
 
     def start_ramp(self, t: float, q_measured: np.ndarray, cmd: np.ndarray) -> np.ndarray:
