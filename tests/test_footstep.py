@@ -24,17 +24,19 @@ from hybrid_drake.model.estimated_state import (
     EstimatedState,
     initial_estimate,
 )
-from hybrid_drake.model.plan_ports import FeetPlan
-from hybrid_drake.model.robot_model import RobotModel
-from hybrid_drake.model.rotations import rotation_rpy
-from hybrid_drake.planning.footstep_kernels import (
+from hybrid_drake.model.plan_ports import (
     A_V_ASSIST,
     A_Z_APEX,
     ASSISTANT_SIZE,
+    X_P,
+    FeetPlan,
+)
+from hybrid_drake.model.robot_model import RobotModel
+from hybrid_drake.model.rotations import rotation_rpy
+from hybrid_drake.planning.footstep_kernels import (
     S_CONTACT,
     S_LAND,
     S_P_REF,
-    X_P,
     footstep_state_size,
     footstep_tick,
     footstep_update,

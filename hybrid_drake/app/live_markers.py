@@ -16,7 +16,16 @@ from pydrake.systems.framework import Context, Diagram, DiagramBuilder, EventSta
 from hybrid_drake.control.arbiter import MODES
 from hybrid_drake.model.commands import MODIFIED_COMMAND_SIZE, ModifiedCommand
 from hybrid_drake.model.estimated_state import CONTACT_POINTS, ESTIMATE_SIZE, LEGS, EstimatedState
-from hybrid_drake.model.plan_ports import MPC_FORCES_SIZE, STATE_SIZE, WBIC_COMMAND_SIZE, BodyPlan, FeetPlan
+from hybrid_drake.model.plan_ports import (
+    MPC_FORCES_SIZE,
+    MPC_STATUS,
+    STATE_SIZE,
+    WBIC_COMMAND_SIZE,
+    WBIC_FORCES,
+    X_P,
+    BodyPlan,
+    FeetPlan,
+)
 
 ROOT = "/hybrid_drake"
 FORCE_SCALE_M_PER_N = 0.006  # a standing leg (about 30 N) draws about 0.18 m
@@ -115,8 +124,8 @@ class LiveMarkers(LeafSystem):
         mc = self._meshcat
         est = EstimatedState(self._in(context, "estimated_state"))
         cps = self._in(context, "estimated_state")[CONTACT_POINTS].reshape(4, 3)
-        forces = {"mpc": self._in(context, "mpc_forces")[:12].reshape(4, 3),
-                  "wbic": self._in(context, "wbic_command")[36:48].reshape(4, 3)}
+        forces = {"mpc": self._in(context, "mpc_forces")[:MPC_STATUS].reshape(4, 3),
+                  "wbic": self._in(context, "wbic_command")[WBIC_FORCES:WBIC_COMMAND_SIZE].reshape(4, 3)}
         contact = self._in(context, "contact_schedule")[:4] > 0.5
         for kind, f in forces.items():
             for k, leg in enumerate(LEGS):
@@ -124,7 +133,7 @@ class LiveMarkers(LeafSystem):
                                 cylinder_between(cps[k], cps[k] + FORCE_SCALE_M_PER_N * f[k], ARROW_RADIUS_M[kind]))
         feet = FeetPlan.unpack(self._in(context, "feet_plan"), self._n)
         plan = BodyPlan.unpack(self._in(context, "body_plan"), self._n)
-        body = plan.x_ref[:, 3:6] if plan.x_ref.shape[1] == STATE_SIZE else np.zeros((self._n, 3))
+        body = plan.x_ref[:, X_P:X_P + 3] if plan.x_ref.shape[1] == STATE_SIZE else np.zeros((self._n, 3))
         for k, leg in enumerate(LEGS):
             mc.SetTransform(f"{ROOT}/contact/{leg}", _translation(cps[k] + [0.0, 0.0, 0.003]))
             mc.SetProperty(f"{ROOT}/contact/{leg}", "color", CONTACT_RGBA[bool(contact[k])])

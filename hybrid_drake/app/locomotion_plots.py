@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 
 from hybrid_drake.model import kinematics
-from hybrid_drake.model.plan_ports import FeetPlan
+from hybrid_drake.model.plan_ports import MPC_STATUS, WBIC_COMMAND_SIZE, WBIC_FORCES, FeetPlan
 from hybrid_drake.sim.plant_geometry import feet_in_world
 
 LEGS = ("FR", "FL", "HR", "HL")
@@ -37,8 +37,8 @@ def forces_panel(ax, logs, metrics, p) -> None:
     if _missing(ax, logs, "mpc_forces"):
         return
     t = logs["t"]
-    mpc = logs["mpc_forces"][:, :12].reshape(-1, 4, 3)
-    wbic = logs["wbic_command"][:, 36:48].reshape(-1, 4, 3)
+    mpc = logs["mpc_forces"][:, :MPC_STATUS].reshape(-1, 4, 3)
+    wbic = logs["wbic_command"][:, WBIC_FORCES:WBIC_COMMAND_SIZE].reshape(-1, 4, 3)
     for i, leg in enumerate(LEGS[:2]):
         ax.plot(t, mpc[:, i, 2], lw=0.8, color=f"C{i}", label=f"MPC f_z {leg}")
         ax.plot(t, wbic[:, i, 2], lw=0.8, ls="--", color=f"C{i}", label=f"WBIC f_z {leg}")

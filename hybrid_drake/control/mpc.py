@@ -122,9 +122,8 @@ def inputs_from_ports(n: int, body_plan: np.ndarray, feet_plan: np.ndarray, est:
 
 
 def contact_now_index(n: int) -> np.ndarray:
-    """Where S_ref's first row (the contacts now) sits in a packed body_plan of horizon n, read off
-    BodyPlan.unpack of the indices themselves."""
-    return BodyPlan.unpack(np.arange(BodyPlan.size(n), dtype=float), n).s_ref[0].astype(np.int64)
+    """Where S_ref's first row (the contacts now) sits in a packed body_plan of horizon n."""
+    return BodyPlan.indices(n).s_ref[0].astype(np.int64)
 
 
 def _kernel_array(a: np.ndarray) -> np.ndarray:

@@ -58,9 +58,8 @@ class Wbic(LeafSystem):
         self.solver = WbicSolver(robot, cfg)
         n = horizon_steps
         # Where x_cmd, contact and the feet command sit in the packed plans, fixed once: no unpacking
-        # per tick. Read from the layouts themselves: unpacking each entry's own index.
-        body = BodyPlan.unpack(np.arange(BodyPlan.size(n), dtype=float), n)
-        feet = FeetPlan.unpack(np.arange(FeetPlan.size(n), dtype=float), n)
+        # per tick, read from the layouts themselves.
+        body, feet = BodyPlan.indices(n), FeetPlan.indices(n)
         self._x_cmd = slice(int(body.x_cmd[0]), int(body.x_cmd[-1]) + 1)
         self._contact = slice(int(body.contact[0]), int(body.contact[-1]) + 1)
         # p_cmd, v_cmd, a_cmd (4, 3) each, one after the other: one (3, 4, 3) block.

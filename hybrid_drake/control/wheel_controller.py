@@ -139,9 +139,8 @@ class WheelController(LeafSystem):
         for wheel_q in (np.zeros(4), read_only(np.zeros(4))):
             warm_up((joint_command_into, (np.zeros(WBIC_COMMAND_SIZE), np.zeros(12), est, np.zeros(12), wheel_q,
                                           np.zeros(4), *self._limits(), *self._out)))
-        # Where the feet command's v_cmd (4, 3) sits in FeetPlan: the layout's own indices, unpacked.
-        n_feet = FeetPlan.size(horizon_steps)
-        v_cmd = FeetPlan.unpack(np.arange(n_feet, dtype=float), horizon_steps).v_cmd.ravel()
+        # Where the feet command's v_cmd (4, 3) sits in FeetPlan.
+        v_cmd = FeetPlan.indices(horizon_steps).v_cmd.ravel()
         self._v_cmd = slice(int(v_cmd[0]), int(v_cmd[-1]) + 1)
         self._cmd = self.DeclareVectorInputPort("wbic_command", WBIC_COMMAND_SIZE)
         self._feet = self.DeclareVectorInputPort("feet_plan", FeetPlan.size(horizon_steps))

@@ -14,6 +14,7 @@ fixed when the diagram is built, so every size below is known then.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from itertools import accumulate
 
 import numpy as np
 
@@ -96,6 +97,12 @@ class BodyPlan:
         return cls(x_ref.reshape(n, STATE_SIZE), s_ref.reshape(n, 4), float(dt[0]), x_cmd, *parts[:8],
                    float(parts[8][0]), float(parts[9][0]))
 
+    @classmethod
+    def indices(cls, n: int) -> BodyPlan:
+        """Where each field sits in a packed plan of horizon n: the plan unpacked from its own
+        indices (each number is its position in the vector)."""
+        return cls.unpack(np.arange(cls.size(n), dtype=float), n)
+
     def contact_schedule(self) -> np.ndarray:
         """The estimator's contact_schedule input (8): s_phi then phase (Eq. 4.8/4.9)."""
         return np.concatenate([self.contact, self.phase])
@@ -133,6 +140,11 @@ class FeetPlan:
         h, _ = _take(v, at, 4)
         return cls(p_ref.reshape(n, 4, 3), p.reshape(4, 3), vel.reshape(4, 3), acc.reshape(4, 3), h)
 
+    @classmethod
+    def indices(cls, n: int) -> FeetPlan:
+        """Where each field sits in a packed plan of horizon n (as BodyPlan.indices)."""
+        return cls.unpack(np.arange(cls.size(n), dtype=float), n)
+
 
 # mpc_forces: the reaction forces of the first horizon step, (4, 3) in G, then the solve status
 # (1 solved, 0 fallback forces), 13 numbers in all.
@@ -142,3 +154,30 @@ MPC_STATUS = 12  # the forces are [0, MPC_STATUS)
 # then the refined reaction forces (4, 3) in G, 48 numbers in all; WBIC_*: where each block starts.
 WBIC_Q, WBIC_QD, WBIC_TAU, WBIC_FORCES = 0, 12, 24, 36
 WBIC_COMMAND_SIZE = 48
+
+
+# Offsets for kernels, which read the packed vectors without unpacking them.
+# Where each 3-vector starts in Eq. 5.6's body state x = (theta, p, omega, p_dot), a row of X_ref
+# (STATE_SIZE; the state command's are CMD_*).
+X_THETA, X_P, X_OMEGA, X_P_DOT = range(0, STATE_SIZE, 3)
+
+# A packed BodyPlan of horizon n: X_ref's rows at STATE_SIZE k, then S_ref, then the fields below at
+# PLAN_STEP n + P_*; read off the layout by unpacking a plan whose every number is its own index.
+_PLAN = BodyPlan.indices(0)
+PLAN_STEP = BodyPlan.size(1) - BodyPlan.size(0)  # an X_ref row and an S_ref row
+P_DT, P_X_CMD, P_V_DRIVE, P_A_DRIVE, P_V_STEP, P_A_STEP, P_CONTACT, P_PHASE, P_STANCE, P_SWING, P_BEHAVIOR, \
+    P_T_PLAN = (int(v) for v in (_PLAN.dt, _PLAN.x_cmd[0], _PLAN.v_drive[0], _PLAN.a_drive[0], _PLAN.v_step[0],
+                                 _PLAN.a_step[0], _PLAN.contact[0], _PLAN.phase[0], _PLAN.stance_s[0],
+                                 _PLAN.swing_s[0], _PLAN.behavior, _PLAN.t_plan))
+_TWO = BodyPlan.indices(2)  # the same reading at n = 2
+assert (_TWO.x_ref[1, 0], _TWO.dt, _TWO.swing_s[0], _TWO.t_plan) == (STATE_SIZE, 2 * PLAN_STEP + P_DT,
+                                                                     2 * PLAN_STEP + P_SWING, 2 * PLAN_STEP + P_T_PLAN)
+# A packed FeetPlan: P_ref (n, 4, 3) first, then the feet command and z_apex at FEET_STEP n + F_*.
+_FEET = FeetPlan.indices(0)
+FEET_STEP = FeetPlan.size(1) - FeetPlan.size(0)
+F_P_CMD, F_V_CMD, F_A_CMD, F_SWING_HEIGHT = (int(v) for v in (_FEET.p_cmd[0, 0], _FEET.v_cmd[0, 0], _FEET.a_cmd[0, 0],
+                                                              _FEET.swing_height[0]))
+FEET_TAIL = FeetPlan.size(0)
+# The assistant_command port (the driving assistant's, 5.3): z_apex per leg, then the corrective foot
+# velocity p_dot_assistant (4, 3) in G of Eq. 5.37.
+A_Z_APEX, A_V_ASSIST, ASSISTANT_SIZE = accumulate((4, 12), initial=0)

@@ -57,7 +57,15 @@ from hybrid_drake.model.estimated_state import ESTIMATE_SIZE, EstimatedState
 from hybrid_drake.model.jit import kernel, warm_up
 from hybrid_drake.model.kinematics import LegGeometry
 from hybrid_drake.model.layout import field_indices
-from hybrid_drake.model.plan_ports import BodyPlan
+from hybrid_drake.model.plan_ports import (
+    A_V_ASSIST,
+    A_Z_APEX,
+    ASSISTANT_SIZE,
+    P_CONTACT,
+    P_V_STEP,
+    PLAN_STEP,
+    BodyPlan,
+)
 from hybrid_drake.model.rotations import rotation_rpy
 from hybrid_drake.planning.contact_planner import (
     ASSISTANT_GAIT_SIZE,
@@ -69,12 +77,6 @@ from hybrid_drake.planning.contact_planner import (
     pack_gaits,
 )
 from hybrid_drake.planning.footstep_kernels import (
-    A_V_ASSIST,
-    A_Z_APEX,
-    ASSISTANT_SIZE,
-    P_CONTACT,
-    P_V_STEP,
-    PLAN_STEP,
     pack_leg_geometry,
     rotate_rows,
     shoulders,

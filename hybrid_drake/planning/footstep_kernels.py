@@ -34,46 +34,45 @@ from hybrid_drake.model.jit import kernel, read_only, warm_up
 from hybrid_drake.model.kinematics import LegGeometry
 from hybrid_drake.model.layout import field_indices
 from hybrid_drake.model.plan_ports import (
+    A_V_ASSIST,
+    A_Z_APEX,
+    ASSISTANT_SIZE,
     CMD_P,
     CMD_P_DDOT,
     CMD_P_DOT,
     CMD_THETA,
     CMD_THETA_DOT,
     COMMAND_SIZE,
+    F_A_CMD,
+    F_P_CMD,
+    F_SWING_HEIGHT,
+    F_V_CMD,
+    FEET_STEP,
+    FEET_TAIL,
+    P_A_DRIVE,
+    P_BEHAVIOR,
+    P_CONTACT,
+    P_DT,
+    P_PHASE,
+    P_STANCE,
+    P_SWING,
+    P_T_PLAN,
+    P_V_DRIVE,
+    P_V_STEP,
+    P_X_CMD,
+    PLAN_STEP,
     STATE_SIZE,
+    X_OMEGA,
+    X_P,
+    X_P_DOT,
+    X_THETA,
     BodyPlan,
-    FeetPlan,
 )
 from hybrid_drake.model.rotations import rotation_rpy
 
 GRAVITY = 9.81  # m/s^2
 
 E = field_indices(EstimatedState)
-# Where each 3-vector starts in Eq. 5.6's body state x = (theta, p, omega, p_dot), a row of X_ref
-# (plan_ports.STATE_SIZE; the state command's are plan_ports.CMD_*).
-X_THETA, X_P, X_OMEGA, X_P_DOT = range(0, STATE_SIZE, 3)
-
-# A packed BodyPlan of horizon n: X_ref's rows at STATE_SIZE k, then S_ref, then the fields below at
-# PLAN_STEP n + P_*; read off the layout by unpacking a plan whose every number is its own index.
-_PLAN = BodyPlan.unpack(np.arange(BodyPlan.size(0), dtype=float), 0)
-PLAN_STEP = BodyPlan.size(1) - BodyPlan.size(0)  # an X_ref row and an S_ref row
-P_DT, P_X_CMD, P_V_DRIVE, P_A_DRIVE, P_V_STEP, P_A_STEP, P_CONTACT, P_PHASE, P_STANCE, P_SWING, P_BEHAVIOR, \
-    P_T_PLAN = (int(v) for v in (_PLAN.dt, _PLAN.x_cmd[0], _PLAN.v_drive[0], _PLAN.a_drive[0], _PLAN.v_step[0],
-                                 _PLAN.a_step[0], _PLAN.contact[0], _PLAN.phase[0], _PLAN.stance_s[0],
-                                 _PLAN.swing_s[0], _PLAN.behavior, _PLAN.t_plan))
-_TWO = BodyPlan.unpack(np.arange(BodyPlan.size(2), dtype=float), 2)  # the same reading at n = 2
-assert (_TWO.x_ref[1, 0], _TWO.dt, _TWO.swing_s[0], _TWO.t_plan) == (STATE_SIZE, 2 * PLAN_STEP + P_DT,
-                                                                     2 * PLAN_STEP + P_SWING, 2 * PLAN_STEP + P_T_PLAN)
-# A packed FeetPlan: P_ref (n, 4, 3) first, then the feet command and z_apex at FEET_STEP n + F_*.
-_FEET = FeetPlan.unpack(np.arange(FeetPlan.size(0), dtype=float), 0)
-FEET_STEP = FeetPlan.size(1) - FeetPlan.size(0)
-F_P_CMD, F_V_CMD, F_A_CMD, F_SWING_HEIGHT = (int(v) for v in (_FEET.p_cmd[0, 0], _FEET.v_cmd[0, 0], _FEET.a_cmd[0, 0],
-                                                              _FEET.swing_height[0]))
-FEET_TAIL = FeetPlan.size(0)
-# The assistant_command port (the driving assistant's, 5.3): z_apex per leg, then the corrective foot
-# velocity p_dot_assistant (4, 3) in G of Eq. 5.37.
-A_Z_APEX, A_V_ASSIST, ASSISTANT_SIZE = accumulate((4, 12), initial=0)
-
 # The footstep state (the FootstepPlanner's Context): stance anchors (4, 3) G, lift-off points (4, 3)
 # R, landing targets (4, 3) R, ground heights (4), last contact (4), started, t_plan of the cached
 # P_ref, then P_ref (N, 4, 3).

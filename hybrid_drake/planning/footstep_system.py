@@ -22,10 +22,13 @@ from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
 from hybrid_drake.config.locomotion_config import FootstepConfig
 from hybrid_drake.model.estimated_state import ESTIMATE_SIZE
 from hybrid_drake.model.kinematics import LegGeometry
-from hybrid_drake.model.plan_ports import BodyPlan, FeetPlan
-from hybrid_drake.planning.footstep_kernels import (
+from hybrid_drake.model.plan_ports import (
     A_Z_APEX,
     ASSISTANT_SIZE,
+    BodyPlan,
+    FeetPlan,
+)
+from hybrid_drake.planning.footstep_kernels import (
     footstep_state_size,
     footstep_update,
     pack_footstep_config,

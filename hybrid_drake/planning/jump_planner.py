@@ -28,8 +28,14 @@ import numpy as np
 
 from hybrid_drake.config.jump_config import JumpConfig
 from hybrid_drake.model.estimated_state import POSITION, VELOCITY
-from hybrid_drake.model.plan_ports import STATE_SIZE, BodyPlan
-from hybrid_drake.planning.footstep_kernels import X_OMEGA, X_P, X_P_DOT, X_THETA
+from hybrid_drake.model.plan_ports import (
+    STATE_SIZE,
+    X_OMEGA,
+    X_P,
+    X_P_DOT,
+    X_THETA,
+    BodyPlan,
+)
 from hybrid_drake.planning.trajectory_planner import euler_rate_matrix
 
 GRAVITY = 9.81  # m/s^2

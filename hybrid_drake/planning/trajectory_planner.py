@@ -39,19 +39,6 @@ from hybrid_drake.model.plan_ports import (
     CMD_THETA_DDOT,
     CMD_THETA_DOT,
     COMMAND_SIZE,
-    STATE_SIZE,
-    BodyPlan,
-)
-from hybrid_drake.model.robot_interface import CONTACT_SCHEDULE_SIZE
-from hybrid_drake.planning.contact_planner import (
-    GAIT_STATE_SIZE,
-    GaitState,
-    GaitTarget,
-    contact_trajectory,
-    gait_target,
-    leg_phases,
-)
-from hybrid_drake.planning.footstep_kernels import (
     P_A_DRIVE,
     P_A_STEP,
     P_BEHAVIOR,
@@ -65,10 +52,21 @@ from hybrid_drake.planning.footstep_kernels import (
     P_V_STEP,
     P_X_CMD,
     PLAN_STEP,
+    STATE_SIZE,
     X_OMEGA,
     X_P,
     X_P_DOT,
     X_THETA,
+    BodyPlan,
+)
+from hybrid_drake.model.robot_interface import CONTACT_SCHEDULE_SIZE
+from hybrid_drake.planning.contact_planner import (
+    GAIT_STATE_SIZE,
+    GaitState,
+    GaitTarget,
+    contact_trajectory,
+    gait_target,
+    leg_phases,
 )
 
 M = field_indices(ModifiedCommand)
