@@ -19,6 +19,7 @@ import numpy as np
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
+from hybrid_drake.config.exit_codes import EXIT_FAULT, EXIT_SIGNAL_BASE
 from hybrid_drake.control.mpc_async import MpcAsync
 from hybrid_drake.control.mpc_worker import MpcWorker
 from hybrid_drake.diagrams.controller import build_controller
@@ -38,7 +39,7 @@ from hybrid_drake.hardware.robot.session import (
     shut_down,
     start_up,
 )
-from hybrid_drake.hardware.robot.stop import EXIT_FAULT, EXIT_SIGNAL_BASE, StopReason, StopSignals, exception_reason
+from hybrid_drake.hardware.robot.stop import StopReason, StopSignals, exception_reason
 from hybrid_drake.hardware.timing.realtime import mpc_worker_priority, realtime
 from hybrid_drake.model.robot_interface import ROBOT_INPUTS, ROBOT_OUTPUTS
 from hybrid_drake.model.robot_model import RobotModel

@@ -19,6 +19,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import Context, Diagram, EventStatus
 from pydrake.systems.primitives import ConstantVectorSource
 
+from hybrid_drake.config.exit_codes import EXIT_FAULT, EXIT_SIGNAL_BASE
 from hybrid_drake.control.mpc_async import MpcAsync
 from hybrid_drake.diagrams.controller import ControllerParts
 from hybrid_drake.hardware.config import HardwareConfig
@@ -27,7 +28,7 @@ from hybrid_drake.hardware.robot.fault_injection import CONTROLLER_FAULTS, apply
 from hybrid_drake.hardware.robot.robot_hardware import RobotHardware
 from hybrid_drake.hardware.robot.safety import JointLimits, Mode
 from hybrid_drake.hardware.robot.session import GcSlot, LoopClock, sleep_pump, sleep_until
-from hybrid_drake.hardware.robot.stop import EXIT_FAULT, EXIT_SIGNAL_BASE, StopReason, StopSignals, exception_reason
+from hybrid_drake.hardware.robot.stop import StopReason, StopSignals, exception_reason
 from hybrid_drake.hardware.timing.loop_timing import loop_timing
 from hybrid_drake.model.robot_model import RobotModel
 

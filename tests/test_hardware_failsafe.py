@@ -17,11 +17,11 @@ import unittest
 import numpy as np
 import test_hardware_virtual as hv
 
+from hybrid_drake.config.exit_codes import EXIT_FAULT, EXIT_INTERNAL
 from hybrid_drake.diagrams.hardware import run_session
 from hybrid_drake.hardware.config import InjectedFault
 from hybrid_drake.hardware.protocols import odrive
 from hybrid_drake.hardware.robot.session import new_virtual_prefix
-from hybrid_drake.hardware.robot.stop import EXIT_FAULT, EXIT_INTERNAL
 from hybrid_drake.hardware.virtual.virtual_robot import AXIS_ERROR_WATCHDOG
 
 CFG, PERIOD = hv.CFG, hv.PERIOD

@@ -17,10 +17,7 @@ from dataclasses import dataclass
 
 import can
 
-# Exit codes of `hybrid-drake hardware` beyond 0 (clean) and 2 (bad input).
-EXIT_FAULT = 1  # a safety fault latched (watchdog, non-finite command, deadlines, e-stop, bus error)
-EXIT_INTERNAL = 3  # an exception in a block of the diagram (the CLI's "internal error")
-EXIT_SIGNAL_BASE = 128  # + signal number, the shell's convention (130 SIGINT, 143 SIGTERM)
+from hybrid_drake.config.exit_codes import EXIT_FAULT, EXIT_INTERNAL, EXIT_SIGNAL_BASE
 
 
 @dataclass

@@ -13,11 +13,8 @@ import tempfile
 import traceback
 from pathlib import Path
 
+from hybrid_drake.config.exit_codes import EXIT_BAD_INPUT, EXIT_EXPECT_FAILED, EXIT_INTERNAL
 from hybrid_drake.config.typed_yaml import ConfigError
-
-EXIT_EXPECT_FAILED = 1
-EXIT_BAD_INPUT = 2
-EXIT_INTERNAL = 3
 
 
 def _cmd_run(args: argparse.Namespace) -> int:

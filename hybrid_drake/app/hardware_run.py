@@ -15,13 +15,12 @@ from pathlib import Path
 
 import can
 
-from hybrid_drake.app.cli import EXIT_BAD_INPUT
 from hybrid_drake.app.hardware_summary import format_summary
+from hybrid_drake.config.exit_codes import EXIT_BAD_INPUT, EXIT_FAULT
 from hybrid_drake.config.typed_yaml import ConfigError
 from hybrid_drake.diagrams.hardware import run_session
 from hybrid_drake.hardware.config import HardwareConfig
 from hybrid_drake.hardware.loading import load_hardware_config, with_timeline
-from hybrid_drake.hardware.robot.stop import EXIT_FAULT
 
 BUS_MODES = ("virtual", "virtual-lockstep")  # --bus values; none: the robot's own buses
 MAX_DURATION_S = 86_400.0  # --duration: a day of loop time at most
