@@ -19,17 +19,20 @@ Rules for a kernel (`@kernel`):
 
 `NUMBA_DISABLE_JIT=1` in the environment runs every kernel as plain Python (for debugging).
 
-The cache: numba keys a cached kernel on its own source file only, and freezes the globals it read
-(the layouts' indices of `model/layout.py`, say) into it; a contract changed in `model/` would
-leave every kernel that reads it compiled against the old layout. So the cache lives under the
-user's cache folder in a directory named by a hash of `model/`'s sources: a change there starts
-a fresh cache. `NUMBA_CACHE_DIR` set in the environment is used as it is.
+The cache: numba keys a cached kernel on its own source file only, and freezes into it the globals
+it read (the layouts' indices of `model/layout.py`, say) and the kernels of other files it calls; a
+contract or a called kernel changed elsewhere would leave it compiled against the old one. So the
+cache lives under the user's cache folder in a directory named by a hash of every source file of
+the package (the hardware one too): any change starts a fresh cache (and the oldest are removed,
+the newest few kept). `NUMBA_CACHE_DIR` set in the environment is used as it is.
 """
 
 from __future__ import annotations
 
 import hashlib
+import importlib.util
 import os
+import shutil
 from collections.abc import Callable
 from pathlib import Path
 from typing import TypeVar
@@ -40,21 +43,37 @@ import numpy as np
 F = TypeVar("F", bound=Callable)
 
 
-def _contracts_hash() -> str:
-    """A short hash of `model/`'s sources (the contracts and layouts kernels read as constants)."""
+def _sources_hash() -> str:
+    """A short hash of the package's source files (kernels, and the contracts they read as constants)."""
+    roots = {Path(__file__).parents[1]}  # hybrid_drake/; installed, hardware/ lies inside it
+    spec = importlib.util.find_spec("hybrid_drake.hardware")  # a checkout maps it to its own folder
+    roots |= {Path(p) for p in (spec.submodule_search_locations or [])} if spec else set()
     h = hashlib.sha256()
-    for f in sorted(Path(__file__).parent.glob("*.py")):
+    for f in sorted({f for root in roots for f in root.rglob("*.py")}):
         h.update(f.name.encode())
         h.update(f.read_bytes())
     return h.hexdigest()[:16]
 
 
-if "NUMBA_CACHE_DIR" not in os.environ:  # before any kernel is decorated: the locator reads it then
-    _cache_home = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
+CACHES_KEPT = 4  # cache directories of earlier sources kept beside the current one
+
+
+def _use_cache_dir() -> None:
+    root = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "hybrid-drake"
+    here = root / f"numba-{_sources_hash()}"
+    if not here.is_dir():
+        older = sorted(root.glob("numba-*"), key=lambda d: d.stat().st_mtime, reverse=True)
+        for d in older[CACHES_KEPT:]:
+            shutil.rmtree(d, ignore_errors=True)
+        here.mkdir(parents=True, exist_ok=True)
     # In the environment too: numba re-reads its config from it, and child processes (the virtual
     # robot, sweep workers) share the cache.
-    os.environ["NUMBA_CACHE_DIR"] = str(_cache_home / "hybrid-drake" / f"numba-{_contracts_hash()}")
+    os.environ["NUMBA_CACHE_DIR"] = str(here)
     numba.config.reload_config()
+
+
+if "NUMBA_CACHE_DIR" not in os.environ:  # before any kernel is decorated: the locator reads it then
+    _use_cache_dir()
 
 
 def kernel(fn: F) -> F:
