@@ -41,6 +41,11 @@ HOLD_NEEDS = ("stand_hold",)
 GAIN_MAX = (500.0, 50.0)  # kp N m/rad, kd N m s/rad: the ranges the joint-gain config allows
 
 
+# The `faults` port: per block, in FaultTable.blocks' order, the latched cause's code (0 none, k the
+# k-th of its causes) and the time it latched, at FAULT_STRIDE i + FAULT_CODE / FAULT_T.
+FAULT_CODE, FAULT_T, FAULT_STRIDE = 0, 1, 2
+
+
 @dataclass(frozen=True)
 class FaultTable:
     """Block names and their cause names; the `faults` port holds (code, t) per block in this order."""
@@ -52,9 +57,9 @@ class FaultTable:
         """metrics.json `faults`: [{t, block, cause}] for every latched fault, by time."""
         out = []
         for i, (block, causes) in enumerate(zip(self.blocks, self.causes, strict=True)):
-            code = int(faults[2 * i])
+            code = int(faults[FAULT_STRIDE * i + FAULT_CODE])
             if code > 0:
-                out.append({"t": float(faults[2 * i + 1]), "block": block, "cause": causes[code - 1]})
+                out.append({"t": float(faults[FAULT_STRIDE * i + FAULT_T]), "block": block, "cause": causes[code - 1]})
         return sorted(out, key=lambda f: f["t"])
 
 
@@ -163,7 +168,7 @@ class CommandArbiter(LeafSystem):
         self._schedule = self.DeclareDiscreteState(all_contact)
         self._mode = self.DeclareDiscreteState(1)
         self._entered = self.DeclareDiscreteState([np.inf])  # when locomotion was last entered, s
-        self._faults = self.DeclareDiscreteState(2 * len(blocks))
+        self._faults = self.DeclareDiscreteState(FAULT_STRIDE * len(blocks))
         self.DeclarePeriodicDiscreteUpdateEvent(1.0 / rate_hz, offset_s, self._update)
         self._limits = tuple(np.ascontiguousarray(a, dtype=float) for a in (self._q_lo, self._q_hi, self._v_max,
                                                                               self._tau_max))
@@ -178,9 +183,9 @@ class CommandArbiter(LeafSystem):
 
     def _latch(self, faults: np.ndarray, block: str, code: int, t: float) -> bool:
         """Latches the block's first fault; True if this call latched one."""
-        i = self._block_index[block]
-        if code > 0 and faults[2 * i] == 0:
-            faults[2 * i], faults[2 * i + 1] = code, t
+        at = FAULT_STRIDE * self._block_index[block]
+        if code > 0 and faults[at + FAULT_CODE] == 0:
+            faults[at + FAULT_CODE], faults[at + FAULT_T] = code, t
             return True
         return False
 
@@ -204,12 +209,12 @@ class CommandArbiter(LeafSystem):
                 continue
             code = port.Eval(context)[0]
             faults_changed |= self._latch(faults, block, int(code) if math.isfinite(code) and code >= 0 else 1, t)
-        latched = {b: int(faults[2 * i]) for i, b in enumerate(self.fault_table.blocks)}
+        latched = {b: int(faults[FAULT_STRIDE * i + FAULT_CODE]) for i, b in enumerate(self.fault_table.blocks)}
         loco = self._candidate(context, "locomotion")
         if loco is not None:
             code = self._check(loco)
             faults_changed |= self._latch(faults, "locomotion", code and self._n_own["locomotion"] + code, t)
-            latched["locomotion"] = int(faults[2 * self._block_index["locomotion"]])
+            latched["locomotion"] = int(faults[FAULT_STRIDE * self._block_index["locomotion"] + FAULT_CODE])
         stood_up = t >= self._stand_up_s
         was_loco = context.get_discrete_state(self._mode).GetAtIndex(0) == 1
         entered = context.get_discrete_state(self._entered).GetAtIndex(0)
