@@ -382,6 +382,38 @@ class ImportDirectionTest(unittest.TestCase):
                          ["__init__.py", "config.py", "loading.py"])
 
 
+# Names the blocks give the port vectors and packed layouts they index (estimate, commands, plans, states,
+# packed configs): an index into one is taken from its layout, never a bare number.
+PORT_VECTOR_NAMES = {"est", "estimate", "wbic_command", "user", "cmd", "command", "modified", "plan", "plan_vec",
+                     "body_plan", "feet_plan", "memory", "faults", "mpc_forces", "schedule", "contact_schedule",
+                     "assist", "assistant", "state", "x_cmd", "mc", "fc", "gc", "pc"}
+
+
+def bare_indices(path: Path) -> list[str]:
+    """Subscripts of a port vector (by its name) whose index is only numbers: `est[6]`, `cmd[3:5]`."""
+    src = path.read_text()
+    out = []
+    for node in ast.walk(ast.parse(src)):
+        if (isinstance(node, ast.Subscript) and isinstance(node.value, ast.Name) and node.value.id in PORT_VECTOR_NAMES
+                and any(isinstance(n, ast.Constant) and type(n.value) is int for n in ast.walk(node.slice))
+                and not any(isinstance(n, (ast.Name, ast.Attribute)) for n in ast.walk(node.slice))):
+            out.append(f"{path.name}:{node.lineno}: {ast.get_source_segment(src, node)}")
+    return out
+
+
+class NamedIndicesTest(unittest.TestCase):
+    def test_no_bare_index_into_a_port_vector(self):
+        files = [f for pkg in CONTROLLER for f in sorted((ROOT / "hybrid_drake" / pkg).glob("*.py"))]
+        self.assertGreater(len(files), 20)
+        self.assertEqual([b for f in files for b in bare_indices(f)], [])
+
+    def test_the_check_sees_one(self):
+        with tempfile.TemporaryDirectory() as tmp:
+            f = Path(tmp) / "k.py"
+            f.write_text("def k(est, state, E):\n    return est[6:10], est[E.qw], state[3 * 2 + 1], state[E.x + 2]\n")
+            self.assertEqual(len(bare_indices(f)), 2)
+
+
 class ConfigTreeTest(unittest.TestCase):
     def test_one_tree_with_every_section(self):
         cfg = load_controller_config("wheeled_mini_cheetah")

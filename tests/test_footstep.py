@@ -40,12 +40,14 @@ from hybrid_drake.planning.footstep_kernels import (
     footstep_state_size,
     footstep_tick,
     footstep_update,
-    landing_offsets,
-    pack_footstep_config,
     pack_leg_geometry,
     shoulders,
-    swing_leg,
     touchdown_points,
+)
+from hybrid_drake.planning.swing_kernels import (
+    landing_offsets,
+    pack_footstep_config,
+    swing_leg,
 )
 from hybrid_drake.planning.trajectory_contact_system import PLANNER_STATE_SIZE, planner_tick
 

@@ -165,7 +165,10 @@ class StallTest(unittest.TestCase):
 
         s = run_session(cfg, "virtual-lockstep", 1.3, realtime_rate=self.RATE, on_tick=on_tick)
         first = s["faults"][0]
-        self.assertIn(f"loop missed {self.MISSES} deadlines in a row", first["cause"])
+        # At least MISSES: on a machine whose tick itself takes a few ms, a slow tick also starts a
+        # slot late, and the slots it skipped count in the streak too (safety.skipped_periods).
+        self.assertRegex(first["cause"], r"loop missed (\d+) deadlines in a row")
+        self.assertGreaterEqual(int(first["cause"].split("missed ")[1].split()[0]), self.MISSES)
         tick0 = slow[0] - 0.0005  # the first slow tick's start: the 5th overrun ends tick0 + 4 periods
         self.assertGreaterEqual(first["t"], tick0 + self.MISSES * 0.002 - 1e-9, s["faults"])
         self.assertLessEqual(first["t"], tick0 + (self.MISSES + 1) * 0.002 + 1e-9, s["faults"])

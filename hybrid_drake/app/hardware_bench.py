@@ -29,6 +29,7 @@ import threading
 import time
 
 from hybrid_drake.hardware.loading import bundled_config_path, load_hardware_config, with_timeline
+from hybrid_drake.model.constants import GRAVITY
 
 
 def run_loop_benchmark(seconds: float = 3.0, config_path: str | None = None) -> dict:
@@ -173,7 +174,7 @@ def mpc_thread_interference(seconds: float = 2.0) -> dict:
     x_ref[:, 5] = robot.params.default_height
     p_ref = np.repeat((robot.default_stance(robot.params.default_height) + robot.leg_geometry.hip_offsets)[None],
                       n, axis=0)
-    x0 = np.concatenate([np.zeros(5), [robot.params.default_height], np.zeros(6), [-9.81]])
+    x0 = np.concatenate([np.zeros(5), [robot.params.default_height], np.zeros(6), [-GRAVITY]])
     s_ref = np.ones((n, 4))
 
     def spin(stop: threading.Event) -> float:

@@ -52,9 +52,11 @@ from hybrid_drake.model.rotations import rotation_rpy_batch as rotation_rpy  # n
 from hybrid_drake.planning.footstep_kernels import (  # noqa: E402
     footstep_state_size,
     footstep_tick,
-    pack_footstep_config,
     plan_origin,
     shoulders,
+)
+from hybrid_drake.planning.swing_kernels import (  # noqa: E402
+    pack_footstep_config,
 )
 from hybrid_drake.planning.trajectory_contact_system import PLANNER_STATE_SIZE, planner_tick  # noqa: E402
 

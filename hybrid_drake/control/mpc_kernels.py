@@ -16,6 +16,7 @@ import math
 
 import numpy as np
 
+from hybrid_drake.model.constants import GRAVITY
 from hybrid_drake.model.jit import kernel, warm_up
 from hybrid_drake.model.plan_ports import STATE_SIZE
 
@@ -27,7 +28,6 @@ YAW = THETA + 2
 G_Z = STATE_SIZE
 NX = STATE_SIZE + 1
 NU = 12
-GRAVITY = 9.81  # m/s^2
 GRAVITY_STATE = -GRAVITY  # the value of the 13th state: A's (vz, g_z) entry is +1 (Eq. 5.48)
 
 

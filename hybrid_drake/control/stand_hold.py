@@ -27,11 +27,11 @@ from pydrake.systems.framework import BasicVector, Context, DiscreteValues, Leaf
 from hybrid_drake.config.controller_config import JointGains, StandHoldConfig, WheelConfig
 from hybrid_drake.model import kinematics
 from hybrid_drake.model.commands import MODIFIED_COMMAND_SIZE, ModifiedCommand
+from hybrid_drake.model.constants import GRAVITY
 from hybrid_drake.model.jit import kernel, warm_up
 from hybrid_drake.model.robot_interface import N_JOINTS
 from hybrid_drake.model.robot_model import RobotModel
 
-GRAVITY = 9.81
 # The ramp state: [started flag, start time, q_start (12), goal height, q_goal (12), tau_goal (12)];
 # the goal pose and its feed-forward change only with the height command (StandHold.update_goal).
 RAMP_STARTED, RAMP_T0, RAMP_Q_START, RAMP_HEIGHT, RAMP_Q_GOAL, RAMP_TAU_GOAL, RAMP_SIZE = 0, 1, 2, 14, 15, 27, 39

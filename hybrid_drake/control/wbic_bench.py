@@ -26,6 +26,7 @@ from hybrid_drake.config.locomotion_config import WbicConfig  # noqa: E402
 from hybrid_drake.control.wbic import QP_FAILED, WbicSolver  # noqa: E402
 from hybrid_drake.control.wbic_tasks import configuration_into  # noqa: E402
 from hybrid_drake.model import kinematics  # noqa: E402
+from hybrid_drake.model.constants import GRAVITY  # noqa: E402
 from hybrid_drake.model.estimated_state import ANGULAR_VELOCITY_B, VELOCITY, EstimatedState, initial_estimate  # noqa: E402
 from hybrid_drake.model.layout import field_indices  # noqa: E402
 from hybrid_drake.model.plan_ports import CMD_P, CMD_P_DOT, COMMAND_SIZE  # noqa: E402
@@ -43,7 +44,7 @@ def bench_wbic(n: int = 2000, robot_name: str = "wheeled_mini_cheetah", seed: in
     h = robot.params.default_height
     q_leg0 = kinematics.inverse_kinematics(robot.leg_geometry, robot.default_stance(h))[0].ravel()
     rng = np.random.default_rng(seed)
-    mg = robot.total_mass * 9.81
+    mg = robot.total_mass * GRAVITY
     out = {}
     wb = solver.wb
     flush = np.zeros(1 << 20)  # 8 MB

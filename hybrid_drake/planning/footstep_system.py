@@ -31,10 +31,12 @@ from hybrid_drake.model.plan_ports import (
 from hybrid_drake.planning.footstep_kernels import (
     footstep_state_size,
     footstep_update,
-    pack_footstep_config,
     pack_leg_geometry,
     shoulders,
     warm_up_footstep,
+)
+from hybrid_drake.planning.swing_kernels import (
+    pack_footstep_config,
 )
 
 __all__ = ["ASSISTANT_SIZE", "FootstepPlanner"]

@@ -27,6 +27,7 @@ from enum import IntEnum
 import numpy as np
 
 from hybrid_drake.config.jump_config import JumpConfig
+from hybrid_drake.model.constants import GRAVITY
 from hybrid_drake.model.estimated_state import POSITION, VELOCITY
 from hybrid_drake.model.plan_ports import (
     STATE_SIZE,
@@ -38,7 +39,6 @@ from hybrid_drake.model.plan_ports import (
 )
 from hybrid_drake.planning.trajectory_planner import euler_rate_matrix
 
-GRAVITY = 9.81  # m/s^2
 # The JumpTrigger's jump_request port, the planner's input: the request's time (-1 before any) and h_J.
 JumpRequest = IntEnum("JumpRequest", {"time": 0, "height": 1})
 JUMP_REQUEST_SIZE = 2

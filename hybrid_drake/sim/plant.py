@@ -19,11 +19,12 @@ from hybrid_drake.config.scenario import PlantConfig, Terrain
 from hybrid_drake.config.sensors_config import SensorsConfig
 from hybrid_drake.config.typed_yaml import ConfigError
 from hybrid_drake.model import kinematics
+from hybrid_drake.model.constants import GRAVITY
 from hybrid_drake.model.robot_interface import ROBOT_OUTPUTS
 from hybrid_drake.model.robot_model import RobotModel
 from hybrid_drake.sim.sensors import BodyPoseSelector, Imu, JointEncoders, WheelEncoders
 
-GRAVITY = np.array([0.0, 0.0, -9.81])
+GRAVITY_G = np.array([0.0, 0.0, -GRAVITY])
 PLL_STABLE = 0.9  # bandwidth x period below which the discrete PLL (wheel_pll.py) converges
 
 
@@ -107,7 +108,7 @@ def add_imu(builder: DiagramBuilder, plant: MultibodyPlant, robot: RobotModel, p
     errors, sampled every `period` s). Also the virtual robot's only sensor (hardware/virtual/virtual_robot.py)."""
     body = plant.GetBodyByName(robot.params.imu_frame)
     gyro = builder.AddNamedSystem("gyroscope", Gyroscope(body, RigidTransform()))
-    accel = builder.AddNamedSystem("accelerometer", Accelerometer(body, RigidTransform(), GRAVITY))
+    accel = builder.AddNamedSystem("accelerometer", Accelerometer(body, RigidTransform(), GRAVITY_G))
     for sensor in (gyro, accel):
         builder.Connect(plant.get_body_poses_output_port(), sensor.get_body_poses_input_port())
         builder.Connect(plant.get_body_spatial_velocities_output_port(), sensor.get_body_velocities_input_port())

@@ -17,6 +17,7 @@ from pydrake.math import RigidTransform
 from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
 
 from hybrid_drake.config.sensors_config import ImuNoise, JointEncoderNoise
+from hybrid_drake.model.constants import GRAVITY
 from hybrid_drake.model.jit import kernel, warm_up
 from hybrid_drake.sim.wheel_pll import pll_step
 
@@ -119,7 +120,7 @@ class Imu(LeafSystem):
         self._tick = self.DeclareDiscreteState(1)
         self._quat = self.DeclareDiscreteState(np.array([1.0, 0.0, 0.0, 0.0]))
         self._gyro_out = self.DeclareDiscreteState(3)
-        self._accel_out = self.DeclareDiscreteState(np.array([0.0, 0.0, 9.81]))
+        self._accel_out = self.DeclareDiscreteState(np.array([0.0, 0.0, GRAVITY]))
         self.DeclareInitializationDiscreteUpdateEvent(self._update)  # valid before the first tick
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
         self.DeclareStateOutputPort("imu_orientation", self._quat)
