@@ -15,6 +15,7 @@ import unittest
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from hybrid_drake.app.session_record import commands_from_log, pushes_from_log, write_recorded_scenario
 from hybrid_drake.config.scenario import load_scenario
@@ -122,6 +123,9 @@ HIDE_JS = """v => { for (const p of ["/drake/visualizer", "/hybrid_drake"])
 @unittest.skipIf(_playwright() is None, "Playwright for Python is not installed (pip install playwright)")
 @unittest.skipIf(CHROMIUM is None or shutil.which(CHROMIUM) is None,
                  "Debian's chromium is not installed (scripts/setup.sh installs it with apt-get where it can)")
+# Drives a live session and headless Chromium against the wall clock: beside another test on these two
+# cores its clicks time out (30 s), so scripts/test.sh runs it alone (pyproject's `quiet` marker).
+@pytest.mark.quiet
 class BrowserTest(unittest.TestCase):
     """The live page in headless Chromium: robot in view, drive slider and push reach the robot; then
     the recorded replay.html animates."""
