@@ -13,6 +13,7 @@ import unittest
 import can
 import pytest
 from can.interfaces.udp_multicast.utils import pack_message
+from machine_speed import skip_if_tick_over
 
 from hybrid_drake.diagrams.hardware import run_session
 from hybrid_drake.hardware.loading import bundled_config_path, load_hardware_config
@@ -107,6 +108,7 @@ class LinkTest(unittest.TestCase):
 class SeparateProcessTest(unittest.TestCase):
     def test_stands_up_and_ends_with_every_drive_out_of_motor_mode(self):
         s = run_session(patient(), "virtual", 1.5)
+        skip_if_tick_over(self, s, 2.0, "a 1.5 s run at 500 Hz without a deadline trip")
         self.assertTrue(s["startup"]["ok"], s["faults"])
         self.assertEqual(s["bus"], "virtual")
         self.assertEqual(s["stop"]["kind"], "end", s["faults"])

@@ -11,6 +11,7 @@ import tracemalloc
 import unittest
 
 import pytest
+from machine_speed import skip_if_tick_over
 from test_hardware_locomotion import LOCO
 from test_hardware_process import patient
 
@@ -164,11 +165,11 @@ class StallTest(unittest.TestCase):
                 time.sleep(1.2 * self.SLOT)
 
         s = run_session(cfg, "virtual-lockstep", 1.3, realtime_rate=self.RATE, on_tick=on_tick)
+        # A slow tick is its 12 ms sleep plus the tick's own CPU: over ~1.5 ms, each also starts its
+        # slot late by more, the schedule skips slots sooner, and the streak counts them too.
+        skip_if_tick_over(self, s, 1.5, "tripping on the 5th overrun, not on skipped slots,")
         first = s["faults"][0]
-        # At least MISSES: on a machine whose tick itself takes a few ms, a slow tick also starts a
-        # slot late, and the slots it skipped count in the streak too (safety.skipped_periods).
-        self.assertRegex(first["cause"], r"loop missed (\d+) deadlines in a row")
-        self.assertGreaterEqual(int(first["cause"].split("missed ")[1].split()[0]), self.MISSES)
+        self.assertIn(f"loop missed {self.MISSES} deadlines in a row", first["cause"])
         tick0 = slow[0] - 0.0005  # the first slow tick's start: the 5th overrun ends tick0 + 4 periods
         self.assertGreaterEqual(first["t"], tick0 + self.MISSES * 0.002 - 1e-9, s["faults"])
         self.assertLessEqual(first["t"], tick0 + (self.MISSES + 1) * 0.002 + 1e-9, s["faults"])
